@@ -1,0 +1,5 @@
+import sys
+
+from wormtrack.cli import main
+
+sys.exit(main())
