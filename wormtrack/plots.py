@@ -1,0 +1,92 @@
+"""Plotting functions: each takes data (and ``ax=None``) and returns the Figure.
+
+They compute nothing beyond what a plot needs and never call ``plt.show()``;
+result objects' ``.plot()`` methods call them.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+__all__ = ["plot_simulation", "plot_phase_sweep", "plot_frequency_sweep"]
+
+BACK_COLOR = "tab:blue"
+FRONT_COLOR = "tab:red"
+CM_COLOR = "m"
+
+
+def plot_simulation(frame: pd.DataFrame, *, zoom_s: tuple[float, float] | None = None, title: str | None = None):
+    """Figure 7(a,b): positions and velocities of both blocks, with close-ups.
+
+    ``frame`` has the columns of :meth:`wormtrack.simulate.SimResult.to_frame`.
+    ``zoom_s`` is the close-up window (default: the last 3 s).
+    """
+    t = frame["t_s"].to_numpy()
+    if zoom_s is None:
+        zoom_s = (max(t[0], t[-1] - 3.0), t[-1])
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), gridspec_kw={"width_ratios": [2.2, 1]})
+    window = (t >= zoom_s[0]) & (t <= zoom_s[1])
+    for column, (ax_full, ax_zoom) in zip(("x", "v"), axes):
+        for ax, mask in ((ax_full, slice(None)), (ax_zoom, window)):
+            if column == "x":
+                ax.plot(t[mask], frame["x1_m"].to_numpy()[mask], color=BACK_COLOR, label="x1 (back)")
+                ax.plot(t[mask], frame["x2_m"].to_numpy()[mask], color=FRONT_COLOR, label="x2 (front)")
+                ax.plot(t[mask], frame["xcm_m"].to_numpy()[mask], color=CM_COLOR, lw=1.2, label="x_CM")
+                ax.set_ylabel("displacement (m)")
+            else:
+                ax.plot(t[mask], frame["v1_m_s"].to_numpy()[mask], color=BACK_COLOR, lw=0.8, label="v1 (back)")
+                ax.plot(t[mask], frame["v2_m_s"].to_numpy()[mask], color=FRONT_COLOR, lw=0.8, label="v2 (front)")
+                ax.set_ylabel("velocity (m/s)")
+            ax.grid(alpha=0.3)
+        ax_full.axvspan(*zoom_s, color="0.85", zorder=0)
+        ax_zoom.set_title("close-up", fontsize=9)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_phase_sweep(table: pd.DataFrame, *, ax=None, mark_phi_rad: float | None = None):
+    """Figure 7(d): x1 and x2 after the run versus the phase difference φ."""
+    fig, ax = _figure(ax, (7, 4))
+    phi_pi = table["phi_rad"].to_numpy() / np.pi
+    ax.plot(phi_pi, table["x1_final_m"], "o-", ms=3, color=BACK_COLOR, label="x1 (back)")
+    ax.plot(phi_pi, table["x2_final_m"], "s-", ms=3, color=FRONT_COLOR, label="x2 (front)", alpha=0.8)
+    ax.axhline(0.0, color="k", lw=0.8)
+    if mark_phi_rad is not None:
+        ax.axvline(mark_phi_rad / np.pi, color="0.5", ls="--", lw=1, label=f"φ = {mark_phi_rad / np.pi:.2f}π")
+    ax.set_xlabel("phase difference φ (π rad)")
+    ax.set_ylabel("final displacement (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def plot_frequency_sweep(table: pd.DataFrame, *, value: str = "x1_final_m", ax=None):
+    """Figure 7(c): a heat map of the final displacement over the two input frequencies."""
+    fig, ax = _figure(ax, (6.5, 5))
+    grid = table.pivot(index="friction_freq_hz", columns="fa_freq_hz", values=value)
+    fa = 2 * np.pi * grid.columns.to_numpy()
+    fr = 2 * np.pi * grid.index.to_numpy()
+    limit = float(np.nanmax(np.abs(grid.to_numpy()))) or 1.0
+    mesh = ax.pcolormesh(fa / np.pi, fr / np.pi, grid.to_numpy(), shading="nearest", cmap="RdBu_r", vmin=-limit, vmax=limit)
+    fig.colorbar(mesh, ax=ax, label=f"{value.replace('_final_m', '')} after the run (m)")
+    ax.set_xlabel("fa frequency (π rad/s)")
+    ax.set_ylabel("friction frequency (π rad/s)")
+    return fig
+
+
+def _figure(ax, size):
+    if ax is None:
+        fig, ax = plt.subplots(figsize=size)
+        return fig, ax
+    return ax.figure, ax

@@ -1,0 +1,543 @@
+"""Time-domain simulation of the lumped model with the friction function block.
+
+At every step n the friction block computes f1[n], f2[n] from the state x[n], the
+actuation force fa[n] and the anchor states ⊓1[n], ⊓2[n] (eq. 5), then the plant
+advances: by the exact zero-order-hold map ``x[n+1] = Ad x[n] + Bd u[n]`` (figure
+6(a)) or by a fixed-step RK4 whose stages re-evaluate the friction block (the
+integrator the paper says it used). The loop is compiled with numba; one 60 s run
+at 1 kHz takes a few milliseconds, and :func:`simulate_batch` runs many parameter
+sets in parallel.
+
+Options for the points MODEL.md leaves open (all keyword arguments):
+
+``stick``
+    ``"clamp"``: a block that sticks keeps its position and has zero velocity;
+    ``"drift"``: the friction force cancels the net force but the block keeps the
+    small speed it had inside the ±vs band.
+``breakaway``
+    Sign of the kinetic force when a block inside the band breaks away:
+    ``"oppose_force"`` (against the applied force, eq. 5 as printed) or
+    ``"oppose_velocity"``.
+``catch_sign_change``
+    Zero a sliding block's velocity when it changes sign within one step. At
+    Ts = 1 ms one step of high friction changes a speed by more than the band, so
+    without this a block jumps over the band and sticks only by chance.
+``scheme``
+    ``"zoh"`` or ``"rk4"``.
+
+References
+----------
+Ge et al. (2019), section 5 and figure 6(a); eqs. (5)-(9).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Sequence
+
+import numba
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import check_all
+from wormtrack.gait import ActuationInputs
+from wormtrack.model import RobotParams, discretize_zoh, state_matrices
+
+__all__ = [
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "phase_sweep", "frequency_sweep", "SIM_COLUMNS",
+]
+
+Scheme = Literal["zoh", "rk4"]
+Stick = Literal["clamp", "drift"]
+Breakaway = Literal["oppose_force", "oppose_velocity"]
+
+SIM_COLUMNS = (
+    "t_s", "x1_m", "x2_m", "v1_m_s", "v2_m_s", "xcm_m", "f1_n", "f2_n", "fa_n",
+    "inflated1", "inflated2", "stuck1", "stuck2",
+)
+
+_SCHEMES = {"zoh": 0, "rk4": 1}
+_STICKS = {"clamp": 0, "drift": 1}
+_BREAKAWAYS = {"oppose_force": 0, "oppose_velocity": 1}
+
+# Layout of the per-run parameter vector handed to the compiled kernel.
+_P_M1, _P_M2, _P_K, _P_C, _P_VS, _P_TS, _P_G1, _P_G2, _P_N1, _P_N2 = range(10)
+_P_MU = 10  # 8 values: mu_s[2 blocks, 2 states] then mu_k[2, 2], row-major
+_N_PARAMS = 18
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Numerical options of the simulator; see the module docstring."""
+
+    scheme: Scheme = "zoh"
+    stick: Stick = "clamp"
+    breakaway: Breakaway = "oppose_force"
+    catch_sign_change: bool = False
+
+    def __post_init__(self) -> None:
+        check_all(
+            [
+                None if self.scheme in _SCHEMES else f"scheme must be one of {sorted(_SCHEMES)}, got {self.scheme!r}",
+                None if self.stick in _STICKS else f"stick must be one of {sorted(_STICKS)}, got {self.stick!r}",
+                None if self.breakaway in _BREAKAWAYS else f"breakaway must be one of {sorted(_BREAKAWAYS)}, got {self.breakaway!r}",
+            ],
+            context="SimOptions",
+        )
+
+    def codes(self) -> np.ndarray:
+        return np.array(
+            [_SCHEMES[self.scheme], _STICKS[self.stick], _BREAKAWAYS[self.breakaway], int(self.catch_sign_change)],
+            dtype=np.int64,
+        )
+
+
+def _param_vector(params: RobotParams) -> np.ndarray:
+    mu_s, mu_k = params.friction_table()
+    normal = params.normal_forces
+    sin_t = math.sin(params.incline_rad)
+    vec = np.empty(_N_PARAMS)
+    vec[:_P_MU] = [
+        params.m1, params.m2, params.k, params.c, params.vs, params.ts,
+        -params.m1 * params.g * sin_t, -params.m2 * params.g * sin_t, normal[0], normal[1],
+    ]
+    vec[_P_MU:_P_MU + 4] = mu_s.ravel()
+    vec[_P_MU + 4:] = mu_k.ravel()
+    return vec
+
+
+@numba.njit(cache=True, inline="always")
+def _friction(v, fn, mu_s, mu_k, normal, vs, breakaway):
+    """Eq. (5) for one block: (force, stuck)."""
+    if abs(v) >= vs:
+        return -math.copysign(mu_k * normal, v), False
+    if abs(fn) <= mu_s * normal:
+        return -fn, True
+    if breakaway == 1 and v != 0.0:
+        return -math.copysign(mu_k * normal, v), False
+    return -math.copysign(mu_k * normal, fn), False
+
+
+@numba.njit(cache=True, inline="always")
+def _net_forces(x1, x2, v1, v2, fa, p):
+    """Net non-friction forces of eq. (8), gravity along the slope included."""
+    spring = p[_P_K] * (x1 - x2) + p[_P_C] * (v1 - v2)
+    return -spring - fa + p[_P_G1], spring + fa + p[_P_G2]
+
+
+@numba.njit(cache=True, inline="always")
+def _coefficients(p, block, inflated):
+    base = _P_MU + 2 * block
+    mu_s = (1.0 - inflated) * p[base] + inflated * p[base + 1]
+    mu_k = (1.0 - inflated) * p[base + 4] + inflated * p[base + 5]
+    return mu_s, mu_k
+
+
+@numba.njit(cache=True, inline="always")
+def _accelerations(x1, x2, v1, v2, fa, ms1, mk1, ms2, mk2, p, breakaway):
+    fn1, fn2 = _net_forces(x1, x2, v1, v2, fa, p)
+    f1, s1 = _friction(v1, fn1, ms1, mk1, p[_P_N1], p[_P_VS], breakaway)
+    f2, s2 = _friction(v2, fn2, ms2, mk2, p[_P_N2], p[_P_VS], breakaway)
+    return (fn1 + f1) / p[_P_M1], (fn2 + f2) / p[_P_M2], f1, f2, s1, s2
+
+
+@numba.njit(cache=True)
+def _integrate(ad, bd, p, x0, fa, inflated, codes, record_every, out_x, out_f, out_stuck):
+    """Run one simulation; write every ``record_every``-th sample into the outputs.
+
+    ``out_x`` (m, 4) states, ``out_f`` (m, 2) friction forces applied from that
+    sample on, ``out_stuck`` (m, 2) stick flags. Returns the number of samples written.
+    """
+    scheme, stick, breakaway, catch = codes[0], codes[1], codes[2], codes[3]
+    ts = p[_P_TS]
+    x1, x2, v1, v2 = x0[0], x0[1], x0[2], x0[3]
+    n = fa.shape[0]
+    m = 0
+    for i in range(n):
+        u = fa[i]
+        ms1, mk1 = _coefficients(p, 0, inflated[i, 0])
+        ms2, mk2 = _coefficients(p, 1, inflated[i, 1])
+        _, _, f1, f2, s1, s2 = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
+        if i % record_every == 0:
+            out_x[m, 0] = x1
+            out_x[m, 1] = x2
+            out_x[m, 2] = v1
+            out_x[m, 3] = v2
+            out_f[m, 0] = f1
+            out_f[m, 1] = f2
+            out_stuck[m, 0] = s1
+            out_stuck[m, 1] = s2
+            m += 1
+        if i == n - 1:
+            break
+        if scheme == 0:
+            # Gravity along the slope is a constant force, added to the friction inputs of B1.
+            g1 = f1 + p[_P_G1]
+            g2 = f2 + p[_P_G2]
+            n1 = ad[0, 0] * x1 + ad[0, 1] * x2 + ad[0, 2] * v1 + ad[0, 3] * v2 + bd[0, 0] * u + bd[0, 1] * g1 + bd[0, 2] * g2
+            n2 = ad[1, 0] * x1 + ad[1, 1] * x2 + ad[1, 2] * v1 + ad[1, 3] * v2 + bd[1, 0] * u + bd[1, 1] * g1 + bd[1, 2] * g2
+            n3 = ad[2, 0] * x1 + ad[2, 1] * x2 + ad[2, 2] * v1 + ad[2, 3] * v2 + bd[2, 0] * u + bd[2, 1] * g1 + bd[2, 2] * g2
+            n4 = ad[3, 0] * x1 + ad[3, 1] * x2 + ad[3, 2] * v1 + ad[3, 3] * v2 + bd[3, 0] * u + bd[3, 1] * g1 + bd[3, 2] * g2
+        else:
+            # RK4 with the friction block evaluated at every stage; inputs held over the step.
+            a1, b1, _, _, _, _ = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
+            h = 0.5 * ts
+            a2, b2, _, _, _, _ = _accelerations(x1 + h * v1, x2 + h * v2, v1 + h * a1, v2 + h * b1, u, ms1, mk1, ms2, mk2, p, breakaway)
+            a3, b3, _, _, _, _ = _accelerations(
+                x1 + h * (v1 + h * a1), x2 + h * (v2 + h * b1), v1 + h * a2, v2 + h * b2, u, ms1, mk1, ms2, mk2, p, breakaway
+            )
+            a4, b4, _, _, _, _ = _accelerations(
+                x1 + ts * (v1 + h * a2), x2 + ts * (v2 + h * b2), v1 + ts * a3, v2 + ts * b3, u, ms1, mk1, ms2, mk2, p, breakaway
+            )
+            n1 = x1 + ts / 6.0 * (v1 + 2 * (v1 + h * a1) + 2 * (v1 + h * a2) + (v1 + ts * a3))
+            n2 = x2 + ts / 6.0 * (v2 + 2 * (v2 + h * b1) + 2 * (v2 + h * b2) + (v2 + ts * b3))
+            n3 = v1 + ts / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            n4 = v2 + ts / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
+        if stick == 0:
+            if s1:
+                n1 = x1
+                n3 = 0.0
+            if s2:
+                n2 = x2
+                n4 = 0.0
+        if catch == 1:
+            if not s1 and v1 * n3 < 0.0:
+                n3 = 0.0
+            if not s2 and v2 * n4 < 0.0:
+                n4 = 0.0
+        x1, x2, v1, v2 = n1, n2, n3, n4
+    return m
+
+
+@numba.njit(cache=True, parallel=True)
+def _integrate_batch(ads, bds, ps, x0s, fas, inflateds, codes, record_every, out_x, out_f, out_stuck):
+    runs = ps.shape[0]
+    input_stride = 0 if fas.shape[0] == 1 else 1
+    for r in numba.prange(runs):
+        j = r * input_stride
+        _integrate(ads[r], bds[r], ps[r], x0s[r], fas[j], inflateds[j], codes, record_every, out_x[r], out_f[r], out_stuck[r])
+
+
+def _discrete_matrices(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    a, _, b1 = state_matrices(params)
+    return discretize_zoh(a, b1, params.ts)
+
+
+def _check_grid(params: RobotParams, inputs: ActuationInputs) -> None:
+    check_all(
+        [
+            None if math.isclose(inputs.ts, params.ts, rel_tol=1e-6)
+            else f"inputs are sampled every {inputs.ts:g} s but params.ts is {params.ts:g} s; build the inputs with ts=params.ts",
+        ],
+        context="simulate",
+    )
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Outcome of :func:`simulate` (python-control style).
+
+    Attributes
+    ----------
+    time : ndarray (m,)
+        Sample times, s.
+    states : ndarray (m, 4)
+        ``x1, x2, v1, v2`` (m, m/s).
+    friction : ndarray (m, 2)
+        Friction forces f1, f2 (N) acting from each sample to the next.
+    stuck : ndarray (m, 2) of bool
+        Whether each block sticks at each sample.
+    inputs : ActuationInputs
+        The inputs at full rate.
+    params, options : the settings used.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    friction: np.ndarray
+    stuck: np.ndarray
+    inputs: ActuationInputs
+    params: RobotParams
+    options: SimOptions
+    record_every: int = 1
+    success: bool = True
+    message: str = "ok"
+
+    @property
+    def x_cm(self) -> np.ndarray:
+        """Centre of mass, eq. (4), m."""
+        m1, m2 = self.params.m1, self.params.m2
+        return (m1 * self.states[:, 0] + m2 * self.states[:, 1]) / (m1 + m2)
+
+    def summary(self) -> dict[str, float]:
+        duration = float(self.time[-1] - self.time[0])
+        x_cm = self.x_cm
+        return {
+            "x1_final_m": float(self.states[-1, 0]),
+            "x2_final_m": float(self.states[-1, 1]),
+            "x_cm_final_m": float(x_cm[-1]),
+            "duration_s": duration,
+            "mean_speed_m_s": float((x_cm[-1] - x_cm[0]) / duration) if duration > 0 else float("nan"),
+        }
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per recorded sample, columns :data:`SIM_COLUMNS`."""
+        picked = slice(None, None, self.record_every)
+        return pd.DataFrame(
+            {
+                "t_s": self.time,
+                "x1_m": self.states[:, 0],
+                "x2_m": self.states[:, 1],
+                "v1_m_s": self.states[:, 2],
+                "v2_m_s": self.states[:, 3],
+                "xcm_m": self.x_cm,
+                "f1_n": self.friction[:, 0],
+                "f2_n": self.friction[:, 1],
+                "fa_n": self.inputs.fa_n[picked],
+                "inflated1": self.inputs.inflated[picked, 0],
+                "inflated2": self.inputs.inflated[picked, 1],
+                "stuck1": self.stuck[:, 0],
+                "stuck2": self.stuck[:, 1],
+            }
+        )
+
+    def plot(self, *, zoom_s: tuple[float, float] | None = None):
+        """Figure 7(a,b)-style plot; see :func:`wormtrack.plots.plot_simulation`."""
+        from wormtrack.plots import plot_simulation
+
+        return plot_simulation(self.to_frame(), zoom_s=zoom_s)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Outcome of :func:`simulate_batch`: arrays with a leading run axis."""
+
+    time: np.ndarray
+    states: np.ndarray
+    friction: np.ndarray
+    stuck: np.ndarray
+    params: tuple[RobotParams, ...]
+    options: SimOptions
+    inputs: tuple[ActuationInputs, ...] = field(repr=False)
+
+    @property
+    def x_cm(self) -> np.ndarray:
+        m1 = np.array([p.m1 for p in self.params])[:, None]
+        m2 = np.array([p.m2 for p in self.params])[:, None]
+        return (m1 * self.states[:, :, 0] + m2 * self.states[:, :, 1]) / (m1 + m2)
+
+    def final_positions(self) -> pd.DataFrame:
+        return pd.DataFrame(
+            {"x1_final_m": self.states[:, -1, 0], "x2_final_m": self.states[:, -1, 1], "x_cm_final_m": self.x_cm[:, -1]}
+        )
+
+
+def _options(options: SimOptions | None, overrides: dict) -> SimOptions:
+    base = options or SimOptions()
+    return SimOptions(**{**base.__dict__, **overrides}) if overrides else base
+
+
+def simulate(
+    params: RobotParams,
+    inputs: ActuationInputs,
+    *,
+    x0: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    options: SimOptions | None = None,
+    record_every: int = 1,
+    **option_overrides,
+) -> SimResult:
+    """Simulate the robot under ``inputs``.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Physical parameters; ``params.ts`` must equal the inputs' sample step.
+    inputs : ActuationInputs
+        Actuation force and anchor states on the simulation grid (see
+        :mod:`wormtrack.gait`).
+    x0 : sequence of 4 floats
+        Initial ``x1, x2, v1, v2`` (the paper starts from zero).
+    options : SimOptions, optional
+        Numerical options; keyword arguments ``scheme``, ``stick``, ``breakaway``
+        and ``catch_sign_change`` override single fields.
+    record_every : int
+        Keep every this-many-th sample (e.g. 33 for 30 fps output from 1 kHz).
+
+    Returns
+    -------
+    SimResult
+
+    Examples
+    --------
+    >>> from wormtrack.gait import feedforward_inputs
+    >>> result = simulate(RobotParams(), feedforward_inputs(60.0))
+    >>> round(result.summary()["x_cm_final_m"], 1)  # doctest: +SKIP
+    2.4
+    """
+    opts = _options(options, option_overrides)
+    check_all([None if int(record_every) >= 1 else "record_every must be >= 1"], context="simulate")
+    _check_grid(params, inputs)
+    ad, bd = _discrete_matrices(params)
+    n = len(inputs.t_s)
+    m = (n - 1) // record_every + 1
+    out_x = np.empty((m, 4))
+    out_f = np.empty((m, 2))
+    out_stuck = np.empty((m, 2), dtype=np.bool_)
+    x0_arr = np.asarray(x0, dtype=float)
+    check_all([None if x0_arr.shape == (4,) else f"x0 must have 4 values, got {x0_arr.shape}"], context="simulate")
+    _integrate(ad, bd, _param_vector(params), x0_arr, np.ascontiguousarray(inputs.fa_n, dtype=float),
+               np.ascontiguousarray(inputs.inflated, dtype=float), opts.codes(), int(record_every), out_x, out_f, out_stuck)
+    finite = bool(np.isfinite(out_x).all())
+    return SimResult(
+        time=inputs.t_s[::record_every].copy(),
+        states=out_x,
+        friction=out_f,
+        stuck=out_stuck,
+        inputs=inputs,
+        params=params,
+        options=opts,
+        record_every=int(record_every),
+        success=finite,
+        message="ok" if finite else "the state became non-finite (unstable parameters?)",
+    )
+
+
+def simulate_batch(
+    params: Sequence[RobotParams],
+    inputs: ActuationInputs | Sequence[ActuationInputs],
+    *,
+    x0: np.ndarray | Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    options: SimOptions | None = None,
+    record_every: int = 1,
+    final_only: bool = False,
+    **option_overrides,
+) -> BatchResult:
+    """Simulate many parameter sets (and optionally many inputs) in parallel.
+
+    Parameters
+    ----------
+    params : sequence of RobotParams
+        One per run; all must share ``ts``.
+    inputs : ActuationInputs or sequence of them
+        Shared by every run, or one per run (same length).
+    x0 : array (4,) or (runs, 4)
+        Initial states.
+    final_only : bool
+        Record only the first and last samples (sweeps need nothing else).
+
+    Returns
+    -------
+    BatchResult
+        Results equal, run by run, to those of :func:`simulate`.
+    """
+    opts = _options(options, option_overrides)
+    params = tuple(params)
+    per_run_inputs = not isinstance(inputs, ActuationInputs)
+    input_list = tuple(inputs) if per_run_inputs else (inputs,)
+    lengths = {len(i.t_s) for i in input_list}
+    check_all(
+        [
+            None if params else "no parameter sets given",
+            None if not per_run_inputs or len(input_list) == len(params) else (
+                f"{len(input_list)} inputs for {len(params)} parameter sets"
+            ),
+            None if len(lengths) == 1 else "all inputs must have the same number of samples",
+            None if len({p.ts for p in params}) <= 1 else "all parameter sets must share ts",
+        ],
+        context="simulate_batch",
+    )
+    for p in params[:1]:
+        for i in input_list:
+            _check_grid(p, i)
+    n = lengths.pop()
+    step = n - 1 if final_only else int(record_every)
+    m = (n - 1) // step + 1
+    runs = len(params)
+    mats = [_discrete_matrices(p) for p in params]
+    ads = np.ascontiguousarray(np.stack([a for a, _ in mats]))
+    bds = np.ascontiguousarray(np.stack([b for _, b in mats]))
+    ps = np.stack([_param_vector(p) for p in params])
+    x0s = np.broadcast_to(np.asarray(x0, dtype=float), (runs, 4)).copy()
+    fas = np.ascontiguousarray(np.stack([i.fa_n for i in input_list]), dtype=float)
+    inflateds = np.ascontiguousarray(np.stack([i.inflated for i in input_list]), dtype=float)
+    out_x = np.empty((runs, m, 4))
+    out_f = np.empty((runs, m, 2))
+    out_stuck = np.empty((runs, m, 2), dtype=np.bool_)
+    _integrate_batch(ads, bds, ps, x0s, fas, inflateds, opts.codes(), step, out_x, out_f, out_stuck)
+    return BatchResult(
+        time=input_list[0].t_s[::step].copy(),
+        states=out_x,
+        friction=out_f,
+        stuck=out_stuck,
+        params=params,
+        options=opts,
+        inputs=input_list,
+    )
+
+
+def _chunked_final_positions(params: RobotParams, inputs: Sequence[ActuationInputs], opts: SimOptions, chunk: int) -> pd.DataFrame:
+    frames = []
+    for start in range(0, len(inputs), chunk):
+        part = list(inputs[start:start + chunk])
+        frames.append(simulate_batch([params] * len(part), part, options=opts, final_only=True).final_positions())
+    return pd.concat(frames, ignore_index=True)
+
+
+def phase_sweep(
+    params: RobotParams | None = None,
+    phis_rad: Sequence[float] | None = None,
+    *,
+    duration_s: float = 60.0,
+    options: SimOptions | None = None,
+    chunk: int = 64,
+    **feedforward,
+) -> pd.DataFrame:
+    """Figure 7(d): final positions after ``duration_s`` for each phase difference φ.
+
+    Returns a DataFrame ``phi_rad, x1_final_m, x2_final_m, x_cm_final_m``; other
+    keyword arguments go to :func:`wormtrack.gait.feedforward_inputs`.
+    """
+    from wormtrack.gait import feedforward_inputs
+
+    params = params or RobotParams()
+    phis = np.linspace(0.0, 2 * math.pi, 65) if phis_rad is None else np.asarray(phis_rad, dtype=float)
+    inputs = [feedforward_inputs(duration_s, params.ts, phi_rad=float(phi), **feedforward) for phi in phis]
+    finals = _chunked_final_positions(params, inputs, options or SimOptions(), chunk)
+    return pd.concat([pd.DataFrame({"phi_rad": phis}), finals], axis=1)
+
+
+def frequency_sweep(
+    params: RobotParams | None = None,
+    fa_freqs_hz: Sequence[float] | None = None,
+    friction_freqs_hz: Sequence[float] | None = None,
+    *,
+    duration_s: float = 60.0,
+    options: SimOptions | None = None,
+    chunk: int = 64,
+    **feedforward,
+) -> pd.DataFrame:
+    """Figure 7(c): final positions over a grid of fa and friction frequencies.
+
+    The default grid is 25 x 25 angular frequencies in [0.02π, 2π] rad/s (0.01 to
+    1 Hz), as in the paper. Returns ``fa_freq_hz, friction_freq_hz, x1_final_m,
+    x2_final_m, x_cm_final_m``, one row per grid point.
+    """
+    from wormtrack.gait import feedforward_inputs
+
+    params = params or RobotParams()
+    default = np.linspace(0.01, 1.0, 25)
+    fa_f = default if fa_freqs_hz is None else np.asarray(fa_freqs_hz, dtype=float)
+    fr_f = default if friction_freqs_hz is None else np.asarray(friction_freqs_hz, dtype=float)
+    grid_fa, grid_fr = (g.ravel() for g in np.meshgrid(fa_f, fr_f, indexing="ij"))
+    finals = []
+    opts = options or SimOptions()
+    # Inputs are built chunk by chunk: 625 full-rate input sets would take ~1 GB.
+    for start in range(0, grid_fa.size, chunk):
+        inputs = [
+            feedforward_inputs(duration_s, params.ts, fa_freq_hz=float(a), friction_freq_hz=float(b), **feedforward)
+            for a, b in zip(grid_fa[start:start + chunk], grid_fr[start:start + chunk])
+        ]
+        finals.append(simulate_batch([params] * len(inputs), inputs, options=opts, final_only=True).final_positions())
+    table = pd.concat(finals, ignore_index=True)
+    return pd.concat([pd.DataFrame({"fa_freq_hz": grid_fa, "friction_freq_hz": grid_fr}), table], axis=1)
