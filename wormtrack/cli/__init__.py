@@ -21,6 +21,7 @@ __all__ = ["main", "build_parser"]
 # One module per stage of the pipeline, in the order ``--help`` lists them.
 COMMAND_MODULES = (
     "simulate",
+    "mcap",
 )
 
 
