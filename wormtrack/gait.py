@@ -128,7 +128,8 @@ class ActuationInputs:
 
 
 def _square_wave(phase_cycles: np.ndarray, duty: float) -> np.ndarray:
-    return (np.mod(phase_cycles, 1.0) < duty).astype(float)
+    # floor is several times faster than np.mod on large float arrays
+    return ((phase_cycles - np.floor(phase_cycles)) < duty).astype(float)
 
 
 def feedforward_inputs(
@@ -295,7 +296,7 @@ class Table1Gait:
         """Reference pressures at ``t_s`` and the table of commanded strides."""
         durations = np.array(self.phase_durations_s())
         phase_starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
-        n_strides = int(math.ceil((t_s[-1] + 1e-9) / self.period_s))
+        n_strides = max(1, int(math.ceil(t_s[-1] / self.period_s - 1e-9)))
         directions = self.stride_directions(n_strides)
         stride = np.minimum((t_s // self.period_s).astype(int), n_strides - 1)
         within = t_s - stride * self.period_s

@@ -32,6 +32,7 @@ Ge et al. (2019), section 5 and figure 6(a); eqs. (5)-(9).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Literal, Sequence
@@ -45,7 +46,7 @@ from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams, discretize_zoh, state_matrices
 
 __all__ = [
-    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "phase_sweep", "frequency_sweep", "SIM_COLUMNS",
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_python", "phase_sweep", "frequency_sweep", "SIM_COLUMNS",
 ]
 
 Scheme = Literal["zoh", "rk4"]
@@ -220,8 +221,17 @@ def _integrate_batch(ads, bds, ps, x0s, fas, inflateds, codes, record_every, out
 
 
 def _discrete_matrices(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    a, _, b1 = state_matrices(params)
-    return discretize_zoh(a, b1, params.ts)
+    return _discrete_matrices_cached(params.m1, params.m2, params.k, params.c, params.ts)
+
+
+@functools.lru_cache(maxsize=4096)
+def _discrete_matrices_cached(m1: float, m2: float, k: float, c: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    # Sweeps and fits ask again and again for the same plant; expm costs ~2 ms a call.
+    a, _, b1 = state_matrices(RobotParams(m1=m1, m2=m2, k=k, c=c, ts=ts))
+    ad, bd = discretize_zoh(a, b1, ts)
+    ad.flags.writeable = False
+    bd.flags.writeable = False
+    return ad, bd
 
 
 def _check_grid(params: RobotParams, inputs: ActuationInputs) -> None:
@@ -541,3 +551,43 @@ def frequency_sweep(
         finals.append(simulate_batch([params] * len(inputs), inputs, options=opts, final_only=True).final_positions())
     table = pd.concat(finals, ignore_index=True)
     return pd.concat([pd.DataFrame({"fa_freq_hz": grid_fa, "friction_freq_hz": grid_fr}), table], axis=1)
+
+
+def simulate_python(params: RobotParams, inputs: ActuationInputs, *, options: SimOptions | None = None) -> np.ndarray:
+    """The ZOH scheme as a plain per-step Python loop; returns the states (n, 4).
+
+    Slow (about 100x slower than :func:`simulate`); it exists as an independent
+    reference for the compiled kernel in the tests and as the baseline of
+    ``benchmarks/bench_simulate.py``. Uses :func:`wormtrack.model.friction_force`.
+    """
+    from wormtrack.model import friction_force
+
+    opts = options or SimOptions()
+    check_all([None if opts.scheme == "zoh" else "simulate_python implements the zoh scheme only"], context="simulate_python")
+    _check_grid(params, inputs)
+    ad, bd = _discrete_matrices(params)
+    mu_s_tab, mu_k_tab = params.friction_table()
+    normal = params.normal_forces
+    gravity = -np.array([params.m1, params.m2]) * params.g * math.sin(params.incline_rad)
+    x = np.zeros(4)
+    out = np.empty((len(inputs.t_s), 4))
+    for i, (fa, inflated) in enumerate(zip(inputs.fa_n, inputs.inflated)):
+        out[i] = x
+        spring = params.k * (x[0] - x[1]) + params.c * (x[2] - x[3])
+        fn = (-spring - fa + gravity[0], spring + fa + gravity[1])
+        forces, stuck = [], []
+        for block in (0, 1):
+            share = inflated[block]
+            mu_s = (1 - share) * mu_s_tab[block, 0] + share * mu_s_tab[block, 1]
+            mu_k = (1 - share) * mu_k_tab[block, 0] + share * mu_k_tab[block, 1]
+            f, s = friction_force(x[2 + block], fn[block], mu_s, mu_k, normal[block], params.vs, breakaway=opts.breakaway)
+            forces.append(f)
+            stuck.append(s)
+        nxt = ad @ x + bd @ np.array([fa, forces[0] + gravity[0], forces[1] + gravity[1]])
+        for block in (0, 1):
+            if opts.stick == "clamp" and stuck[block]:
+                nxt[block], nxt[2 + block] = x[block], 0.0
+            if opts.catch_sign_change and not stuck[block] and x[2 + block] * nxt[2 + block] < 0:
+                nxt[2 + block] = 0.0
+        x = nxt
+    return out
