@@ -79,3 +79,11 @@ def test_unknown_toml_keys_are_rejected(tmp_path, capsys):
     config.write_text("[params]\nstiffness = 1.0\n")
     assert main(["controllability", "--config", str(config)]) == 2
     assert "params.stiffness" in capsys.readouterr().err
+
+
+def test_conventions_sweep_lists_the_readings_closest_to_the_paper(tmp_path, capsys):
+    assert main(["simulate", "conventions", "--n-phases", "4", "--duration-s", "10", "--out", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "conventions.csv")
+    assert len(table) == 2 * 5 * 4
+    assert {"lagging_anchor", "duty", "fa_phase_rad", "x_cm_final_m"} <= set(table.columns)
+    assert "closest to 2.4 m" in capsys.readouterr().out

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-__all__ = ["plot_simulation", "plot_phase_sweep", "plot_frequency_sweep"]
+__all__ = ["plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
 
 BACK_COLOR = "tab:blue"
 FRONT_COLOR = "tab:red"
@@ -82,6 +82,27 @@ def plot_frequency_sweep(table: pd.DataFrame, *, value: str = "x1_final_m", ax=N
     fig.colorbar(mesh, ax=ax, label=f"{value.replace('_final_m', '')} after the run (m)")
     ax.set_xlabel("fa frequency (π rad/s)")
     ax.set_ylabel("friction frequency (π rad/s)")
+    return fig
+
+
+def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
+    """Centre-of-mass travel over fa phase x duty cycle, one panel per lagging anchor.
+
+    The contour marks the readings that give ``target_m`` (figure 7(a)'s 2.4 m).
+    """
+    anchors = list(dict.fromkeys(table["lagging_anchor"]))
+    fig, axes = plt.subplots(1, len(anchors), figsize=(5.5 * len(anchors), 4.2), squeeze=False, sharey=True)
+    limit = float(np.abs(table["x_cm_final_m"]).max()) or 1.0
+    for ax, anchor in zip(axes[0], anchors):
+        grid = table[table["lagging_anchor"] == anchor].pivot(index="duty", columns="fa_phase_rad", values="x_cm_final_m")
+        phase_pi = grid.columns.to_numpy() / np.pi
+        mesh = ax.pcolormesh(phase_pi, grid.index, grid.to_numpy(), shading="nearest", cmap="RdBu_r", vmin=-limit, vmax=limit)
+        if grid.shape[0] > 1 and grid.shape[1] > 1:
+            ax.contour(phase_pi, grid.index, grid.to_numpy(), levels=[target_m], colors="k", linewidths=1.2)
+        ax.set_title(f"{anchor} anchor lags")
+        ax.set_xlabel("phase of fa (π rad)")
+    axes[0, 0].set_ylabel("duty cycle of the friction waves")
+    fig.colorbar(mesh, ax=axes[0].tolist(), label=f"x_CM after the run (m); contour: {target_m} m")
     return fig
 
 

@@ -46,7 +46,8 @@ from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams, discretize_zoh, state_matrices
 
 __all__ = [
-    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_python", "phase_sweep", "frequency_sweep", "SIM_COLUMNS",
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_python", "phase_sweep", "frequency_sweep",
+    "convention_sweep", "SIM_COLUMNS",
 ]
 
 Scheme = Literal["zoh", "rk4"]
@@ -486,12 +487,21 @@ def simulate_batch(
     )
 
 
-def _chunked_final_positions(params: RobotParams, inputs: Sequence[ActuationInputs], opts: SimOptions, chunk: int) -> pd.DataFrame:
-    frames = []
-    for start in range(0, len(inputs), chunk):
-        part = list(inputs[start:start + chunk])
-        frames.append(simulate_batch([params] * len(part), part, options=opts, final_only=True).final_positions())
-    return pd.concat(frames, ignore_index=True)
+def _feedforward_sweep(
+    params: RobotParams, settings: Sequence[dict], duration_s: float, options: SimOptions | None, chunk: int
+) -> pd.DataFrame:
+    """Final positions for each set of feedforward settings, ``chunk`` runs per batch.
+
+    Inputs are built chunk by chunk: 625 full-rate input sets would take ~1 GB.
+    """
+    from wormtrack.gait import feedforward_inputs
+
+    opts = options or SimOptions()
+    finals = []
+    for start in range(0, len(settings), chunk):
+        inputs = [feedforward_inputs(duration_s, params.ts, **s) for s in settings[start:start + chunk]]
+        finals.append(simulate_batch([params] * len(inputs), inputs, options=opts, final_only=True).final_positions())
+    return pd.concat([pd.DataFrame(list(settings)), pd.concat(finals, ignore_index=True)], axis=1)
 
 
 def phase_sweep(
@@ -505,16 +515,13 @@ def phase_sweep(
 ) -> pd.DataFrame:
     """Figure 7(d): final positions after ``duration_s`` for each phase difference φ.
 
-    Returns a DataFrame ``phi_rad, x1_final_m, x2_final_m, x_cm_final_m``; other
-    keyword arguments go to :func:`wormtrack.gait.feedforward_inputs`.
+    Returns a DataFrame ``phi_rad, x1_final_m, x2_final_m, x_cm_final_m`` (plus the
+    fixed settings); other keyword arguments go to
+    :func:`wormtrack.gait.feedforward_inputs`.
     """
-    from wormtrack.gait import feedforward_inputs
-
-    params = params or RobotParams()
     phis = np.linspace(0.0, 2 * math.pi, 65) if phis_rad is None else np.asarray(phis_rad, dtype=float)
-    inputs = [feedforward_inputs(duration_s, params.ts, phi_rad=float(phi), **feedforward) for phi in phis]
-    finals = _chunked_final_positions(params, inputs, options or SimOptions(), chunk)
-    return pd.concat([pd.DataFrame({"phi_rad": phis}), finals], axis=1)
+    settings = [{"phi_rad": float(phi), **feedforward} for phi in phis]
+    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
 
 
 def frequency_sweep(
@@ -529,28 +536,43 @@ def frequency_sweep(
 ) -> pd.DataFrame:
     """Figure 7(c): final positions over a grid of fa and friction frequencies.
 
-    The default grid is 25 x 25 angular frequencies in [0.02π, 2π] rad/s (0.01 to
-    1 Hz), as in the paper. Returns ``fa_freq_hz, friction_freq_hz, x1_final_m,
+    The default grid is 25 x 25 frequencies in [0.01, 1] Hz, i.e. [0.02π, 2π]
+    rad/s as in the paper. Returns ``fa_freq_hz, friction_freq_hz, x1_final_m,
     x2_final_m, x_cm_final_m``, one row per grid point.
     """
-    from wormtrack.gait import feedforward_inputs
-
-    params = params or RobotParams()
     default = np.linspace(0.01, 1.0, 25)
     fa_f = default if fa_freqs_hz is None else np.asarray(fa_freqs_hz, dtype=float)
     fr_f = default if friction_freqs_hz is None else np.asarray(friction_freqs_hz, dtype=float)
-    grid_fa, grid_fr = (g.ravel() for g in np.meshgrid(fa_f, fr_f, indexing="ij"))
-    finals = []
-    opts = options or SimOptions()
-    # Inputs are built chunk by chunk: 625 full-rate input sets would take ~1 GB.
-    for start in range(0, grid_fa.size, chunk):
-        inputs = [
-            feedforward_inputs(duration_s, params.ts, fa_freq_hz=float(a), friction_freq_hz=float(b), **feedforward)
-            for a, b in zip(grid_fa[start:start + chunk], grid_fr[start:start + chunk])
-        ]
-        finals.append(simulate_batch([params] * len(inputs), inputs, options=opts, final_only=True).final_positions())
-    table = pd.concat(finals, ignore_index=True)
-    return pd.concat([pd.DataFrame({"fa_freq_hz": grid_fa, "friction_freq_hz": grid_fr}), table], axis=1)
+    settings = [
+        {"fa_freq_hz": float(a), "friction_freq_hz": float(b), **feedforward}
+        for a in fa_f for b in fr_f
+    ]
+    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
+
+
+def convention_sweep(
+    params: RobotParams | None = None,
+    *,
+    fa_phases_rad: Sequence[float] | None = None,
+    duties: Sequence[float] = (0.3, 0.4, 0.5, 0.6, 0.7),
+    lagging_anchors: Sequence[str] = ("back", "front"),
+    duration_s: float = 60.0,
+    options: SimOptions | None = None,
+    chunk: int = 64,
+    **feedforward,
+) -> pd.DataFrame:
+    """The readings of section 5 the paper leaves open, swept: which anchor lags,
+    the duty cycle of the square waves and the phase of fa against them.
+
+    Returns one row per reading with its final positions; the figure-7(a) reading
+    is the one whose ``x_cm_final_m`` is about 2.4 m.
+    """
+    phases = np.linspace(0.0, 2 * math.pi, 24, endpoint=False) if fa_phases_rad is None else np.asarray(fa_phases_rad)
+    settings = [
+        {"lagging_anchor": lag, "duty": float(duty), "fa_phase_rad": float(phase), **feedforward}
+        for lag in lagging_anchors for duty in duties for phase in phases
+    ]
+    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
 
 
 def simulate_python(params: RobotParams, inputs: ActuationInputs, *, options: SimOptions | None = None) -> np.ndarray:

@@ -182,6 +182,30 @@ def _run_frequency_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_conventions(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from wormtrack.plots import plot_convention_sweep
+    from wormtrack.simulate import convention_sweep
+
+    params, options, settings = _build(args, ("params", "options", "feedforward"))
+    swept = ("lagging_anchor", "duty", "fa_phase_rad")
+    feedforward = {k: v for k, v in settings["feedforward"].items() if k not in swept}
+    phases = np.linspace(0.0, 2 * math.pi, args.n_phases, endpoint=False)
+    table = convention_sweep(params, fa_phases_rad=phases, duration_s=args.duration_s, options=options, **feedforward)
+    out = Path(args.out)
+    save_csv(out / "conventions.csv", table)
+    save_figure(out / "conventions.png", plot_convention_sweep(table))
+    save_json(out / "conventions.json", provenance(settings={"command": "conventions", **settings}))
+    closest = table.iloc[(table["x_cm_final_m"] - 2.4).abs().argsort()[:3]]
+    print(f"{len(table)} readings; x_cm from {table['x_cm_final_m'].min():+.2f} to {table['x_cm_final_m'].max():+.2f} m; "
+          f"closest to 2.4 m:")
+    for _, row in closest.iterrows():
+        print(f"  {row['lagging_anchor']} lags, duty {row['duty']:.2f}, fa phase {row['fa_phase_rad'] / math.pi:.3f}π: "
+              f"{row['x_cm_final_m']:+.3f} m")
+    return 0
+
+
 def _run_gait(args: argparse.Namespace) -> int:
     from wormtrack.simulate import simulate
     from wormtrack.strides import stride_table_from_schedule
@@ -251,6 +275,9 @@ def register(subparsers) -> None:
     freq = common("frequency-sweep", "figure 7(c): final positions over a frequency grid", _run_frequency_sweep,
                   ("params", "options", "feedforward"), 60.0)
     freq.add_argument("--n-freqs", type=int, default=25, help="frequencies per axis in [0.01, 1] Hz (default 25)")
+    conventions = common("conventions", "sweep the section-5 readings the paper leaves open", _run_conventions,
+                         ("params", "options", "feedforward"), 60.0)
+    conventions.add_argument("--n-phases", type=int, default=24, help="fa phases in [0, 2π) (default 24)")
     gait = common("gait", "the four-phase gait of table 1", _run_gait, ("params", "options", "gait"), 30.0)
     gait.add_argument("--direction", choices=("forward", "backward"), default="forward")
     gait.add_argument("--every", type=int, default=10, help="write every N-th step to the CSVs (default 10)")
