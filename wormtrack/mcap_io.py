@@ -34,6 +34,7 @@ MCAP format: https://mcap.dev/spec; ROS 2 ``sensor_msgs/msg/FluidPressure``
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
@@ -41,9 +42,10 @@ import mmap
 import os
 import re
 import warnings
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field as dataclass_field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
@@ -72,10 +74,12 @@ ACTUATORS = ("front", "central", "back")
 REFERENCES = tuple(f"{name}_ref" for name in ACTUATORS)
 
 #: Topics our own writer uses; the reader's default mapping.
-DEFAULT_TOPICS: Mapping[str, str] = {
-    **{name: f"/wormtrack/pressure/{name}" for name in ACTUATORS},
-    **{f"{name}_ref": f"/wormtrack/pressure_ref/{name}" for name in ACTUATORS},
-}
+DEFAULT_TOPICS: Mapping[str, str] = MappingProxyType(
+    {
+        **{name: f"/wormtrack/pressure/{name}" for name in ACTUATORS},
+        **{f"{name}_ref": f"/wormtrack/pressure_ref/{name}" for name in ACTUATORS},
+    }
+)
 
 #: ``sensor_msgs/msg/FluidPressure`` with its dependencies, in the concatenated
 #: ``ros2msg`` form ``ros2 bag record`` embeds (80 ``=`` then ``MSG: pkg/Name``).
@@ -397,7 +401,7 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
     DataEnd record: the summary after it only repeats what the data section holds.
     """
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Chunk, Header, Message, Schema
+    from mcap.records import Channel, Chunk, Header, Message, Schema, Statistics
     from mcap.stream_reader import breakup_chunk
 
     result = result if result is not None else _ScanResult()
@@ -415,6 +419,7 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
     bad_messages = 0
     bad_chunks = 0
     noted = len(result.damage)
+    orphans: list[Any] = []
 
     def on_record(record) -> None:
         nonlocal bad_messages
@@ -426,8 +431,9 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
             result.channels.setdefault(record.topic, [schema.name if schema else "", record.message_encoding, 0, record.id])
         elif isinstance(record, Message):
             channel = channels.get(record.channel_id)
-            if channel is None:  # its Channel record was in a damaged chunk
-                bad_messages += 1
+            if channel is None:
+                # its Channel record was in a damaged chunk: the summary may repeat it
+                orphans.append(record)
                 return
             entry = result.channels[channel.topic]
             entry[2] += 1
@@ -453,8 +459,13 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
             target.series.t_log.append(record.log_time)
             target.series.values.append(value)
 
-    readers = {0x03: Schema.read, 0x04: Channel.read}
-    in_summary = False  # past DataEnd: only the repeated Schema/Channel records matter
+    readers = {0x03: Schema.read, 0x04: Channel.read, 0x0B: Statistics.read}
+    # Past DataEnd every message has been read: the summary only repeats Schema/Channel
+    # records (info lists channels without messages from them) and gives the Statistics
+    # that tell whether anything was lost silently.
+    in_summary = False
+    statistics = None
+    recovered_before = result.recovered
     try:
         position = len(_MAGIC)
         while position < size:
@@ -469,7 +480,6 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
             elif opcode == 0 or 0x10 <= opcode < 0x80:
                 problem = f"unreadable record at byte {position} (opcode {opcode:#04x})"
             if problem:
-                # past DataEnd every message has been read; only info cares about the rest
                 if not in_summary or wanted is None:
                     result.damage.append(f"{file.name}: {problem}")
                 break
@@ -478,11 +488,10 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
                 break
             if opcode == 0x0F:  # DataEnd
                 in_summary = True
-                if wanted is not None:
-                    break
                 continue
-            if opcode not in (0x01, 0x03, 0x04, 0x05, 0x06) or (in_summary and opcode not in readers):
-                continue  # indexes, attachments, metadata: not needed here
+            wanted_here = (0x03, 0x04, 0x0B) if in_summary else (0x01, 0x03, 0x04, 0x05, 0x06)
+            if opcode not in wanted_here:
+                continue  # indexes, attachments, metadata, private records
             stream = ReadDataStream(io.BytesIO(buffer[body_start:position]))
             try:
                 if opcode == 0x01:
@@ -500,20 +509,29 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
                 else:
                     records = [readers[opcode](stream)]
             except Exception:  # noqa: BLE001 - a damaged record: skip it, the framing still holds
-                bad_chunks += 1
+                if not in_summary or wanted is None:
+                    bad_chunks += 1
                 continue
             for record in records:
-                if in_summary and record.__class__ is Channel and record.id in channels:
-                    continue
-                on_record(record)
+                if isinstance(record, Statistics):
+                    statistics = record
+                elif not (in_summary and isinstance(record, Channel) and record.id in channels):
+                    on_record(record)
     finally:
         buffer.close()
+    pending, orphans = orphans, []
+    for record in pending:
+        on_record(record)
+    bad_messages += len(orphans)
     if not in_summary and len(result.damage) == noted:
         result.damage.append(f"{file.name}: ends without a DataEnd record (cut short)")
     if bad_chunks:
         result.damage.append(f"{file.name}: {bad_chunks} damaged record(s) or chunk(s) skipped")
     if bad_messages:
         result.damage.append(f"{file.name}: {bad_messages} message(s) could not be read")
+    readable = result.recovered - recovered_before
+    if statistics is not None and statistics.message_count != readable and not (bad_chunks or bad_messages):
+        result.damage.append(f"{file.name}: its statistics record lists {statistics.message_count} messages, {readable} were found")
     return result
 
 
@@ -528,7 +546,9 @@ def _decoder_for(channel, schema) -> Callable[[bytes], Any]:
             found = "no schema" if schema is None else f"a {schema.encoding!r} schema"
             raise InputError(f"topic {channel.topic}: CDR messages with {found}; wormtrack decodes CDR with ros2msg schemas only")
         try:
-            decoder = DecoderFactory().decoder_for(encoding, schema)
+            # the vendored rosidl parser prints its complaints; they belong in the error
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                decoder = DecoderFactory().decoder_for(encoding, schema)
         except Exception as error:  # noqa: BLE001 - the schema text is the user's file
             raise InputError(f"topic {channel.topic}: cannot parse its ros2msg schema {schema.name!r}: {error}") from None
         if decoder is None:
@@ -736,7 +756,7 @@ def _pressure_columns(names: Sequence[str]) -> list[str]:
     return [f"{name}_kpa" for name in names]
 
 
-def _to_kpa_scale(field_path: str | None, schema: str, units: str) -> float:
+def _to_kpa_scale(field_path: str | None, units: str) -> float:
     if units == "kPa":
         return 1.0
     if units == "Pa":
@@ -860,7 +880,7 @@ def load_pressure_log(
     for name in names:
         target = wanted[mapping[name]]
         t_ns, values = _series_frame(target, time_source)
-        series[name] = (t_ns, values * _to_kpa_scale(target.resolved_field, target.schema, units))
+        series[name] = (t_ns, values * _to_kpa_scale(target.resolved_field, units))
     t_union = np.unique(np.concatenate([t for t, _ in series.values()])) if series else np.zeros(0, np.int64)
     columns: dict[str, Any] = {}
     t0 = t_union[0] if len(t_union) else 0
