@@ -355,6 +355,8 @@ def test_writer_rejects_bad_tables(tmp_path):
         save_pressure_log(tmp_path / "a.mcap", bad_t)
     with pytest.raises(InputError, match="before the epoch"):
         save_pressure_log(tmp_path / "a.mcap", _gait_log(3).assign(t_s=[-1.0, 0.0, 1.0]))
+    with pytest.raises(InputError, match="no rows"):
+        save_pressure_log(tmp_path / "a.mcap", _gait_log(0))
     assert not list(tmp_path.iterdir())  # nothing half-written
 
 

@@ -1012,6 +1012,7 @@ def save_pressure_log(
     if not missing:
         bad = [c for c in ["t_s", *value_columns] + (["t_ns"] if "t_ns" in pressures.columns else []) if not pd.api.types.is_numeric_dtype(pressures[c])]
         problems.append(f"column(s) {', '.join(bad)} are not numeric" if bad else None)
+        problems.append("pressures has no rows: nothing to write" if len(pressures) == 0 else None)
         if not bad:
             t_s = pressures["t_s"].to_numpy(float)
             problems.append(None if np.all(np.isfinite(t_s)) else "t_s has non-finite values")
