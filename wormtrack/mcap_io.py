@@ -20,9 +20,10 @@ Plotting
 Damaged files
     The reader walks the file record by record instead of trusting the summary
     section, so a recording cut short by a crash (no summary, no footer) or with a
-    damaged chunk still gives every message that can be read, with a warning saying
-    how many were recovered. A file that does not start with the MCAP magic is an
-    :class:`~wormtrack.errors.InputError`.
+    damaged chunk (CRC mismatch) still gives every message that can be read, with a
+    warning saying how many were recovered; when the file's statistics record survives,
+    its message count is checked against what was read. A file that does not start
+    with the MCAP magic is an :class:`~wormtrack.errors.InputError`.
 
 References
 ----------
@@ -397,8 +398,10 @@ def _scan_file(file: Path, wanted: Mapping[str, _Wanted] | None, result: _ScanRe
     """Walk one MCAP file record by record, collecting channel counts and wanted samples.
 
     Each top-level record is parsed from its own length-delimited slice, so damage inside
-    a record cannot make the parser run off; chunk CRCs are checked. The walk stops at the
-    DataEnd record: the summary after it only repeats what the data section holds.
+    a record cannot make the parser run off; chunk CRCs are checked and a bad chunk is
+    skipped, not fatal. After DataEnd only the summary's Schema/Channel records (channels
+    without messages, and channels whose own record was in a lost chunk) and its Statistics
+    (to notice messages lost without any other sign) are read.
     """
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Chunk, Header, Message, Schema, Statistics
