@@ -52,19 +52,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "handler", None) is None:
         parser.print_help(sys.stderr)
         return 2
-    previous = warnings.showwarning
-    warnings.showwarning = _show_warning
-    try:
-        return int(args.handler(args) or 0)
-    except WormtrackError as error:
-        message = " ".join(str(error).split())
-        print(f"wormtrack: error: {message}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("wormtrack: interrupted", file=sys.stderr)
-        return 130
-    finally:
-        warnings.showwarning = previous
+    # Warnings are messages to the user here: printed once each as one line, never
+    # turned into exceptions by a caller's warning filters.
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        for category in (DeprecationWarning, PendingDeprecationWarning, FutureWarning):
+            warnings.simplefilter("ignore", category)  # libraries' notes to developers, not to users
+        warnings.showwarning = _show_warning
+        try:
+            return int(args.handler(args) or 0)
+        except WormtrackError as error:
+            message = " ".join(str(error).split())
+            print(f"wormtrack: error: {message}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("wormtrack: interrupted", file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":  # pragma: no cover
