@@ -1,0 +1,195 @@
+"""Tests of wormtrack.calibrate: scales, pixel aspect, ArUco homography, travel axis."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from wormtrack.calibrate import (
+    Calibration,
+    detect_markers,
+    estimate_travel_axis,
+    project_onto_axis,
+    resolve_calibration,
+)
+from wormtrack.errors import InputError
+from wormtrack.video import write_video
+
+SIDE_M = 0.04
+RES = 5000.0  # texture pixels per metre
+BORDER_M = 0.05
+
+
+def _texture(marker_id: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """A 0.3 m x 0.2 m light-grey surface with one marker; and texture px -> world m."""
+    tex = np.full((int(0.2 * RES), int(0.3 * RES)), 185, np.uint8)
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    n = int(SIDE_M * RES)
+    off = int(BORDER_M * RES)
+    quiet = n // 4  # white quiet zone around the black square
+    tex[off - quiet : off + n + quiet, off - quiet : off + n + quiet] = 255
+    tex[off : off + n, off : off + n] = cv2.aruco.generateImageMarker(dictionary, marker_id, n)
+    # texture pixel centre (u, v) covers world [u/RES - BORDER_M, (u+1)/RES - BORDER_M]
+    tex_to_world = np.array([[1 / RES, 0, 0.5 / RES - BORDER_M], [0, 1 / RES, 0.5 / RES - BORDER_M], [0, 0, 1]])
+    return tex, tex_to_world
+
+
+def _view(world_to_px: np.ndarray, size=(640, 480), *, noise=0.0, rng=None, marker_id=7) -> np.ndarray:
+    tex, tex_to_world = _texture(marker_id)
+    m = world_to_px @ tex_to_world
+    img = cv2.warpPerspective(tex, m, size, flags=cv2.INTER_AREA, borderValue=120)
+    if noise:
+        img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def _tilted_camera() -> np.ndarray:
+    """World (m) -> image (px): 2500 px/m, 12 deg roll, noticeable perspective."""
+    a = math.radians(12)
+    s = 2500.0
+    h = np.array(
+        [
+            [s * math.cos(a), -s * math.sin(a), 120.0],
+            [s * math.sin(a), s * math.cos(a), 90.0],
+            [0.35, -0.25, 1.0],
+        ]
+    )
+    return h
+
+
+def _grid_world() -> np.ndarray:
+    xs, ys = np.meshgrid(np.linspace(-0.03, 0.15, 7), np.linspace(-0.02, 0.10, 5))
+    return np.stack([xs.ravel(), ys.ravel()], axis=1)
+
+
+def _apply(h, pts):
+    p = np.c_[pts, np.ones(len(pts))] @ h.T
+    return p[:, :2] / p[:, 2:]
+
+
+def test_scale_roundtrip_and_pixel_aspect():
+    cal = Calibration.from_scale(500.0, pixel_aspect=0.8)
+    x_m, y_m = cal.to_metres([400.0, np.nan], [250.0, 1.0])
+    assert x_m[0] == pytest.approx(400 * 0.8 / 500) and y_m[0] == pytest.approx(0.5)
+    assert np.isnan(x_m[1])
+    x_px, y_px = cal.to_pixels(x_m[:1], y_m[:1])
+    assert x_px[0] == pytest.approx(400) and y_px[0] == pytest.approx(250)
+    assert cal.to_dict()["method"] == "scale"
+
+
+def test_two_carts_scale_and_aspect_reproduce_tracker_metres(realdata):
+    """Tracker's own px -> m for the clip: 613.5 px/m, origin (87.5, 340) on the 642-wide copy, y up."""
+    gt = pd.read_csv(realdata / "tracker-osp" / "two-carts_groundtruth.csv")
+    aspect = 642 / 656
+    cal = Calibration.from_scale(613.5, pixel_aspect=aspect, origin_px=(87.5 / aspect, 340.0))
+    x_m, y_m = cal.to_metres(gt.x_px, gt.y_px)
+    np.testing.assert_allclose(x_m, gt.x_m, atol=2e-6)  # x_px is rounded to 1e-3 px
+    np.testing.assert_allclose(-y_m, gt.y_m, atol=1e-9)
+
+
+def test_from_length_and_points():
+    cal = Calibration.from_length(200.0, 0.1)
+    assert cal.px_per_m == pytest.approx(2000)
+    # Non-square pixels: a horizontal length of 250 px on pixels 0.8 wide is 200 rows.
+    cal = Calibration.from_points((10, 5), (260, 5), 0.1, pixel_aspect=0.8)
+    x_m, _ = cal.to_metres([10.0, 260.0], [5.0, 5.0])
+    assert x_m[1] - x_m[0] == pytest.approx(0.1)
+    cal = Calibration.from_points((0, 0), (0, 300), 0.15, pixel_aspect=0.8)
+    _, y_m = cal.to_metres([0.0, 0.0], [0.0, 300.0])
+    assert y_m[1] - y_m[0] == pytest.approx(0.15)
+    with pytest.raises(InputError, match="coincide"):
+        Calibration.from_points((1, 1), (1, 1), 0.1)
+    with pytest.raises(InputError, match="length_m"):
+        Calibration.from_length(100, -1)
+
+
+def test_marker_corners_are_subpixel():
+    h = _tilted_camera()
+    found = detect_markers(_view(h))
+    assert list(found) == [7]
+    true = _apply(h, np.array([[0, 0], [SIDE_M, 0], [SIDE_M, SIDE_M], [0, SIDE_M]]))
+    error = np.hypot(*(found[7] - true).T)
+    assert error.max() < 0.05, error  # cornerSubPix alone: 0.4 px here
+
+
+def test_marker_homography_maps_the_surface(rng):
+    h = _tilted_camera()
+    frames = [_view(h, noise=4.0, rng=rng) for _ in range(6)]
+    cal = Calibration.from_marker(frames, SIDE_M)
+    assert cal.method == "marker" and cal.details["frames_used"] == 6 and cal.details["marker_id"] == 7
+    world = _grid_world()
+    px = _apply(h, world)
+    x_m, y_m = cal.to_metres(px[:, 0], px[:, 1])
+    error_m = np.hypot(x_m - world[:, 0], y_m - world[:, 1])
+    distance = np.hypot(*world.T)
+    # Points up to 4 marker sides away: error within 0.2 % of the distance from the marker (+ 0.05 mm).
+    assert np.all(error_m <= 0.002 * distance + 5e-5), error_m.max()
+    assert np.abs(error_m).mean() < 1e-4
+
+
+def test_marker_affine_model_for_a_straight_on_camera():
+    h = np.array([[2000.0, 0, 150.0], [0, 2000.0, 100.0], [0, 0, 1]])
+    cal = Calibration.from_marker([_view(h)], SIDE_M, model="affine")
+    world = _grid_world()
+    px = _apply(h, world)
+    x_m, y_m = cal.to_metres(px[:, 0], px[:, 1])
+    assert np.hypot(x_m - world[:, 0], y_m - world[:, 1]).max() < 5e-5
+    assert cal.px_per_m == pytest.approx(2000, rel=0.01)
+
+
+def test_marker_from_video_file(tmp_path):
+    h = np.array([[2000.0, 0, 150.0], [0, 2000.0, 100.0], [0, 0, 1]])
+    path = write_video(tmp_path / "marker.mp4", [_view(h)] * 4, fps=10)
+    cal = Calibration.from_marker(path, SIDE_M)
+    assert cal.details["frames_read"] == 4
+    x_m, y_m = cal.to_metres(*_apply(h, np.array([[0.1, 0.08]]))[0])
+    assert x_m == pytest.approx(0.1, abs=5e-4) and y_m == pytest.approx(0.08, abs=5e-4)
+
+
+def test_no_marker_is_a_clear_error():
+    blank = [np.full((240, 320, 3), 128, np.uint8)] * 2
+    with pytest.raises(InputError, match="no ArUco DICT_4X4_50 marker.*--px-per-m"):
+        Calibration.from_marker(blank, SIDE_M)
+    with pytest.raises(InputError, match="marker side"):
+        Calibration.from_marker(blank, 0)
+
+
+def test_travel_axis_of_a_rolled_camera(rng):
+    roll = math.radians(-7.5)
+    u_true = np.array([math.cos(roll), math.sin(roll)])
+    s = np.linspace(0, 400, 200)
+    pts = np.array([50, 300]) + s[:, None] * u_true + rng.normal(0, 0.5, (200, 2))
+    pts[::17] = np.nan
+    origin, u = estimate_travel_axis(pts)
+    assert math.degrees(math.acos(min(1.0, float(u @ u_true)))) < 0.05
+    along, across = project_onto_axis(pts, origin, u)
+    ok = np.isfinite(along)
+    assert np.corrcoef(along[ok], s[ok])[0, 1] > 0.9999
+    assert np.nanstd(across) == pytest.approx(0.5, rel=0.2)
+    # The sign follows the hint: the robot's back-to-front direction.
+    _, u_left = estimate_travel_axis(pts, toward=(-1, 0))
+    np.testing.assert_allclose(u_left, -u)
+
+
+def test_travel_axis_bad_input():
+    with pytest.raises(InputError, match="at least two"):
+        estimate_travel_axis([[1, 2], [np.nan, 3]])
+    with pytest.raises(InputError, match="never moved"):
+        estimate_travel_axis([[1, 2], [1, 2], [1, 2]])
+    with pytest.raises(InputError, match="shape"):
+        estimate_travel_axis([1, 2, 3])
+
+
+def test_resolve_calibration(realdata):
+    ramp = realdata / "tracker-osp" / "BallOnRamp.mp4"
+    cal = resolve_calibration(ramp, px_per_m=1000)
+    assert cal.pixel_aspect == pytest.approx(32 / 27)  # the container's sample aspect ratio
+    assert resolve_calibration(ramp) is None
+    with pytest.raises(InputError, match="no scale for BallOnRamp.mp4"):
+        resolve_calibration(ramp, required=True)
+    with pytest.raises(InputError, match="not both"):
+        resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
