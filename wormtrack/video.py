@@ -483,6 +483,7 @@ def write_video(
     crf: int | None = 18,
     pix_fmt: str = "yuv420p",
     options: dict[str, str] | None = None,
+    faststart: bool = True,
 ) -> Path:
     """Encode BGR frames into a video file, atomically.
 
@@ -498,6 +499,9 @@ def write_video(
     codec, crf, pix_fmt, options
         Encoder settings (PyAV's wheel includes libx264; OpenCV's writes only MPEG-4
         part 2).
+    faststart : bool
+        MP4/MOV: put the index at the front, so that a copy cut short still opens
+        (and plays while downloading).
 
     Returns
     -------
@@ -512,7 +516,9 @@ def write_video(
         import av
 
         rate = Fraction(fps).limit_denominator(100_000)
-        container = av.open(str(tmp), "w", format=_format_for(Path(path)))
+        fmt = _format_for(Path(path))
+        container_options = {"movflags": "faststart"} if faststart and fmt in ("mp4", "mov") else {}
+        container = av.open(str(tmp), "w", format=fmt, options=container_options)
         try:
             stream = None
             for image in frames:
