@@ -21,7 +21,10 @@ __all__ = ["main", "build_parser"]
 # One module per stage of the pipeline, in the order ``--help`` lists them.
 COMMAND_MODULES = (
     "simulate",
+    "synth",
     "mcap",
+    "track",
+    "report",
 )
 
 
