@@ -1,0 +1,507 @@
+"""Surface-comparison reports: manifests, aggregation, cache, execution, failure isolation, HTML.
+
+The analysis of one video is replaced by :func:`fake_analysis`, whose "videos" are
+small files: a JSON spec that the simulator turns into a trajectory and its
+ground-truth stride table (``wormtrack.strides.stride_table_from_schedule``), or a
+literal stride table in CSV for hand-computed statistics. It logs each call to
+``calls.log`` beside the video, which counts calls across processes.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from wormtrack.cli import main
+from wormtrack.errors import InputError, VideoError
+from wormtrack.gait import Table1Gait
+from wormtrack.model import RobotParams
+from wormtrack.report import (
+    PAPER_TABLE2, TABLE_COLUMNS, bootstrap_mean_difference, load_manifest, run_report, surface_table, welch_test,
+    with_paper_values,
+)
+from wormtrack.simulate import simulate
+from wormtrack.strides import STRIDE_COLUMNS, stride_table_from_schedule
+
+# --------------------------------------------------------------------------- fake analysis
+
+
+def simulated_experiment(spec: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Ground truth of a simulated table-1 gait run: stride table and a 30 fps trajectory."""
+    params = RobotParams(mu_s_high=spec.get("mu_s_high", 1.0))
+    gait = Table1Gait(direction=spec.get("direction", "forward"), reverse_every_strides=spec.get("reverse_every_strides"))
+    inputs = gait.inputs(spec.get("duration_s", 9.0), params.ts, sa=params.sa)
+    frame = simulate(params, inputs).to_frame().rename(columns={"x1_m": "back_x_m", "x2_m": "front_x_m"})
+    strides = stride_table_from_schedule(frame, inputs.schedule, m_back=params.m1, m_front=params.m2)
+    video = frame.iloc[::33].reset_index(drop=True)
+    trajectory = pd.DataFrame({
+        "frame": np.arange(len(video)), "t_s": video["t_s"], "back_x_m": video["back_x_m"],
+        "front_x_m": video["front_x_m"], "cm_x_m": video["xcm_m"], "back_ok": 1, "front_ok": 1,
+    })
+    return strides, trajectory
+
+
+def fake_analysis(experiment, config):
+    path = Path(experiment.video)
+    with open(path.parent / "calls.log", "a", encoding="utf-8") as log:
+        log.write(path.name + "\n")
+    text = path.read_text(encoding="utf-8")
+    if not text.startswith("{"):
+        return pd.read_csv(path), None, {"source": "table"}
+    spec = json.loads(text)
+    if "fail" in spec:
+        raise VideoError(spec["fail"])
+    if spec.get("crash"):
+        os._exit(3)
+    if "warn" in spec:
+        warnings.warn(spec["warn"])
+    strides, trajectory = simulated_experiment(spec)
+    scale = (config or {}).get("scale", 1.0)
+    strides = strides.assign(length_m=strides["length_m"] * scale, speed_m_s=strides["speed_m_s"] * scale)
+    return {"strides": strides, "trajectory": trajectory, "summary": {"strides": len(strides)}}
+
+
+def calls(folder: Path) -> list[str]:
+    log = folder / "calls.log"
+    return log.read_text(encoding="utf-8").split() if log.exists() else []
+
+
+def write_video(folder: Path, name: str, **spec) -> Path:
+    path = folder / name
+    path.write_text(json.dumps(spec), encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def sim_set(tmp_path) -> Path:
+    """Four simulated videos on two surfaces, both directions on HDPE; returns the manifest."""
+    data = tmp_path / "data"
+    data.mkdir()
+    write_video(data, "hdpe_fwd_1.mp4", direction="forward", duration_s=9.0)
+    write_video(data, "hdpe_fwd_2.mp4", direction="forward", duration_s=12.0)
+    write_video(data, "hdpe_bwd.mp4", direction="backward", duration_s=9.0)
+    write_video(data, "wood_fwd.mp4", direction="forward", duration_s=9.0, mu_s_high=0.5)
+    manifest = data / "manifest.csv"
+    manifest.write_text(
+        "video,surface,direction,px_per_m,notes\n"
+        "hdpe_fwd_1.mp4,HDPE,forward,2000,\n"
+        "hdpe_fwd_2.mp4,HDPE,forward,2000,\n"
+        "hdpe_bwd.mp4,HDPE,backward,2000,\n"
+        "wood_fwd.mp4,Wood,auto,2000,lower grip\n",
+        encoding="utf-8",
+    )
+    return manifest
+
+
+def stride_row(stride, direction, period, length, back_slip=0.0, front_slip=0.0):
+    return {"stride": stride, "direction": direction, "t_start_s": 3.0 * stride, "t_end_s": 3.0 * stride + period,
+            "period_s": period, "length_m": length, "speed_m_s": length / period, "protrusion_s": 1.2,
+            "stance_s": period - 1.2, "back_slip_m": back_slip, "front_slip_m": front_slip}
+
+
+# --------------------------------------------------------------------------- manifest
+
+
+def test_manifest_resolves_paths_directions_and_sidecar(tmp_path):
+    (tmp_path / "clips").mkdir()
+    for name in ("a.mp4", "b.mp4", "c.mp4"):
+        (tmp_path / "clips" / name).write_bytes(b"x")
+    (tmp_path / "clips" / "b.json").write_text(json.dumps(
+        {"surface": "Wood", "px_per_m": 1500.0, "front_side": "left", "fps": 30.0, "marker": {"size_mm": 40.0},
+         "direction": "backward", "unrelated": [1, 2]}))
+    manifest = tmp_path / "m.csv"
+    manifest.write_text(
+        "# comment line\n"
+        "video,surface,direction,incline_deg,repeat,px_per_m,marker_mm,front_side,notes\n"
+        "clips/a.mp4,HDPE,forward,0,1,2000,,right,first\n"
+        "clips/b.mp4,,,,2,1800,,,from sidecar\n"
+        f"{tmp_path / 'clips' / 'c.mp4'},Foam,-1,7.5,,,50,,\n"
+    )
+    table = load_manifest(manifest)
+    assert list(table["name"]) == ["a", "b", "c"]
+    assert table["error"].isna().all()
+    assert list(table["video"]) == [str(tmp_path / "clips" / n) for n in ("a.mp4", "b.mp4", "c.mp4")]
+    assert list(table["direction"]) == [1, -1, -1]
+    b = table.iloc[1]
+    # The row's own px_per_m wins; what it leaves empty comes from the sidecar.
+    assert b["surface"] == "Wood" and b["px_per_m"] == 1800.0 and b["front_side"] == "left"
+    assert b["fps"] == 30.0 and b["marker_mm"] == 40.0 and b["repeat"] == 2
+    assert table.iloc[2]["incline_deg"] == 7.5 and table.iloc[2]["marker_mm"] == 50.0
+    assert np.isnan(table.iloc[0]["marker_mm"]) and table.iloc[0]["notes"] == "first"
+
+
+def test_manifest_toml_equals_csv(tmp_path):
+    for name in ("a.mp4", "b.mp4"):
+        (tmp_path / name).write_bytes(b"x")
+    (tmp_path / "m.csv").write_text("video,surface,direction,px_per_m\na.mp4,HDPE,forward,2000\nb.mp4,Wood,auto,\n")
+    (tmp_path / "m.toml").write_text(
+        '[[experiment]]\nvideo = "a.mp4"\nsurface = "HDPE"\ndirection = "forward"\npx_per_m = 2000\n\n'
+        '[[experiment]]\nvideo = "b.mp4"\nsurface = "Wood"\ndirection = "auto"\n'
+    )
+    pd.testing.assert_frame_equal(load_manifest(tmp_path / "m.csv"), load_manifest(tmp_path / "m.toml"))
+
+
+def test_manifest_bad_rows_get_their_own_errors(tmp_path):
+    for name in ("ok.mp4", "bad_dir.mp4", "neg.mp4", "nosurf.mp4", "sidecar.mp4"):
+        (tmp_path / name).write_bytes(b"x")
+    (tmp_path / "sidecar.json").write_text("{not json")
+    (tmp_path / "m.csv").write_text(
+        "video,surface,direction,px_per_m,front_side\n"
+        "ok.mp4,HDPE,forward,2000,right\n"
+        "missing.mp4,HDPE,forward,2000,right\n"
+        "bad_dir.mp4,HDPE,sideways,2000,right\n"
+        "neg.mp4,HDPE,forward,-3,up\n"
+        "nosurf.mp4,,forward,2000,\n"
+        "sidecar.mp4,HDPE,,,\n"
+        ",HDPE,,,\n"
+    )
+    table = load_manifest(tmp_path / "m.csv")
+    errors = dict(zip(table["row"], table["error"]))
+    assert errors[1] is None
+    assert "missing.mp4 not found" in errors[2]
+    assert "direction must be forward, backward, auto" in errors[3] and "'sideways'" in errors[3]
+    assert "px_per_m must be positive" in errors[4] and "front_side must be 'right' or 'left'" in errors[4]
+    assert "no surface given" in errors[5]
+    assert "sidecar sidecar.json is not readable JSON" in errors[6]
+    assert "no video given" in errors[7]
+
+
+@pytest.mark.parametrize(
+    "name, text, message",
+    [
+        ("absent.csv", None, "does not exist"),
+        ("novideo.csv", "clip,surface\na.mp4,HDPE\n", "has no 'video' column"),
+        ("empty.csv", "", "is empty"),
+        ("header.csv", "video,surface\n", "lists no experiments"),
+        ("bad.toml", "[[experiment]\nvideo=", "is not valid TOML"),
+        ("table.toml", '[[run]]\nvideo = "a.mp4"\n', "unknown top-level keys"),
+        ("m.xlsx", "x", "must be a .csv or .toml file"),
+    ],
+)
+def test_manifest_file_errors(tmp_path, name, text, message):
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        load_manifest(path)
+
+
+def test_manifest_warns_about_unknown_columns(tmp_path):
+    (tmp_path / "a.mp4").write_bytes(b"x")
+    (tmp_path / "m.csv").write_text("video,surface,colour\na.mp4,HDPE,red\n")
+    with pytest.warns(UserWarning, match="ignoring unknown columns colour"):
+        table = load_manifest(tmp_path / "m.csv")
+    assert table["error"].isna().all()
+
+
+# --------------------------------------------------------------------------- aggregation
+
+
+def test_surface_table_matches_hand_computed_values():
+    strides = pd.DataFrame(
+        [stride_row(0, 1, 3.0, 0.030, 0.001, 0.003), stride_row(1, 1, 3.0, 0.027, 0.002, 0.002)]  # HDPE video a
+        + [stride_row(0, 1, 3.0, 0.024, 0.000, 0.004)]  # HDPE video b
+        + [stride_row(0, -1, 3.0, 0.021, 0.001, 0.001), stride_row(1, -1, 3.0, 0.021, 0.003, 0.003)]  # HDPE backward
+        + [stride_row(0, 1, 2.0, 0.010), stride_row(1, 1, 4.0, 0.012)]  # Wood
+    )
+    strides["surface"] = ["HDPE"] * 5 + ["Wood"] * 2
+    strides["video"] = ["a", "a", "b", "c", "c", "d", "d"]
+    table = surface_table(strides, n_resamples=200)
+    assert list(table.columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
+    assert list(zip(table["surface"], table["direction"])) == [("HDPE", 1), ("HDPE", -1), ("Wood", 1)]
+    fwd, bwd, wood = (table.iloc[i] for i in range(3))
+    assert (fwd["videos"], fwd["strides"]) == (2, 3) and (bwd["videos"], bwd["strides"]) == (1, 2)
+    assert fwd["length_m_mean"] == pytest.approx(0.027)
+    assert fwd["length_m_std"] == pytest.approx(0.003)  # deviations -/+0.003, 0 -> sqrt(18e-6 / 2)
+    assert fwd["speed_m_s_mean"] == pytest.approx(0.009)
+    assert fwd["period_s_mean"] == 3.0 and fwd["period_s_std"] == 0.0
+    assert fwd["slip_m_mean"] == pytest.approx(0.002)  # (1+2+0+3+2+4)/6 mm
+    assert fwd["back_slip_m_mean"] == pytest.approx(0.001) and fwd["front_slip_m_mean"] == pytest.approx(0.003)
+    assert bwd["length_m_std"] == 0.0 and bwd["speed_m_s_mean"] == pytest.approx(0.007)
+    assert wood["period_s_mean"] == 3.0 and wood["period_s_std"] == pytest.approx(np.sqrt(2.0))
+    assert wood["speed_m_s_mean"] == pytest.approx((0.005 + 0.003) / 2)
+    assert wood["speed_m_s_std"] == pytest.approx(np.std([0.005, 0.003], ddof=1))
+    # Comparison with HDPE forward, the default reference.
+    assert set(table["reference"]) == {"HDPE forward"}
+    assert fwd["speed_diff_m_s"] == 0.0 and np.isnan(fwd["welch_p"])
+    assert wood["speed_diff_m_s"] == pytest.approx(0.004 - 0.009)
+    expected = stats.ttest_ind([0.005, 0.003], [0.010, 0.009, 0.008], equal_var=False)
+    assert wood["welch_p"] == pytest.approx(expected.pvalue) and wood["welch_t"] == pytest.approx(expected.statistic)
+    assert wood["speed_diff_ci_low_m_s"] <= wood["speed_diff_m_s"] <= wood["speed_diff_ci_high_m_s"]
+
+
+def test_surface_table_reference_choice_and_single_stride():
+    strides = pd.DataFrame([stride_row(0, 1, 3.0, 0.02), stride_row(0, 1, 3.5, 0.01)])
+    strides["surface"], strides["video"] = ["Foam", "Aluminium"], ["f", "al"]
+    table = surface_table(strides, reference=("aluminum", 1), n_resamples=50)
+    assert list(table["surface"]) == ["Foam", "Aluminium"]
+    assert set(table["reference"]) == {"Aluminium forward"}
+    assert np.isnan(table.loc[0, "length_m_std"]) and np.isnan(table.loc[0, "welch_p"])  # one stride each
+    assert table.loc[0, "speed_diff_m_s"] == pytest.approx(0.02 / 3 - 0.01 / 3.5)
+    # A reference that is absent falls back to the first row; None skips the comparison.
+    assert set(surface_table(strides, reference=("HDPE", 1), n_resamples=50)["reference"]) == {"Foam forward"}
+    assert surface_table(strides, reference=None)["speed_diff_m_s"].isna().all()
+    empty = surface_table(strides.iloc[:0])
+    assert empty.empty and list(empty.columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
+
+
+def test_welch_test_agrees_with_scipy(rng):
+    for n_a, n_b, sd_b in ((5, 9, 1.0), (30, 4, 3.0), (2, 2, 0.5)):
+        a, b = rng.normal(0.0, 1.0, n_a), rng.normal(0.4, sd_b, n_b)
+        t, df, p = welch_test(a, b)
+        expected = stats.ttest_ind(a, b, equal_var=False)
+        assert t == pytest.approx(expected.statistic) and p == pytest.approx(expected.pvalue)
+        assert df == pytest.approx(expected.df)
+    assert welch_test([1.0, 1.0], [1.0, 1.0])[2] == 1.0  # no spread, equal means
+    assert welch_test([1.0, 1.0], [2.0, 2.0])[2] == 0.0
+    assert all(np.isnan(welch_test([1.0], [1.0, 2.0])))
+
+
+def test_bootstrap_interval_covers_and_matches_normal_theory(rng):
+    a, b = rng.normal(1.0, 0.2, 200), rng.normal(0.8, 0.3, 150)
+    low, high = bootstrap_mean_difference([a], [b], n_resamples=4000, seed=1)
+    se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+    assert low < a.mean() - b.mean() < high
+    assert (high - low) == pytest.approx(2 * 1.96 * se, rel=0.1)
+    assert bootstrap_mean_difference([a], [b], n_resamples=500, seed=1) == bootstrap_mean_difference([a], [b], n_resamples=500, seed=1)
+    # Videos that disagree widen the interval beyond what pooled strides say.
+    videos = [rng.normal(m, 0.05, 20) for m in (0.6, 1.0, 1.4)]
+    reference = [rng.normal(1.0, 0.05, 20) for _ in range(3)]
+    two_stage = np.diff(bootstrap_mean_difference(videos, reference, n_resamples=2000))[0]
+    pooled = np.diff(bootstrap_mean_difference([np.concatenate(videos)], [np.concatenate(reference)], n_resamples=2000))[0]
+    assert two_stage > 3 * pooled
+
+
+def test_paper_values_beside_measured():
+    table = pd.DataFrame({"surface": ["hdpe", "HDPE", "aluminium", "Foam + HDPE", "Wood"], "direction": [1, -1, 1, 1, -1]})
+    merged = with_paper_values(table)
+    assert list(merged["paper_speed_m_s"][:4]) == [0.0089, 0.0070, 0.0058, 0.0058]
+    assert list(merged["paper_period_s"][:4]) == [3.0, 3.0, 3.5, 3.5]
+    assert np.isnan(merged.loc[4, "paper_length_m"])  # the paper has no backward run on wood
+    assert len(PAPER_TABLE2) == 7
+
+
+# --------------------------------------------------------------------------- run_report
+
+
+def assert_self_contained(page: str) -> None:
+    assert not re.search(r"https?://|//[a-z0-9.-]+\.[a-z]{2,}/", page, re.IGNORECASE)
+    assert "<script" not in page.lower() and "<link" not in page.lower() and "@import" not in page
+    sources = re.findall(r'src="([^"]*)"', page)
+    assert sources, "the page should embed figures"
+    for source in sources:
+        assert source.startswith("data:image/png;base64,")
+        assert base64.b64decode(source.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
+    out = tmp_path / "report"
+    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, with_paper=True, progress=False, n_resamples=200)
+    assert sorted(calls(sim_set.parent)) == ["hdpe_bwd.mp4", "hdpe_fwd_1.mp4", "hdpe_fwd_2.mp4", "wood_fwd.mp4"]
+    assert report.failures.empty and set(report.experiments["status"]) == {"analysed"}
+    truth = {name: simulated_experiment(spec)[0] for name, spec in (
+        ("hdpe_fwd", {"duration_s": 9.0}), ("hdpe_fwd_2", {"duration_s": 12.0}),
+        ("hdpe_bwd", {"direction": "backward"}), ("wood", {"mu_s_high": 0.5}))}
+    fwd = pd.concat([truth["hdpe_fwd"], truth["hdpe_fwd_2"]])
+    table = pd.read_csv(out / "table.csv")
+    assert list(table.columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
+    assert list(zip(table["surface"], table["direction"])) == [("HDPE", 1), ("HDPE", -1), ("Wood", 1)]
+    assert list(table["videos"]) == [2, 1, 1] and list(table["strides"]) == [7, 3, 3]
+    assert table.loc[0, "length_m_mean"] == pytest.approx(fwd["length_m"].mean(), rel=1e-6)
+    assert table.loc[0, "speed_m_s_std"] == pytest.approx(fwd["speed_m_s"].std(ddof=1), rel=1e-5)
+    assert table.loc[1, "speed_m_s_mean"] == pytest.approx(truth["hdpe_bwd"]["speed_m_s"].mean(), rel=1e-6)
+    assert table.loc[2, "speed_m_s_mean"] == pytest.approx(truth["wood"]["speed_m_s"].mean(), rel=1e-6)
+    # Lower grip on wood slows the robot, and the comparison sees it.
+    assert table.loc[2, "speed_diff_ci_high_m_s"] < 0 and table.loc[2, "welch_p"] < 0.05
+    assert table.loc[0, "paper_speed_m_s"] == 0.0089 and table.loc[1, "paper_length_m"] == 0.022
+    # Outputs: per-video folders, figures, markdown, a self-contained page, provenance.
+    for name in ("hdpe_fwd_1", "hdpe_fwd_2", "hdpe_bwd", "wood_fwd"):
+        folder = out / "videos" / name
+        assert {"strides.csv", "trajectory.csv", "summary.json", "cache.json"} <= {p.name for p in folder.iterdir()}
+    for stem in ("surfaces", "speed_vs_length", "trajectories"):
+        assert (out / "figures" / f"{stem}.png").stat().st_size > 5000
+        assert (out / "figures" / f"{stem}.svg").read_text().lstrip().startswith("<?xml")
+    markdown = (out / "table.md").read_text()
+    assert "| HDPE | forward (+1) | 2 | 7 |" in markdown and "Paper speed (mm/s)" in markdown
+    page = (out / "report.html").read_text()
+    assert_self_contained(page)
+    assert "Against the paper's table 2" in page and "Failed videos (0)" in page
+    record = json.loads((out / "report.json").read_text())
+    assert record["provenance"]["inputs"]["manifest"]["sha256"]
+    assert record["provenance"]["settings"]["analysis"].endswith("fake_analysis")
+    assert [v["status"] for v in record["videos"]] == ["analysed"] * 4
+
+
+def test_cache_hit_and_invalidation(sim_set, tmp_path):
+    out = tmp_path / "report"
+    options = dict(jobs=1, analyze=fake_analysis, progress=False, n_resamples=50, figure_formats=("png",))
+    first = run_report(sim_set, out, **options)
+    assert len(calls(sim_set.parent)) == 4
+    second = run_report(sim_set, out, **options)
+    assert len(calls(sim_set.parent)) == 4  # nothing re-analysed
+    assert second.n_cached == 4 and set(second.experiments["status"]) == {"cached"}
+    pd.testing.assert_frame_equal(first.table, second.table)
+
+    # A per-video setting changes: only that video runs again.
+    text = sim_set.read_text().replace("wood_fwd.mp4,Wood,auto,2000", "wood_fwd.mp4,Wood,auto,2100")
+    sim_set.write_text(text)
+    run_report(sim_set, out, **options)
+    assert calls(sim_set.parent)[4:] == ["wood_fwd.mp4"]
+    # The video file changes: only that one.
+    video = sim_set.parent / "hdpe_bwd.mp4"
+    video.write_text(video.read_text().replace("9.0", "6.0"))
+    changed = run_report(sim_set, out, **options)
+    assert calls(sim_set.parent)[5:] == ["hdpe_bwd.mp4"]
+    assert changed.table.loc[1, "strides"] == 2
+    # A global setting changes: everything runs again, and the results follow it.
+    scaled = run_report(sim_set, out, config={"scale": 2.0}, **options)
+    assert len(calls(sim_set.parent)) == 10
+    assert scaled.table.loc[0, "length_m_mean"] == pytest.approx(2 * first.table.loc[0, "length_m_mean"])
+    # A renamed surface only regroups: no analysis.
+    sim_set.write_text(sim_set.read_text().replace(",Wood,", ",Oak,"))
+    regrouped = run_report(sim_set, out, config={"scale": 2.0}, **options)
+    assert len(calls(sim_set.parent)) == 10 and "Oak" in set(regrouped.table["surface"])
+    # cache=False runs everything, and a damaged cache is a miss, not an error.
+    run_report(sim_set, out, config={"scale": 2.0}, cache=False, **options)
+    assert len(calls(sim_set.parent)) == 14
+    (out / "videos" / "hdpe_fwd_1" / "strides.csv").write_text("garbage\n")
+    run_report(sim_set, out, config={"scale": 2.0}, **options)
+    assert calls(sim_set.parent)[14:] == ["hdpe_fwd_1.mp4"]
+
+
+def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
+    data = sim_set.parent
+    write_video(data, "broken.mp4", fail="no yellow casing found in broken.mp4")
+    write_video(data, "noisy.mp4", direction="forward", warn="video ends early: 40 of 300 frames decoded")
+    sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\nmissing.mp4,Foam,forward,2000,\n"
+                       "noisy.mp4,HDPE,sideways,2000,\nnoisy.mp4,HDPE,backward,2000,\n")
+    out = tmp_path / "report"
+    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    assert "missing.mp4" not in calls(data) and calls(data).count("noisy.mp4") == 1
+    failed = dict(zip(report.failures["row"], report.failures["error"]))
+    assert failed == {
+        5: "no yellow casing found in broken.mp4",
+        6: f"video missing.mp4 not found (looked for {data / 'missing.mp4'})",
+        7: "direction must be forward, backward, auto, +1 or -1, got 'sideways'",
+    }
+    assert list(report.experiments["status"]) == ["analysed"] * 4 + ["failed"] * 3 + ["analysed"]
+    noisy = report.experiments.iloc[7]
+    assert noisy["warnings"][0] == "video ends early: 40 of 300 frames decoded"
+    assert "the manifest says backward but no stride went that way" in noisy["warnings"]
+    assert "Foam" not in set(report.table["surface"])  # its only video failed
+    assert report.table.loc[0, "videos"] == 3
+    page = (out / "report.html").read_text()
+    assert "Failed videos (3)" in page and "no yellow casing found in broken.mp4" in page
+    assert "`broken`: no yellow casing found" in (out / "table.md").read_text()
+    assert [v["error"] is not None for v in json.loads((out / "report.json").read_text())["videos"]] == [False] * 4 + [True] * 3 + [False]
+
+
+def test_every_video_failing_gives_an_empty_report(tmp_path):
+    write_video(tmp_path, "a.mp4", fail="unreadable")
+    (tmp_path / "m.csv").write_text("video,surface\na.mp4,HDPE\n")
+    report = run_report(tmp_path / "m.csv", tmp_path / "out", jobs=1, analyze=fake_analysis, progress=False)
+    assert report.table.empty and len(report.failures) == 1
+    assert list(pd.read_csv(tmp_path / "out" / "table.csv").columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
+    assert_self_contained((tmp_path / "out" / "report.html").read_text())
+
+
+def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
+    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    write_video(sim_set.parent, "crash.mp4", crash=True)
+    sim_set.write_text(sim_set.read_text() + "crash.mp4,Foam,forward,2000,\n")
+    pooled = run_report(sim_set, tmp_path / "pool", jobs=2, analyze=fake_analysis, progress=False, n_resamples=50)
+    pd.testing.assert_frame_equal(serial.table, pooled.table)
+    assert list(pooled.failures["name"]) == ["crash"]
+    assert "worker process died" in pooled.failures.loc[0, "error"]
+    assert list(pooled.experiments["status"][:4]) == ["analysed"] * 4
+
+
+@pytest.fixture
+def dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
+                                       dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_dask_scheduler_matches_local_and_reports_failures(sim_set, tmp_path, dask_cluster):
+    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    write_video(sim_set.parent, "broken.mp4", fail="decoder error at frame 12")
+    sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\n")
+    assert dask_cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    on_dask = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
+                         progress=False, n_resamples=50)
+    pd.testing.assert_frame_equal(serial.table, on_dask.table)
+    assert dict(zip(on_dask.failures["name"], on_dask.failures["error"])) == {"broken": "decoder error at frame 12"}
+    record = json.loads((tmp_path / "dask" / "report.json").read_text())
+    assert record["provenance"]["settings"]["scheduler"] == dask_cluster.scheduler_address
+    # Results computed on the cluster are cached like local ones.
+    again = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
+                       progress=False, n_resamples=50)
+    assert again.n_cached == 4
+
+
+def test_run_report_argument_errors(sim_set, tmp_path):
+    with pytest.raises(InputError, match="jobs must be a whole number >= 1"):
+        run_report(sim_set, tmp_path / "o", jobs=0)
+    with pytest.raises(InputError, match="scheduler must be a Dask scheduler address"):
+        run_report(sim_set, tmp_path / "o", scheduler=3)
+    with pytest.raises(InputError, match="cannot connect to the Dask scheduler at nonsense://x"):
+        run_report(sim_set, tmp_path / "o", scheduler="nonsense://x", analyze=fake_analysis, progress=False)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        run_report(sim_set, tmp_path / "file")
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_report_writes_the_report(sim_set, tmp_path, capsys):
+    out = tmp_path / "cli"
+    argv = ["report", str(sim_set), "--out", str(out), "--jobs", "1", "--paper", "--analysis", f"{__name__}:fake_analysis"]
+    assert main(argv) == 0
+    printed = capsys.readouterr()
+    assert "3 rows (surface × direction) from 4 videos" in printed.out and str(out / "report.html") in printed.out
+    table = pd.read_csv(out / "table.csv")
+    assert "paper_speed_m_s" in table.columns and len(table) == 3
+    assert main(argv) == 0
+    assert "4 from cache" in capsys.readouterr().out
+    assert main([*argv, "--no-cache"]) == 0
+    assert "0 from cache" in capsys.readouterr().out
+
+
+def test_cli_report_warns_about_failed_videos(sim_set, tmp_path, capsys):
+    sim_set.write_text(sim_set.read_text() + "missing.mp4,Foam,forward,2000,\n")
+    out = tmp_path / "cli"
+    assert main(["report", str(sim_set), "--out", str(out), "--jobs", "1", "--analysis", f"{__name__}:fake_analysis"]) == 0
+    err = capsys.readouterr().err
+    assert "wormtrack: warning: 1 of 5 videos failed" in err and "missing.mp4" in err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["absent.csv"], "manifest absent.csv does not exist"),
+        (["MANIFEST", "--jobs", "0"], "--jobs must be at least 1"),
+        (["MANIFEST", "--analysis", "nomodule_xyz:run"], "cannot import the analysis nomodule_xyz:run"),
+        (["MANIFEST", "--analysis", "wormtrack"], "--analysis must be MODULE:FUNCTION"),
+    ],
+)
+def test_cli_report_bad_input_is_one_line(sim_set, tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    args = [str(sim_set) if a == "MANIFEST" else a for a in args]
+    assert main(["report", *args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("wormtrack: error: ") and message in err and len(err.strip().splitlines()) == 1

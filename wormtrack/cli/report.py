@@ -1,0 +1,78 @@
+"""``wormtrack report MANIFEST --out DIR``: analyse many videos and compare the surfaces."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+from pathlib import Path
+
+from wormtrack.errors import InputError
+
+
+def _analysis_function(spec: str | None):
+    if spec is None:
+        return None
+    module_name, sep, function_name = spec.partition(":")
+    if not sep or not module_name or not function_name:
+        raise InputError(f"--analysis must be MODULE:FUNCTION, got {spec!r}")
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as error:
+        raise InputError(f"cannot import the analysis {spec}: {error}") from None
+    if not callable(function):
+        raise InputError(f"--analysis {spec} is not a function")
+    return function
+
+
+def _run(args: argparse.Namespace) -> int:
+    from wormtrack.report import run_report
+
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    report = run_report(
+        args.manifest, args.out, jobs=args.jobs, scheduler=args.scheduler, cache=not args.no_cache,
+        with_paper=args.paper, progress=not args.quiet, analyze=_analysis_function(args.analysis),
+        reference=None if args.reference.lower() == "none" else args.reference, n_resamples=args.bootstrap,
+        seed=args.seed, title=args.title,
+    )
+    experiments = report.experiments
+    failed = report.failures
+    ok = len(experiments) - len(failed)
+    if len(failed):
+        listed = "; ".join(f"{r['name']}: {r['error']}" for r in failed.head(5).to_dict("records"))
+        more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
+        warnings.warn(f"{len(failed)} of {len(experiments)} videos failed ({listed}{more}); see report.html")
+    print(f"{len(report.table)} rows (surface × direction) from {ok} videos ({report.n_cached} from cache, "
+          f"{len(failed)} failed); wrote {Path(args.out) / 'report.html'}, table.csv, table.md")
+    if ok == 0:
+        print("wormtrack: error: no video could be analysed; the report lists why", file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "report",
+        help="analyse the videos of a manifest and compare the surfaces (table 2)",
+        description="Analyse every video listed in MANIFEST (CSV or TOML: video,surface,direction,incline_deg,"
+                    "repeat,px_per_m,marker_mm,front_side,notes), reusing cached results, and write a surface "
+                    "table (table.csv, table.md), figures and a self-contained report.html into --out.",
+    )
+    parser.add_argument("manifest", type=Path, help="manifest file (.csv or .toml); video paths relative to it")
+    parser.add_argument("--out", required=True, type=Path, help="report folder, e.g. reports/NAME")
+    parser.add_argument("--jobs", type=int, default=None, help="local worker processes (default: all cores)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="Dask distributed scheduler address (tcp://host:8786) instead of local processes")
+    parser.add_argument("--no-cache", action="store_true", help="re-analyse every video even if its results are current")
+    parser.add_argument("--paper", action="store_true", help="show the paper's table 2 beside the measured values")
+    parser.add_argument("--reference", default="HDPE:forward", metavar="SURFACE[:DIRECTION]",
+                        help="row the speeds are compared with (default HDPE:forward; 'none' for no comparison)")
+    parser.add_argument("--bootstrap", type=int, default=2000, metavar="N", help="bootstrap resamples (default 2000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    parser.add_argument("--title", default=None, help="heading of report.html")
+    parser.add_argument("--analysis", metavar="MODULE:FUNCTION", default=None,
+                        help="analyse each video with this function fn(experiment, config) instead of wormtrack's")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=_run)

@@ -1,0 +1,395 @@
+"""Batch analysis: one experiment -> its stride table, cached, on a process pool or Dask.
+
+The unit of work is :func:`run_experiment`: it calls an analysis function on one
+:class:`Experiment` and returns an :class:`ExperimentResult` holding either the
+stride table, trajectory and summary, or the error that stopped it. It never
+raises, so one bad video cannot abort a batch, and it is a module-level function
+of picklable arguments, so the same call runs in-process, in a local
+:class:`~concurrent.futures.ProcessPoolExecutor` or on a Dask cluster.
+
+Results are written (by the calling process, so Dask workers need no access to the
+output folder) into one folder per video with a cache key: the SHA-256 of the
+video file, the experiment's analysis settings, the global analysis configuration,
+the analysis function's name and the wormtrack version. A later run whose key is
+unchanged loads the folder instead of analysing again; a change to any of those
+invalidates it. Failures are not cached: they are retried on the next run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from wormtrack.errors import InputError, WormtrackError
+from wormtrack.outputs import provenance, save_csv, save_json, to_jsonable
+from wormtrack.strides import STRIDE_COLUMNS
+
+__all__ = [
+    "Experiment",
+    "ExperimentResult",
+    "AnalyzeFn",
+    "analyze_experiment",
+    "run_experiment",
+    "cache_key",
+    "load_cached",
+    "save_result",
+    "execute",
+    "default_jobs",
+]
+
+AnalyzeFn = Callable[["Experiment", Any], Any]
+"""``fn(experiment, config)`` returning an object with ``strides`` (DataFrame with
+:data:`~wormtrack.strides.STRIDE_COLUMNS`), ``trajectory`` (DataFrame or None) and
+``summary`` (dict) attributes, a mapping with those keys, or a tuple
+``(strides, trajectory, summary)``."""
+
+CACHE_FILE = "cache.json"
+_OUTPUT_FILES = ("strides.csv", "summary.json")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One usable manifest row: a video and what is known about it.
+
+    ``direction`` is +1 (forward), -1 (backward) or 0 (auto). Settings that are not
+    known are None (NaN in the manifest table).
+    """
+
+    name: str
+    video: str
+    surface: str
+    direction: int = 0
+    incline_deg: float | None = None
+    repeat: int | None = None
+    px_per_m: float | None = None
+    marker_mm: float | None = None
+    front_side: str | None = None
+    fps: float | None = None
+    casing_length_mm: float | None = None
+    notes: str = ""
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, Any]) -> "Experiment":
+        """An experiment from a row of :func:`~wormtrack.report.load_manifest`."""
+
+        def known(value):
+            if value is None or value is pd.NA:
+                return None
+            if isinstance(value, float) and math.isnan(value):
+                return None
+            return value
+
+        values = {f.name: known(row.get(f.name)) for f in dataclasses.fields(cls)}
+        for key in ("incline_deg", "px_per_m", "marker_mm", "fps", "casing_length_mm"):
+            if values[key] is not None:
+                values[key] = float(values[key])
+        values["repeat"] = None if values["repeat"] is None else int(values["repeat"])
+        values["direction"] = int(values["direction"] or 0)
+        values["notes"] = values["notes"] or ""
+        return cls(**values)
+
+    def analysis_settings(self) -> dict[str, Any]:
+        """The fields that can change the analysis' numbers (they enter the cache key).
+
+        Surface, repeat, incline and notes only label and group results, so renaming
+        a surface does not re-analyse its videos.
+        """
+        keys = ("direction", "px_per_m", "marker_mm", "front_side", "fps", "casing_length_mm")
+        return {k: getattr(self, k) for k in keys if getattr(self, k) not in (None, 0) or k == "direction"}
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """Outcome of one experiment: its tables, or the error that stopped the analysis."""
+
+    name: str
+    strides: pd.DataFrame | None = None
+    trajectory: pd.DataFrame | None = None
+    summary: dict = field(default_factory=dict)
+    error: str | None = None
+    warnings: tuple[str, ...] = ()
+    elapsed_s: float = 0.0
+    cached: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
+    """The default analysis: :func:`wormtrack.analyze.analyze_video` on the experiment's video.
+
+    ``config`` is a :class:`wormtrack.analyze.AnalysisConfig` (None: its defaults);
+    the experiment's known settings (scale, front side, fps, ...) replace the
+    fields of the same name.
+    """
+    from wormtrack.analyze import AnalysisConfig, analyze_video
+
+    base = AnalysisConfig() if config is None else config
+    names = {f.name for f in dataclasses.fields(base)}
+    overrides = {k: v for k, v in experiment.analysis_settings().items() if k in names and k != "direction"}
+    if "surface" in names:
+        overrides["surface"] = experiment.surface
+    return analyze_video(experiment.video, dataclasses.replace(base, **overrides))
+
+
+def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:
+    if isinstance(output, tuple) and len(output) == 3:
+        strides, trajectory, summary = output
+    elif isinstance(output, Mapping):
+        strides, trajectory, summary = output.get("strides"), output.get("trajectory"), output.get("summary", {})
+    else:
+        strides = getattr(output, "strides", None)
+        trajectory = getattr(output, "trajectory", None)
+        summary = getattr(output, "summary", {})
+    if callable(summary):
+        summary = summary()
+    if isinstance(trajectory, pd.DataFrame):
+        pass
+    elif trajectory is not None and hasattr(trajectory, "to_frame"):
+        trajectory = trajectory.to_frame()
+    if not isinstance(strides, pd.DataFrame):
+        raise TypeError(f"the analysis returned {type(strides).__name__} instead of a stride table")
+    missing = [c for c in STRIDE_COLUMNS if c not in strides.columns]
+    if missing:
+        raise ValueError(f"the analysis' stride table lacks the columns {', '.join(missing)}")
+    return strides[list(STRIDE_COLUMNS)].reset_index(drop=True), trajectory, dict(summary or {})
+
+
+def _describe(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    if isinstance(error, WormtrackError):
+        return text or type(error).__name__
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+
+@dataclass(frozen=True)
+class _Task:
+    experiment: Experiment
+    config: Any
+    analyze: AnalyzeFn
+
+
+def run_experiment(experiment: Experiment, config: Any = None, analyze: AnalyzeFn | None = None) -> ExperimentResult:
+    """Analyse one experiment; never raises (the error goes into the result).
+
+    Warnings the analysis emits are recorded in the result rather than printed, so
+    that those of worker processes reach the report.
+    """
+    analyze = analyze_experiment if analyze is None else analyze
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            strides, trajectory, summary = _unpack(analyze(experiment, config))
+        except Exception as error:  # noqa: BLE001 - isolating failures is the point
+            return ExperimentResult(experiment.name, error=_describe(error),
+                                    warnings=tuple(dict.fromkeys(str(w.message) for w in caught)),
+                                    elapsed_s=time.perf_counter() - start)
+    return ExperimentResult(
+        experiment.name, strides=strides, trajectory=trajectory, summary=summary,
+        warnings=tuple(dict.fromkeys(str(w.message) for w in caught)), elapsed_s=time.perf_counter() - start,
+    )
+
+
+def _run_task(task: _Task) -> ExperimentResult:
+    return run_experiment(task.experiment, task.config, task.analyze)
+
+
+def _config_record(config: Any) -> Any:
+    if config is None:
+        return None
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        return {"type": type(config).__qualname__, **to_jsonable(dataclasses.asdict(config))}
+    if isinstance(config, Mapping):
+        return to_jsonable(dict(config))
+    return repr(config)
+
+
+def _function_name(fn: Callable) -> str:
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+
+
+def cache_key(video_sha256: str, experiment: Experiment, config: Any, analyze: AnalyzeFn) -> str:
+    """SHA-256 of everything an analysis result depends on (see the module docstring)."""
+    from wormtrack import __version__
+
+    record = {
+        "video_sha256": video_sha256,
+        "experiment": to_jsonable(experiment.analysis_settings()),
+        "config": _config_record(config),
+        "analysis": _function_name(analyze),
+        "wormtrack_version": __version__,
+    }
+    return hashlib.sha256(json.dumps(record, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def _read_strides(path: Path) -> pd.DataFrame:
+    strides = pd.read_csv(path)
+    missing = [c for c in STRIDE_COLUMNS if c not in strides.columns]
+    if missing:
+        raise ValueError(f"{path} lacks {missing}")
+    strides = strides[list(STRIDE_COLUMNS)]
+    return strides.astype({"stride": "int64", "direction": "int64"})
+
+
+def load_cached(folder: str | os.PathLike, key: str, name: str) -> ExperimentResult | None:
+    """The result saved in ``folder`` if its cache key is ``key``, else None."""
+    folder = Path(folder)
+    try:
+        record = json.loads((folder / CACHE_FILE).read_text(encoding="utf-8"))
+        if record.get("key") != key:
+            return None
+        strides = _read_strides(folder / "strides.csv")
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        trajectory = pd.read_csv(folder / "trajectory.csv") if (folder / "trajectory.csv").is_file() else None
+    except (OSError, ValueError, KeyError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        # A damaged or partial folder is a cache miss, never an error.
+        return None
+    summary.pop("provenance", None)
+    return ExperimentResult(name, strides=strides, trajectory=trajectory, summary=summary,
+                            warnings=tuple(record.get("warnings", ())), elapsed_s=float(record.get("elapsed_s", 0.0)),
+                            cached=True)
+
+
+def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str, experiment: Experiment,
+                video_sha256: str, config: Any) -> None:
+    """Write ``strides.csv``, ``trajectory.csv``, ``summary.json`` and the cache key into ``folder``.
+
+    The key is removed first and written last, so an interrupted write is a cache
+    miss next time.
+    """
+    folder = Path(folder)
+    (folder / CACHE_FILE).unlink(missing_ok=True)
+    settings = {"experiment": dataclasses.asdict(experiment), "config": _config_record(config)}
+    record = provenance(settings=settings)
+    record["inputs"] = {"video": {"path": experiment.video, "sha256": video_sha256}}
+    save_csv(folder / "strides.csv", result.strides)
+    if result.trajectory is not None:
+        save_csv(folder / "trajectory.csv", result.trajectory)
+    else:
+        (folder / "trajectory.csv").unlink(missing_ok=True)
+    save_json(folder / "summary.json", {**result.summary, "provenance": record})
+    save_json(folder / CACHE_FILE, {"key": key, "video_sha256": video_sha256, "elapsed_s": result.elapsed_s,
+                                    "warnings": list(result.warnings)})
+
+
+def default_jobs() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _failure(task: _Task, message: str) -> ExperimentResult:
+    return ExperimentResult(task.experiment.name, error=message)
+
+
+_DIED = "the worker process died while analysing this video (a crash or out of memory)"
+
+
+def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
+    """Run on a local process pool, at most ``jobs`` tasks in flight.
+
+    Keeping no queue inside the pool bounds what a crashing worker takes down with
+    it: when the pool breaks, each task that was in flight is re-run alone in a
+    fresh process, which names the culprit, and the rest continue in a new pool.
+    """
+    pending = list(tasks)[::-1]
+    while pending:
+        suspects: list[_Task] = []
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
+            running: dict = {}
+            while pending or running:
+                while pending and len(running) < jobs and not suspects:
+                    task = pending.pop()
+                    running[pool.submit(_run_task, task)] = task
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    task = running.pop(future)
+                    try:
+                        yield future.result()
+                    except BrokenProcessPool:
+                        suspects.append(task)
+                    except Exception as error:  # noqa: BLE001 - e.g. a task that cannot be pickled
+                        yield _failure(task, _describe(error))
+                if suspects:
+                    suspects.extend(running.values())
+                    running.clear()
+                    break
+        for task in suspects:
+            with ProcessPoolExecutor(max_workers=1) as alone:
+                try:
+                    yield alone.submit(_run_task, task).result()
+                except BrokenProcessPool:
+                    yield _failure(task, _DIED)
+                except Exception as error:  # noqa: BLE001
+                    yield _failure(task, _describe(error))
+
+
+def _connect(scheduler: Any):
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(str(scheduler), timeout="10s", set_as_default=False), True
+    except (OSError, TimeoutError, ValueError) as error:
+        raise InputError(f"cannot connect to the Dask scheduler at {scheduler}: {_describe(error)}") from None
+
+
+def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResult]:
+    """Run on a Dask distributed cluster; a task whose worker dies is reported, not raised."""
+    from distributed import as_completed
+
+    client, owned = _connect(scheduler)
+    futures = []
+    try:
+        futures = client.map(_run_task, list(tasks), pure=False, key=[f"wormtrack-report-{t.experiment.name}-{os.urandom(4).hex()}" for t in tasks])
+        by_key = {f.key: t for f, t in zip(futures, tasks)}
+        for future in as_completed(futures, loop=client.loop):
+            task = by_key[future.key]
+            try:
+                yield future.result()
+            except Exception as error:  # noqa: BLE001 - KilledWorker, a lost connection, ...
+                yield _failure(task, f"on the Dask cluster: {_describe(error)}")
+            finally:
+                future.release()
+    finally:
+        for future in futures:
+            if not future.done():
+                future.cancel()
+        if owned:
+            client.close()
+
+
+def execute(tasks: Iterable[_Task], *, jobs: int, scheduler: Any = None) -> Iterator[ExperimentResult]:
+    """Run tasks and yield their results as they complete (in no fixed order).
+
+    ``scheduler`` (a Dask scheduler address or ``distributed.Client``) wins over
+    ``jobs``; ``jobs == 1`` runs in this process, more on a local process pool.
+    """
+    tasks = list(tasks)
+    if not tasks:
+        return iter(())
+    if scheduler is not None:
+        return _run_dask(tasks, scheduler)
+    if jobs == 1:
+        return (_run_task(t) for t in tasks)
+    return _run_pool(tasks, jobs)
