@@ -1021,7 +1021,10 @@ def analyze_tilt(
     pivot = _pivot(lines.reset_index())
     a = np.radians(np.where(np.isfinite(signed), signed, np.nan))
     direction = np.stack([np.cos(a), -np.sin(a)], axis=1)
-    downhill = np.where((signed > 0)[:, None], -direction, direction)
+    # One downhill sense for the whole clip (the board starts level, where the sense
+    # of a single frame is arbitrary): the side that goes down at the steepest angle.
+    steepest = signed[int(np.nanargmax(np.abs(signed)))] if np.isfinite(signed).any() else 0.0
+    downhill = -direction if steepest > 0 else direction
     if pivot is None:
         first = np.nonzero(np.isfinite(signed))[0]
         if len(first) == 0:
@@ -1616,7 +1619,14 @@ def analyze_slide(
     t = wide["t_s"].to_numpy(float)
     if best_path < 10:
         raise InputError(f"{info.path.name}: the {color} object moves by {best_path:.1f} px only: no slide to analyse")
-    motion_deg, _ = _motion_angle(x, y)
+    motion_deg, path_dir = _motion_angle(x, y)
+    # Refine on the middle of the travel: the start and the end of a clip (hand,
+    # stop at the bottom, tracker jumping to another object) are off the path.
+    along = (x - np.nanmedian(x)) * path_dir[0] + (y - np.nanmedian(y)) * path_dir[1]
+    lo_q, hi_q = np.nanpercentile(along, [10, 90])
+    middle = (along >= lo_q) & (along <= hi_q)
+    if middle.sum() >= min_points:
+        motion_deg, _ = _motion_angle(x[middle], y[middle])
 
     # Board edge in a few frames spread over the span (the board does not move).
     frames = wide["frame"].to_numpy()
@@ -1639,16 +1649,22 @@ def analyze_slide(
     signed_theta = float(np.median(angles))
     theta = abs(signed_theta)
     u_theta = max(float(np.median([line.uncertainty_deg for line in lines])), float(np.std(angles, ddof=1)) if len(angles) > 1 else 0.0)
-    if abs(_angle_diff(motion_deg, signed_theta)) > 2.0:
-        warnings.warn(
-            f"{info.path.name}: the object's path ({motion_deg:.2f}°) is not parallel to the board edge "
-            f"({signed_theta:.2f}°): check the tracking and the camera",
-            stacklevel=2,
-        )
     reference = lines[len(lines) // 2]
     downhill = reference.downhill
     s = (x - x[np.isfinite(x)][0]) * downhill[0] + (y - y[np.isfinite(y)][0]) * downhill[1]
     fit = fit_constant_acceleration(t, s, min_points=min_points, noise_floor=noise_floor_px, span=fit_span_s)
+    # The path over the fitted span is parallel to the board; what difference remains
+    # (perspective: the object's centre is not in the plane of the board's edge) is
+    # a systematic error of the angle, half of it added in quadrature.
+    path_deg = abs(_motion_angle(x[fit.mask], y[fit.mask])[0])
+    u_theta = math.hypot(u_theta, 0.5 * (path_deg - theta))
+    if abs(path_deg - theta) > 2.0:
+        warnings.warn(
+            f"{info.path.name}: the object's path ({path_deg:.2f}°) is not parallel to the board edge "
+            f"({theta:.2f}°): check the tracking and the camera",
+            stacklevel=2,
+        )
+    s_fit = np.where(np.isfinite(t), fit.predict(t), np.nan)
     a_px, u_a_px = fit.accel, fit.accel_uncertainty
     if px_per_m:
         a_m = a_px / px_per_m
@@ -1656,7 +1672,6 @@ def analyze_slide(
         mu, u_mu = mu_k_from_slide(theta, a_m, theta_uncertainty_deg=u_theta, accel_uncertainty_m_s2=u_a_m, g_m_s2=g_m_s2)
     else:
         a_m = u_a_m = mu = u_mu = math.nan
-    s_fit = np.where(np.isfinite(t), fit.predict(t), np.nan)
     trajectory = pd.DataFrame(
         {
             "frame": frames,
@@ -1689,7 +1704,7 @@ def analyze_slide(
         video=str(video_path),
         theta_deg=theta,
         theta_uncertainty_deg=u_theta,
-        theta_motion_deg=abs(motion_deg),
+        theta_motion_deg=path_deg,
         accel_px_s2=a_px,
         accel_px_s2_uncertainty=u_a_px,
         accel_m_s2=a_m,

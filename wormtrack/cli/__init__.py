@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "mcap",
     "track",
     "report",
+    "incline",
 )
 
 

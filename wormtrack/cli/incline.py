@@ -1,0 +1,198 @@
+"""``wormtrack incline tilt|slide|kinetic``: friction coefficients from incline tests."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from wormtrack.errors import InputError
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    incline = subparsers.add_parser(
+        "incline",
+        help="friction from tilt, slide and spring-scale tests",
+        description="Friction coefficients from incline tests: the tilt angle at which the robot slips (μs = tan θ*), "
+        "a block sliding down a fixed slope (μk = tan θ - a/(g cos θ)), or a spring-scale pull (μk = F/(M g)).",
+    )
+    commands = incline.add_subparsers(dest="incline_command", metavar="SUBCOMMAND")
+    incline.set_defaults(handler=lambda args: _usage(incline))
+
+    tilt = commands.add_parser(
+        "tilt",
+        help="static friction from tilt-test videos",
+        description="Measure the board angle in every frame, find when the robot slips and write DIR/tilt.json, "
+        "tilt.csv, tilt.png (several videos: one folder per video plus DIR/tilt_summary.json with mean ± std).",
+    )
+    tilt.add_argument("videos", nargs="+", metavar="VIDEO")
+    tilt.add_argument(
+        "--angle-log",
+        action="append",
+        metavar="LOG",
+        help="board-angle log (CSV t_s,angle_deg or MCAP) used instead of the video angle and cross-checked; "
+        "give it once per video, in the same order",
+    )
+    tilt.add_argument("--angle-topic", metavar="TOPIC", help="MCAP topic of the angle (with an MCAP log)")
+    tilt.add_argument("--angle-field", metavar="PATH", help="field of the angle in each MCAP message (degrees)")
+    tilt.add_argument("--angle-offset", type=float, default=0.0, metavar="S", help="log time of the video's first frame, s")
+    tilt.add_argument("--color", default="yellow", help="colour of the robot's markers (default: yellow)")
+    tilt.add_argument("--targets", type=int, default=2, metavar="N", help="markers of that colour on the robot (default: 2)")
+    _common(tilt)
+    tilt.set_defaults(handler=_tilt)
+
+    slide = commands.add_parser(
+        "slide",
+        help="kinetic friction from slide videos",
+        description="Track a block sliding down a fixed slope, fit constant acceleration and write DIR/slide.json, "
+        "slide.csv, slide.png. Several videos of one block at several tilts: one folder per video plus "
+        "DIR/multi_tilt.json/.png, which give the scale (px/m) and μk without a ruler.",
+    )
+    slide.add_argument("videos", nargs="+", metavar="VIDEO")
+    slide.add_argument("--color", required=True, help="colour of the block: yellow, green, red, blue, auto or H1,S1,V1:H2,S2,V2")
+    _common(slide)
+    slide.set_defaults(handler=_slide)
+
+    kinetic = commands.add_parser(
+        "kinetic",
+        help="kinetic friction from a spring-scale force",
+        description="μk = F / (M g) from the force that keeps the robot sliding, and μk/μs when μs is given.",
+    )
+    kinetic.add_argument("--force-n", type=float, required=True, metavar="F", help="spring-scale force, N")
+    kinetic.add_argument("--mass-kg", type=float, required=True, metavar="M", help="mass pulled, kg")
+    kinetic.add_argument("--mu-s", type=float, metavar="X", help="static coefficient, for μk/μs")
+    kinetic.add_argument("--force-uncertainty-n", type=float, default=0.0, metavar="U")
+    kinetic.add_argument("--mass-uncertainty-kg", type=float, default=0.0, metavar="U")
+    kinetic.add_argument("--out", metavar="DIR", help="also write DIR/kinetic.json")
+    kinetic.set_defaults(handler=_kinetic)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fps", type=float, metavar="F", help="true frame rate (slow-motion footage, e.g. 240)")
+    parser.add_argument("--px-per-m", type=float, metavar="F", help="image scale along the board, px/m")
+    parser.add_argument("--start", type=float, metavar="S", help="analyse from this time, s")
+    parser.add_argument("--end", type=float, metavar="S", help="analyse up to this time, s")
+    parser.add_argument("--roi", metavar="X,Y,W,H", help="track only inside this rectangle")
+    parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
+
+
+def _usage(parser: argparse.ArgumentParser) -> int:
+    parser.print_usage()
+    return 2
+
+
+def _roi(text: str | None):
+    if text is None:
+        return None
+    from wormtrack.track import parse_roi
+
+    return parse_roi(text)
+
+
+def _folders(out: Path, videos: list[str]) -> list[Path]:
+    if len(videos) == 1:
+        return [out]
+    stems = [Path(v).stem for v in videos]
+    if len(set(stems)) < len(stems):
+        return [out / f"{k:02d}_{stem}" for k, stem in enumerate(stems, 1)]
+    return [out / stem for stem in stems]
+
+
+def _check_videos(videos: list[str]) -> None:
+    missing = [v for v in videos if not Path(v).is_file()]
+    if missing:
+        raise InputError("video not found: " + ", ".join(missing))
+
+
+def _tilt(args) -> int:
+    from wormtrack.incline import analyze_tilt, save_tilt, summarize_trials
+    from wormtrack.outputs import provenance, save_json
+
+    _check_videos(args.videos)
+    logs = args.angle_log or [None] * len(args.videos)
+    if len(logs) != len(args.videos):
+        raise InputError(f"--angle-log given {len(logs)} times for {len(args.videos)} videos: give one per video")
+    out = Path(args.out)
+    results = []
+    for video, log, folder in zip(args.videos, logs, _folders(out, args.videos)):
+        result = analyze_tilt(
+            video,
+            angle_log=log,
+            angle_topic=args.angle_topic,
+            angle_field=args.angle_field,
+            angle_log_offset_s=args.angle_offset,
+            color=args.color,
+            n_targets=args.targets,
+            fps=args.fps,
+            px_per_m=args.px_per_m,
+            start_s=args.start,
+            end_s=args.end,
+            roi=_roi(args.roi),
+        )
+        save_tilt(result, folder)
+        results.append(result)
+        print(f"{Path(video).name}: {result.message}")
+    if len(results) > 1:
+        summary = summarize_trials(results)
+        save_json(
+            out / "tilt_summary.json",
+            summary.to_dict() | {"provenance": provenance(inputs={f"video{k}": v for k, v in enumerate(args.videos)})},
+        )
+        print(summary.message)
+    return 0
+
+
+def _slide(args) -> int:
+    from wormtrack.incline import analyze_slide, fit_multi_tilt, save_slide
+    from wormtrack.outputs import provenance, save_figure, save_json
+
+    _check_videos(args.videos)
+    out = Path(args.out)
+    results = []
+    for video, folder in zip(args.videos, _folders(out, args.videos)):
+        result = analyze_slide(
+            video,
+            color=args.color,
+            fps=args.fps,
+            px_per_m=args.px_per_m,
+            start_s=args.start,
+            end_s=args.end,
+            roi=_roi(args.roi),
+        )
+        save_slide(result, folder)
+        results.append(result)
+        print(f"{Path(video).name}: {result.message}")
+    if len(results) > 1:
+        try:
+            fit = fit_multi_tilt(results)
+        except InputError as error:
+            print(f"multi-tilt fit skipped: {error}")
+            return 0
+        save_json(
+            out / "multi_tilt.json",
+            fit.to_dict() | {"provenance": provenance(inputs={f"video{k}": v for k, v in enumerate(args.videos)})},
+        )
+        save_figure(out / "multi_tilt.png", fit.plot())
+        print(
+            f"multi-tilt fit ({len(results)} tilts): scale = {fit.scale_px_per_m:.1f} ± {fit.scale_uncertainty_px_per_m:.1f} px/m, "
+            f"μk = {fit.mu_k:.4f} ± {fit.mu_k_uncertainty:.4f} (spread of the per-tilt values {fit.mu_k_spread:.4f})"
+        )
+    return 0
+
+
+def _kinetic(args) -> int:
+    from wormtrack.incline import kinetic_from_force
+    from wormtrack.outputs import provenance, save_json
+
+    result = kinetic_from_force(
+        args.force_n,
+        args.mass_kg,
+        mu_s=args.mu_s,
+        force_uncertainty_n=args.force_uncertainty_n,
+        mass_uncertainty_kg=args.mass_uncertainty_kg,
+    )
+    if args.out:
+        save_json(Path(args.out) / "kinetic.json", result.to_dict() | {"provenance": provenance(settings=vars(args) | {"handler": None})})
+    print(result.message)
+    return 0
