@@ -816,7 +816,7 @@ class TiltResult:
         if self.slipped:
             return (
                 f"slipped at θ* = {self.theta_star_deg:.2f} ± {self.theta_star_uncertainty_deg:.2f}°: "
-                f"μs = {self.mu_s:.3f} ± {self.mu_s_uncertainty:.3f}"
+                f"μs = {self.mu_s:.4f} ± {self.mu_s_uncertainty:.4f}"
             )
         return f"no slip up to {self.max_angle_deg:.2f}°: μs > {self.mu_s_lower_bound:.3f}"
 
@@ -915,9 +915,12 @@ def analyze_tilt(
     4. The slip onset (:func:`find_slip_onset`) gives the time t0; θ* is the board
        angle at t0 from a local straight-line fit of angle against time.
 
-    Uncertainty: ``u(θ*)² = u_fit(θ at t0)² + (dθ/dt · u(t0))²``, the angle's own
-    scatter plus the angle the board turns within the onset's time uncertainty (at
-    least a frame period / √12); ``u(μs) = u(θ*) / cos² θ*``.
+    Uncertainty: ``u(θ*)² = u_fit(θ at t0)² + (dθ/dt · u(t0))² + u_edge²``: the
+    standard error of the local angle fit, the angle the board turns within the
+    onset's time uncertainty (which includes a frame period / √12), and one frame's
+    edge-fit error (shared by neighbouring frames, so not averaged away; video angle
+    only); ``u(μs) = u(θ*) / cos² θ*``. Not included: camera roll or perspective
+    (the image angle is taken as the board angle).
 
     Parameters
     ----------
@@ -1056,6 +1059,13 @@ def analyze_tilt(
         if not np.isfinite(u_fit):
             u_fit = 0.0
         u_theta = math.hypot(u_fit, (rate if np.isfinite(rate) else 0.0) * onset.uncertainty_s)
+        if log is None:
+            # Averaging neighbouring frames beats down the random part of the edge fit,
+            # not what the frames share (same pixels, same edge): keep one frame's error.
+            near = np.abs(t - onset.t_s) <= window
+            per_frame = lines["angle_uncertainty_deg"].to_numpy(float)[near]
+            if np.isfinite(per_frame).any():
+                u_theta = math.hypot(u_theta, float(np.nanmedian(per_frame)))
         mu = math.tan(math.radians(theta))
         u_mu = math.radians(u_theta) / math.cos(math.radians(theta)) ** 2
         max_angle = float(np.nanmax(angle[t <= onset.t_s])) if np.any(np.isfinite(angle[t <= onset.t_s])) else theta
