@@ -15,12 +15,14 @@ import os
 import re
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats
 
+from conftest import SHARED
 from wormtrack.cli import main
 from wormtrack.errors import InputError, VideoError
 from wormtrack.gait import Table1Gait
@@ -116,7 +118,7 @@ def test_manifest_resolves_paths_directions_and_sidecar(tmp_path):
     for name in ("a.mp4", "b.mp4", "c.mp4"):
         (tmp_path / "clips" / name).write_bytes(b"x")
     (tmp_path / "clips" / "b.json").write_text(json.dumps(
-        {"surface": "Wood", "px_per_m": 1500.0, "front_side": "left", "fps": 30.0, "marker": {"size_mm": 40.0},
+        {"surface": "Wood", "px_per_m": 1500.0, "front_side": "left", "fps": 30.0, "marker": {"side_mm": 40.0},
          "direction": "backward", "unrelated": [1, 2]}))
     manifest = tmp_path / "m.csv"
     manifest.write_text(
@@ -132,9 +134,10 @@ def test_manifest_resolves_paths_directions_and_sidecar(tmp_path):
     assert list(table["video"]) == [str(tmp_path / "clips" / n) for n in ("a.mp4", "b.mp4", "c.mp4")]
     assert list(table["direction"]) == [1, -1, -1]
     b = table.iloc[1]
-    # The row's own px_per_m wins; what it leaves empty comes from the sidecar.
+    # Labels and settings the row leaves empty come from the sidecar; its own scale wins,
+    # and a sidecar's scale is left to the analysis (which reads the sidecar itself).
     assert b["surface"] == "Wood" and b["px_per_m"] == 1800.0 and b["front_side"] == "left"
-    assert b["fps"] == 30.0 and b["marker_mm"] == 40.0 and b["repeat"] == 2
+    assert b["fps"] == 30.0 and np.isnan(b["marker_mm"]) and b["repeat"] == 2
     assert table.iloc[2]["incline_deg"] == 7.5 and table.iloc[2]["marker_mm"] == 50.0
     assert np.isnan(table.iloc[0]["marker_mm"]) and table.iloc[0]["notes"] == "first"
 
@@ -164,6 +167,9 @@ def test_manifest_bad_rows_get_their_own_errors(tmp_path):
         "sidecar.mp4,HDPE,,,\n"
         ",HDPE,,,\n"
     )
+    with open(tmp_path / "m.csv", "a") as handle:
+        handle.write("ok.mp4,HDPE,,2000,,40\n")  # 8: px_per_m and marker_mm
+    (tmp_path / "m.csv").write_text((tmp_path / "m.csv").read_text().replace("px_per_m,front_side\n", "px_per_m,front_side,marker_mm\n", 1))
     table = load_manifest(tmp_path / "m.csv")
     errors = dict(zip(table["row"], table["error"]))
     assert errors[1] is None
@@ -173,6 +179,8 @@ def test_manifest_bad_rows_get_their_own_errors(tmp_path):
     assert "no surface given" in errors[5]
     assert "sidecar sidecar.json is not readable JSON" in errors[6]
     assert "no video given" in errors[7]
+    assert errors[8] is None  # several scales are allowed: the analysis tries them in turn
+    assert table.iloc[7][["px_per_m", "marker_mm"]].tolist() == [2000.0, 40.0]
 
 
 @pytest.mark.parametrize(
@@ -287,7 +295,23 @@ def test_paper_values_beside_measured():
     assert list(merged["paper_speed_m_s"][:4]) == [0.0089, 0.0070, 0.0058, 0.0058]
     assert list(merged["paper_period_s"][:4]) == [3.0, 3.0, 3.5, 3.5]
     assert np.isnan(merged.loc[4, "paper_length_m"])  # the paper has no backward run on wood
-    assert len(PAPER_TABLE2) == 7
+    assert "paper_speed_m_s" in merged.columns and len(merged) == len(table)
+
+
+def test_paper_table_is_the_one_in_model_md():
+    text = (SHARED / "MODEL.md").read_text(encoding="utf-8")
+    block = text.split("Measured on horizontal surfaces (paper table 2):", 1)[1].split("Direction reversed", 1)[0]
+    rows = re.findall(r"^\s{4}(\S.*?)\s{2,}([\d.]+)\s+([\d.]+)\s+([\d.]+)\s*$", block, re.MULTILINE)
+    assert len(rows) == 7
+    for name, period, length, speed in rows:
+        surface = name.replace(" forward", "").replace(" backward", "").strip()
+        sign = -1 if "backward" in name else 1
+        match = PAPER_TABLE2[(PAPER_TABLE2["surface"] == surface) & (PAPER_TABLE2["direction"] == sign)]
+        assert match[["paper_period_s", "paper_length_m", "paper_speed_m_s"]].values.tolist() == [
+            [float(period), float(length), float(speed)]], name
+    incline = re.search(r"HDPE at 7\.5°: stride ([\d.]+) m, speed ([\d.]+) m/s", text)
+    slope = PAPER_TABLE2[PAPER_TABLE2["surface"] == "HDPE @ 7.5°"].iloc[0]
+    assert (slope["paper_length_m"], slope["paper_speed_m_s"]) == (float(incline[1]), float(incline[2]))
 
 
 # --------------------------------------------------------------------------- run_report
@@ -362,20 +386,24 @@ def test_cache_hit_and_invalidation(sim_set, tmp_path):
     changed = run_report(sim_set, out, **options)
     assert calls(sim_set.parent)[5:] == ["hdpe_bwd.mp4"]
     assert changed.table.loc[1, "strides"] == 2
+    # A sidecar appears beside a video (the analysis reads it): that video runs again.
+    (sim_set.parent / "hdpe_fwd_2.json").write_text('{"front_side": "right"}')
+    run_report(sim_set, out, **options)
+    assert calls(sim_set.parent)[6:] == ["hdpe_fwd_2.mp4"]
     # A global setting changes: everything runs again, and the results follow it.
     scaled = run_report(sim_set, out, config={"scale": 2.0}, **options)
-    assert len(calls(sim_set.parent)) == 10
+    assert len(calls(sim_set.parent)) == 11
     assert scaled.table.loc[0, "length_m_mean"] == pytest.approx(2 * first.table.loc[0, "length_m_mean"])
     # A renamed surface only regroups: no analysis.
     sim_set.write_text(sim_set.read_text().replace(",Wood,", ",Oak,"))
     regrouped = run_report(sim_set, out, config={"scale": 2.0}, **options)
-    assert len(calls(sim_set.parent)) == 10 and "Oak" in set(regrouped.table["surface"])
+    assert len(calls(sim_set.parent)) == 11 and "Oak" in set(regrouped.table["surface"])
     # cache=False runs everything, and a damaged cache is a miss, not an error.
     run_report(sim_set, out, config={"scale": 2.0}, cache=False, **options)
-    assert len(calls(sim_set.parent)) == 14
+    assert len(calls(sim_set.parent)) == 15
     (out / "videos" / "hdpe_fwd_1" / "strides.csv").write_text("garbage\n")
     run_report(sim_set, out, config={"scale": 2.0}, **options)
-    assert calls(sim_set.parent)[14:] == ["hdpe_fwd_1.mp4"]
+    assert calls(sim_set.parent)[15:] == ["hdpe_fwd_1.mp4"]
 
 
 def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
@@ -505,3 +533,53 @@ def test_cli_report_bad_input_is_one_line(sim_set, tmp_path, capsys, monkeypatch
     assert main(["report", *args, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("wormtrack: error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_incline_and_non_crawl_rows(sim_set, tmp_path):
+    write_video(sim_set.parent, "slope.mp4", direction="forward", mu_s_high=0.8)
+    write_video(sim_set.parent, "tilt.mp4", crash=True)  # would kill the process if it were analysed
+    manifest = sim_set.read_text().replace("video,surface,direction,px_per_m,notes", "video,surface,direction,px_per_m,notes,incline_deg")
+    manifest = manifest.replace("\n", ",\n").replace("notes,incline_deg,", "notes,incline_deg")
+    sim_set.write_text(manifest + "slope.mp4,HDPE,forward,2000,crawl uphill,7.5\ntilt.mp4,HDPE,none,2000,tilt test,\n")
+    report = run_report(sim_set, tmp_path / "o", jobs=1, analyze=fake_analysis, with_paper=True, progress=False,
+                        n_resamples=50, figure_formats=("png",))
+    assert "tilt.mp4" not in calls(sim_set.parent)
+    assert list(report.experiments["status"][-2:]) == ["analysed", "skipped"]
+    assert report.experiments.iloc[-1]["note"] == "direction 'none': not a crawling run"
+    # The incline crawl is its own row, compared with the paper's 7.5° figures, not pooled with level HDPE.
+    labels = list(zip(report.table["surface"], report.table["direction"]))
+    assert labels == [("HDPE", 1), ("HDPE", -1), ("Wood", 1), ("HDPE @ 7.5°", 1)]
+    assert report.table.loc[0, "videos"] == 2
+    assert report.table.loc[3, "paper_speed_m_s"] == 0.0061 and np.isnan(report.table.loc[3, "paper_period_s"])
+    assert report.failures.empty
+
+
+def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(tmp_path, monkeypatch):
+    import wormtrack.analyze as analyze_module
+    from wormtrack.analyze import AnalysisConfig
+    from wormtrack.report import Experiment, analyze_experiment, run_experiment
+
+    seen = []
+
+    def fake_analyze_video(path, config):
+        seen.append(config)
+        if config.marker_mm is not None:
+            raise InputError(f"no ArUco marker found in {Path(path).name}")
+        strides, trajectory = simulated_experiment({"duration_s": 6.0})
+        return SimpleNamespace(strides=strides, trajectory=trajectory, summary={"px_per_m": config.px_per_m})
+
+    monkeypatch.setattr(analyze_module, "analyze_video", fake_analyze_video)
+    experiment = Experiment(name="a", video=str(tmp_path / "a.mp4"), surface="HDPE", direction=1, px_per_m=2000.0,
+                            marker_mm=30.0, front_side="left", fps=60.0, incline_deg=0.0)
+    result = run_experiment(experiment, AnalysisConfig(casing_length_mm=32.0, edge="rear"), analyze_experiment)
+    assert result.ok and result.summary == {"px_per_m": 2000.0} and len(result.strides) == 2
+    assert result.warnings == ("marker_mm was not usable (no ArUco marker found in a.mp4); used px_per_m",)
+    first, second = seen
+    assert (first.marker_mm, first.px_per_m, first.casing_length_mm) == (30.0, None, None)
+    assert (second.marker_mm, second.px_per_m, second.casing_length_mm) == (None, 2000.0, None)
+    assert second.front_side == "left" and second.fps == 60.0 and second.edge == "rear" and second.progress is False
+    # With one scale that fails, the error is the analysis' own.
+    seen.clear()
+    only_marker = Experiment(name="b", video=str(tmp_path / "b.mp4"), surface="HDPE", marker_mm=30.0)
+    failed = run_experiment(only_marker, None, analyze_experiment)
+    assert failed.error == "no ArUco marker found in b.mp4" and len(seen) == 1

@@ -40,6 +40,7 @@ __all__ = [
     "welch_test",
     "bootstrap_mean_difference",
     "paper_key",
+    "group_label",
     "with_paper_values",
 ]
 
@@ -66,20 +67,32 @@ PAPER_TABLE2 = pd.DataFrame(
         ("Foam", 1, 3.0, 0.016, 0.0054),
         ("Aluminum", 1, 3.5, 0.021, 0.0058),
         ("Foam + HDPE", 1, 3.5, 0.021, 0.0058),
+        ("HDPE @ 7.5°", 1, math.nan, 0.018, 0.0061),
     ],
     columns=["surface", "direction", *PAPER_COLUMNS],
 )
-"""Table 2 of Ge et al. (2019): horizontal surfaces. The paper gives a direction only
-for HDPE; the other surfaces are taken as forward runs."""
+"""Table 2 of Ge et al. (2019), horizontal surfaces, and the 7.5° incline of section 6
+(stride length and speed; no period given). The paper gives a direction only for
+HDPE; the other surfaces are taken as forward runs."""
 
 _ALIASES = {"aluminium": "aluminum", "alu": "aluminum", "hdpefoam": "foamhdpe", "foamtohdpe": "foamhdpe",
             "foamhdpetransition": "foamhdpe", "bench": "benchtop"}
 
 
 def paper_key(surface: str) -> str:
-    """Normalised surface name for matching against table 2 ('Foam + HDPE' -> 'foamhdpe')."""
-    key = re.sub(r"[^a-z0-9]+", "", str(surface).lower().replace("→", "to").replace("->", "to"))
-    return _ALIASES.get(key, key)
+    """Normalised surface name for matching ('Foam + HDPE' -> 'foamhdpe', 'HDPE @ 7.5°' -> 'hdpe@7.5')."""
+    name, at, incline = str(surface).partition("@")
+    key = re.sub(r"[^a-z0-9]+", "", name.lower().replace("→", "to").replace("->", "to"))
+    key = _ALIASES.get(key, key)
+    number = re.search(r"-?\d+(?:\.\d+)?", incline) if at else None
+    return f"{key}@{float(number.group()):g}" if number else key
+
+
+def group_label(surface: str, incline_deg: float | None) -> str:
+    """The table's surface label: the surface, and its incline when the board is not level."""
+    if incline_deg is None or not math.isfinite(incline_deg) or incline_deg == 0:
+        return str(surface)
+    return f"{surface} @ {incline_deg:g}°"
 
 
 def welch_test(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:

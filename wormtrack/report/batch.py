@@ -10,7 +10,8 @@ of picklable arguments, so the same call runs in-process, in a local
 Results are written (by the calling process, so Dask workers need no access to the
 output folder) into one folder per video with a cache key: the SHA-256 of the
 video file, the experiment's analysis settings, the global analysis configuration,
-the analysis function's name and the wormtrack version. A later run whose key is
+the analysis function's name and the wormtrack version (and the SHA-256 of the
+video's sidecar JSON, which the analysis reads). A later run whose key is
 unchanged loads the folder instead of analysing again; a change to any of those
 invalidates it. Failures are not cached: they are retried on the next run.
 """
@@ -57,6 +58,7 @@ AnalyzeFn = Callable[["Experiment", Any], Any]
 ``(strides, trajectory, summary)``."""
 
 CACHE_FILE = "cache.json"
+_SCALES = ("px_per_m", "marker_mm", "casing_length_mm")
 _OUTPUT_FILES = ("strides.csv", "summary.json")
 
 
@@ -104,11 +106,12 @@ class Experiment:
     def analysis_settings(self) -> dict[str, Any]:
         """The fields that can change the analysis' numbers (they enter the cache key).
 
-        Surface, repeat, incline and notes only label and group results, so renaming
-        a surface does not re-analyse its videos.
+        Surface, direction, repeat and notes only label and group results (the
+        analysis finds each stride's direction itself), so renaming a surface does
+        not re-analyse its videos.
         """
-        keys = ("direction", "px_per_m", "marker_mm", "front_side", "fps", "casing_length_mm")
-        return {k: getattr(self, k) for k in keys if getattr(self, k) not in (None, 0) or k == "direction"}
+        keys = ("px_per_m", "marker_mm", "casing_length_mm", "front_side", "fps", "incline_deg")
+        return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
 
 @dataclass(frozen=True)
@@ -132,18 +135,39 @@ class ExperimentResult:
 def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
     """The default analysis: :func:`wormtrack.analyze.analyze_video` on the experiment's video.
 
-    ``config`` is a :class:`wormtrack.analyze.AnalysisConfig` (None: its defaults);
-    the experiment's known settings (scale, front side, fps, ...) replace the
-    fields of the same name.
+    ``config`` is a :class:`wormtrack.analyze.AnalysisConfig` (None: its defaults).
+    The experiment's own settings (front side, fps, incline, scale) replace the
+    fields of the same name; a scale given for the experiment replaces any scale of
+    ``config``. When the experiment gives several scales, the marker is tried first
+    (its homography also undoes perspective), then px_per_m, then the casing
+    length: if the analysis rejects one (say the marker is not found), the next is
+    used with a warning, as the analysis does with a sidecar's scales. What neither
+    gives, the analysis takes from the video's sidecar. The analysis draws no
+    progress bar of its own unless ``config`` asks for one.
     """
     from wormtrack.analyze import AnalysisConfig, analyze_video
 
     base = AnalysisConfig() if config is None else config
     names = {f.name for f in dataclasses.fields(base)}
-    overrides = {k: v for k, v in experiment.analysis_settings().items() if k in names and k != "direction"}
-    if "surface" in names:
-        overrides["surface"] = experiment.surface
-    return analyze_video(experiment.video, dataclasses.replace(base, **overrides))
+    settings = experiment.analysis_settings()
+    common = {k: v for k, v in settings.items() if k in names and k not in _SCALES}
+    if "progress" in names and getattr(base, "progress", None) is None:
+        common["progress"] = False
+    scales = [k for k in ("marker_mm", "px_per_m", "casing_length_mm") if k in settings and k in names]
+    attempts = [{**{k: None for k in _SCALES if k in names}, k: settings[k]} for k in scales] or [{}]
+    first_error: InputError | None = None
+    for i, scale in enumerate(attempts):
+        try:
+            analysis = analyze_video(experiment.video, dataclasses.replace(base, **common, **scale))
+        except InputError as error:
+            first_error = first_error or error
+            if i == len(attempts) - 1:
+                raise first_error from None
+            continue
+        if first_error is not None:
+            warnings.warn(f"{scales[0]} was not usable ({first_error}); used {scales[i]}", stacklevel=2)
+        return analysis
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:
@@ -223,12 +247,16 @@ def _function_name(fn: Callable) -> str:
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
 
 
-def cache_key(video_sha256: str, experiment: Experiment, config: Any, analyze: AnalyzeFn) -> str:
-    """SHA-256 of everything an analysis result depends on (see the module docstring)."""
+def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: Any, analyze: AnalyzeFn) -> str:
+    """SHA-256 of everything an analysis result depends on (see the module docstring).
+
+    ``inputs`` maps input names (``video``, ``sidecar``) to their files' SHA-256
+    (None for an absent file).
+    """
     from wormtrack import __version__
 
     record = {
-        "video_sha256": video_sha256,
+        "inputs": dict(inputs),
         "experiment": to_jsonable(experiment.analysis_settings()),
         "config": _config_record(config),
         "analysis": _function_name(analyze),
@@ -266,7 +294,7 @@ def load_cached(folder: str | os.PathLike, key: str, name: str) -> ExperimentRes
 
 
 def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str, experiment: Experiment,
-                video_sha256: str, config: Any) -> None:
+                inputs: Mapping[str, str | None], config: Any) -> None:
     """Write ``strides.csv``, ``trajectory.csv``, ``summary.json`` and the cache key into ``folder``.
 
     The key is removed first and written last, so an interrupted write is a cache
@@ -276,14 +304,15 @@ def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str
     (folder / CACHE_FILE).unlink(missing_ok=True)
     settings = {"experiment": dataclasses.asdict(experiment), "config": _config_record(config)}
     record = provenance(settings=settings)
-    record["inputs"] = {"video": {"path": experiment.video, "sha256": video_sha256}}
+    paths = {"video": experiment.video, "sidecar": str(Path(experiment.video).with_suffix(".json"))}
+    record["inputs"] = {name: {"path": paths.get(name), "sha256": sha} for name, sha in inputs.items() if sha}
     save_csv(folder / "strides.csv", result.strides)
     if result.trajectory is not None:
         save_csv(folder / "trajectory.csv", result.trajectory)
     else:
         (folder / "trajectory.csv").unlink(missing_ok=True)
     save_json(folder / "summary.json", {**result.summary, "provenance": record})
-    save_json(folder / CACHE_FILE, {"key": key, "video_sha256": video_sha256, "elapsed_s": result.elapsed_s,
+    save_json(folder / CACHE_FILE, {"key": key, "inputs": dict(inputs), "elapsed_s": result.elapsed_s,
                                     "warnings": list(result.warnings)})
 
 

@@ -4,8 +4,15 @@ A manifest is a CSV file with the columns :data:`MANIFEST_COLUMNS` (only ``video
 ``surface`` are required), or the same as TOML, one ``[[experiment]]`` table per
 video. Paths are relative to the manifest's folder. A sidecar ``VIDEO.json`` next to
 a video (same stem, as the renderer of :mod:`wormtrack.synth` writes and
-``wormtrack analyze`` reads) fills what a row leaves empty; the row wins where both
-give a value.
+``wormtrack analyze`` reads) fills the surface, direction, incline, front side and
+frame rate a row leaves empty; the row wins where both give a value. A scale
+(``px_per_m``, ``marker_mm`` or the extra column ``casing_length_mm``) given in the row
+overrides the sidecar's; without one, the analysis takes the scale from the sidecar
+itself. A row may give several scales: the marker is tried first (its homography
+also undoes perspective), then px_per_m, then the casing length.
+
+A row whose direction is ``none`` (a tilt or slide test sharing the manifest) is
+kept with a ``skip`` reason: it is listed in the report but not analysed.
 
 Validation is per row: a row with a missing video or an unusable value keeps its
 place in the table with the problem in its ``error`` column, so that a report still
@@ -34,22 +41,29 @@ __all__ = ["MANIFEST_COLUMNS", "load_manifest", "parse_direction"]
 MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "px_per_m", "marker_mm", "front_side", "notes")
 """Columns of a manifest; only ``video`` and ``surface`` are required."""
 
-# Sidecar keys that may fill a row, beyond the manifest's own columns: they are
-# analysis settings (they reach the analysis and its cache key) but have no column.
-SIDECAR_EXTRAS = ("fps", "casing_length_mm")
+# Optional columns beyond the documented ones: analysis settings a lab may need per video.
+EXTRA_COLUMNS = ("fps", "casing_length_mm")
+
+SIDECAR_FILLS = ("surface", "direction", "incline_deg", "front_side", "fps")
+"""Fields a sidecar ``VIDEO.json`` fills when the row leaves them empty."""
+
+SCALE_COLUMNS = ("px_per_m", "marker_mm", "casing_length_mm")
 
 _DIRECTIONS = {
     "forward": 1, "fwd": 1, "+1": 1, "1": 1, "+": 1,
     "backward": -1, "bwd": -1, "-1": -1, "-": -1,
     "auto": 0, "both": 0, "bidirectional": 0, "": 0,
 }
+_NOT_CRAWLS = ("none", "static", "tilt", "slide")
 
 
 def parse_direction(value: Any) -> int:
     """``+1`` (forward), ``-1`` (backward) or ``0`` (auto: the analysis decides per stride).
 
-    Accepts ``forward``/``backward``/``auto`` (also ``both``), ``+1``/``-1`` and the
-    numbers 1 and -1. Raises :class:`ValueError` for anything else.
+    Accepts ``forward``/``backward``/``auto`` (also ``both``, ``bidirectional``),
+    ``+1``/``-1`` and the numbers 1 and -1. Raises :class:`ValueError` for anything
+    else (``none``, which marks a run that is not a crawl, is handled by
+    :func:`load_manifest`).
     """
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return 0
@@ -121,7 +135,13 @@ def _sidecar_path(video: Path) -> Path:
 
 
 def _read_sidecar(video: Path) -> dict[str, Any]:
-    """Manifest-like fields of the sidecar JSON of ``video`` ({} when there is none)."""
+    """The labelling fields of the sidecar JSON of ``video`` ({} when there is none).
+
+    Only :data:`SIDECAR_FILLS` are taken. The scale (px_per_m, marker,
+    casing_length_mm) is left to the analysis, which reads the sidecar itself and
+    chooses among the scales it holds; the report puts the sidecar's hash in the
+    cache key instead.
+    """
     path = _sidecar_path(video)
     if not path.is_file():
         return {}
@@ -131,20 +151,7 @@ def _read_sidecar(video: Path) -> dict[str, Any]:
         raise ValueError(f"sidecar {path.name} is not readable JSON ({error})") from None
     if not isinstance(data, Mapping):
         raise ValueError(f"sidecar {path.name} must hold a JSON object")
-    found: dict[str, Any] = {}
-    for key in ("surface", "direction", "incline_deg", "px_per_m", "front_side", *SIDECAR_EXTRAS):
-        if key in data and not isinstance(data[key], (Mapping, list)):
-            found[key] = data[key]
-    # The marker may be a bare size or a description {"size_mm": ..., ...}.
-    marker = data.get("marker_mm", data.get("marker"))
-    if isinstance(marker, Mapping):
-        marker = marker.get("size_mm", marker.get("marker_mm"))
-    if marker is not None and not isinstance(marker, (Mapping, list, bool)):
-        found["marker_mm"] = marker
-    # Geometry written by the renderer carries the casing length for scale.
-    geometry = data.get("geometry")
-    if "casing_length_mm" not in found and isinstance(geometry, Mapping) and "casing_length_mm" in geometry:
-        found["casing_length_mm"] = geometry["casing_length_mm"]
+    found = {k: data[k] for k in SIDECAR_FILLS if k in data and not isinstance(data[k], (Mapping, list))}
     if isinstance(found.get("surface"), str):
         found["surface"] = found["surface"].strip()
     return found
@@ -179,7 +186,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
 
     def value(key: str) -> Any:
         given = raw.get(key)
-        return sidecar.get(key) if _blank(given) else given
+        return sidecar.get(key) if _blank(given) and key in SIDECAR_FILLS else given
 
     parsers = {
         "direction": parse_direction,
@@ -191,6 +198,12 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         "fps": lambda v: _positive_float("fps", v),
         "casing_length_mm": lambda v: _positive_float("casing_length_mm", v),
     }
+    row["skip"] = None
+    direction_text = value("direction")
+    if isinstance(direction_text, str) and direction_text.strip().lower() in _NOT_CRAWLS:
+        # Tilt and slide tests share manifests with crawls (issue 7); they have no strides.
+        row["skip"] = f"direction {direction_text.strip()!r}: not a crawling run"
+        parsers.pop("direction")
     for key, parse in parsers.items():
         try:
             row[key] = parse(value(key))
@@ -286,8 +299,10 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
         0 = auto), ``incline_deg``, ``repeat``, ``px_per_m``, ``marker_mm``,
         ``front_side``, ``notes``, ``fps``, ``casing_length_mm`` (NaN or None where
         unknown) and ``error``: None for a usable row, else why it cannot be used
-        (missing video, bad value, unreadable sidecar). Columns the manifest has
-        beyond these are ignored with a warning.
+        (missing video, bad value, unreadable sidecar); ``skip``: None, or why
+        the row is not a crawl to analyse (direction ``none``). Columns the
+        manifest has beyond these are ignored with a warning. ``px_per_m``,
+        ``marker_mm`` and ``casing_length_mm`` are the row's own (never the sidecar's).
 
     Raises
     ------
@@ -312,7 +327,7 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
         raise InputError(f"manifest {path} must be a .csv or .toml file")
     if not rows:
         raise InputError(f"manifest {path} lists no experiments")
-    known = set(MANIFEST_COLUMNS) | set(SIDECAR_EXTRAS)
+    known = set(MANIFEST_COLUMNS) | set(EXTRA_COLUMNS)
     unknown = sorted({k for r in rows for k in r if k not in known and k != "_extra"})
     if unknown:
         warnings.warn(f"manifest {path.name}: ignoring unknown columns {', '.join(unknown)}", stacklevel=2)
@@ -331,6 +346,6 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
     for column in ("incline_deg", "px_per_m", "marker_mm", "fps", "casing_length_mm"):
         frame[column] = frame[column].astype("float64")
     # Text columns keep None (not NaN) for "unknown", so that tests like `if row["surface"]` work.
-    for column in ("video", "surface", "front_side", "error"):
+    for column in ("video", "surface", "front_side", "error", "skip"):
         frame[column] = pd.Series([r[column] for r in resolved], index=frame.index, dtype=object)
     return frame

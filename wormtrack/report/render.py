@@ -174,11 +174,11 @@ def render_html(
         parts.append("<p>None: every video was analysed.</p>")
     video_rows = [
         [r["name"], r["surface"] or "", r["status"], "" if r["strides"] is None or pd.isna(r["strides"]) else str(int(r["strides"])),
-         _fmt(r["elapsed_s"], 1, 1), "; ".join(r["warnings"]) if r["warnings"] else ""]
+         _fmt(r["elapsed_s"], 1, 1), "; ".join([*([r["note"]] if r.get("note") else []), *(r["warnings"] or [])])]
         for r in experiments.to_dict("records")
     ]
     parts += ["<h2>Videos</h2>",
-              _html_table(["Video", "Surface", "Status", "Strides", "Analysis (s)", "Warnings"], video_rows, left=3,
+              _html_table(["Video", "Surface", "Status", "Strides", "Analysis (s)", "Notes and warnings"], video_rows, left=3,
                           row_classes=["failed" if r[2] == "failed" else "" for r in video_rows]),
               "</body></html>"]
     return "\n".join(parts) + "\n"

@@ -16,7 +16,7 @@ import pandas as pd
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, save_json, save_text
-from wormtrack.report.aggregate import PAPER_COLUMNS, surface_table, with_paper_values
+from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
     default_jobs, execute, load_cached, save_result,
@@ -28,8 +28,11 @@ from wormtrack.strides import STRIDE_COLUMNS
 
 __all__ = ["Report", "run_report", "EXPERIMENT_COLUMNS"]
 
-EXPERIMENT_COLUMNS = ("row", "name", "video", "surface", "direction", "status", "strides", "elapsed_s", "error", "warnings")
-"""Columns of :attr:`Report.experiments`; ``status`` is ``analysed``, ``cached`` or ``failed``."""
+EXPERIMENT_COLUMNS = ("row", "name", "video", "surface", "direction", "status", "strides", "elapsed_s", "error", "warnings",
+                      "note")
+"""Columns of :attr:`Report.experiments`; ``status`` is ``analysed``, ``cached``, ``failed`` or
+``skipped`` (not a crawl: ``note`` says why); ``surface`` is the table's label (with the
+incline when the board is not level)."""
 
 
 @dataclass(frozen=True)
@@ -217,14 +220,22 @@ def run_report(
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output folder {out_dir} is a file")
-    analyze = analyze_experiment if analyze is None else analyze
+    if analyze is None:
+        analyze = analyze_experiment
+        if config is None:
+            from wormtrack.analyze import AnalysisConfig
+
+            # The same settings spelled two ways (None, or the defaults) share a cache key.
+            config = AnalysisConfig()
+        elif type(config).__name__ != "AnalysisConfig":
+            raise InputError(f"config must be a wormtrack.analyze.AnalysisConfig, not {type(config).__name__}")
     jobs = default_jobs() if jobs is None else jobs
     started = time.perf_counter()
 
     results: dict[str, ExperimentResult] = {}
     errors: dict[str, str] = {}
     experiments: dict[str, Experiment] = {}
-    hashes: dict[str, str] = {}
+    hashes: dict[str, dict[str, str | None]] = {}
     keys: dict[str, str] = {}
     tasks: list[_Task] = []
     bar = _progress(len(table_in), progress)
@@ -235,12 +246,17 @@ def run_report(
                 errors[name] = str(row["error"])
                 bar.update()
                 continue
+            if row.get("skip"):
+                bar.update()
+                continue
             experiment = Experiment.from_row(row)
             experiments[name] = experiment
+            sidecar = Path(experiment.video).with_suffix(".json")
             try:
-                hashes[name] = file_sha256(experiment.video)
+                hashes[name] = {"video": file_sha256(experiment.video),
+                                "sidecar": file_sha256(sidecar) if sidecar.is_file() else None}
             except OSError as error:
-                errors[name] = f"cannot read video {experiment.video}: {error.strerror or error}"
+                errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
                 bar.update()
                 continue
             keys[name] = cache_key(hashes[name], experiment, config, analyze)
@@ -255,7 +271,7 @@ def run_report(
             results[name] = result
             if result.ok:
                 save_result(out_dir / "videos" / name, result, key=keys[name], experiment=experiments[name],
-                            video_sha256=hashes[name], config=config)
+                            inputs=hashes[name], config=config)
             bar.update()
     finally:
         bar.close()
@@ -266,20 +282,23 @@ def run_report(
         name = row["name"]
         result = results.get(name)
         error = errors.get(name) or (result.error if result is not None else None)
-        if result is None and error is None:
+        skipped = row.get("skip") if error is None else None
+        if result is None and error is None and not skipped:
             error = "not analysed (interrupted)"
-        ok = error is None
+        ok = error is None and not skipped
+        label = group_label(row["surface"], row.get("incline_deg")) if row["surface"] else row["surface"]
         strides = result.strides if ok else None
         if ok and len(strides):
-            stride_parts.append(strides.assign(name=name, surface=row["surface"]))
+            stride_parts.append(strides.assign(name=name, surface=label))
         status_rows.append({
-            "row": int(row["row"]), "name": name, "video": row["video"], "surface": row["surface"],
+            "row": int(row["row"]), "name": name, "video": row["video"], "surface": label,
             "direction": int(row["direction"]) if row.get("direction") is not None else 0,
-            "status": "failed" if not ok else ("cached" if result.cached else "analysed"),
+            "status": "skipped" if skipped else "failed" if not ok else ("cached" if result.cached else "analysed"),
             "strides": int(len(strides)) if ok else None,
             "elapsed_s": float(result.elapsed_s) if result is not None else math.nan,
             "error": error,
             "warnings": list(result.warnings) if result is not None else [],
+            "note": skipped or "",
         })
         if ok and row.get("direction") in (1, -1) and len(strides) and not (strides["direction"] == row["direction"]).any():
             status_rows[-1]["warnings"].append(
@@ -290,7 +309,7 @@ def run_report(
                    else pd.DataFrame(columns=["name", "surface", *STRIDE_COLUMNS]))
     all_strides = all_strides[["name", "surface", *STRIDE_COLUMNS]]
 
-    surfaces = list(dict.fromkeys(s for s in table_in["surface"] if isinstance(s, str)))
+    surfaces = list(dict.fromkeys(s for s in experiment_table["surface"] if isinstance(s, str)))
     table = surface_table(all_strides.rename(columns={"name": "video"}), reference=ref, n_resamples=n_resamples,
                           confidence=confidence, seed=seed, surfaces=surfaces)
     if with_paper:
@@ -351,7 +370,9 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
         "manifest": str(manifest_path) if manifest_path else "(table)",
         "created (UTC)": record["created_utc"],
         "wormtrack": __version__,
-        "videos": f"{len(experiments)} ({int((experiments['status'] == 'cached').sum())} from cache, {n_failed} failed)",
+        "videos": f"{len(experiments)} ({int((experiments['status'] == 'cached').sum())} from cache, {n_failed} failed"
+                  + (f", {int((experiments['status'] == 'skipped').sum())} skipped" if (experiments["status"] == "skipped").any() else "")
+                  + ")",
         "strides": len(strides),
         "reference": row_label(*settings["reference"]) if settings["reference"] else "none",
     }
@@ -363,9 +384,9 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
         "provenance": record,
         "wall_s": wall_s,
         "videos": [
-            {**{k: r[k] for k in ("row", "name", "video", "surface", "status", "strides", "elapsed_s", "error", "warnings")},
+            {**{k: r[k] for k in ("row", "name", "video", "surface", "status", "strides", "elapsed_s", "error", "warnings", "note")},
              "strides": None if pd.isna(r["strides"]) else int(r["strides"]),
-             "folder": f"videos/{r['name']}" if r["status"] != "failed" else None}
+             "folder": f"videos/{r['name']}" if r["status"] in ("analysed", "cached") else None}
             for r in experiments.to_dict("records")
         ],
         "table": table.to_dict("records"),
