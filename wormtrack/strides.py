@@ -335,32 +335,38 @@ def detect_motion_events(
         table = _empty_events()
         table.attrs.update(noise_m=sigma, threshold_m=thr)
         return table
-    moving = np.zeros(n, dtype=bool)
+    moves = []
     for x in (back, front):
         d = np.full(n, np.nan)
         d[h:n - h] = x[2 * h:] - x[:n - 2 * h]
         with np.errstate(invalid="ignore"):
-            moving |= np.abs(d) > thr
+            moves.append(np.abs(d) > thr)
+    moving = moves[0] | moves[1]
     valid = np.isfinite(back) & np.isfinite(front)
     merge_gap = int(round(merge_gap_s * fps))
     rest_n = max(int(round(rest_window_s * fps)), 1)
     max_gap = int(round(max_gap_s * fps))
-    gaps = _runs(~valid)
+    # Gaps of each casing: (start, end, that casing's moving mask, its positions).
+    gaps = [(gs, ge, moves[c], x) for c, x in enumerate((back, front)) for gs, ge in _runs(~np.isfinite(x))]
 
-    def near(s: int, e: int, gs: int, ge: int) -> bool:
-        return s - h - 1 <= ge and gs <= e + h + 1
+    def touches(gs: int, ge: int, mask: np.ndarray) -> bool:
+        """Whether the casing moves right next to its own gap (its motion may go on inside)."""
+        return bool(mask[max(gs - h - 1, 0):min(ge + h + 2, n)].any())
+
+    def jump(x: np.ndarray, gs: int, ge: int, width: int) -> float:
+        return abs(_median(x, ge + 1, ge + 1 + width) - _median(x, gs - width, gs))
 
     intervals = _runs(moving)
-    for gs, ge in gaps:
-        if any(near(s, e, gs, ge) for s, e in intervals):
-            continue
-        jumps = [abs(_median(x, ge + 1, ge + 1 + rest_n) - _median(x, gs - rest_n, gs)) for x in (back, front)]
-        if any(np.isfinite(j) and j > thr for j in jumps):
-            intervals.append((gs, ge))
+    for gs, ge, mask, x in gaps:
+        if not touches(gs, ge, mask):
+            # A gap in a rest: its own interval if the casing's rest level changed across it.
+            j = jump(x, gs, ge, rest_n)
+            if np.isfinite(j) and j > thr:
+                intervals.append((gs, ge))
     grown = []
     for s, e in sorted(intervals):
-        for gs, ge in gaps:
-            if near(s, e, gs, ge):
+        for gs, ge, mask, _ in gaps:
+            if s - h - 1 <= ge and gs <= e + h + 1 and touches(gs, ge, mask):
                 s, e = min(s, gs), max(e, ge)
         grown.append((s, e))
     merged: list[list[int]] = []
@@ -369,12 +375,14 @@ def detect_motion_events(
             merged[-1][1] = max(merged[-1][1], e)
         else:
             merged.append([s, e])
-    # A gap longer than max_gap_s may hide whole strokes: what contains one stays unclassified.
+    # A gap longer than max_gap_s across which its casing moved may hide whole strokes:
+    # what contains one stays unclassified. One over a casing at rest hides nothing.
     long_gap = np.zeros(n, dtype=bool)
-    for x in (back, front):
-        for gs, ge in _runs(~np.isfinite(x)):
-            if ge - gs + 1 > max_gap:
-                long_gap[gs:ge + 1] = True
+    for gs, ge, mask, x in gaps:
+        j = jump(x, gs, ge, 3)
+        # 3 thresholds: a casing seen next to an occluder is often off by about one.
+        if ge - gs + 1 > max_gap and not (np.isfinite(j) and j <= 3 * thr and not touches(gs, ge, mask)):
+            long_gap[gs:ge + 1] = True
 
     def at_turn(x: np.ndarray, i: int) -> float:
         return _median(x, i - 1, i + 2)
@@ -400,8 +408,11 @@ def detect_motion_events(
         db = piece["end"][0] - piece["start"][0]
         df = piece["end"][1] - piece["start"][1]
         a, b = piece["i_start"], piece["i_end"]
-        if not (np.isfinite(db) and np.isfinite(df)) or long_gap[a:b + 1].any():
-            return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan")}
+        if not (np.isfinite(db) and np.isfinite(df)):
+            return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": float("inf")}
+        if long_gap[a:b + 1].any():
+            # Its net motion is known, not its course: unclassified, unless nothing moved.
+            return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": max(abs(db), abs(df))}
         mover = "front" if abs(df) >= abs(db) else "back"
         dm = df if mover == "front" else db
         kind = "extension" if df - db > 0 else "contraction"
@@ -414,7 +425,7 @@ def detect_motion_events(
     floor = max(3 * thr, minor_fraction * typical) if np.isfinite(typical) else 3 * thr
     events: list[dict] = []
     for p in pieces:
-        p["major"] = bool(p["kind"] == "" or p["amp"] >= floor)
+        p["major"] = bool(p["amp"] >= floor) if p["kind"] else bool(p["hidden"] >= floor)
         last = next((ev for ev in reversed(events) if ev["major"]), None) if p["major"] else None
         if last is not None and p["kind"] and last["kind"] == p["kind"]:
             # One stroke in several bursts: the minor motions between them fold in.

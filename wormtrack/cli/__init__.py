@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "synth",
     "mcap",
     "track",
+    "analyze",
     "report",
     "incline",
 )

@@ -1,0 +1,279 @@
+"""End-to-end robot analysis on short rendered clips with exact ground truth."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wormtrack.analyze import TRAJECTORY_COLUMNS, AnalysisConfig, analyze_video, load_sidecar
+from wormtrack.cli import main
+from wormtrack.errors import InputError
+from wormtrack.strides import STRIDE_COLUMNS
+
+SIZE = (512, 288)
+PX_PER_M = 1200.0
+DURATION_S = 7.5  # two complete strides, ending mid-stride (see tests/test_strides.py)
+
+
+def _render(folder: Path, name: str, *, direction: str = "forward", front_side: str = "right", camera=None, render=None) -> Path:
+    from wormtrack.synth import CameraConfig, RenderConfig, render_experiment, simulate_crawl
+
+    experiment = simulate_crawl("hdpe", direction, DURATION_S, front_side=front_side)
+    camera = CameraConfig(size=SIZE, px_per_m=PX_PER_M, **(camera or {}))
+    render = RenderConfig(**{"preset": "veryfast", **(render or {})})
+    return render_experiment(folder / f"{name}.mp4", experiment, camera, render, progress=False).video
+
+
+@pytest.fixture(scope="session")
+def clips(tmp_path_factory) -> dict[str, Path]:
+    """Three renders: clean; noisy, blurred, flickering, rolled, compressed and crossed by a hand; mirrored backward."""
+    folder = tmp_path_factory.mktemp("clips")
+    return {
+        "clean": _render(folder, "clean"),
+        "hard": _render(
+            folder, "hard", camera={"roll_deg": 4.0},
+            render={"noise_sigma": 3.0, "blur": 0.6, "blur_samples": 3, "flicker": 0.03, "occlusion_s": (4.0, 5.0), "crf": 24, "seed": 3},
+        ),
+        "backward": _render(folder, "backward", direction="backward", front_side="left"),
+    }
+
+
+@pytest.fixture(scope="session")
+def analyses(clips) -> dict[str, object]:
+    return {name: analyze_video(path) for name, path in clips.items()}
+
+
+def truth_of(video: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    stem = video.with_suffix("")
+    return pd.read_csv(f"{stem}_truth.csv"), pd.read_csv(f"{stem}_strides.csv")
+
+
+def displacement_errors(analysis, truth: pd.DataFrame) -> dict[str, tuple[float, float]]:
+    """Per casing: RMSE (m) over frames seen and not occluded, and the fraction of unoccluded frames seen."""
+    out = {}
+    merged = analysis.trajectory.merge(truth, on="frame", suffixes=("", "_true"))
+    for which in ("back", "front"):
+        unoccluded = merged[f"{which}_occluded"] == 0
+        seen = merged[f"{which}_ok"] == 1
+        error = (merged[f"{which}_x_m"] - merged[f"{which}_x_m_true"])[seen & unoccluded]
+        out[which] = (float(np.sqrt(np.mean(error ** 2))), float(seen[unoccluded].mean()))
+    return out
+
+
+def assert_strides_match(found: pd.DataFrame, truth: pd.DataFrame, fps: float = 30.0) -> None:
+    assert list(found.columns) == list(STRIDE_COLUMNS)
+    assert len(found) == len(truth)
+    assert list(found["direction"]) == list(truth["direction"])
+    assert found["length_m"].mean() == pytest.approx(truth["length_m"].mean(), rel=0.02)
+    assert abs(found["period_s"].mean() - truth["period_s"].mean()) < 1.0 / fps
+    assert np.all(np.abs(found["period_s"] - truth["period_s"].to_numpy()) < 1.0 / fps)
+
+
+@pytest.mark.parametrize("name, limit_m", [("clean", 0.1e-3), ("hard", 0.3e-3), ("backward", 0.1e-3)])
+def test_displacements_and_strides_match_truth(analyses, clips, name, limit_m):
+    analysis = analyses[name]
+    truth, strides = truth_of(clips[name])
+    for which, (rmse, seen) in displacement_errors(analysis, truth).items():
+        assert rmse <= limit_m, (which, rmse)
+        assert seen >= 0.99, (which, seen)
+    assert_strides_match(analysis.strides, strides)
+
+
+def test_trajectory_never_invents_values(analyses, clips):
+    analysis = analyses["hard"]
+    traj = analysis.trajectory
+    assert list(traj.columns[: len(TRAJECTORY_COLUMNS)]) == list(TRAJECTORY_COLUMNS)
+    truth, _ = truth_of(clips["hard"])
+    for which in ("back", "front"):
+        unseen = traj[f"{which}_ok"] == 0
+        assert traj.loc[unseen, f"{which}_x_m"].isna().all()
+        assert traj.loc[~unseen, f"{which}_x_m"].notna().all()
+        # The hand hides each casing for a few frames: those are reported unseen, not guessed.
+        hidden = truth.loc[truth[f"{which}_occluded"] == 1, "frame"]
+        assert unseen.sum() >= 1
+        assert set(traj.loc[unseen, "frame"]) <= set(hidden)
+    assert traj["cm_x_m"].isna().sum() == (traj["back_ok"].eq(0) | traj["front_ok"].eq(0)).sum()
+    # A stride's length is the advance of the centre of mass, forward positive.
+    assert np.all(analysis.strides["length_m"] > 0)
+
+
+def test_summary_records_settings_and_calibration(analyses, clips):
+    summary = analyses["clean"].summary
+    assert summary["calibration"]["method"] == "scale"
+    assert summary["calibration"]["source"] == "sidecar scale"
+    assert summary["calibration"]["px_per_m"] == PX_PER_M
+    assert summary["front_side"] == "right"
+    assert summary["surface"] == "hdpe"
+    assert summary["video"]["fps_used"] == 30.0
+    assert abs(summary["axis"]["elevation_deg"]) < 0.5  # a level board and a level camera
+    forward = summary["strides"]["forward"]
+    assert forward["n_strides"] == len(analyses["clean"].strides)
+    # The casing measures its true length (32 mm) through the sidecar's scale.
+    assert summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, abs=0.1)
+    assert analyses["backward"].summary["front_side"] == "left"
+    assert analyses["hard"].summary["axis"]["image_angle_deg"] == pytest.approx(4.0, abs=0.3)
+
+
+def test_scale_from_casing_length_and_marker(clips):
+    video = clips["clean"]
+    truth, _ = truth_of(video)
+    by_length = analyze_video(video, AnalysisConfig(casing_length_mm=32.0))
+    assert by_length.calibration.method == "length"
+    assert by_length.calibration.px_per_m == pytest.approx(PX_PER_M, rel=3e-3)
+    assert max(r for r, _ in displacement_errors(by_length, truth).values()) <= 0.2e-3
+    by_marker = analyze_video(video, AnalysisConfig(marker_mm=30.0))
+    assert by_marker.calibration.method == "marker"
+    assert by_marker.calibration.px_per_m == pytest.approx(PX_PER_M, rel=5e-3)
+
+
+def test_edges_and_incline(clips):
+    video = clips["clean"]
+    truth, _ = truth_of(video)
+    centre = max(r for r, _ in displacement_errors(analyze_video(video), truth).values())
+    left = analyze_video(video, AnalysisConfig(edge="left", incline_deg=7.5))
+    # One edge (the paper's choice) is noisier than the mean of both edges.
+    assert centre < max(r for r, _ in displacement_errors(left, truth).values()) <= 0.2e-3
+    assert left.summary["incline_deg"] == 7.5 and left.summary["incline_source"] == "given"
+    auto = analyze_video(video, AnalysisConfig(edge="centroid", incline_deg="auto"))
+    assert auto.summary["incline_source"] == "detected"
+    assert abs(auto.summary["incline_deg"]) < 0.5
+
+
+def test_cli_writes_every_output(clips, tmp_path, capsys):
+    out = tmp_path / "report"
+    code = main(["analyze", str(clips["clean"]), "--out", str(out), "--overlay", "--mcap", "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    for name in ("trajectory.csv", "strides.csv", "summary.json", "trajectory.png", "overlay.mp4", "results.mcap"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["provenance"]["inputs"]["video"]["sha256"]
+    assert summary["strides"]["forward"]["n_strides"] == 2
+    assert summary["strides"]["forward"]["length_m_std"] is not None
+    strides = pd.read_csv(out / "strides.csv")
+    _, truth = truth_of(clips["clean"])
+    assert_strides_match(strides, truth)
+    from wormtrack.video import probe_video
+
+    assert probe_video(out / "overlay.mp4").n_frames == probe_video(clips["clean"]).n_frames
+
+
+def test_cli_default_folder(clips, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["analyze", str(clips["backward"]), "--no-progress"]) == 0
+    assert (tmp_path / "reports" / "backward" / "strides.csv").is_file()
+    assert "backward: 2 strides" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------------------
+# Bad input: one line on stderr, exit code 2
+
+
+def _copy(video: Path, folder: Path, name: str, *, sidecar: str | None = "copy") -> Path:
+    target = folder / f"{name}.mp4"
+    shutil.copy(video, target)
+    if sidecar == "copy":
+        shutil.copy(video.with_suffix(".json"), target.with_suffix(".json"))
+    elif sidecar is not None:
+        target.with_suffix(".json").write_text(sidecar)
+    return target
+
+
+def _write(path: Path, frames: list[np.ndarray]) -> Path:
+    from wormtrack.video import write_video
+
+    return write_video(path, frames, 30.0)
+
+
+def _fails(args: list[str], capsys, match: str) -> None:
+    code = main([*args, "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert err.startswith("wormtrack: error:") and "\n" not in err, err
+    assert match in err, err
+
+
+def test_cli_missing_not_video_empty(tmp_path, capsys):
+    _fails(["analyze", str(tmp_path / "nothing.mp4"), "--px-per-m", "1000"], capsys, "not found")
+    text = tmp_path / "notes.mp4"
+    text.write_text("this is not a video\n" * 50)
+    _fails(["analyze", str(text), "--px-per-m", "1000"], capsys, "not a video")
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    _fails(["analyze", str(empty), "--px-per-m", "1000"], capsys, "empty")
+
+
+def test_cli_truncated_video(clips, tmp_path, capsys):
+    broken = tmp_path / "cut.mp4"
+    data = clips["clean"].read_bytes()
+    broken.write_bytes(data[: len(data) // 2])  # the index (moov) of this mp4 sits at its end
+    _fails(["analyze", str(broken), "--px-per-m", "1200"], capsys, "truncated")
+
+
+def test_cli_video_breaking_midway_keeps_frames_read(clips, tmp_path, capsys):
+    import av
+
+    from wormtrack.video import iter_frames
+
+    frames = [f.image for f in iter_frames(clips["clean"])]
+    whole = tmp_path / "whole.mp4"
+    # The index first (faststart), so that a cut file still announces all its frames.
+    with av.open(str(whole), "w", options={"movflags": "faststart"}) as container:
+        stream = container.add_stream("libx264", rate=30)
+        stream.width, stream.height, stream.pix_fmt = SIZE[0], SIZE[1], "yuv420p"
+        for image in frames:
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")))
+        container.mux(stream.encode())
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    out = tmp_path / "out"
+    code = main(["analyze", str(cut), "--px-per-m", "1200", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "wormtrack: warning:" in err and "broke off" in err
+    trajectory = pd.read_csv(out / "trajectory.csv")
+    assert 0.4 * len(frames) < len(trajectory) < len(frames)
+    assert json.loads((out / "summary.json").read_text())["tracking"]["complete"] is False
+
+
+def test_cli_no_colour_and_one_casing(tmp_path, capsys):
+    grey = np.full((120, 160, 3), 128, np.uint8)
+    _write(tmp_path / "grey.mp4", [grey] * 10)
+    _fails(["analyze", str(tmp_path / "grey.mp4"), "--px-per-m", "1000"], capsys, "no casing colour")
+    one = grey.copy()
+    one[50:80, 40:70] = (30, 200, 240)  # BGR yellow
+    _write(tmp_path / "one.mp4", [one] * 10)
+    _fails(["analyze", str(tmp_path / "one.mp4"), "--px-per-m", "1000"], capsys, "only one casing")
+
+
+def test_cli_sidecar_roi_scale(clips, tmp_path, capsys):
+    broken = _copy(clips["clean"], tmp_path, "broken", sidecar="{ not json")
+    _fails(["analyze", str(broken)], capsys, "unreadable sidecar")
+    wrong = _copy(clips["clean"], tmp_path, "wrong", sidecar=json.dumps({"px_per_m": -3, "note": "unknown keys are fine"}))
+    _fails(["analyze", str(wrong)], capsys, "px_per_m must be a positive number")
+    bare = _copy(clips["clean"], tmp_path, "bare", sidecar=None)
+    _fails(["analyze", str(bare)], capsys, "no scale")
+    _fails(["analyze", str(clips["clean"]), "--roi", "400,100,200,100"], capsys, "outside")
+    _fails(["analyze", str(clips["clean"]), "--roi", "1,2,3"], capsys, "ROI")
+    assert main(["analyze", str(clips["clean"]), "--px-per-m", "1", "--marker-mm", "30"]) == 2  # argparse: one scale
+    capsys.readouterr()
+
+
+def test_sidecar_reading(clips, tmp_path):
+    sidecar = load_sidecar(clips["clean"])
+    assert sidecar["px_per_m"] == PX_PER_M and sidecar["front_side"] == "right" and sidecar["marker"]["side_mm"] == 30.0
+    assert load_sidecar(tmp_path / "none.mp4") is None
+    odd = tmp_path / "odd.mp4"
+    odd.with_suffix(".json").write_text(json.dumps([1, 2]))
+    with pytest.raises(InputError, match="JSON object"):
+        load_sidecar(odd)
+    with pytest.raises(InputError, match="one scale"):
+        AnalysisConfig(px_per_m=1000.0, casing_length_mm=32.0)
+    with pytest.raises(InputError, match="front_side"):
+        AnalysisConfig(front_side="up")

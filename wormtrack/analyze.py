@@ -1,0 +1,809 @@
+"""Robot analysis: a video of the crawling robot -> calibrated casing trajectories and strides.
+
+The pipeline of :func:`analyze_video` (``wormtrack analyze``):
+
+1. settings: the :class:`AnalysisConfig`, with defaults from the sidecar ``VIDEO.json``
+   beside the video when there is one (:func:`load_sidecar`);
+2. acquisition: the casings' colour is learnt from the first frames (a yellow prior,
+   :func:`wormtrack.track.learn_color`), the two casings found, and the line through
+   them gives a first travel axis in the image (a rolled camera is handled here);
+3. tracking: :func:`wormtrack.track.track_targets` follows both casings, measuring each
+   one's rear and front edges along that axis from a soft, colour-linear mask
+   (sub-pixel); the back/front identity comes from the front side. Frames where a
+   casing's length or area departs from its usual value (a hand over it, a merge) are
+   flagged as not seen;
+4. calibration (:mod:`wormtrack.calibrate`): a given scale, an ArUco ``DICT_4X4_50``
+   marker (a homography of the surface plane, which also undoes perspective) or the
+   known casing length;
+5. trajectories: each casing's reference point (by default the middle of its two
+   edges, see :class:`AnalysisConfig` ``edge``) is mapped to metres, the travel axis
+   re-estimated there from all the positions, and positions along it (forward = back
+   to front casing) become displacements from the first frame in which each casing
+   is seen;
+6. strides: :func:`wormtrack.strides.segment_strides` on the two trajectories.
+
+Nothing is invented: a frame where a casing is not seen is NaN with ``ok = 0``.
+
+References
+----------
+Ge et al. (2019), section 6 (the paper tracked the casings' left edges with OpenCV),
+figure 11 (displacements of both casings) and table 2 (strides).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from wormtrack.calibrate import Calibration, estimate_travel_axis
+from wormtrack.errors import InputError, check_all
+from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, segment_strides, summarize_strides
+from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
+from wormtrack.video import VideoInfo, iter_frames, probe_video
+
+__all__ = [
+    "AnalysisConfig",
+    "Analysis",
+    "TRAJECTORY_COLUMNS",
+    "SIDECAR_KEYS",
+    "load_sidecar",
+    "analyze_video",
+    "save_analysis",
+    "plot_trajectory",
+]
+
+TRAJECTORY_COLUMNS = ("frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok")
+"""The columns of ``trajectory.csv`` every consumer can rely on (extra ones follow them)."""
+
+SIDECAR_KEYS = ("fps", "px_per_m", "front_side", "surface", "marker", "casing_length_mm", "incline_deg")
+"""Keys of ``VIDEO.json`` the analysis uses; any other key is ignored."""
+
+Edge = Literal["centre", "rear", "front", "left", "right", "centroid"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisConfig:
+    """Settings of :func:`analyze_video`; ``None`` means "from the sidecar, else the default".
+
+    Parameters
+    ----------
+    px_per_m, marker_mm, casing_length_mm : float, optional
+        The scale, at most one of: pixels per metre on the surface plane; the side of
+        an ArUco ``DICT_4X4_50`` marker lying in that plane, mm; or the length of one
+        yellow casing along the travel axis, mm.
+    front_side : {"right", "left"}, optional
+        Image side the robot's front casing is on (default right).
+    surface : str, optional
+        Name of the surface, recorded in the summary.
+    color : str, optional
+        Casing colour for :meth:`wormtrack.track.ColorModel.parse`; default
+        ``"auto:yellow"`` (learnt from the video among yellowish hues).
+    roi : (x, y, w, h) or "X,Y,W,H", optional
+        Look for the casings only inside this rectangle.
+    fps : float, optional
+        True frame rate (slow-motion footage); times become frame / fps.
+    start_s, end_s : float, optional
+        Time span to analyse, s.
+    incline_deg : float or "auto", optional
+        Board angle (forward uphill positive), recorded for the reports and fits
+        (issue 7: crawling on a slope). Positions are always measured along the
+        direction the casings move in, i.e. along the board. ``"auto"`` takes the
+        angle of that direction above the calibrated frame's horizontal (meaningful
+        with a level marker or a level camera).
+    overlay, mcap : bool
+        :func:`save_analysis` also writes ``overlay.mp4`` / ``results.mcap``.
+    edge : {"centre", "rear", "front", "left", "right", "centroid"}
+        Which point of each casing is followed: the middle of its rear and front edges
+        along the axis (default: both edges averaged, the most precise), one edge
+        (the paper followed the left edges), or the soft-mask centroid.
+    pixel_aspect : float, optional
+        Pixel width/height for a scale calibration; default the container's.
+    m_back, m_front : float
+        Masses of the two ends for the centre of mass, kg.
+    use_sidecar : bool
+        Read ``VIDEO.json`` beside the video for defaults.
+    max_length_change : float
+        A casing whose length along the axis departs from its median by more than
+        this fraction is taken as not seen in that frame (partly hidden, or merged
+        with something yellow). Motion blur shortens a fast casing's mask by up to
+        ~25 % (measured on renders with an exposure of 0.6 frame), hence 0.3.
+    margin_px : int
+        Soft-mask margin of the tracker (:class:`wormtrack.track.TrackConfig`).
+    progress : bool, optional
+        Progress bar (default: on a terminal, for videos longer than 5 s).
+    """
+
+    px_per_m: float | None = None
+    marker_mm: float | None = None
+    casing_length_mm: float | None = None
+    front_side: Literal["right", "left"] | None = None
+    surface: str | None = None
+    color: str | None = None
+    roi: tuple[int, int, int, int] | str | None = None
+    fps: float | None = None
+    start_s: float | None = None
+    end_s: float | None = None
+    incline_deg: float | Literal["auto"] | None = None
+    overlay: bool = False
+    mcap: bool = False
+    edge: Edge = "centre"
+    pixel_aspect: float | None = None
+    m_back: float = 0.2
+    m_front: float = 0.2
+    use_sidecar: bool = True
+    max_length_change: float = 0.3
+    margin_px: int = 3
+    progress: bool | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "roi", parse_roi(self.roi))
+
+        def positive(name: str) -> str | None:
+            value = getattr(self, name)
+            if value is None:
+                return None
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+            return None if ok else f"{name} must be a positive number, not {value!r}"
+
+        scales = [n for n in ("px_per_m", "marker_mm", "casing_length_mm") if getattr(self, n) is not None]
+        incline = self.incline_deg
+        incline_ok = incline is None or incline == "auto" or (
+            isinstance(incline, (int, float)) and math.isfinite(incline) and -60 < incline < 60
+        )
+        problems = [positive(n) for n in ("px_per_m", "marker_mm", "casing_length_mm", "fps", "pixel_aspect", "m_back", "m_front")]
+        problems += [
+            None if len(scales) <= 1 else f"give one scale, not {' and '.join(scales)}",
+            None if self.front_side in (None, "right", "left") else f"front_side must be 'right' or 'left', not {self.front_side!r}",
+            None if self.edge in ("centre", "rear", "front", "left", "right", "centroid") else f"unknown edge {self.edge!r}",
+            None if self.start_s is None or (math.isfinite(self.start_s) and self.start_s >= 0) else f"start_s must be >= 0, not {self.start_s}",
+            None if self.start_s is None or self.end_s is None or self.end_s > self.start_s
+            else f"end_s ({self.end_s}) must be after start_s ({self.start_s})",
+            None if incline_ok else f"incline_deg must be a number in (-60, 60) or 'auto', not {incline!r}",
+            None if 0 < self.max_length_change < 1 else "max_length_change must lie in (0, 1)",
+        ]
+        check_all(problems, context="analysis settings")
+        if self.color is not None:
+            ColorModel.parse(self.color)
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """Result of :func:`analyze_video`.
+
+    Attributes
+    ----------
+    trajectory : DataFrame
+        :data:`TRAJECTORY_COLUMNS` (displacements along the travel axis, m, forward
+        positive; NaN and ok = 0 where a casing was not seen) followed by the image
+        position of each casing's tracked point, ``back_x_px, back_y_px, front_x_px,
+        front_y_px``, and its length along the axis, ``back_length_px,
+        front_length_px``.
+    strides : DataFrame
+        :data:`wormtrack.strides.STRIDE_COLUMNS`.
+    summary : dict
+        Video metadata, settings, calibration, axis, tracking quality, per-direction
+        stride statistics, warnings (what ``summary.json`` holds, less provenance).
+    calibration : Calibration
+    events : DataFrame
+        The strokes found by :func:`wormtrack.strides.detect_motion_events`.
+    video : VideoInfo
+    config : AnalysisConfig
+        The settings after the sidecar's defaults were applied.
+    """
+
+    trajectory: pd.DataFrame
+    strides: pd.DataFrame
+    summary: dict
+    calibration: Calibration
+    events: pd.DataFrame = field(repr=False)
+    video: VideoInfo = field(repr=False)
+    config: AnalysisConfig = field(repr=False)
+
+    def plot(self, *, zoom_s: tuple[float, float] | None = None):
+        """The figure-11 view; see :func:`plot_trajectory`."""
+        return plot_trajectory(self.trajectory, self.strides, zoom_s=zoom_s, title=self.video.path.name)
+
+
+# ---------------------------------------------------------------------------------
+# Sidecar
+
+
+def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
+    """The settings in ``VIDEO.json`` beside ``VIDEO.*``, or None when there is none.
+
+    Returns only :data:`SIDECAR_KEYS` that are present and not null, checked:
+    ``fps``, ``px_per_m``, ``casing_length_mm`` positive numbers, ``front_side`` right
+    or left, ``marker`` an object with a positive ``side_mm`` (and optionally ``id``),
+    ``incline_deg`` a number, ``surface`` a string. Other keys are ignored.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or parsed, is not a JSON object, or holds a bad value
+        for a key it uses (the message names the file).
+    """
+    path = Path(video).with_suffix(".json")
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        reason = error.msg if isinstance(error, json.JSONDecodeError) else str(error)
+        raise InputError(f"unreadable sidecar {path.name}: {reason}; fix it, or move it away to analyse without it") from None
+    if not isinstance(data, dict):
+        raise InputError(f"unreadable sidecar {path.name}: expected a JSON object, got {type(data).__name__}")
+    out: dict[str, Any] = {}
+    problems = []
+
+    def number(key: str, value: Any, *, positive: bool) -> float | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (positive and value <= 0):
+            problems.append(f"{key} must be a {'positive ' if positive else ''}number, not {value!r}")
+            return None
+        return float(value)
+
+    for key in SIDECAR_KEYS:
+        value = data.get(key)
+        if value is None:
+            continue
+        if key in ("fps", "px_per_m", "casing_length_mm"):
+            out[key] = number(key, value, positive=True)
+        elif key == "incline_deg":
+            out[key] = number(key, value, positive=False)
+        elif key == "front_side":
+            if value not in ("right", "left"):
+                problems.append(f"front_side must be 'right' or 'left', not {value!r}")
+            out[key] = value
+        elif key == "surface":
+            out[key] = str(value)
+        elif key == "marker":
+            if not isinstance(value, dict):
+                problems.append(f"marker must be an object with side_mm, not {value!r}")
+                continue
+            side = number("marker.side_mm", value.get("side_mm"), positive=True)
+            marker_id = value.get("id")
+            if marker_id is not None and (isinstance(marker_id, bool) or not isinstance(marker_id, int) or not 0 <= marker_id < 50):
+                problems.append(f"marker.id must be an integer 0-49 (DICT_4X4_50), not {marker_id!r}")
+                marker_id = None
+            out[key] = {"side_mm": side, "id": marker_id}
+    check_all(problems, context=f"sidecar {path.name}")
+    out["_path"] = str(path)
+    return out
+
+
+def _with_sidecar(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> tuple[AnalysisConfig, dict[str, Any]]:
+    """Fill the config's unset fields from the sidecar; return it and where the scale came from."""
+    if not sidecar:
+        return config, {}
+    changes: dict[str, Any] = {}
+    for key in ("fps", "front_side", "surface"):
+        if getattr(config, key) is None and key in sidecar:
+            changes[key] = sidecar[key]
+    if config.incline_deg is None and "incline_deg" in sidecar:
+        changes["incline_deg"] = sidecar["incline_deg"]
+    given_scale = any(getattr(config, k) is not None for k in ("px_per_m", "marker_mm", "casing_length_mm"))
+    return dataclasses.replace(config, **changes), ({} if given_scale else sidecar)
+
+
+# ---------------------------------------------------------------------------------
+# The analysis
+
+
+def _first_frames(path: Path, config: AnalysisConfig, n: int) -> list[np.ndarray]:
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
+    images = []
+    try:
+        for frame in frames:
+            images.append(frame.image)
+            if len(images) >= n:
+                break
+    finally:
+        frames.close()
+    return images
+
+
+def _acquire(images: list[np.ndarray], config: AnalysisConfig, name: str) -> tuple[ColorModel, np.ndarray]:
+    """The casings' colour model and the image direction from the back to the front casing."""
+    spec = ColorModel.parse(config.color or "auto:yellow")
+    if spec.auto:
+        try:
+            color = learn_color(images, 2, prior=None if spec.name == "auto" else spec, roi=config.roi)
+        except InputError:
+            # Not two compact blobs of the colour: count what the prior's own box finds.
+            prior = spec if spec.name != "auto" else ColorModel.preset("yellow")
+            found = max((len([b for b in detect_blobs(im, ColorModel(prior.lo, prior.hi, name=prior.name.split(":")[-1]),
+                                                      roi=config.roi) if b.hard_area_px >= 30]) for im in images), default=0)
+            if found == 0:
+                raise InputError(
+                    f"{name}: no casing colour found in the first frames (looked for {spec.name}); "
+                    "give --color (e.g. yellow or H1,S1,V1:H2,S2,V2) or an --roi around the robot"
+                ) from None
+            if found == 1:
+                raise InputError(
+                    f"{name}: only one casing visible in the first frames; both yellow casings must be in view "
+                    "(check --roi, --start)"
+                ) from None
+            raise InputError(
+                f"{name}: could not learn the casings' colour in the first frames; give --color explicitly "
+                "(e.g. yellow or H1,S1,V1:H2,S2,V2) or an --roi around the robot"
+            ) from None
+    else:
+        color = spec
+    best = None
+    for image in images:
+        blobs = detect_blobs(image, color, roi=config.roi)
+        if not blobs:
+            continue
+        if best is None or len(blobs) > len(best):
+            best = blobs
+        if len(blobs) >= 2:
+            break
+    if not best:
+        raise InputError(f"{name}: no {color.name} casing (HSV {color.spec}) in the first frames; check --color and --roi")
+    if len(best) < 2 or best[1].area_px < 0.3 * best[0].area_px:
+        raise InputError(f"{name}: only one casing visible in the first frames; both casings must be in view (check --roi, --start)")
+    a, b = best[0], best[1]
+    left, right = (a, b) if a.x_px <= b.x_px else (b, a)
+    back, front = (left, right) if config.front_side != "left" else (right, left)
+    u = np.array([front.x_px - back.x_px, front.y_px - back.y_px])
+    return color, u / np.hypot(*u)
+
+
+def _quality(length: np.ndarray, ok: np.ndarray, limit: float, *, guard: float = 0.02) -> np.ndarray:
+    """Frames in which the casing looks like itself: its length along the axis near the median.
+
+    Next to a frame where it was lost, a casing is usually half covered by whatever
+    hid it: there the length must be within ``guard`` of the median (two frames deep).
+    """
+    good = ok & np.isfinite(length)
+    if good.sum() < 3:
+        return good
+    l_med = np.median(length[good])
+    with np.errstate(invalid="ignore"):
+        deviation = np.abs(length / l_med - 1.0)
+    good &= deviation <= limit
+    for _ in range(2):
+        lost = ~good
+        beside = np.zeros_like(lost)
+        beside[1:] |= lost[:-1]
+        beside[:-1] |= lost[1:]
+        good &= ~(beside & (deviation > guard))
+    return good
+
+
+def _calibrate(
+    path: Path,
+    config: AnalysisConfig,
+    sidecar_scale: dict[str, Any],
+    info: VideoInfo,
+    lengths_px: np.ndarray,
+    axis: np.ndarray,
+) -> tuple[Calibration, str]:
+    """The calibration the settings ask for, and a word on where it came from."""
+    aspect = config.pixel_aspect if config.pixel_aspect is not None else info.sample_aspect
+    if config.px_per_m is not None:
+        return Calibration.from_scale(config.px_per_m, pixel_aspect=aspect), "given scale"
+    if config.marker_mm is not None:
+        return Calibration.from_marker(path, config.marker_mm / 1000.0), "given marker"
+    if config.casing_length_mm is not None:
+        return _from_casings(lengths_px, config.casing_length_mm, axis, aspect, path), "given casing length"
+    # A sidecar's scale wins over its marker: a homography from a marker a few tens of
+    # pixels wide extrapolates its corner errors (~0.05 px) into errors of 1-9 mm across
+    # a 640 px frame (measured on renders), while a stated scale is exact on the plane.
+    if "px_per_m" in sidecar_scale:
+        return Calibration.from_scale(sidecar_scale["px_per_m"], pixel_aspect=aspect), "sidecar scale"
+    marker = sidecar_scale.get("marker")
+    if marker and marker.get("side_mm"):
+        try:
+            return Calibration.from_marker(path, marker["side_mm"] / 1000.0, marker_id=marker.get("id")), "sidecar marker"
+        except InputError as error:
+            if "casing_length_mm" not in sidecar_scale:
+                raise
+            warnings.warn(f"{path.name}: the sidecar's marker was not usable ({error}); using its casing length", stacklevel=3)
+    if "casing_length_mm" in sidecar_scale:
+        return _from_casings(lengths_px, sidecar_scale["casing_length_mm"], axis, aspect, path), "sidecar casing length"
+    raise InputError(
+        f"no scale for {path.name}: give --px-per-m, --marker-mm (an ArUco DICT_4X4_50 marker in view) "
+        "or --casing-length-mm, or put px_per_m / marker / casing_length_mm in its sidecar JSON"
+    )
+
+
+def _from_casings(lengths_px: np.ndarray, length_mm: float, axis: np.ndarray, aspect: float, path: Path) -> Calibration:
+    values = lengths_px[np.isfinite(lengths_px)]
+    if values.size < 3:
+        raise InputError(f"{path.name}: too few frames with a fully visible casing to calibrate from its length")
+    return Calibration.from_length(float(np.median(values)), length_mm / 1000.0, axis=axis, pixel_aspect=aspect)
+
+
+def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None) -> Analysis:
+    """Track both casings of the robot in a video and segment its strides.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The video. A sidecar ``VIDEO.json`` beside it supplies defaults (see
+        :func:`load_sidecar`) unless ``config.use_sidecar`` is False.
+    config : AnalysisConfig, optional
+        Settings; those given win over the sidecar's.
+
+    Returns
+    -------
+    Analysis
+
+    Warns
+    -----
+    UserWarning
+        The video broke off mid-way (results cover the frames read); no complete stride
+        found; the given incline disagrees with the one seen; a casing was lost often.
+
+    Raises
+    ------
+    VideoError
+        Missing file, not a video, no frames.
+    InputError
+        No scale anywhere, bad settings, an unreadable sidecar, an ROI outside the frame,
+        no casing colour found, only one casing visible.
+
+    Examples
+    --------
+    >>> result = analyze_video("hdpe_forward.mp4", AnalysisConfig(px_per_m=2500))  # doctest: +SKIP
+    >>> result.strides.groupby("direction")["length_m"].mean()  # doctest: +SKIP
+    """
+    config = config or AnalysisConfig()
+    if not isinstance(config, AnalysisConfig):
+        raise InputError(f"config must be an AnalysisConfig, not {type(config).__name__}")
+    path = Path(path)
+    info = probe_video(path)
+    sidecar = load_sidecar(path) if config.use_sidecar else None
+    config, sidecar_scale = _with_sidecar(config, sidecar)
+    has_scale = any(getattr(config, k) is not None for k in ("px_per_m", "marker_mm", "casing_length_mm")) or any(
+        k in sidecar_scale for k in ("px_per_m", "marker", "casing_length_mm")
+    )
+    if not has_scale:
+        _calibrate(path, config, {}, info, np.array([]), np.array([1.0, 0.0]))  # raises the "no scale" error
+    front_side = config.front_side or "right"
+    config = dataclasses.replace(config, front_side=front_side)
+    track_config = TrackConfig(n_targets=2, color="yellow", roi=config.roi, start_s=config.start_s, end_s=config.end_s,
+                               fps=config.fps, margin_px=config.margin_px)
+    track_config.check_video(info)
+
+    images = _first_frames(path, config, 5)
+    if not images:
+        raise InputError(f"{path.name}: no frames in the selected span")
+    color, axis0 = _acquire(images, config, path.name)
+    track_config = dataclasses.replace(track_config, color=color, extent_axis=(float(axis0[0]), float(axis0[1])))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        tracks = track_targets(path, track_config, progress=config.progress)
+    notes = [str(w.message) for w in caught]
+    for note in notes:
+        warnings.warn(note, stacklevel=2)
+
+    # Targets are numbered by image x when first seen together.
+    wide = {}
+    for target, rows in tracks.groupby("target"):
+        wide[int(target)] = rows.set_index("frame").sort_index()
+    left_id, right_id = 0, 1
+    if wide[0]["x_px"].dropna().median() > wide[1]["x_px"].dropna().median():
+        left_id, right_id = 1, 0
+    ids = {"back": left_id, "front": right_id} if front_side == "right" else {"back": right_id, "front": left_id}
+    frames = wide[0].index.to_numpy()
+    t_s = wide[0]["t_s"].to_numpy()
+
+    u0 = axis0
+    per: dict[str, dict[str, np.ndarray]] = {}
+    for which, target in ids.items():
+        rows = wide[target]
+        ok = rows["ok"].to_numpy().astype(bool)
+        lo, hi = rows["lo_px"].to_numpy(), rows["hi_px"].to_numpy()
+        length = hi - lo
+        good = _quality(length, ok, config.max_length_change)
+        cx, cy = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
+        s_c = cx * u0[0] + cy * u0[1]
+        if config.edge == "centroid":
+            s_ref = s_c
+        else:
+            leftward = u0[0] < 0  # the axis points back -> front; "left" is the image's
+            pick = {"centre": 0.5 * (lo + hi), "rear": lo, "front": hi,
+                    "left": hi if leftward else lo, "right": lo if leftward else hi}
+            s_ref = pick[config.edge]
+        px = np.where(good, cx + (s_ref - s_c) * u0[0], np.nan)
+        py = np.where(good, cy + (s_ref - s_c) * u0[1], np.nan)
+        per[which] = {"ok": good, "x_px": px, "y_px": py, "length_px": np.where(good, length, np.nan), "seen": ok}
+
+    n_frames = len(frames)
+    for which in ("back", "front"):
+        seen = per[which]["ok"].mean() if n_frames else 0.0
+        if per[which]["seen"].sum() == 0:
+            raise InputError(f"{path.name}: only one casing visible (the {which} casing was never found); check --roi and --front")
+        if seen < 0.5:
+            warnings.warn(f"{path.name}: the {which} casing was seen in only {100 * seen:.0f} % of the frames", stacklevel=2)
+
+    lengths = np.concatenate([per["back"]["length_px"], per["front"]["length_px"]])
+    calibration, scale_source = _calibrate(path, config, sidecar_scale, info, lengths, u0)
+
+    metric = {}
+    for which in ("back", "front"):
+        mx, my = calibration.to_metres(per[which]["x_px"], per[which]["y_px"])
+        metric[which] = np.column_stack([mx, my])
+    both = np.vstack([metric["back"], metric["front"]])
+    if np.isfinite(both).all(axis=1).sum() < 2:
+        raise InputError(f"{path.name}: the casings were too rarely seen to measure anything")
+    forward_hint = np.nanmean(metric["front"], axis=0) - np.nanmean(metric["back"], axis=0)
+    origin, axis_m = estimate_travel_axis(both, toward=forward_hint)
+    along = {w: (metric[w] - origin) @ axis_m for w in ("back", "front")}
+    start_positions = {}
+    for which in ("back", "front"):
+        valid = np.flatnonzero(np.isfinite(along[which]))
+        start_positions[which] = float(along[which][valid[0]])
+    # Elevation of the forward direction above the calibrated frame's horizontal
+    # (metric y points down like the image's for a scale, down the marker otherwise).
+    elevation_deg = math.degrees(math.atan2(-axis_m[1], abs(axis_m[0])))
+    incline = config.incline_deg
+    incline_source = "given" if incline is not None else None
+    if incline == "auto":
+        incline, incline_source = elevation_deg, "detected"
+    elif incline is not None and calibration.method == "marker" and abs(float(incline) - elevation_deg) > 2.0:
+        warnings.warn(
+            f"{path.name}: incline {float(incline):.1f} deg given, but the casings move {elevation_deg:.1f} deg above "
+            "the marker's horizontal; positions are measured along the direction of motion",
+            stacklevel=2,
+        )
+
+    back_x = along["back"] - start_positions["back"]
+    front_x = along["front"] - start_positions["front"]
+    total = config.m_back + config.m_front
+    trajectory = pd.DataFrame({
+        "frame": frames.astype("int64"),
+        "t_s": t_s,
+        "back_x_m": back_x,
+        "front_x_m": front_x,
+        "cm_x_m": (config.m_back * back_x + config.m_front * front_x) / total,
+        "back_ok": per["back"]["ok"].astype("int64"),
+        "front_ok": per["front"]["ok"].astype("int64"),
+        "back_x_px": per["back"]["x_px"],
+        "back_y_px": per["back"]["y_px"],
+        "front_x_px": per["front"]["x_px"],
+        "front_y_px": per["front"]["y_px"],
+        "back_length_px": per["back"]["length_px"],
+        "front_length_px": per["front"]["length_px"],
+    })
+    fps_used = config.fps or info.fps
+    events = detect_motion_events(trajectory, fps=fps_used)
+    with warnings.catch_warnings(record=True) as stride_notes:
+        warnings.simplefilter("always")
+        strides = segment_strides(trajectory, fps=fps_used, m_back=config.m_back, m_front=config.m_front, events=events)
+    for note in stride_notes:
+        notes.append(str(note.message))
+        warnings.warn(f"{path.name}: {note.message}", stacklevel=2)
+
+    duration = float(t_s[-1] - t_s[0]) if n_frames > 1 else 0.0
+    cm = trajectory["cm_x_m"].to_numpy()
+    cm_valid = np.flatnonzero(np.isfinite(cm))
+    net = float(cm[cm_valid[-1]] - cm[cm_valid[0]]) if cm_valid.size >= 2 else float("nan")
+    net_time = float(t_s[cm_valid[-1]] - t_s[cm_valid[0]]) if cm_valid.size >= 2 else float("nan")
+    summary = {
+        "video": {
+            "path": str(info.path),
+            "name": info.path.name,
+            "fps_container": info.fps,
+            "fps_used": fps_used,
+            "width": info.width,
+            "height": info.height,
+            "n_frames": info.n_frames,
+            "duration_s": info.duration_s,
+            "codec": info.codec,
+            "sample_aspect": info.sample_aspect,
+        },
+        "sidecar": sidecar.get("_path") if sidecar else None,
+        "settings": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("progress",)},
+        "surface": config.surface,
+        "front_side": front_side,
+        "incline_deg": None if incline is None else float(incline),
+        "incline_source": incline_source,
+        "calibration": {**calibration.to_dict(), "source": scale_source},
+        "axis": {
+            "image_direction": [float(v) for v in u0],
+            "image_angle_deg": math.degrees(math.atan2(-u0[1], u0[0])),
+            "metric_direction": [float(v) for v in axis_m],
+            "elevation_deg": elevation_deg,
+            "origin_m": [float(v) for v in origin],
+        },
+        "tracking": {
+            "color": {"name": color.name, "hsv": color.spec},
+            "edge": config.edge,
+            "frames_analysed": int(n_frames),
+            "complete": not any("broke off" in n for n in notes),
+            "back_fraction_seen": float(per["back"]["ok"].mean()) if n_frames else 0.0,
+            "front_fraction_seen": float(per["front"]["ok"].mean()) if n_frames else 0.0,
+            "back_start_along_m": start_positions["back"],
+            "front_start_along_m": start_positions["front"],
+            "casing_length_px": float(np.nanmedian(lengths)) if np.isfinite(lengths).any() else None,
+            "casing_length_mm": float(np.nanmedian(lengths)) / calibration.px_per_m * 1000.0 if np.isfinite(lengths).any() else None,
+            "noise_m": events.attrs.get("noise_m"),
+            "motion_threshold_m": events.attrs.get("threshold_m"),
+            "full_frame_searches": int(tracks.attrs.get("full_searches", 0)),
+        },
+        "motion": {
+            "duration_s": duration,
+            "net_cm_displacement_m": net,
+            "mean_cm_speed_m_s": net / net_time if net_time and math.isfinite(net_time) and net_time > 0 else float("nan"),
+            "n_strokes": int(events["major"].sum()) if len(events) else 0,
+        },
+        "strides": summarize_strides(strides),
+        "n_strides": int(len(strides)),
+        "warnings": notes,
+    }
+    return Analysis(trajectory, strides, summary, calibration, events, info, config)
+
+
+# ---------------------------------------------------------------------------------
+# Outputs
+
+
+def save_analysis(
+    analysis: Analysis,
+    out_dir: str | os.PathLike,
+    *,
+    overlay: bool | None = None,
+    mcap: bool | None = None,
+) -> dict[str, Path]:
+    """Write ``trajectory.csv``, ``strides.csv``, ``summary.json``, ``trajectory.png`` (and
+    ``overlay.mp4``, ``results.mcap``) into ``out_dir``, each atomically.
+
+    ``overlay`` / ``mcap`` default to the analysis' config. Returns the paths written.
+    """
+    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+
+    out = Path(out_dir)
+    config = analysis.config
+    overlay = config.overlay if overlay is None else overlay
+    mcap = config.mcap if mcap is None else mcap
+    files: dict[str, Path] = {}
+    files["trajectory.csv"] = save_csv(out / "trajectory.csv", analysis.trajectory)
+    files["strides.csv"] = save_csv(out / "strides.csv", analysis.strides[list(STRIDE_COLUMNS)])
+    files["trajectory.png"] = save_figure(out / "trajectory.png", analysis.plot())
+    if overlay:
+        files["overlay.mp4"] = write_overlay(analysis, out / "overlay.mp4")
+    if mcap:
+        try:
+            from wormtrack.mcap_io import save_results_mcap
+        except ImportError:  # pragma: no cover - mcap_io ships with the package
+            warnings.warn("wormtrack.mcap_io is not available: results.mcap not written", stacklevel=2)
+        else:
+            metadata = {"video": analysis.video.path.name, "calibration": analysis.summary["calibration"]["method"],
+                        "px_per_m": analysis.calibration.px_per_m, "front_side": analysis.summary["front_side"]}
+            files["results.mcap"] = save_results_mcap(out / "results.mcap", trajectory=analysis.trajectory,
+                                                      strides=analysis.strides, metadata=metadata)
+    summary = {
+        "provenance": provenance(settings=analysis.summary["settings"], inputs={"video": analysis.video.path}),
+        **analysis.summary,
+        "files": sorted([*files, "summary.json"]),
+    }
+    files["summary.json"] = save_json(out / "summary.json", summary)
+    return files
+
+
+def write_overlay(analysis: Analysis, path: str | os.PathLike) -> Path:
+    """``overlay.mp4``: the video with each casing's tracked point, axis and stride count drawn."""
+    import cv2
+
+    from wormtrack.video import write_video
+
+    traj = analysis.trajectory.set_index("frame")
+    config = analysis.config
+    u = np.asarray(analysis.summary["axis"]["image_direction"])
+    n = np.array([-u[1], u[0]])
+    starts = analysis.strides["t_start_s"].to_numpy() if len(analysis.strides) else np.array([])
+    colours = {"back": (255, 128, 0), "front": (0, 0, 255)}
+
+    def frames():
+        for frame in iter_frames(analysis.video.path, start_s=config.start_s, end_s=config.end_s, fps=config.fps):
+            image = frame.image.copy()
+            if frame.index in traj.index:
+                row = traj.loc[frame.index]
+                for which, colour in colours.items():
+                    x, y = row[f"{which}_x_px"], row[f"{which}_y_px"]
+                    if not (np.isfinite(x) and np.isfinite(y)):
+                        continue
+                    half = 0.5 * (row[f"{which}_length_px"] if np.isfinite(row[f"{which}_length_px"]) else 20.0)
+                    a = (x - half * u[0], y - half * u[1])
+                    b = (x + half * u[0], y + half * u[1])
+                    for end in (a, b):
+                        p0 = (int(round(end[0] - 12 * n[0])), int(round(end[1] - 12 * n[1])))
+                        p1 = (int(round(end[0] + 12 * n[0])), int(round(end[1] + 12 * n[1])))
+                        cv2.line(image, p0, p1, colour, 1, cv2.LINE_AA)
+                    cv2.circle(image, (int(round(x)), int(round(y))), 3, colour, -1, cv2.LINE_AA)
+                    cv2.putText(image, which[0].upper(), (int(round(x)) - 4, int(round(y)) - 16), cv2.FONT_HERSHEY_SIMPLEX,
+                                0.5, colour, 1, cv2.LINE_AA)
+                text = f"t={frame.t_s:6.2f}s  stride {int((starts <= frame.t_s).sum())}/{len(starts)}"
+                cv2.putText(image, text, (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 2, cv2.LINE_AA)
+                cv2.putText(image, text, (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+            if image.shape[0] % 2 or image.shape[1] % 2:
+                image = image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
+            yield image
+
+    fps = config.fps or analysis.video.fps
+    return write_video(path, frames(), fps, crf=23, options={"preset": "veryfast"})
+
+
+def plot_trajectory(
+    trajectory: pd.DataFrame,
+    strides: pd.DataFrame | None = None,
+    *,
+    zoom_s: tuple[float, float] | None = None,
+    title: str | None = None,
+    ax=None,
+):
+    """Figure 11 of the paper: both casings' displacements over time, strides marked, and a close-up.
+
+    Parameters
+    ----------
+    trajectory : DataFrame
+        ``t_s, back_x_m, front_x_m`` (and ``cm_x_m``), as :func:`analyze_video` makes.
+    strides : DataFrame, optional
+        Stride table; each stride is shaded (forward blue, backward orange) and its
+        start marked.
+    zoom_s : (start, end), optional
+        Close-up window; default two strides from the middle of the run (or the first
+        quarter of the run when there are no strides).
+    ax : pair of Axes, optional
+        Where to draw (full view, close-up); default a new figure.
+
+    Returns
+    -------
+    Figure
+    """
+    import matplotlib.pyplot as plt
+
+    from wormtrack.plots import BACK_COLOR, CM_COLOR, FRONT_COLOR
+
+    t = trajectory["t_s"].to_numpy()
+    if ax is None:
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [2.2, 1]})
+    else:
+        axes = list(ax)
+        fig = axes[0].figure
+    strides = strides if strides is not None else pd.DataFrame(columns=list(STRIDE_COLUMNS))
+    if zoom_s is None:
+        if len(strides) >= 2:
+            mid = len(strides) // 2 - 1
+            zoom_s = (float(strides["t_start_s"].iloc[mid]) - 0.3, float(strides["t_end_s"].iloc[mid + 1]) + 0.3)
+        elif t.size:
+            zoom_s = (float(t[0]), float(t[0] + max((t[-1] - t[0]) / 4, 1e-9)))
+        else:
+            zoom_s = (0.0, 1.0)
+    window = (t >= zoom_s[0]) & (t <= zoom_s[1])
+    for axis, mask in ((axes[0], slice(None)), (axes[1], window)):
+        for column, colour, label, width in (
+            ("back_x_m", BACK_COLOR, "back casing", 1.2),
+            ("front_x_m", FRONT_COLOR, "front casing", 1.2),
+            ("cm_x_m", CM_COLOR, "centre of mass", 0.8),
+        ):
+            if column in trajectory:
+                axis.plot(t[mask], 1e3 * trajectory[column].to_numpy()[mask], color=colour, lw=width, label=label)
+        for row in strides.itertuples():
+            colour = "tab:blue" if row.direction > 0 else "tab:orange"
+            if row.t_end_s >= zoom_s[0] or axis is axes[0]:
+                axis.axvspan(row.t_start_s, row.t_end_s, color=colour, alpha=0.06 if row.stride % 2 else 0.14, lw=0)
+                axis.axvline(row.t_start_s, color=colour, lw=0.6, alpha=0.6)
+        axis.set_xlabel("time (s)")
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel("displacement (mm)")
+    axes[0].axvspan(*zoom_s, color="0.5", alpha=0.12, lw=0)
+    axes[1].set_xlim(*zoom_s)
+    axes[1].set_title("close-up", fontsize=9)
+    n_fwd = int((strides["direction"] > 0).sum()) if len(strides) else 0
+    n_bwd = int((strides["direction"] < 0).sum()) if len(strides) else 0
+    axes[0].set_title(f"{title + ': ' if title else ''}{n_fwd} forward, {n_bwd} backward strides", fontsize=10)
+    axes[0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig

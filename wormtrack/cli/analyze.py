@@ -1,0 +1,90 @@
+"""``wormtrack analyze VIDEO``: casing trajectories, strides and the figure-11 plot of one video."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _number(flag: str):
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number, not {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{flag} must be finite, not {text!r}")
+        return value
+
+    return convert
+
+
+def _incline(text: str):
+    return "auto" if text.strip().lower() == "auto" else _number("--incline-deg")(text)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "analyze",
+        help="track the robot's casings, segment strides (trajectory.csv, strides.csv, summary.json)",
+        description=(
+            "Track the two yellow casings of the robot, measure their displacements along the travel axis in "
+            "metres and segment the strides. A sidecar VIDEO.json beside the video supplies defaults (fps, "
+            "px_per_m, front_side, surface, marker, casing_length_mm, incline_deg). Writes trajectory.csv, "
+            "strides.csv, summary.json and trajectory.png into DIR (default reports/<video stem>/)."
+        ),
+    )
+    parser.add_argument("video", type=Path, help="video file")
+    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
+    scale = parser.add_mutually_exclusive_group()
+    scale.add_argument("--px-per-m", type=_number("--px-per-m"), metavar="F", help="scale on the surface plane, pixels per metre")
+    scale.add_argument("--marker-mm", type=_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
+    scale.add_argument("--casing-length-mm", type=_number("--casing-length-mm"), metavar="F", help="length of one casing along the travel axis, mm")
+    parser.add_argument("--front", choices=("right", "left"), help="image side of the front casing (default right)")
+    parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
+    parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
+    parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
+    parser.add_argument("--fps", type=_number("--fps"), metavar="F", help="true frame rate (slow-motion footage)")
+    parser.add_argument("--start", type=_number("--start"), metavar="S", help="start time, s")
+    parser.add_argument("--end", type=_number("--end"), metavar="S", help="end time, s")
+    parser.add_argument("--incline-deg", type=_incline, metavar="F|auto", help="board angle, degrees (forward uphill positive), or auto")
+    parser.add_argument("--edge", choices=("centre", "rear", "front", "left", "right", "centroid"), default="centre",
+                        help="point of each casing to follow (default centre: both edges averaged)")
+    parser.add_argument("--overlay", action="store_true", help="also write overlay.mp4 with the detections drawn")
+    parser.add_argument("--mcap", action="store_true", help="also write results.mcap (Foxglove)")
+    parser.add_argument("--no-sidecar", action="store_true", help="ignore VIDEO.json")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wormtrack.analyze import AnalysisConfig, analyze_video, save_analysis
+
+    config = AnalysisConfig(
+        px_per_m=args.px_per_m,
+        marker_mm=args.marker_mm,
+        casing_length_mm=args.casing_length_mm,
+        front_side=args.front,
+        surface=args.surface,
+        color=args.color,
+        roi=args.roi,
+        fps=args.fps,
+        start_s=args.start,
+        end_s=args.end,
+        incline_deg=args.incline_deg,
+        overlay=args.overlay,
+        mcap=args.mcap,
+        edge=args.edge,
+        use_sidecar=not args.no_sidecar,
+        progress=False if args.no_progress else None,
+    )
+    analysis = analyze_video(args.video, config)
+    out = args.out if args.out is not None else Path("reports") / args.video.stem
+    files = save_analysis(analysis, out)
+    summary = analysis.summary
+    parts = [f"{name}: {s['n_strides']} strides" for name, s in summary["strides"].items() if s["n_strides"]]
+    print(f"{args.video.name}: {', '.join(parts) or 'no strides'}; wrote {len(files)} files to {out}")
+    return 0
