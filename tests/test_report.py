@@ -34,6 +34,9 @@ from wormtrack.report import (
 from wormtrack.simulate import simulate
 from wormtrack.strides import STRIDE_COLUMNS, stride_table_from_schedule
 
+# Report settings for runs that check numbers, not the figure files.
+FAST = {"progress": False, "n_resamples": 50, "figure_formats": ("png",)}
+
 # --------------------------------------------------------------------------- fake analysis
 
 
@@ -367,7 +370,7 @@ def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
 
 def test_cache_hit_and_invalidation(sim_set, tmp_path):
     out = tmp_path / "report"
-    options = dict(jobs=1, analyze=fake_analysis, progress=False, n_resamples=50, figure_formats=("png",))
+    options = dict(jobs=1, analyze=fake_analysis, **FAST)
     first = run_report(sim_set, out, **options)
     assert len(calls(sim_set.parent)) == 4
     second = run_report(sim_set, out, **options)
@@ -375,35 +378,28 @@ def test_cache_hit_and_invalidation(sim_set, tmp_path):
     assert second.n_cached == 4 and set(second.experiments["status"]) == {"cached"}
     pd.testing.assert_frame_equal(first.table, second.table)
 
-    # A per-video setting changes: only that video runs again.
-    text = sim_set.read_text().replace("wood_fwd.mp4,Wood,auto,2000", "wood_fwd.mp4,Wood,auto,2100")
-    sim_set.write_text(text)
-    run_report(sim_set, out, **options)
-    assert calls(sim_set.parent)[4:] == ["wood_fwd.mp4"]
-    # The video file changes: only that one.
+    # Three videos change in three ways; each of them, and only they, run again:
+    # a per-video setting of the manifest, the video file itself, and a sidecar the analysis reads.
+    sim_set.write_text(sim_set.read_text().replace("wood_fwd.mp4,Wood,auto,2000", "wood_fwd.mp4,Wood,auto,2100"))
     video = sim_set.parent / "hdpe_bwd.mp4"
     video.write_text(video.read_text().replace("9.0", "6.0"))
-    changed = run_report(sim_set, out, **options)
-    assert calls(sim_set.parent)[5:] == ["hdpe_bwd.mp4"]
-    assert changed.table.loc[1, "strides"] == 2
-    # A sidecar appears beside a video (the analysis reads it): that video runs again.
     (sim_set.parent / "hdpe_fwd_2.json").write_text('{"front_side": "right"}')
-    run_report(sim_set, out, **options)
-    assert calls(sim_set.parent)[6:] == ["hdpe_fwd_2.mp4"]
+    changed = run_report(sim_set, out, **options)
+    assert sorted(calls(sim_set.parent)[4:]) == ["hdpe_bwd.mp4", "hdpe_fwd_2.mp4", "wood_fwd.mp4"]
+    assert changed.n_cached == 1 and changed.table.loc[1, "strides"] == 2
     # A global setting changes: everything runs again, and the results follow it.
     scaled = run_report(sim_set, out, config={"scale": 2.0}, **options)
     assert len(calls(sim_set.parent)) == 11
     assert scaled.table.loc[0, "length_m_mean"] == pytest.approx(2 * first.table.loc[0, "length_m_mean"])
-    # A renamed surface only regroups: no analysis.
+    # A renamed surface only regroups, and a damaged cache folder is a miss, not an error.
     sim_set.write_text(sim_set.read_text().replace(",Wood,", ",Oak,"))
-    regrouped = run_report(sim_set, out, config={"scale": 2.0}, **options)
-    assert len(calls(sim_set.parent)) == 11 and "Oak" in set(regrouped.table["surface"])
-    # cache=False runs everything, and a damaged cache is a miss, not an error.
-    run_report(sim_set, out, config={"scale": 2.0}, cache=False, **options)
-    assert len(calls(sim_set.parent)) == 15
     (out / "videos" / "hdpe_fwd_1" / "strides.csv").write_text("garbage\n")
-    run_report(sim_set, out, config={"scale": 2.0}, **options)
-    assert calls(sim_set.parent)[15:] == ["hdpe_fwd_1.mp4"]
+    regrouped = run_report(sim_set, out, config={"scale": 2.0}, **options)
+    assert calls(sim_set.parent)[11:] == ["hdpe_fwd_1.mp4"]
+    assert "Oak" in set(regrouped.table["surface"]) and regrouped.n_cached == 3
+    # cache=False runs everything.
+    run_report(sim_set, out, config={"scale": 2.0}, cache=False, **options)
+    assert len(calls(sim_set.parent)) == 16
 
 
 def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
@@ -413,7 +409,7 @@ def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
     sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\nmissing.mp4,Foam,forward,2000,\n"
                        "noisy.mp4,HDPE,sideways,2000,\nnoisy.mp4,HDPE,backward,2000,\n")
     out = tmp_path / "report"
-    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
     assert "missing.mp4" not in calls(data) and calls(data).count("noisy.mp4") == 1
     failed = dict(zip(report.failures["row"], report.failures["error"]))
     assert failed == {
@@ -436,17 +432,18 @@ def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
 def test_every_video_failing_gives_an_empty_report(tmp_path):
     write_video(tmp_path, "a.mp4", fail="unreadable")
     (tmp_path / "m.csv").write_text("video,surface\na.mp4,HDPE\n")
-    report = run_report(tmp_path / "m.csv", tmp_path / "out", jobs=1, analyze=fake_analysis, progress=False)
+    report = run_report(tmp_path / "m.csv", tmp_path / "out", jobs=1, analyze=fake_analysis, progress=False,
+                        figure_formats=("png",))
     assert report.table.empty and len(report.failures) == 1
     assert list(pd.read_csv(tmp_path / "out" / "table.csv").columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
     assert_self_contained((tmp_path / "out" / "report.html").read_text())
 
 
 def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
-    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "crash.mp4", crash=True)
     sim_set.write_text(sim_set.read_text() + "crash.mp4,Foam,forward,2000,\n")
-    pooled = run_report(sim_set, tmp_path / "pool", jobs=2, analyze=fake_analysis, progress=False, n_resamples=50)
+    pooled = run_report(sim_set, tmp_path / "pool", jobs=2, analyze=fake_analysis, **FAST)
     pd.testing.assert_frame_equal(serial.table, pooled.table)
     assert list(pooled.failures["name"]) == ["crash"]
     assert "worker process died" in pooled.failures.loc[0, "error"]
@@ -465,19 +462,19 @@ def dask_cluster():
 
 
 def test_dask_scheduler_matches_local_and_reports_failures(sim_set, tmp_path, dask_cluster):
-    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, progress=False, n_resamples=50)
+    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "broken.mp4", fail="decoder error at frame 12")
     sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\n")
     assert dask_cluster.scheduler_address.startswith("tcp://127.0.0.1:")
     on_dask = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
-                         progress=False, n_resamples=50)
+                         **FAST)
     pd.testing.assert_frame_equal(serial.table, on_dask.table)
     assert dict(zip(on_dask.failures["name"], on_dask.failures["error"])) == {"broken": "decoder error at frame 12"}
     record = json.loads((tmp_path / "dask" / "report.json").read_text())
     assert record["provenance"]["settings"]["scheduler"] == dask_cluster.scheduler_address
     # Results computed on the cluster are cached like local ones.
     again = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
-                       progress=False, n_resamples=50)
+                       **FAST)
     assert again.n_cached == 4
 
 
@@ -498,7 +495,8 @@ def test_run_report_argument_errors(sim_set, tmp_path):
 
 def test_cli_report_writes_the_report(sim_set, tmp_path, capsys):
     out = tmp_path / "cli"
-    argv = ["report", str(sim_set), "--out", str(out), "--jobs", "1", "--paper", "--analysis", f"{__name__}:fake_analysis"]
+    argv = ["report", str(sim_set), "--out", str(out), "--jobs", "1", "--paper", "--figures", "png",
+            "--analysis", f"{__name__}:fake_analysis"]
     assert main(argv) == 0
     printed = capsys.readouterr()
     assert "3 rows (surface × direction) from 4 videos" in printed.out and str(out / "report.html") in printed.out
@@ -513,15 +511,45 @@ def test_cli_report_writes_the_report(sim_set, tmp_path, capsys):
 def test_cli_report_warns_about_failed_videos(sim_set, tmp_path, capsys):
     sim_set.write_text(sim_set.read_text() + "missing.mp4,Foam,forward,2000,\n")
     out = tmp_path / "cli"
-    assert main(["report", str(sim_set), "--out", str(out), "--jobs", "1", "--analysis", f"{__name__}:fake_analysis"]) == 0
+    assert main(["report", str(sim_set), "--out", str(out), "--jobs", "1", "--figures", "png",
+                 "--analysis", f"{__name__}:fake_analysis"]) == 0
     err = capsys.readouterr().err
     assert "wormtrack: warning: 1 of 5 videos failed" in err and "missing.mp4" in err
+
+
+def test_cli_config_reaches_the_analysis(sim_set, tmp_path):
+    config = tmp_path / "settings.toml"
+    config.write_text("[analysis]\nscale = 3.0\n")
+    out = tmp_path / "cli"
+    base = ["report", str(sim_set), "--out", str(out), "--jobs", "1", "--quiet", "--figures", "png",
+            "--analysis", f"{__name__}:fake_analysis"]
+    assert main(base) == 0
+    plain = pd.read_csv(out / "table.csv")
+    assert main([*base, "--config", str(config)]) == 0
+    scaled = pd.read_csv(out / "table.csv")
+    assert scaled["length_m_mean"].to_numpy() == pytest.approx(3 * plain["length_m_mean"].to_numpy())
+    assert len(calls(sim_set.parent)) == 8  # the new setting invalidated every cached result
+
+
+def test_cli_config_for_the_default_analysis_is_checked(sim_set, tmp_path, capsys):
+    pytest.importorskip("wormtrack.analyze")
+    config = tmp_path / "settings.toml"
+    for text, message in (("[analysis]\nedgy = 1\n", "unknown analysis settings ['edgy']"),
+                          ("[analysis]\nedge = 'middle'\n", "unknown edge 'middle'"),
+                          ("[tracking]\n", "unknown tables ['tracking']"),
+                          ("[analysis\n", "is not valid TOML")):
+        config.write_text(text)
+        assert main(["report", str(sim_set), "--out", str(tmp_path / "o"), "--config", str(config)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("wormtrack: error: ") and message in err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize(
     "args, message",
     [
         (["absent.csv"], "manifest absent.csv does not exist"),
+        (["MANIFEST", "--config", "absent.toml"], "config file absent.toml does not exist"),
         (["MANIFEST", "--jobs", "0"], "--jobs must be at least 1"),
         (["MANIFEST", "--analysis", "nomodule_xyz:run"], "cannot import the analysis nomodule_xyz:run"),
         (["MANIFEST", "--analysis", "wormtrack"], "--analysis must be MODULE:FUNCTION"),
@@ -583,3 +611,36 @@ def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(
     only_marker = Experiment(name="b", video=str(tmp_path / "b.mp4"), surface="HDPE", marker_mm=30.0)
     failed = run_experiment(only_marker, None, analyze_experiment)
     assert failed.error == "no ArUco marker found in b.mp4" and len(seen) == 1
+
+
+@pytest.fixture(scope="module")
+def rendered_set(tmp_path_factory):
+    """Two rendered 7 s crawls (HDPE and wood, 320x240) with the renderer's ground truth."""
+    synth = pytest.importorskip("wormtrack.synth")
+    folder = tmp_path_factory.mktemp("rendered")
+    for name, surface in (("hdpe_clip", "hdpe"), ("wood_clip", "wood")):
+        experiment = synth.simulate_crawl(surface, "forward", 7.0)
+        synth.render_experiment(folder / f"{name}.mp4", experiment, synth.CameraConfig(size=(320, 240), px_per_m=900.0),
+                                synth.RenderConfig(seed=5), progress=False)
+    manifest = folder / "manifest.csv"
+    manifest.write_text("video,surface,direction\nhdpe_clip.mp4,HDPE,forward\nwood_clip.mp4,Wood,auto\n")
+    return manifest
+
+
+def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
+    pytest.importorskip("wormtrack.analyze")  # the analysis of issue 4
+    report = run_report(rendered_set, tmp_path / "report", jobs=2, with_paper=True, progress=False, n_resamples=200,
+                        figure_formats=("png",))
+    assert report.failures.empty, report.failures["error"].tolist()
+    for row, name in ((0, "hdpe_clip"), (1, "wood_clip")):
+        truth = pd.read_csv(rendered_set.parent / f"{name}_strides.csv")
+        measured = report.table.iloc[row]
+        assert measured["strides"] == len(truth)
+        assert measured["length_m_mean"] == pytest.approx(truth["length_m"].mean(), rel=0.02)
+        assert measured["speed_m_s_mean"] == pytest.approx(truth["speed_m_s"].mean(), rel=0.02)
+        assert measured["period_s_mean"] == pytest.approx(truth["period_s"].mean(), abs=1 / 30)
+    # The synthetic surfaces are tuned to table 2, so the report lands near the paper.
+    assert report.table["speed_m_s_mean"].to_numpy() == pytest.approx(report.table["paper_speed_m_s"].to_numpy(), rel=0.1)
+    assert report.table.loc[1, "welch_p"] < 0.01
+    trajectory = pd.read_csv(tmp_path / "report" / "videos" / "hdpe_clip" / "trajectory.csv")
+    assert list(trajectory.columns[:7]) == ["frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok"]

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import sys
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -26,16 +28,43 @@ def _analysis_function(spec: str | None):
     return function
 
 
+def _analysis_settings(path: Path | None, custom: bool):
+    """The ``[analysis]`` table of a TOML file: an AnalysisConfig (a plain dict for a custom analysis)."""
+    if path is None:
+        return None
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"config file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise InputError(f"config file {path} is not valid TOML: {error}") from None
+    unknown = sorted(set(data) - {"analysis"})
+    if unknown:
+        raise InputError(f"config file {path} has unknown tables {unknown}; put analysis settings in [analysis]")
+    values = data.get("analysis", {})
+    if custom:
+        return values
+    from wormtrack.analyze import AnalysisConfig
+
+    fields = {f.name for f in dataclasses.fields(AnalysisConfig)}
+    bad = sorted(set(values) - fields)
+    if bad:
+        raise InputError(f"config file {path}: unknown analysis settings {bad}; known: {', '.join(sorted(fields))}")
+    return AnalysisConfig(**values)
+
+
 def _run(args: argparse.Namespace) -> int:
     from wormtrack.report import run_report
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    analyze = _analysis_function(args.analysis)
     report = run_report(
         args.manifest, args.out, jobs=args.jobs, scheduler=args.scheduler, cache=not args.no_cache,
-        with_paper=args.paper, progress=not args.quiet, analyze=_analysis_function(args.analysis),
+        with_paper=args.paper, progress=not args.quiet, analyze=analyze,
+        config=_analysis_settings(args.config, custom=analyze is not None),
         reference=None if args.reference.lower() == "none" else args.reference, n_resamples=args.bootstrap,
-        seed=args.seed, title=args.title,
+        seed=args.seed, title=args.title, figure_formats=tuple(f.strip().lower() for f in args.figures.split(",") if f.strip()),
     )
     experiments = report.experiments
     failed = report.failures
@@ -72,7 +101,12 @@ def register(subparsers) -> None:
     parser.add_argument("--bootstrap", type=int, default=2000, metavar="N", help="bootstrap resamples (default 2000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     parser.add_argument("--title", default=None, help="heading of report.html")
+    parser.add_argument("--config", type=Path, default=None, metavar="TOML",
+                        help="analysis settings shared by all videos: an [analysis] table of AnalysisConfig fields "
+                             "(edge, color, max_length_change, ...); a manifest row's own values win")
     parser.add_argument("--analysis", metavar="MODULE:FUNCTION", default=None,
                         help="analyse each video with this function fn(experiment, config) instead of wormtrack's")
+    parser.add_argument("--figures", default="png,svg", metavar="FORMATS",
+                        help="files written per figure in figures/ (png, svg, pdf; default png,svg)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=_run)

@@ -390,7 +390,9 @@ def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResu
     client, owned = _connect(scheduler)
     futures = []
     try:
-        futures = client.map(_run_task, list(tasks), pure=False, key=[f"wormtrack-report-{t.experiment.name}-{os.urandom(4).hex()}" for t in tasks])
+        # Unique keys: the same video in two reports must not share (or cancel) a task.
+        keys = [f"wormtrack-report-{t.experiment.name}-{os.urandom(4).hex()}" for t in tasks]
+        futures = client.map(_run_task, list(tasks), pure=False, key=keys)
         by_key = {f.key: t for f, t in zip(futures, tasks)}
         for future in as_completed(futures, loop=client.loop):
             task = by_key[future.key]

@@ -63,7 +63,9 @@ def plot_surface_bars(table: pd.DataFrame, *, ax=None):
         a.set_xticks(x, labels, rotation=40, ha="right", fontsize=8)
         a.set_ylabel(ylabel)
         a.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    if ax is None:
+        # Fixed margins (room for the slanted labels) instead of tight_layout's extra draw.
+        fig.subplots_adjust(left=0.05, right=0.99, bottom=0.27, top=0.97, wspace=0.25)
     return fig
 
 
@@ -80,7 +82,7 @@ def plot_trajectory_grid(trajectories: Mapping[str, pd.DataFrame], *, titles: Ma
         return _empty(fig, ax, "no trajectories")
     columns = max(1, min(columns, len(names)))
     rows = math.ceil(len(names) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.5 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.3 * rows + 0.4), squeeze=False)
     for a, name in zip(axes.flat, names):
         frame = trajectories[name]
         t = frame["t_s"].to_numpy(dtype=float)
@@ -93,16 +95,18 @@ def plot_trajectory_grid(trajectories: Mapping[str, pd.DataFrame], *, titles: Ma
         a.grid(alpha=0.3)
     for a in list(axes.flat)[len(names):]:
         a.set_axis_off()
-    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[0, 0].legend(fontsize=7, loc="upper left")
     fig.supxlabel("time (s)", fontsize=9)
     fig.supylabel("displacement (mm)", fontsize=9)
-    fig.tight_layout()
+    # Fixed margins: tight_layout would draw the whole grid once more just to measure it.
+    height_in = fig.get_size_inches()[1]
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.6 / height_in, top=1 - 0.3 / height_in, wspace=0.28, hspace=0.45)
     return fig
 
 
 def plot_speed_vs_length(strides: pd.DataFrame, *, ax=None):
     """Every stride's speed against its length, one colour per surface; circles forward, triangles backward."""
-    fig, ax = (plt.subplots(figsize=(6.5, 4.5)) if ax is None else (ax.figure, ax))
+    fig, ax = (plt.subplots(figsize=(6.5, 4.5), layout="constrained") if ax is None else (ax.figure, ax))
     if strides.empty:
         return _empty(fig, ax, "no strides")
     palette = plt.get_cmap("tab10")
@@ -116,5 +120,4 @@ def plot_speed_vs_length(strides: pd.DataFrame, *, ax=None):
     ax.set_ylabel("stride speed (mm/s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
     return fig
