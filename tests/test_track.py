@@ -509,3 +509,12 @@ def test_cli_scale_options_are_exclusive(tmp_path, capsys):
 def test_video_errors_are_os_errors():
     with pytest.raises(VideoError):
         track_targets("/nonexistent/clip.mp4", TrackConfig())
+
+
+def test_progress_bar_only_when_asked(tmp_path, capsys):
+    truth = np.array([[[40 + f, 50]] for f in range(6)], float)
+    path = _clip(tmp_path, "bar.mp4", truth)
+    track_targets(path, TrackConfig(), progress=True)
+    assert "bar.mp4" in capsys.readouterr().err  # tqdm's line names the video
+    track_targets(path, TrackConfig())  # default: not a terminal here, so silent
+    assert capsys.readouterr().err == ""

@@ -89,18 +89,19 @@ def test_iter_frames_order_times_content(clip, backend, threaded):
     assert all(f.image.shape == (H, W, 3) and f.image.dtype == np.uint8 for f in frames)
 
 
-def test_variable_frame_rate_uses_timestamps(tmp_path):
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_variable_frame_rate_uses_timestamps(tmp_path, backend):
     # Irregular gaps (ms): a phone camera's variable frame rate.
     rng = np.random.default_rng(3)
     ticks = np.concatenate([[0], np.cumsum(rng.integers(20, 60, size=24))])
     path = tmp_path / "vfr.mp4"
     _write_with_pts(path, ticks)
-    frames = list(iter_frames(path))
+    frames = list(iter_frames(path, backend=backend))
     assert len(frames) == len(ticks)
-    np.testing.assert_allclose([f.t_s for f in frames], ticks / 1000, atol=1e-9)
+    np.testing.assert_allclose([f.t_s for f in frames], ticks / 1000, atol=1e-6)
     assert _which_frames(frames) == list(range(len(ticks)))
     # The override ignores the timestamps: recorded at 240 frames/s.
-    slow = list(iter_frames(path, fps=240))
+    slow = list(iter_frames(path, fps=240, backend=backend))
     np.testing.assert_allclose([f.t_s for f in slow], np.arange(len(ticks)) / 240)
 
 
@@ -129,7 +130,8 @@ def test_read_frame(clip):
         read_frame(clip, 99)
 
 
-def test_truncated_video_warns_with_the_frame_count(tmp_path):
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_truncated_video_warns_with_the_frame_count(tmp_path, backend):
     full = tmp_path / "full.mp4"
     _write_with_pts(full, np.arange(60) * 33, movflags="faststart", noise=True)  # index first: survives truncation
     data = full.read_bytes()
@@ -137,7 +139,7 @@ def test_truncated_video_warns_with_the_frame_count(tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     assert probe_video(cut).n_frames == 60
     with pytest.warns(UserWarning, match=r"cut\.mp4: the video broke off after \d+ frames") as record:
-        frames = list(iter_frames(cut))
+        frames = list(iter_frames(cut, backend=backend))
     assert 5 < len(frames) < 60
     n_said = int(str(record[0].message).split("after ")[1].split()[0])
     assert n_said == len(frames)

@@ -370,6 +370,7 @@ def _crop(image: np.ndarray, roi: tuple[int, int, int, int] | None) -> np.ndarra
 
 
 _KERNELS: dict[int, np.ndarray] = {}
+_SQUARE3 = np.ones((3, 3), np.uint8)
 
 
 def _disk(radius: int) -> np.ndarray:
@@ -398,8 +399,9 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
     core : ndarray of bool
         ``(h, w)`` hard mask of the target's component in the patch.
     margin_px : int
-        The soft mask's support is ``core`` dilated by this many pixels (the blur width
-        of the edge); the background ring lies 1-3 pixels beyond.
+        The soft mask's support is ``core`` dilated by this many pixels (a square
+        neighbourhood; the blur width of the edge); the background ring lies 1-3
+        pixels beyond.
     exclude : ndarray of bool, optional
         Pixels that belong to other targets: weight 0, and not background.
 
@@ -408,29 +410,44 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
     ndarray
         ``(h, w)`` float32 weights in [0, 1].
     """
-    core8 = core.astype(np.uint8)
-    support = cv2.dilate(core8, _disk(margin_px)).astype(bool)
-    outer = cv2.dilate(core8, _disk(margin_px + 3)).astype(bool)
+    core8 = core.view(np.uint8) if core.dtype == np.bool_ else core.astype(np.uint8)
+    # Repeated 3x3 dilations (square neighbourhoods) cost a fraction of one large disc.
+    support8 = cv2.dilate(core8, _SQUARE3, iterations=margin_px)
+    outer = cv2.dilate(support8, _SQUARE3, iterations=3).view(bool)
+    support = support8.view(bool)
     ring = outer & ~support
     if exclude is not None:
         support &= ~exclude
         ring &= ~exclude
-    interior = cv2.erode(core8, _disk(1)).astype(bool)
-    if interior.sum() < 3:
+    interior = cv2.erode(core8, _disk(1)).view(bool)
+    if np.count_nonzero(interior) < 3:
         interior = core
-    if ring.sum() < 3:
+    if np.count_nonzero(ring) < 3:
         return core.astype(np.float32)
-    pixels = patch.astype(np.float32)
-    c_t = np.median(pixels[interior], axis=0)
-    c_b = np.median(pixels[ring], axis=0)
+    c_t = _median_colour(patch, interior)
+    c_b = _median_colour(patch, ring)
     d = c_t - c_b
     dd = float(d @ d)
     if dd < 100.0:  # target and background within ~10 grey levels: no contrast to use
         return core.astype(np.float32)
-    weights = (pixels - c_b) @ (d / dd)
+    g = d / dd
+    # w = (p - c_b)·g as one affine colour transform (OpenCV, no temporaries).
+    transform = np.array([[g[0], g[1], g[2], -float(c_b @ g)]], np.float32)
+    weights = cv2.transform(patch.astype(np.float32), transform)
+    if weights.ndim == 3:
+        weights = weights[..., 0]
     np.clip(weights, 0.0, 1.0, out=weights)
     weights[~support] = 0.0
     return weights
+
+
+def _median_colour(patch: np.ndarray, where: np.ndarray, max_pixels: int = 400) -> np.ndarray:
+    """Per-channel median of the masked pixels (a regular subsample of at most ~400)."""
+    index = np.flatnonzero(where)
+    step = max(1, len(index) // max_pixels)
+    pixels = patch.reshape(-1, patch.shape[-1])[index[::step]]
+    k = len(pixels) // 2
+    return np.partition(pixels, k, axis=0)[k].astype(np.float64)
 
 
 def detect_blobs(
@@ -470,29 +487,32 @@ def detect_blobs(
     hsv = cv2.cvtColor(patch, cv2.COLOR_BGR2HSV)
     # Closing joins a marker split by a specular highlight or a thin dark line.
     mask = cv2.morphologyEx(color.mask(hsv), cv2.MORPH_CLOSE, _disk(1))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    # Outer contours (8-connected, holes filled) cost a fraction of labelling the window.
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     ph, pw = mask.shape
     pad = margin_px + 4
     blobs = []
-    for label in range(1, n):
-        x, y, w, h, area = (int(v) for v in stats[label])
-        if area < min_area_px:
+    for contour in contours:
+        x, y, w, h = cv2.boundingRect(contour)
+        if w * h < min_area_px:
             continue
         sx0, sy0 = max(0, x - pad), max(0, y - pad)
         sx1, sy1 = min(pw, x + w + pad), min(ph, y + h + pad)
-        sub_labels = labels[sy0:sy1, sx0:sx1]
-        core = sub_labels == label
-        others = (sub_labels != 0) & ~core
+        core8 = np.zeros((sy1 - sy0, sx1 - sx0), np.uint8)
+        cv2.drawContours(core8, [contour], -1, 1, thickness=cv2.FILLED, offset=(-sx0, -sy0))
+        area = int(np.count_nonzero(core8))
+        if area < min_area_px:
+            continue
+        core = core8.view(bool)
+        others = mask[sy0:sy1, sx0:sx1].view(bool) & ~core
         weights = soft_weights(patch[sy0:sy1, sx0:sx1], core, margin_px=margin_px, exclude=others if others.any() else None)
-        total = float(weights.sum())
+        moments = cv2.moments(weights)
+        total = float(moments["m00"])
         if total <= 0:
             continue
-        ys, xs = np.indices(weights.shape, dtype=np.float32)
-        cx = float((weights * xs).sum() / total) + sx0 + x0
-        cy = float((weights * ys).sum() / total) + sy0 + y0
-        blobs.append(
-            Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0))
-        )
+        cx = moments["m10"] / total + sx0 + x0
+        cy = moments["m01"] / total + sy0 + y0
+        blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0)))
     blobs.sort(key=lambda b: b.area_px, reverse=True)
     return blobs
 
@@ -657,7 +677,8 @@ class TrackConfig:
     fps : float, optional
         Frame-rate override (slow-motion footage), see :func:`wormtrack.video.iter_frames`.
     search_px : float
-        Margin searched around each target's predicted box, per frame unseen + 1.
+        Margin (pixels) searched around each target's predicted box; multiplied by
+        1 + the frames it has been unseen, up to 4.
     max_missing : int
         Frames a target may stay unseen before the whole frame is searched again.
     min_area_px : float
@@ -746,8 +767,8 @@ class _Target:
     def update(self, blob: Blob, frame: int) -> None:
         new = np.array([blob.x_px, blob.y_px])
         if self.pos is not None:
-            gap = max(1, frame - self.last_frame)
-            self.vel = (new - self.pos) / gap if self.missing <= 3 * gap else np.zeros(2)
+            # Averaged over a gap (a crossing, a short loss) this is still the velocity.
+            self.vel = (new - self.pos) / max(1, frame - self.last_frame)
         self.pos = new
         self.last_frame = frame
         self.missing = 0
@@ -778,7 +799,9 @@ class _Tracker:
 
     def _window(self, target: _Target, frame: int) -> tuple[int, int, int, int]:
         p = target.predict(frame)
-        reach = self.config.search_px * (1 + target.missing)
+        # The window grows while a target is unseen, up to 4x (beyond that the whole
+        # frame is cheaper, and comes after max_missing frames anyway).
+        reach = self.config.search_px * min(1 + target.missing, 4)
         half = 0.5 * target.size + reach
         x0, y0, x1, y1 = self.bounds
         wx0 = int(max(x0, math.floor(p[0] - half[0])))
@@ -790,7 +813,7 @@ class _Tracker:
     def _gate(self, target: _Target) -> float:
         if self.config.max_jump_px is not None:
             return self.config.max_jump_px
-        return self.config.search_px * (1 + target.missing) + 0.5 * float(target.size.max())
+        return self.config.search_px * min(1 + target.missing, 4) + 0.5 * float(target.size.max())
 
     def _windowed(self, image: np.ndarray, active: list[_Target], frame: int) -> list[Blob] | None:
         """Detections in merged windows around the active targets; None if a blob was

@@ -1,19 +1,25 @@
 """Open videos, read their metadata and iterate over their frames.
 
 Decoding is the speed limit of every tracker on this kind of machine, so frames are
-decoded in a background thread that overlaps the caller's work (the decoders release
-the GIL). Two decoders are available:
+decoded in a background thread that overlaps the caller's work. Two decoders:
 
-``"pyav"`` (the default)
-    PyAV (FFmpeg). Gives each frame's presentation timestamp, so variable-frame-rate
-    videos get true times; reports a stream that breaks mid-way as an error we can
-    turn into a warning; reads the sample aspect ratio. Measured on a 720p H.264 clip
-    here: about as fast as ``cv2.VideoCapture.read()`` (±15 % between runs, both
-    ≈ 600–1000 frames/s with frame threading), see ``benchmarks/bench_track.py``.
-``"opencv"``
-    ``cv2.VideoCapture``. Times come from ``CAP_PROP_POS_MSEC`` (also the stream's
-    timestamps); a broken stream just ends, which is only detected by counting
-    frames against the container's frame count.
+``"opencv"`` (the default for :func:`iter_frames`)
+    ``cv2.VideoCapture``: one call per frame that decodes *and* converts to BGR with
+    the GIL released, so the decoding thread hardly ever waits for the caller's thread.
+    Times come from ``CAP_PROP_POS_MSEC``, which is the frame's presentation timestamp
+    (checked against PyAV on every real clip in ``shared/realdata`` and on a
+    variable-frame-rate clip: same frames, same times to 1e-6 s).
+``"pyav"``
+    PyAV (FFmpeg). Faster alone (≈ 1.1-1.3x ``read()`` on 720p H.264 here) but each
+    frame takes several Python-level calls (packet, frame, conversion) that need the
+    GIL: behind a busy tracking thread it fell to ≈ 0.85x ``read()`` while OpenCV in
+    the same thread kept ≈ 0.95x (measured with ``benchmarks/bench_track.py``).
+    Reports a damaged stream with FFmpeg's own error.
+
+Metadata (:func:`probe_video`: frame count, rate, timestamps, sample aspect ratio) and
+writing (:func:`write_video`, H.264 through PyAV's libx264; OpenCV's wheel writes only
+MPEG-4 part 2) always use PyAV. A stream that ends before the container's frame count
+is reported with a warning by either decoder.
 
 Frames are BGR ``uint8`` arrays (OpenCV's order), image x to the right, y down.
 """
@@ -247,7 +253,9 @@ def _decode_pyav(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, fl
             pts = frame.pts if frame.pts is not None else frame.dts
             if probe.info.has_timestamps and pts is not None and tb is not None:
                 t = float((pts - start) * tb)
-            yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24"))
+            # One swscale thread: the decoding thread already runs beside the caller's,
+            # and FFmpeg's own pool only adds hand-offs on a busy 2-core machine.
+            yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
             index += 1
         if broke is not None:
             raise _StreamBroke(broke)
@@ -283,7 +291,7 @@ def iter_frames(
     start_s: float | None = None,
     end_s: float | None = None,
     fps: float | None = None,
-    backend: Backend = "pyav",
+    backend: Backend = "opencv",
     threaded: bool = True,
     queue_size: int = 8,
 ) -> Iterator[Frame]:
@@ -300,8 +308,8 @@ def iter_frames(
         say, 240 frames/s and store 30 frames/s; give 240 to get real time. Without it,
         each frame's timestamp is used when the container has them (variable frame
         rates), else ``index / VideoInfo.fps``.
-    backend : {"pyav", "opencv"}
-        Decoder (see the module docstring for why PyAV is the default).
+    backend : {"opencv", "pyav"}
+        Decoder (see the module docstring for why OpenCV is the default).
     threaded : bool
         Decode in a background thread (default) so that decoding overlaps the caller's
         work.
@@ -457,7 +465,7 @@ def _threaded(producer: Iterator, stop: threading.Event, queue_size: int) -> Ite
         thread.join()
 
 
-def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "pyav") -> np.ndarray:
+def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "opencv") -> np.ndarray:
     """Return frame ``index`` (0-based) of a video as a BGR array.
 
     Decodes from the start: meant for a look at the first frames, not for random access.
