@@ -1,0 +1,169 @@
+"""``wormtrack fit TRAJECTORY --inputs SPEC --out DIR``: identify the model's parameters.
+
+TRAJECTORY is a ``wormtrack analyze`` output folder or a CSV ``t_s, back_x_m,
+front_x_m``; SPEC a gait TOML, a pressure-log CSV or an MCAP recording. Writes
+``fit.json``, ``fit.png`` and ``fit.csv`` (the simulated trajectory), and with
+``--mcap`` also ``results.mcap``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from pathlib import Path
+
+from wormtrack.errors import InputError, check_all
+
+DEFAULT_FREE = "k,c,mu_s_high,mu_s_low"
+
+
+def _pairs(text: str | None, what: str) -> dict[str, str]:
+    """``a=1,b=2`` -> {"a": "1", "b": "2"}."""
+    out: dict[str, str] = {}
+    if not text:
+        return out
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise InputError(f"{what}: expected NAME=VALUE pairs separated by commas, got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _number(name: str, value: str, what: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise InputError(f"{what}: {name}={value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise InputError(f"{what}: {name}={value!r} is not finite")
+    return number
+
+
+def _fixed_params(args: argparse.Namespace, free: tuple[str, ...]):
+    from wormtrack.model import RobotParams
+
+    fields = {f.name for f in dataclasses.fields(RobotParams)}
+    raw = _pairs(args.fix, "--fix")
+    check_all(
+        [f"unknown parameter {name!r} (RobotParams fields: {', '.join(sorted(fields))})" for name in raw if name not in fields]
+        + [f"{name!r} is both free and fixed; give its start with --init instead" for name in raw if name in free],
+        context="--fix",
+    )
+    values = {name: _number(name, v, "--fix") for name, v in raw.items()}
+    if args.incline_deg is not None:
+        values["incline_deg"] = args.incline_deg
+    return RobotParams(**values)
+
+
+def _bounds(text: str | None) -> dict[str, tuple[float, float]]:
+    out = {}
+    for name, value in _pairs(text, "--bounds").items():
+        low, sep, high = value.partition(":")
+        if not sep:
+            raise InputError(f"--bounds: expected NAME=LOW:HIGH, got {name}={value}")
+        out[name] = (_number(name, low, "--bounds"), _number(name, high, "--bounds"))
+    return out
+
+
+def _offset_range(text: str) -> tuple[float, float]:
+    low, sep, high = text.partition(",")
+    if not sep:
+        raise InputError(f"--offset-range-s: expected LOW,HIGH in seconds, got {text!r}")
+    return _number("low", low, "--offset-range-s"), _number("high", high, "--offset-range-s")
+
+
+def _run(args: argparse.Namespace) -> int:
+    import time
+
+    from wormtrack.fit import FitOptions, fit_model, load_actuation, load_trajectory
+    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+
+    started = time.perf_counter()
+    free = tuple(name.strip() for name in args.free.split(",") if name.strip())
+    fixed = _fixed_params(args, free)
+    initial = {name: _number(name, v, "--init") for name, v in _pairs(args.init, "--init").items()}
+    bounds = _bounds(args.bounds)
+    if args.time_offset_s.strip().lower() == "estimate":
+        time_offset: float | str = "estimate"
+    else:
+        time_offset = _number("time offset", args.time_offset_s, "--time-offset-s")
+    options = FitOptions(offset_range_s=_offset_range(args.offset_range_s), seed=args.seed)
+    trajectory = load_trajectory(args.trajectory)
+    t_last = float(trajectory["t_s"].max()) if len(trajectory) else 0.0
+    # A gait file is turned into inputs that cover the video whatever the offset.
+    longest = t_last + max(0.0, options.offset_range_s[1] if time_offset == "estimate" else float(time_offset)) + 1.0
+    inputs = load_actuation(
+        args.inputs, max(longest, 1.0), ts=fixed.ts, switch_fraction=args.switch_fraction,
+        front_threshold_kpa=args.front_threshold_kpa, back_threshold_kpa=args.back_threshold_kpa, sa=fixed.sa,
+    )
+    result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial or None, bounds=bounds or None,
+                       time_offset=time_offset, options=options)
+    out = Path(args.out)
+    settings = {
+        "command": "fit", "free": list(free), "fixed": fixed.to_dict(), "initial": initial, "bounds": bounds,
+        "time_offset": time_offset, "switch_fraction": args.switch_fraction,
+        "front_threshold_kpa": args.front_threshold_kpa, "back_threshold_kpa": args.back_threshold_kpa,
+        "options": {k: v for k, v in dataclasses.asdict(options).items()},
+    }
+    record = {**result.to_dict(), "seconds": time.perf_counter() - started,
+              "provenance": provenance(settings=settings, inputs={"trajectory": _trajectory_file(args.trajectory),
+                                                                  "inputs": args.inputs})}
+    save_json(out / "fit.json", record)
+    save_csv(out / "fit.csv", result.simulated)
+    save_figure(out / "fit.png", result.plot())
+    written = ["fit.json", "fit.csv", "fit.png"]
+    if args.mcap:
+        try:
+            from wormtrack.mcap_io import save_results_mcap
+        except ImportError:  # pragma: no cover - shipped with wormtrack
+            raise InputError("--mcap needs wormtrack.mcap_io.save_results_mcap, which is not available") from None
+        save_results_mcap(out / "results.mcap", trajectory=result.measured, simulated=result.simulated,
+                          metadata={"fit": result.to_dict()})
+        written.append("results.mcap")
+    for name in free:
+        low, high = result.ci95[name]
+        note = "" if result.identifiable[name] else "  (not identifiable from these data)"
+        print(f"{name:>16s} = {result.values[name]:.5g}   95% CI [{low:.5g}, {high:.5g}]{note}")
+    print(f"residual RMS {result.residual_rms_m * 1e3:.3f} mm (noise {result.noise_sigma_m * 1e3:.3f} mm), "
+          f"time offset {result.time_offset_s:+.4f} s, {result.n_segments} segments, "
+          f"{result.n_simulations} simulations, {record['seconds']:.1f} s")
+    print(f"{result.message}; wrote {out}/" + ", ".join(written))
+    return 0
+
+
+def _trajectory_file(path: str) -> Path:
+    p = Path(path)
+    return p / "trajectory.csv" if p.is_dir() else p
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fit", help="identify k, c and friction from a tracked experiment and its actuation",
+        description="Fit the lumped model (stride-wise multiple shooting) to a tracked experiment.",
+    )
+    parser.add_argument("trajectory", help="analyze output folder, or CSV with t_s,back_x_m,front_x_m")
+    parser.add_argument("--inputs", required=True,
+                        help="gait .toml, pressure-log .csv (t_s,front_kpa,central_kpa,back_kpa) or .mcap recording")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--free", default=DEFAULT_FREE,
+                        help=f"parameters to estimate (default {DEFAULT_FREE}; also mu_k_ratio, mu_k_high, mu_k_low, "
+                             "front_mu_s_high, front_mu_s_low)")
+    parser.add_argument("--fix", help="fixed RobotParams fields, e.g. m1=0.2,m2=0.2,mu_k_ratio=0.75")
+    parser.add_argument("--init", help="starting values of free parameters, e.g. k=250,c=1.5")
+    parser.add_argument("--bounds", help="search bounds, e.g. k=50:2000,mu_s_high=0.1:3")
+    parser.add_argument("--switch-fraction", type=float, default=None,
+                        help="an anchor grips at this fraction of its threshold pressure (default 0.5)")
+    parser.add_argument("--front-threshold-kpa", type=float, default=None, help="front anchor threshold (default 8.6)")
+    parser.add_argument("--back-threshold-kpa", type=float, default=None, help="back anchor threshold (default 7.6)")
+    parser.add_argument("--incline-deg", type=float, default=None, help="slope of the ground, degrees (forward uphill > 0)")
+    parser.add_argument("--time-offset-s", default="estimate",
+                        help="inputs time minus video time, s, or 'estimate' (default)")
+    parser.add_argument("--offset-range-s", default="-2,2", help="range searched for the time offset (default -2,2)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the global search (default 0)")
+    parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
+    parser.set_defaults(handler=_run)

@@ -1,0 +1,70 @@
+"""Model identification: fit the lumped model's parameters to a tracked experiment.
+
+Given the casing positions of an experiment (``t_s, back_x_m, front_x_m``, NaN
+allowed) and the actuation it received, :func:`fit_model` estimates the free
+parameters of :class:`~wormtrack.model.RobotParams` (stiffness ``k``, damping ``c``,
+friction coefficients), the unknown time offset between video and actuation and
+the front-back extension offset, with 95 % confidence intervals and a flag per
+parameter saying whether the data pin it down.
+
+Method
+------
+A plain least-squares fit of one simulation of the whole record, from zero initial
+conditions, stalls or wanders: stick/slip makes the cost rugged and errors
+accumulate over the strides. So:
+
+1. **Rests** (:func:`find_rests`): the record is cut where both casings stand
+   still (windowed speed below a threshold set from the measured noise). A rest
+   is a known state: measured positions, zero velocities.
+2. **Multiple shooting** (:class:`~wormtrack.fit.shooting.ShootingProblem`): each
+   segment, from the middle of one rest to the middle of the next, is simulated
+   from its rest with the measured actuation and compared with both casings, so
+   errors cannot pile up over strides. A block that has just stopped often rests
+   at the edge of its static band; each start is moved, by the least amount, into
+   the band where the candidate keeps both blocks stuck while the data show the rest.
+3. **Global stage**: a Latin hypercube of candidates (log-uniform within
+   ``search_span`` of the start) evaluated with
+   :func:`~wormtrack.simulate.simulate_batch`, all segments in a few calls.
+4. **Local stage**: CMA-ES, which copes with the discontinuities stick/slip events
+   put in the cost, then a :func:`scipy.optimize.least_squares` polish (robust
+   ``soft_l1`` loss scaled to the noise, batched central differences).
+5. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum, widened where a sandwich
+   estimate clustered by segment is larger, and by every evaluated point (CMA-ES
+   population, cost scans) within the 95 % likelihood-ratio threshold. A
+   parameter is flagged not identifiable when its interval is wide
+   (``max_rel_ci``), reaches a bound, is undefined (null space of the Jacobian) or
+   the model does not fit (residual RMS over ``max_misfit`` noise deviations).
+
+Modules: :mod:`~wormtrack.fit.core` (fit_model, FitOptions, FitResult),
+:mod:`~wormtrack.fit.io` (load_trajectory, load_actuation, sample_trajectory),
+:mod:`~wormtrack.fit.rests`, :mod:`~wormtrack.fit.shooting`,
+:mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans),
+:mod:`~wormtrack.fit.plot`.
+
+References
+----------
+Ge et al., Bioinspir. Biomim. 14 036004 (2019): eqs. (1), (5)-(9), (13), (14) (the
+model fitted), table 1 (the gait), section 6 (experiments).
+H. G. Bock and K. J. Plitt, "A multiple shooting algorithm for direct solution of
+optimal control problems", IFAC Proc. 17 (1984) 1603-1608.
+N. Hansen, "The CMA evolution strategy: a tutorial", arXiv:1604.00772 (2016).
+"""
+
+from wormtrack.fit.core import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions, FitResult, fit_model
+from wormtrack.fit.io import TRAJECTORY_COLUMNS, load_actuation, load_trajectory, sample_trajectory
+from wormtrack.fit.plot import plot_fit
+from wormtrack.fit.rests import find_rests
+
+__all__ = [
+    "FREE_PARAMETERS",
+    "DEFAULT_BOUNDS",
+    "TRAJECTORY_COLUMNS",
+    "FitOptions",
+    "FitResult",
+    "fit_model",
+    "find_rests",
+    "load_trajectory",
+    "load_actuation",
+    "sample_trajectory",
+    "plot_fit",
+]

@@ -1,0 +1,903 @@
+"""fit_model: identify the lumped model's parameters from a tracked experiment.
+
+See the package docstring (:mod:`wormtrack.fit`) for the method.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Literal, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import scipy.optimize
+
+from wormtrack.errors import InputError, WormtrackError, check_all
+from wormtrack.fit._threads import single_threaded_blas
+from wormtrack.fit.io import TRAJECTORY_COLUMNS
+from wormtrack.fit.rests import find_rests, noise_from_differences, windowed_slope
+from wormtrack.fit.search import cma_es, cost_scans, latin_hypercube
+from wormtrack.fit.shooting import ShootingProblem
+from wormtrack.gait import ActuationInputs
+from wormtrack.model import RobotParams
+from wormtrack.simulate import SimOptions, simulate
+
+__all__ = ["FREE_PARAMETERS", "DEFAULT_BOUNDS", "FitOptions", "FitResult", "fit_model"]
+
+FREE_PARAMETERS = (
+    "k", "c", "mu_s_high", "mu_s_low", "mu_k_ratio", "mu_k_high", "mu_k_low", "front_mu_s_high", "front_mu_s_low",
+)
+"""Names of the RobotParams fields :func:`fit_model` can estimate."""
+
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "k": (5.0, 20000.0),
+    "c": (1e-3, 100.0),
+    "mu_s_high": (0.01, 5.0),
+    "mu_s_low": (0.002, 5.0),
+    "mu_k_ratio": (0.05, 1.0),
+    "mu_k_high": (0.005, 5.0),
+    "mu_k_low": (0.001, 5.0),
+    "front_mu_s_high": (0.01, 5.0),
+    "front_mu_s_low": (0.002, 5.0),
+}
+"""Physical search bounds of each free parameter (SI units)."""
+
+SIMULATED_COLUMNS = ("t_s", "back_x_m", "front_x_m")
+_CHI2_95_1DOF = 3.841458820694124
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Settings of :func:`fit_model`; the defaults suit 30 fps video of table-1 gaits.
+
+    Parameters
+    ----------
+    n_global : int
+        Candidates of the global (Latin hypercube) stage.
+    search_span : float
+        The global stage samples each parameter log-uniformly within this factor
+        of its starting value, clipped to the bounds.
+    n_refine : int
+        Best global candidates refined by the local stage.
+    cma_population, cma_generations, cma_sigma, cma_tol
+        The local CMA-ES: candidates per generation, most generations, first step
+        (0.1 = 10 % in every parameter) and the step at which it stops.
+    max_nfev : int
+        Largest number of residual evaluations of the least-squares polish.
+    fd_step : float
+        Central finite-difference step in log-parameter (0.01 = 1 %), larger than
+        the scale of the cost's stick/slip ruggedness.
+    offset_step_s, extension_step_m : float
+        Finite-difference steps of the time offset (s) and of the extension offset (m).
+    loss : {"soft_l1", "huber", "cauchy", "linear"}
+        Robust loss (scipy.optimize.least_squares names).
+    f_scale_sigmas : float
+        Scale of the robust loss, in measured-noise standard deviations.
+    offset_range_s : (float, float)
+        Range searched for the time offset (inputs time = video time + offset), s.
+    max_extension_offset_m : float
+        Largest difference between the first rest's extension and the spring's
+        rest length, m (the extension offset is always estimated).
+    rest_window_s, min_rest_s, rest_speed_m_s
+        Rest detection: speed window, shortest rest (s) and threshold (m/s;
+        ``None``: from the measured noise), see :func:`~wormtrack.fit.find_rests`.
+    min_segments : int
+        Fewest movement phases between rests; fewer cannot identify friction.
+    max_rel_ci : float
+        Relative half-width of the 95 % interval above which a parameter is
+        flagged not identifiable.
+    max_misfit : float
+        Residual RMS over the measured noise above which the model is taken not
+        to explain the data: then no parameter is flagged identifiable.
+    n_scan : int
+        Points of each one-dimensional cost scan through the optimum (0: none).
+    n_surface, surface_rounds : int
+        Points and rounds of the response-surface stage: points are sampled
+        around the optimum at the scale of its interval, a quadratic is fitted
+        to their chi-square, and its minimum and curvature give the estimate and
+        the covariance. Stick/slip events make the cost rugged on the scale of a
+        per cent; the fitted quadratic averages over them where the Jacobian
+        would not (0 points: Jacobian only).
+    relaxed_start : bool
+        The first rest shows the relaxed robot: the extension offset is then
+        known to the precision of that rest's positions (a Gaussian prior);
+        otherwise it is free within ``max_extension_offset_m``.
+    max_runs_per_call : int
+        Simulations per :func:`~wormtrack.simulate.simulate_batch` call (memory).
+    simulation : SimOptions
+        Simulator options; the default stops a block whose speed changes sign
+        within a step, so that it cannot skip over the ±vs band.
+    seed : int
+        Seed of the Latin hypercube and of CMA-ES.
+    """
+
+    n_global: int = 256
+    search_span: float = 3.0
+    n_refine: int = 3
+    cma_population: int = 24
+    cma_generations: int = 60
+    cma_sigma: float = 0.1
+    cma_tol: float = 0.002
+    max_nfev: int = 30
+    fd_step: float = 0.01
+    offset_step_s: float = 0.004
+    extension_step_m: float = 2e-5
+    loss: Literal["soft_l1", "huber", "cauchy", "linear"] = "soft_l1"
+    f_scale_sigmas: float = 3.0
+    offset_range_s: tuple[float, float] = (-2.0, 2.0)
+    max_extension_offset_m: float = 0.005
+    rest_window_s: float = 0.2
+    min_rest_s: float = 0.2
+    rest_speed_m_s: float | None = None
+    min_segments: int = 4
+    max_rel_ci: float = 0.25
+    max_misfit: float = 3.0
+    n_scan: int = 15
+    n_surface: int = 160
+    surface_rounds: int = 3
+    relaxed_start: bool = True
+    max_runs_per_call: int = 256
+    simulation: SimOptions = SimOptions(catch_sign_change=True)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        try:
+            lo, hi = (float(v) for v in self.offset_range_s)
+            range_ok = lo <= hi
+        except (TypeError, ValueError):
+            range_ok = False
+        check_all(
+            [
+                None if self.n_global >= 0 else f"n_global must be >= 0, got {self.n_global}",
+                None if self.search_span >= 1 else f"search_span must be >= 1, got {self.search_span}",
+                None if self.n_refine >= 1 else f"n_refine must be >= 1, got {self.n_refine}",
+                None if self.cma_population >= 4 else f"cma_population must be >= 4, got {self.cma_population}",
+                None if self.cma_generations >= 0 else f"cma_generations must be >= 0, got {self.cma_generations}",
+                None if self.cma_sigma > 0 else f"cma_sigma must be positive, got {self.cma_sigma}",
+                None if self.cma_tol > 0 else f"cma_tol must be positive, got {self.cma_tol}",
+                None if self.max_nfev >= 0 else f"max_nfev must be >= 0, got {self.max_nfev}",
+                None if 0 < self.fd_step < 0.5 else f"fd_step must lie in (0, 0.5), got {self.fd_step}",
+                None if self.offset_step_s > 0 else f"offset_step_s must be positive, got {self.offset_step_s}",
+                None if self.extension_step_m > 0 else f"extension_step_m must be positive, got {self.extension_step_m}",
+                None if self.loss in ("soft_l1", "huber", "cauchy", "linear") else f"unknown loss {self.loss!r}",
+                None if self.f_scale_sigmas > 0 else f"f_scale_sigmas must be positive, got {self.f_scale_sigmas}",
+                None if range_ok else f"offset_range_s must be (low, high), got {self.offset_range_s!r}",
+                None if self.max_extension_offset_m > 0 else "max_extension_offset_m must be positive",
+                None if self.rest_window_s > 0 else f"rest_window_s must be positive, got {self.rest_window_s}",
+                None if self.min_rest_s > 0 else f"min_rest_s must be positive, got {self.min_rest_s}",
+                None if self.rest_speed_m_s is None or self.rest_speed_m_s > 0 else "rest_speed_m_s must be positive",
+                None if self.min_segments >= 1 else f"min_segments must be >= 1, got {self.min_segments}",
+                None if self.max_rel_ci > 0 else f"max_rel_ci must be positive, got {self.max_rel_ci}",
+                None if self.max_misfit > 1 else f"max_misfit must exceed 1, got {self.max_misfit}",
+                None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
+                None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
+                None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
+                None if self.max_runs_per_call >= 1 else "max_runs_per_call must be >= 1",
+                None if isinstance(self.simulation, SimOptions) else "simulation must be SimOptions",
+            ],
+            context="FitOptions",
+        )
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of :func:`fit_model`.
+
+    Attributes
+    ----------
+    free : tuple of str
+        Names of the fitted parameters, in the order of ``cov`` and ``correlation``.
+    values : dict
+        Estimates, SI units.
+    ci95 : dict
+        95 % confidence interval ``(low, high)`` of each estimate.
+    identifiable : dict
+        False where the data do not pin the parameter down (wide or undefined
+        interval, one that reaches a bound, or a model that does not fit): read
+        the interval, not the value.
+    correlation, cov : ndarray (p, p)
+        Correlation and covariance of the estimates (SI units; ``inf`` for a
+        parameter whose variance is undefined).
+    params : RobotParams
+        The fixed parameters with the estimates filled in.
+    residual_rms_m : float
+        RMS of the position residuals of both casings, m.
+    noise_sigma_m : float
+        Position noise estimated from the rests, m.
+    time_offset_s : float
+        Inputs time minus video time, s.
+    time_offset_ci95_s : (float, float) or None
+        Its interval, when it was estimated.
+    extension_offset_m : float
+        Front-back distance at the first rest minus the spring's rest length in
+        the fitted model, m (0 for a robot that starts relaxed).
+    n_simulations : int
+        Segment simulations run.
+    n_segments : int
+        Segments (rest to rest) fitted.
+    seconds : float
+        Wall time of the fit.
+    success : bool
+        The optimiser ended normally and the model explains the data (residual
+        RMS below ``max_misfit`` noise standard deviations).
+    message : str
+    simulated : DataFrame
+        ``t_s, back_x_m, front_x_m``: the fitted model simulated segment by segment
+        from the measured rests, at the measured times, in the trajectory's
+        coordinates (NaN before the first rest).
+    measured : DataFrame
+        The trajectory fitted, ``t_s, back_x_m, front_x_m``.
+    segments : DataFrame
+        ``segment, t_start_s, t_end_s, back_x0_m, front_x0_m, rms_m``.
+    """
+
+    free: tuple[str, ...]
+    values: dict[str, float]
+    ci95: dict[str, tuple[float, float]]
+    identifiable: dict[str, bool]
+    correlation: np.ndarray
+    cov: np.ndarray
+    params: RobotParams
+    residual_rms_m: float
+    noise_sigma_m: float
+    time_offset_s: float
+    time_offset_ci95_s: tuple[float, float] | None
+    extension_offset_m: float
+    n_simulations: int
+    n_segments: int
+    seconds: float
+    success: bool
+    message: str
+    simulated: pd.DataFrame = field(repr=False)
+    measured: pd.DataFrame = field(repr=False)
+    segments: pd.DataFrame = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the body of ``fit.json``, provenance aside)."""
+        return {
+            "values": dict(self.values),
+            "ci95": {k: [float(lo), float(hi)] for k, (lo, hi) in self.ci95.items()},
+            "identifiable": {k: bool(v) for k, v in self.identifiable.items()},
+            "correlation": {"names": list(self.free), "matrix": np.asarray(self.correlation).tolist()},
+            "cov": {"names": list(self.free), "matrix": np.asarray(self.cov).tolist()},
+            "residual_rms_m": self.residual_rms_m,
+            "noise_sigma_m": self.noise_sigma_m,
+            "time_offset_s": self.time_offset_s,
+            "time_offset_ci95_s": None if self.time_offset_ci95_s is None else list(self.time_offset_ci95_s),
+            "extension_offset_m": self.extension_offset_m,
+            "n_simulations": self.n_simulations,
+            "n_segments": self.n_segments,
+            "seconds": self.seconds,
+            "success": self.success,
+            "message": self.message,
+            "params": self.params.to_dict(),
+        }
+
+    def plot(self):
+        """Measured vs simulated positions of both casings, and the residuals; see :func:`~wormtrack.fit.plot_fit`."""
+        from wormtrack.fit.plot import fit_title, plot_fit
+
+        return plot_fit(self.measured, self.simulated, title=fit_title(self))
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _loss_rho(z: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
+    """rho(z) and rho'(z) of scipy's robust losses, z = (r / f_scale)^2."""
+    if loss == "linear":
+        return z, np.ones_like(z)
+    if loss == "soft_l1":
+        s = np.sqrt(1.0 + z)
+        return 2.0 * (s - 1.0), 1.0 / s
+    if loss == "huber":
+        big = z > 1.0
+        root = np.sqrt(np.where(big, z, 1.0))
+        return np.where(big, 2.0 * root - 1.0, z), np.where(big, 1.0 / root, 1.0)
+    return np.log1p(z), 1.0 / (1.0 + z)  # cauchy
+
+
+def _check_free_and_bounds(free: Sequence[str], fixed: RobotParams, bounds: Mapping[str, Sequence[float]] | None,
+                           initial: Mapping[str, float] | None) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    if isinstance(free, str):
+        free = tuple(s.strip() for s in free.split(",") if s.strip())
+    free = tuple(free)
+    problems = [f"unknown free parameter {name!r} (choose from {', '.join(FREE_PARAMETERS)})"
+                for name in free if name not in FREE_PARAMETERS]
+    problems += [f"free parameter {name!r} given twice" for name in sorted(set(free)) if free.count(name) > 1]
+    problems.append(None if free else "no free parameters")
+    bounds = dict(bounds or {})
+    problems += [f"bounds given for {name!r}, which is not free" for name in bounds if name not in free]
+    initial = dict(initial or {})
+    problems += [f"initial value given for {name!r}, which is not free" for name in initial if name not in free]
+    check_all(problems, context="fit_model")
+    lo, hi, start_values = [], [], []
+    for name in free:
+        b = bounds.get(name, DEFAULT_BOUNDS[name])
+        try:
+            low, high = (float(v) for v in b)
+        except (TypeError, ValueError):
+            problems.append(f"bounds of {name!r} must be (low, high), got {b!r}")
+            continue
+        if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
+            problems.append(f"bounds of {name!r} must be finite with 0 < low < high (non-physical otherwise), "
+                            f"got ({low:g}, {high:g})")
+        if name == "mu_k_ratio" and high > 1:
+            problems.append(f"bounds of 'mu_k_ratio' cannot exceed 1 (kinetic above static friction), got {high:g}")
+        start = initial.get(name)
+        if start is None:
+            start = getattr(fixed, name)
+            if start is None:  # per-anchor and kinetic overrides start from the shared values
+                start = {"front_mu_s_high": fixed.mu_s_high, "front_mu_s_low": fixed.mu_s_low,
+                         "mu_k_high": fixed.mu_k_ratio * fixed.mu_s_high,
+                         "mu_k_low": fixed.mu_k_ratio * fixed.mu_s_low}[name]
+        try:
+            start = float(start)
+        except (TypeError, ValueError):
+            problems.append(f"starting value of {name!r} must be a number, got {start!r}")
+            continue
+        if not (math.isfinite(start) and low <= start <= high):
+            problems.append(f"starting value of {name!r} ({start:g}) lies outside its bounds ({low:g}, {high:g})")
+        lo.append(low)
+        hi.append(high)
+        start_values.append(start)
+    check_all(problems, context="fit_model")
+    return free, np.log(lo), np.log(hi), np.log(start_values)
+
+
+def _make_params(fixed: RobotParams, free: tuple[str, ...], theta: np.ndarray) -> RobotParams | None:
+    try:
+        return fixed.replace(**{name: float(v) for name, v in zip(free, theta)})
+    except WormtrackError:
+        return None  # e.g. kinetic above static friction: the candidate is rejected
+
+
+def _estimate_offset(t: np.ndarray, back: np.ndarray, front: np.ndarray, inputs: ActuationInputs,
+                     params: RobotParams, simulation: SimOptions, width: int, lo: float, hi: float) -> float:
+    """Offset in [lo, hi] maximising the correlation of measured and simulated casing speeds."""
+    sim = simulate(params, inputs, options=simulation)
+    t_in = inputs.t_s
+    speed_sim = np.abs(sim.states[:, 2]) + np.abs(sim.states[:, 3])
+    with np.errstate(invalid="ignore"):
+        speed = np.nan_to_num(np.abs(windowed_slope(t, back, width))) + np.nan_to_num(np.abs(windowed_slope(t, front, width)))
+    # Average the simulated speed over the same window, so that both are alike.
+    dt = float(np.median(np.diff(t)))
+    kernel = max(1, int(round(width * dt / inputs.ts)))
+    smooth = np.convolve(speed_sim, np.ones(kernel) / kernel, mode="same")
+    step = max(0.005, inputs.ts)
+    offsets = np.arange(lo, hi + step / 2, step)
+    meas = speed - speed.mean()
+    grid = t[None, :] + offsets[:, None]
+    sims = np.interp(grid, t_in, smooth, left=smooth[0], right=smooth[-1])
+    sims -= sims.mean(axis=1, keepdims=True)
+    denom = np.linalg.norm(sims, axis=1) * np.linalg.norm(meas)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scores = np.where(denom > 0, sims @ meas / denom, -np.inf)
+    best = float(scores.max())
+    if not np.isfinite(best):
+        return float(np.clip(0.0, lo, hi))
+    # Periodic gaits correlate at every period: among near-equal peaks take the smallest |offset|.
+    near = np.flatnonzero(scores >= best - 0.01 * abs(best))
+    return float(offsets[near[np.argmin(np.abs(offsets[near]))]])
+
+
+def _uncertainty(res: np.ndarray, jac: np.ndarray, valid: np.ndarray, cluster: np.ndarray, loss: str,
+                 f_scale: float) -> dict[str, Any]:
+    """Robust Gauss-Newton covariance, widened by a sandwich clustered by segment where larger."""
+    r, j = res[valid], jac[valid]
+    _, weight = _loss_rho((r / f_scale) ** 2, loss)
+    m, p = j.shape
+    s2 = float(np.sum(weight * r * r) / max(m - p, 1))
+    hessian = j.T @ (weight[:, None] * j)
+    norms = np.sqrt(np.diag(hessian))
+    norms = np.where(norms > 0, norms, 1.0)
+    # Scaled to unit diagonal so that the null-space test does not depend on units.
+    eigval, eigvec = np.linalg.eigh(hessian / np.outer(norms, norms))
+    null = eigval <= max(eigval.max(), 0.0) * 1e-9
+    inv = (eigvec[:, ~null] / eigval[~null]) @ eigvec[:, ~null].T
+    bread = inv / np.outer(norms, norms)
+    cov = s2 * bread
+    undefined = (np.abs(eigvec[:, null]) > 1e-3).any(axis=1) if null.any() else np.zeros(p, dtype=bool)
+    # Errors correlated within a segment (a tracker's, a misplaced start) are not independent samples.
+    seg = cluster[valid]
+    n_clusters = int(seg.max()) + 1
+    scores = np.zeros((n_clusters, p))
+    np.add.at(scores, seg, (weight * r)[:, None] * j)
+    sandwich = bread @ (scores.T @ scores) @ bread
+    if n_clusters > 1:
+        sandwich *= n_clusters / (n_clusters - 1)
+    sigma = np.sqrt(np.maximum(np.maximum(np.diag(cov), np.diag(sandwich)), 0.0))
+    sigma[undefined] = np.inf
+    d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    corr = np.clip(cov / np.outer(d, d), -1.0, 1.0)
+    corr[undefined, :] = np.nan
+    corr[:, undefined] = np.nan
+    np.fill_diagonal(corr, 1.0)
+    return {"sigma": sigma, "corr": corr, "s2": s2, "cov": cov, "undefined": undefined}
+
+
+def _quadratic_features(u: np.ndarray) -> np.ndarray:
+    n, d = u.shape
+    iu, ju = np.triu_indices(d)
+    return np.hstack([np.ones((n, 1)), u, u[:, iu] * u[:, ju]])
+
+
+def _response_surface(chi2_of, z_best: np.ndarray, chi2_best: float, cov0: np.ndarray, floor_sd: np.ndarray,
+                      lo: np.ndarray, hi: np.ndarray, n_points: int, rounds: int, seed: int) -> dict[str, Any]:
+    """Fit a quadratic to chi-square values sampled around the optimum.
+
+    Points are drawn from a normal distribution with the current covariance
+    (inflated by 1.5² and floored at ``floor_sd``, the ruggedness scale), a full
+    quadratic is fitted by least squares in whitened coordinates, and its
+    minimum and curvature give the next centre and covariance (cov = 2 A⁻¹).
+    Directions without positive curvature get infinite variance.
+    """
+    rng = np.random.default_rng(seed)
+    d = z_best.size
+    centre, cov = z_best.copy(), cov0.copy()
+    result: dict[str, Any] = {"centre": z_best.copy(), "cov": None, "flat": np.zeros(d, dtype=bool)}
+    for _ in range(rounds):
+        finite = np.where(np.isfinite(np.diag(cov)), np.diag(cov), 0.0)
+        sample_cov = np.where(np.isfinite(cov), cov, 0.0) * 2.25
+        sample_cov[np.diag_indices(d)] = np.maximum(finite * 2.25, floor_sd**2)
+        # Wide directions (flat or unbounded) are sampled over at most the box.
+        sample_cov[np.diag_indices(d)] = np.minimum(np.diag(sample_cov), ((hi - lo) / 4) ** 2)
+        try:
+            chol = np.linalg.cholesky(sample_cov + np.eye(d) * 1e-18)
+        except np.linalg.LinAlgError:
+            chol = np.diag(np.sqrt(np.diag(sample_cov)))
+        u = rng.standard_normal((n_points, d))
+        z = np.clip(centre + u @ chol.T, lo, hi)
+        u = np.linalg.solve(chol, (z - centre).T).T
+        y = chi2_of(list(z))
+        keep = np.isfinite(y) & (y < chi2_best + 50.0 + 10 * d)  # far outliers (rejected models) distort the fit
+        if keep.sum() < _quadratic_features(u[:1]).shape[1] + d:
+            break
+        features = _quadratic_features(u[keep])
+        coef, *_ = np.linalg.lstsq(features, y[keep], rcond=None)
+        g = coef[1:1 + d]
+        a = np.zeros((d, d))
+        iu, ju = np.triu_indices(d)
+        a[iu, ju] = coef[1 + d:]
+        a = a + a.T  # diagonal doubled: 1/2 a_ii u_i^2 has coefficient a_ii / 2
+        eigval, eigvec = np.linalg.eigh(a)
+        positive = eigval > 1e-9 * max(abs(eigval).max(), 1e-300)
+        inv = (eigvec[:, positive] / eigval[positive]) @ eigvec[:, positive].T
+        flat = (np.abs(eigvec[:, ~positive]) > 1e-3).any(axis=1) if (~positive).any() else np.zeros(d, dtype=bool)
+        cov_u = 2.0 * inv
+        step_u = -inv @ g
+        # Move the centre to the quadratic's minimum, but not beyond the sampled region.
+        norm = np.linalg.norm(step_u)
+        if norm > 2.0:
+            step_u *= 2.0 / norm
+        centre = np.clip(centre + chol @ step_u, lo, hi)
+        cov = chol @ cov_u @ chol.T
+        cov[flat, :] = np.inf
+        cov[:, flat] = np.inf
+        result = {"centre": centre.copy(), "cov": cov.copy(), "flat": flat}
+    return result
+
+
+# ----------------------------------------------------------------------------- the fit
+
+
+def fit_model(
+    trajectory: pd.DataFrame,
+    inputs: ActuationInputs,
+    *,
+    free: Sequence[str] = ("k", "c", "mu_s_high", "mu_s_low"),
+    fixed: RobotParams = RobotParams(),
+    initial: Mapping[str, float] | None = None,
+    bounds: Mapping[str, Sequence[float]] | None = None,
+    time_offset: float | Literal["estimate"] = "estimate",
+    options: FitOptions = FitOptions(),
+) -> FitResult:
+    """Identify the model's parameters from a tracked experiment.
+
+    Parameters
+    ----------
+    trajectory : DataFrame
+        ``t_s, back_x_m, front_x_m``: video time (s) and the positions of both
+        casings along the travel axis (forward positive, m); NaN positions are
+        ignored. The record must contain rests (both casings still), the first of
+        them with the robot relaxed.
+    inputs : ActuationInputs
+        The actuation the robot received (see :func:`~wormtrack.fit.load_actuation`),
+        on the simulation grid ``fixed.ts``; it must cover the video.
+    free : sequence of str
+        Parameters to estimate, from :data:`FREE_PARAMETERS`.
+    fixed : RobotParams
+        Every other parameter (masses, incline, vs, ...), and the default start.
+    initial : mapping, optional
+        Starting values of free parameters (default: their values in ``fixed``).
+    bounds : mapping, optional
+        ``name -> (low, high)`` replacing entries of :data:`DEFAULT_BOUNDS`.
+    time_offset : float or "estimate"
+        Inputs time minus video time, s, or ``"estimate"``: cross-correlation of
+        measured and simulated speeds within ``options.offset_range_s``, then
+        refined with the other parameters.
+    options : FitOptions
+        Method settings.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    InputError
+        Missing columns, no rests, too few strides to identify friction, inputs
+        shorter than the video, unknown free parameter, non-physical bounds.
+
+    Notes
+    -----
+    Stride-wise multiple shooting (segments from rest to rest, each simulated from
+    its measured rest), a Latin-hypercube global stage, CMA-ES and a least-squares
+    polish with a robust loss; intervals from the Jacobian (widened by a sandwich
+    estimate clustered by segment), by one-dimensional cost scans and by every
+    evaluated point within the 95 % likelihood-ratio threshold of the optimum.
+
+    References
+    ----------
+    Ge et al. (2019), eqs. (1), (5)-(9), (13), (14) and table 1.
+
+    Examples
+    --------
+    >>> from wormtrack.gait import Table1Gait
+    >>> from wormtrack.fit import sample_trajectory
+    >>> truth = RobotParams(k=260, c=1.8, mu_s_high=0.7, mu_s_low=0.16)
+    >>> inputs = Table1Gait().inputs(32.0)
+    >>> run = simulate(truth, inputs, catch_sign_change=True)
+    >>> video = sample_trajectory(run.time, run.states, duration_s=30.0, noise_m=2e-4)
+    >>> fit = fit_model(video, inputs, initial={"k": 180, "c": 1.3, "mu_s_high": 0.5, "mu_s_low": 0.11})
+    >>> round(fit.values["k"])  # doctest: +SKIP
+    260
+    """
+    with single_threaded_blas():
+        return _fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial, bounds=bounds,
+                          time_offset=time_offset, options=options)
+
+
+def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset, options) -> FitResult:
+    started = time.perf_counter()
+    # ---- validation, before any work
+    is_frame = isinstance(trajectory, pd.DataFrame)
+    check_all([None if is_frame else "trajectory must be a DataFrame"]
+              + [f"trajectory lacks column {c!r}" for c in TRAJECTORY_COLUMNS if is_frame and c not in trajectory.columns]
+              + [None if isinstance(inputs, ActuationInputs) else "inputs must be ActuationInputs (see load_actuation)",
+                 None if isinstance(fixed, RobotParams) else "fixed must be RobotParams",
+                 None if isinstance(options, FitOptions) else "options must be FitOptions",
+                 None if time_offset == "estimate" or (isinstance(time_offset, (int, float)) and math.isfinite(time_offset))
+                 else f"time_offset must be a number of seconds or 'estimate', got {time_offset!r}"],
+              context="fit_model")
+    free, log_lo, log_hi, log_start = _check_free_and_bounds(free, fixed, bounds, initial)
+    check_all([None if math.isclose(inputs.ts, fixed.ts, rel_tol=1e-6)
+               else f"inputs are sampled every {inputs.ts:g} s but fixed.ts is {fixed.ts:g} s"], context="fit_model")
+    table = trajectory[list(TRAJECTORY_COLUMNS)].apply(pd.to_numeric, errors="coerce").astype(float)
+    table = table[np.isfinite(table["t_s"].to_numpy())].sort_values("t_s").reset_index(drop=True)
+    t = table["t_s"].to_numpy()
+    back, front = table["back_x_m"].to_numpy(), table["front_x_m"].to_numpy()
+    check_all(
+        [
+            None if t.size >= 10 else f"trajectory has only {t.size} samples with a time",
+            None if t.size < 2 or np.all(np.diff(t) > 0) else "trajectory times must not repeat",
+            None if np.isfinite(back).sum() >= 10 and np.isfinite(front).sum() >= 10
+            else "trajectory has fewer than 10 valid positions of a casing",
+        ],
+        context="fit_model",
+    )
+    start_params = _make_params(fixed, free, np.exp(log_start))
+    check_all([None if start_params is not None else "the starting values give invalid RobotParams "
+               "(kinetic above static friction?)"], context="fit_model")
+
+    # ---- rests, segments and the inputs' coverage
+    dt = float(np.median(np.diff(t)))
+    rests, noise = find_rests(table, window_s=options.rest_window_s, min_rest_s=options.min_rest_s,
+                              speed_m_s=options.rest_speed_m_s)
+    if rests.empty:
+        raise InputError("fit_model: no moment with both casings at rest in the trajectory; the fit cuts the record "
+                         "at rests (positions must be in metres; else set FitOptions.rest_speed_m_s)")
+    if not (np.isfinite(noise) and noise > 0):
+        noise = noise_from_differences(back)
+    noise = max(float(noise) if np.isfinite(noise) else 1e-4, 1e-6)
+    origin = rests[["back_x_m", "front_x_m"]].to_numpy()[0].copy()
+    rests = rests.assign(back_x_m=rests["back_x_m"] - origin[0], front_x_m=rests["front_x_m"] - origin[1])
+    back_rel, front_rel = back - origin[0], front - origin[1]
+    stops = list(rests["first"].iloc[1:]) + [t.size - 1]
+    moving = 0
+    for last, stop in zip(rests["last"], stops):
+        span = [np.nanmax(x[last:stop + 1]) - np.nanmin(x[last:stop + 1]) for x in (back_rel, front_rel)
+                if np.isfinite(x[last:stop + 1]).any()]
+        moving += bool(span and max(span) > 10 * noise)
+    if moving < options.min_segments:
+        raise InputError(
+            f"fit_model: too few strides to identify friction: {moving} movement phase(s) between rests, at least "
+            f"{options.min_segments} needed (two strides of the table-1 gait); record longer"
+        )
+    t_in_end = float(inputs.t_s[-1])
+    estimate_offset = time_offset == "estimate"
+    off_lo, off_hi = (float(v) for v in options.offset_range_s) if estimate_offset else (float(time_offset),) * 2
+    off_hi = min(off_hi, t_in_end - t[-1])  # before the log the robot idles; after it nothing is known
+    if off_hi < off_lo - 1e-12:
+        raise InputError(
+            f"fit_model: the inputs end at {t_in_end:.2f} s but the video needs them until "
+            f"{t[-1] + off_lo:.2f} s (video {t[-1] - t[0]:.2f} s, time offset "
+            f"{'at least ' if estimate_offset else ''}{off_lo:g} s): inputs shorter than the trajectory"
+        )
+
+    width = max(3, int(round(options.rest_window_s / dt)) | 1)
+    problem = ShootingProblem(t, back_rel, front_rel, rests, inputs, options.simulation,
+                              half_window_s=(width // 2) * dt, max_runs_per_call=options.max_runs_per_call)
+    offset0 = (_estimate_offset(t, back, front, inputs, start_params, options.simulation, width, off_lo, off_hi)
+               if estimate_offset and off_hi > off_lo else off_lo)
+
+    # ---- the vector searched: log-parameters, time offset, extension offset
+    n_free = len(free)
+    i_off, i_ext = n_free, n_free + 1
+    e_max = options.max_extension_offset_m
+    z_lo = np.concatenate([log_lo, [off_lo, -e_max]])
+    z_hi = np.concatenate([log_hi, [off_hi, e_max]])
+    active = np.ones(n_free + 2, dtype=bool)
+    active[i_off] = estimate_offset and off_hi > off_lo
+    steps = np.concatenate([np.full(n_free, options.fd_step), [options.offset_step_s, options.extension_step_m]])
+    z_start = np.concatenate([log_start, [offset0, 0.0]])
+    f_scale = options.f_scale_sigmas * noise
+    # A relaxed first rest fixes the extension offset to the precision of its positions.
+    e0_sd = noise * math.sqrt(2.0 / max(int(rests["n_valid"].iloc[0]), 1))
+    valid_all = np.append(problem.valid, True)
+    cluster = np.append(problem.segment_of_residual(), problem.n_seg)
+
+    def residual_batch(zs: Sequence[np.ndarray]) -> np.ndarray:
+        """Residuals of full vectors; the prior on the extension offset is one more residual."""
+        zs = np.asarray(zs, dtype=float).reshape(-1, n_free + 2)
+        params = [_make_params(fixed, free, np.exp(z[:n_free])) for z in zs]
+        res = problem.residuals(params, zs[:, i_off], zs[:, i_ext])
+        prior = zs[:, i_ext:i_ext + 1] * (noise / e0_sd) if options.relaxed_start else np.zeros((len(zs), 1))
+        return np.hstack([res, prior])
+
+    def robust_cost(res: np.ndarray) -> np.ndarray:
+        rho, _ = _loss_rho((res / f_scale) ** 2, options.loss)
+        return 0.5 * f_scale**2 * rho.sum(axis=-1)
+
+    evaluated: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def cost_of(zs: Sequence[np.ndarray]) -> np.ndarray:
+        zs = np.asarray(zs, dtype=float).reshape(-1, n_free + 2)
+        costs = robust_cost(residual_batch(zs))
+        evaluated.append((zs, costs))
+        return costs
+
+    def on(mask: np.ndarray, base: np.ndarray):
+        """Cost of sub-vectors over ``mask`` with the other coordinates from ``base``."""
+        def cost_sub(us: Sequence[np.ndarray]) -> np.ndarray:
+            zs = np.tile(base, (len(us), 1))
+            zs[:, mask] = np.asarray(us, dtype=float)
+            return cost_of(zs)
+        return cost_sub
+
+    def cma_on(mask: np.ndarray, base: np.ndarray, sigma0: float) -> tuple[np.ndarray, float]:
+        u, cost, _ = cma_es(on(mask, base), base[mask], steps[mask] / options.fd_step, z_lo[mask], z_hi[mask],
+                            population=options.cma_population, generations=options.cma_generations, sigma0=sigma0,
+                            tol=options.cma_tol, seed=options.seed + 1)
+        z = base.copy()
+        z[mask] = u
+        return z, cost
+
+    # ---- global stage: Latin hypercube of the physical parameters around the start, batched
+    span = math.log(options.search_span)
+    box_lo = np.maximum(log_lo, log_start - span)
+    box_hi = np.minimum(log_hi, log_start + span)
+    candidates = np.tile(z_start, (options.n_global + 1, 1))
+    candidates[1:, :n_free] = latin_hypercube(box_lo, box_hi, options.n_global, options.seed)
+    costs = cost_of(candidates)
+    picks: list[np.ndarray] = []
+    for i in np.argsort(costs):
+        if len(picks) >= options.n_refine:
+            break
+        if all(np.max(np.abs(candidates[i, :n_free] - p[:n_free]) / (box_hi - box_lo + 1e-12)) > 0.05 for p in picks):
+            picks.append(candidates[i])
+
+    # ---- local stage: CMA-ES on the physical parameters (offsets held), then on everything, then a polish
+    physical = np.zeros(n_free + 2, dtype=bool)
+    physical[:n_free] = True
+    stage1 = [cma_on(physical, p, options.cma_sigma) for p in picks]
+    z_best, best_cost = min(stage1, key=lambda s: s[1])
+    z_best, best_cost = min([(z_best, best_cost), cma_on(active, z_best, options.cma_sigma / 3)], key=lambda s: s[1])
+
+    cache: dict[bytes, np.ndarray] = {}
+
+    def fun_full(z: np.ndarray) -> np.ndarray:
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in cache:
+            if len(cache) > 8:
+                cache.clear()
+            cache[key] = residual_batch([z])[0]
+        return cache[key]
+
+    def jac_full(z: np.ndarray) -> np.ndarray:
+        """Central differences over the active coordinates (one-sided at a bound), one batch."""
+        idx = np.flatnonzero(active)
+        points, h = [], np.empty(idx.size)
+        for k, j in enumerate(idx):
+            up, down = z.copy(), z.copy()
+            up[j] = min(z[j] + steps[j], z_hi[j])
+            down[j] = max(z[j] - steps[j], z_lo[j])
+            h[k] = up[j] - down[j]
+            points += [up, down]
+        res = residual_batch(points)
+        jac = np.zeros((res.shape[1], idx.size))
+        for k in range(idx.size):
+            if h[k] > 0:
+                jac[:, k] = (res[2 * k] - res[2 * k + 1]) / h[k]
+        return jac
+
+    if options.max_nfev:
+        base = z_best.copy()
+
+        def fun(u: np.ndarray) -> np.ndarray:
+            z = base.copy()
+            z[active] = u
+            return fun_full(z)
+
+        def jac(u: np.ndarray) -> np.ndarray:
+            z = base.copy()
+            z[active] = u
+            return jac_full(z)
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            polished = scipy.optimize.least_squares(
+                fun, np.clip(base[active], z_lo[active], z_hi[active]), jac=jac, bounds=(z_lo[active], z_hi[active]),
+                method="trf", loss=options.loss, f_scale=f_scale, max_nfev=options.max_nfev,
+                x_scale=steps[active] / options.fd_step, xtol=1e-6, ftol=1e-9, gtol=1e-9,
+            )
+        z_pol = base.copy()
+        z_pol[active] = polished.x
+        cost_pol = float(cost_of([z_pol])[0])
+        if cost_pol < best_cost:
+            z_best, best_cost = z_pol, cost_pol
+
+    # ---- scans through the optimum (a lower cost restarts the local stage once)
+    scans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    if options.n_scan:
+        for attempt in range(2):
+            sub_scans, _, better = cost_scans(on(active, z_best), z_best[active], z_lo[active], z_hi[active],
+                                              5 * steps[active], options.n_scan)
+            scans = {int(np.flatnonzero(active)[j]): v for j, v in sub_scans.items()}
+            if better is None or attempt == 1:
+                break
+            z_new = z_best.copy()
+            z_new[active] = better
+            z_new, cost_new = cma_on(active, z_new, options.cma_sigma / 3)
+            if cost_new < best_cost:
+                z_best, best_cost = z_new, cost_new
+
+    # ---- uncertainty: Jacobian (with a clustered sandwich), response surface, every point under the threshold
+    res = fun_full(z_best)
+    stats = _uncertainty(res, jac_full(z_best), valid_all, cluster, options.loss, f_scale)
+    s2 = stats["s2"]
+    sigma = stats["sigma"]
+    corr_active = stats["corr"]
+    if options.n_surface:
+        cov0 = np.where(np.isfinite(stats["cov"]), stats["cov"], 0.0)
+        cov0[np.diag_indices(cov0.shape[0])] = np.where(np.isfinite(sigma), sigma, np.inf) ** 2
+        chi2_sub = lambda us: 2 * on(active, z_best)(us) / s2  # noqa: E731
+        surface = _response_surface(chi2_sub, z_best[active], 2 * best_cost / s2, cov0, steps[active],
+                                    z_lo[active], z_hi[active], options.n_surface, options.surface_rounds,
+                                    options.seed + 2)
+        if surface["cov"] is not None:
+            centre = z_best.copy()
+            centre[active] = surface["centre"]
+            centre_cost = float(cost_of([centre])[0])
+            # The quadratic's minimum averages over the stick/slip ruggedness; keep it if the data agree.
+            if 2 * (centre_cost - best_cost) / s2 <= 1.0:
+                z_best = centre
+                res = fun_full(z_best)
+                stats = _uncertainty(res, jac_full(z_best), valid_all, cluster, options.loss, f_scale)
+            cov_rs = surface["cov"]
+            sigma_rs = np.sqrt(np.where(np.isfinite(np.diag(cov_rs)), np.maximum(np.diag(cov_rs), 0.0), np.inf))
+            sigma = np.maximum(stats["sigma"], sigma_rs)
+            with np.errstate(invalid="ignore"):
+                corr_rs = cov_rs / np.outer(sigma_rs, sigma_rs)
+            corr_active = np.clip(np.where(np.isfinite(corr_rs), corr_rs, np.nan), -1.0, 1.0)
+            np.fill_diagonal(corr_active, 1.0)
+    z_act = z_best[active]
+    ci = np.column_stack([z_act - 1.96 * sigma, z_act + 1.96 * sigma])
+    # The cost is not quadratic where stick/slip events switch: every point evaluated within the
+    # 95 % likelihood-ratio threshold of the best one widens the interval.
+    all_points = np.concatenate([p for p, _ in evaluated])
+    all_costs = np.concatenate([c for _, c in evaluated])
+    chi2 = 2 * all_costs / s2
+    threshold = float(chi2.min()) + _CHI2_95_1DOF
+    inside = all_points[chi2 <= threshold][:, active]
+    if inside.size:
+        ci[:, 0] = np.minimum(ci[:, 0], inside.min(axis=0))
+        ci[:, 1] = np.maximum(ci[:, 1], inside.max(axis=0))
+    for k, j in enumerate(np.flatnonzero(active)):
+        if j not in scans:
+            continue
+        grid, scan_cost = scans[j]
+        ok = 2 * scan_cost / s2 <= threshold
+        # A scan still under the threshold at its end says the interval goes further.
+        if ok[0] and grid[0] > z_lo[j]:
+            ci[k, 0] = -np.inf
+        if ok[-1] and grid[-1] < z_hi[j]:
+            ci[k, 1] = np.inf
+    ci = np.column_stack([np.maximum(ci[:, 0], z_lo[active]), np.minimum(ci[:, 1], z_hi[active])])
+
+    if os.environ.get("WT_FIT_DUMP"):
+        np.savez(os.environ["WT_FIT_DUMP"], z=z_best, s2=s2, active=active, sigma=sigma)
+    # ---- results
+    z_all = z_best
+    ci_all = np.column_stack([z_all, z_all])
+    ci_all[active] = ci
+    sigma_all = np.zeros(z_all.size)
+    sigma_all[active] = sigma
+    theta = np.exp(z_all[:n_free])
+    res = res[:-1]
+    rms = float(np.sqrt(np.mean(res[problem.valid] ** 2)))
+    fits = rms <= options.max_misfit * noise
+    values = {name: float(v) for name, v in zip(free, theta)}
+    ci95 = {name: (float(np.exp(ci_all[j, 0])), float(np.exp(ci_all[j, 1]))) for j, name in enumerate(free)}
+    identifiable = {}
+    for j, name in enumerate(free):
+        half = max(ci_all[j, 1] - z_all[j], z_all[j] - ci_all[j, 0])
+        at_bound = ci_all[j, 0] <= log_lo[j] + 1e-9 or ci_all[j, 1] >= log_hi[j] - 1e-9
+        identifiable[name] = bool(fits and np.isfinite(sigma_all[j]) and not at_bound
+                                  and math.expm1(half) <= options.max_rel_ci)
+    corr_active = stats["corr"]
+    corr = np.full((z_all.size, z_all.size), np.nan)
+    corr[np.ix_(active, active)] = corr_active
+    corr = corr[:n_free, :n_free]
+    # Covariance in SI units from the log-parameter one (d theta = theta d log theta).
+    sd = theta * sigma_all[:n_free]
+    cov = np.where(np.isfinite(np.outer(sd, sd)), np.nan_to_num(corr) * np.outer(sd, sd), np.inf)
+    params = _make_params(fixed, free, theta)
+    predicted = problem.simulate_positions([params], [z_all[i_off]], [z_all[i_ext]])[0]
+    n = problem.index.size
+    simulated = pd.DataFrame({"t_s": t, "back_x_m": np.nan, "front_x_m": np.nan})
+    simulated.loc[problem.index, "back_x_m"] = predicted[:n] + origin[0]
+    simulated.loc[problem.index, "front_x_m"] = predicted[n:] + origin[1]
+    seg_res = problem.segment_of_residual()
+    segments = pd.DataFrame({
+        "segment": np.arange(problem.n_seg),
+        "t_start_s": t[problem.cuts],
+        "t_end_s": t[problem.ends - 1],
+        "back_x0_m": problem.x0[:, 0] + origin[0],
+        "front_x0_m": problem.x0[:, 1] + origin[1],
+        "rms_m": [float(np.sqrt(np.mean(res[(seg_res == j) & problem.valid] ** 2))) for j in range(problem.n_seg)],
+    })
+    weak = [name for name, ok in identifiable.items() if not ok]
+    if not fits:
+        message = (f"the model does not explain the data: residual RMS {rms * 1e3:.3f} mm is more than "
+                   f"{options.max_misfit:g} times the noise ({noise * 1e3:.3f} mm); no parameter is identifiable")
+    elif weak:
+        message = f"converged; not identifiable from these data: {', '.join(weak)} (read their ci95)"
+    else:
+        message = "converged"
+    return FitResult(
+        free=free,
+        values=values,
+        ci95=ci95,
+        identifiable=identifiable,
+        correlation=corr,
+        cov=cov,
+        params=params,
+        residual_rms_m=rms,
+        noise_sigma_m=float(noise),
+        time_offset_s=float(z_all[i_off]),
+        time_offset_ci95_s=(float(ci_all[i_off, 0]), float(ci_all[i_off, 1])) if active[i_off] else None,
+        extension_offset_m=float(z_all[i_ext]),
+        n_simulations=int(problem.n_simulations),
+        n_segments=int(problem.n_seg),
+        seconds=float(time.perf_counter() - started),
+        success=bool(fits and np.isfinite(res).all()),
+        message=message,
+        simulated=simulated,
+        measured=table.copy(),
+        segments=segments,
+    )

@@ -1,0 +1,212 @@
+"""Reading what a fit needs: the tracked trajectory and the actuation inputs.
+
+Also :func:`sample_trajectory`, which makes a camera-like record of a simulation
+(the ground truth of the tests and benchmarks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import InputError, check_all
+from wormtrack.gait import ActuationInputs, Table1Gait, pressure_inputs
+from wormtrack.model import ACTUATOR_AREA_M2
+
+__all__ = ["TRAJECTORY_COLUMNS", "load_trajectory", "load_actuation", "sample_trajectory"]
+
+TRAJECTORY_COLUMNS = ("t_s", "back_x_m", "front_x_m")
+"""Columns of a trajectory to fit (video time, positions of the two casings)."""
+
+def load_trajectory(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a trajectory to fit: an analyze output folder or a CSV.
+
+    Parameters
+    ----------
+    path : path-like
+        A folder holding ``trajectory.csv`` (``wormtrack analyze`` output) or a CSV
+        with at least ``t_s, back_x_m, front_x_m``. Where ``back_ok`` / ``front_ok``
+        columns say a detection failed, that position is set to NaN.
+
+    Returns
+    -------
+    DataFrame ``t_s, back_x_m, front_x_m`` (float; NaN for missing positions).
+    """
+    path = Path(path)
+    if path.is_dir():
+        csv = path / "trajectory.csv"
+        if not csv.is_file():
+            raise InputError(f"{path} is a folder without trajectory.csv; give an analyze output folder or a CSV")
+        path = csv
+    if not path.is_file():
+        raise InputError(f"trajectory {path} does not exist")
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise InputError(f"trajectory {path} is not a readable CSV: {' '.join(str(error).split())}") from None
+    missing = [c for c in TRAJECTORY_COLUMNS if c not in table.columns]
+    check_all([f"lacks column {c!r}" for c in missing], context=f"trajectory {path}")
+    out = pd.DataFrame({c: pd.to_numeric(table[c], errors="coerce").astype(float) for c in TRAJECTORY_COLUMNS})
+    for side in ("back", "front"):
+        ok = f"{side}_ok"
+        if ok in table.columns:
+            good = table[ok].astype(str).str.lower().isin(("1", "true", "1.0"))
+            out.loc[~good.to_numpy(), f"{side}_x_m"] = np.nan
+    return out
+
+
+def _read_gait_toml(path: Path, overrides: Mapping[str, Any]) -> Table1Gait:
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise InputError(f"gait file {path} is not valid TOML: {error}") from None
+    if "gait" in data and isinstance(data["gait"], dict):
+        data = {**{k: v for k, v in data.items() if k != "gait"}, **data["gait"]}
+    pressures = data.pop("pressures", None)
+    if isinstance(pressures, dict):
+        for name, value in pressures.items():
+            key = name if name.endswith("_kpa") else f"{name}_kpa"
+            data[key] = value
+    elif pressures is not None:
+        raise InputError(f"gait file {path}: 'pressures' must be a table like {{front = 8.6, central = 19.3, back = 7.6}}")
+    fields = {f.name for f in dataclasses.fields(Table1Gait)}
+    unknown = sorted(set(data) - fields)
+    check_all([f"unknown keys {', '.join(unknown)} (known: {', '.join(sorted(fields))})" if unknown else None],
+              context=f"gait file {path}")
+    if "stance_split" in data:
+        data["stance_split"] = tuple(data["stance_split"])
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return Table1Gait(**data)
+    except TypeError as error:
+        raise InputError(f"gait file {path}: {error}") from None
+
+
+def _read_pressure_csv(path: Path) -> pd.DataFrame:
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise InputError(f"pressure log {path} is not a readable CSV: {' '.join(str(error).split())}") from None
+    missing = [c for c in ("t_s", "front_kpa", "central_kpa", "back_kpa") if c not in table.columns]
+    check_all([f"lacks column {c!r}" for c in missing], context=f"pressure log {path}")
+    return table
+
+
+def load_actuation(
+    spec: str | os.PathLike,
+    duration_s: float,
+    *,
+    ts: float = 0.001,
+    switch_fraction: float | None = None,
+    front_threshold_kpa: float | None = None,
+    back_threshold_kpa: float | None = None,
+    sa: float = ACTUATOR_AREA_M2,
+    mcap_topics: Mapping[str, str] | None = None,
+    mcap_field: str | None = None,
+) -> ActuationInputs:
+    """Actuation inputs from a gait file or a pressure log.
+
+    Parameters
+    ----------
+    spec : path-like
+        A gait TOML (keys of :class:`~wormtrack.gait.Table1Gait`, at the top level or
+        in a ``[gait]`` table, and optionally ``[pressures]`` with ``front``,
+        ``central``, ``back`` in kPa), a pressure-log CSV ``t_s, front_kpa,
+        central_kpa, back_kpa``, or an MCAP recording (file or split-bag folder, read
+        with :func:`wormtrack.mcap_io.load_pressure_log`).
+    duration_s : float
+        Length of the inputs generated from a gait file, s (a pressure log is
+        used as long as it is).
+    ts : float
+        Simulation step, s.
+    switch_fraction, front_threshold_kpa, back_threshold_kpa : float, optional
+        An anchor counts as inflated while its pressure is at least
+        ``switch_fraction`` of its threshold (defaults 0.5, 8.6 kPa and 7.6 kPa, or
+        the gait file's values).
+    sa : float
+        Actuator cross-section, m² (fa = p_central · sa).
+    mcap_topics, mcap_field : optional
+        Passed to :func:`~wormtrack.mcap_io.load_pressure_log`.
+
+    Raises
+    ------
+    InputError
+        Unknown file type, missing file, column or topic, invalid settings.
+    """
+    spec = Path(spec)
+    thresholds = {"switch_fraction": switch_fraction, "front_threshold_kpa": front_threshold_kpa,
+                  "back_threshold_kpa": back_threshold_kpa}
+    if not spec.exists():
+        raise InputError(f"inputs {spec} do not exist")
+    suffix = spec.suffix.lower()
+    if suffix == ".toml":
+        gait = _read_gait_toml(spec, thresholds)
+        return gait.inputs(duration_s, ts, sa=sa)
+    if suffix == ".csv":
+        table = _read_pressure_csv(spec)
+    elif suffix == ".mcap" or spec.is_dir():
+        try:
+            from wormtrack.mcap_io import load_pressure_log
+        except ImportError:  # pragma: no cover - the module ships with wormtrack
+            raise InputError("reading MCAP pressure logs needs wormtrack.mcap_io, which is not available") from None
+        table = load_pressure_log(spec, topics=mcap_topics, field=mcap_field)
+    else:
+        raise InputError(f"inputs {spec}: expected a gait .toml, a pressure-log .csv or an .mcap recording")
+    settings = {k: v for k, v in thresholds.items() if v is not None}
+    return pressure_inputs(table, ts=ts, sa=sa, description={"source": str(spec)}, **settings)
+
+
+def sample_trajectory(
+    t_s: np.ndarray,
+    states: np.ndarray,
+    *,
+    fps: float = 30.0,
+    duration_s: float | None = None,
+    noise_m: float = 0.0,
+    time_offset_s: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> pd.DataFrame:
+    """What a camera would record of a simulation: positions at ``fps`` with noise.
+
+    Frame n is at video time n / fps and shows the simulation at ``n / fps +
+    time_offset_s`` (the convention of :attr:`FitResult.time_offset_s`).
+
+    Parameters
+    ----------
+    t_s, states : arrays
+        Simulation times and states ``(m, >= 2)`` (``x1, x2`` first), e.g.
+        ``result.time, result.states`` of :func:`wormtrack.simulate.simulate`.
+    fps : float
+        Frame rate.
+    duration_s : float, optional
+        Length of the video (default: as much as the simulation covers).
+    noise_m : float
+        Standard deviation of Gaussian position noise, m.
+    rng : numpy Generator, optional
+        Source of the noise.
+
+    Returns
+    -------
+    DataFrame ``t_s, back_x_m, front_x_m``.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    states = np.asarray(states, dtype=float)
+    span = t_s[-1] - max(time_offset_s, 0.0) if duration_s is None else duration_s
+    check_all([None if fps > 0 else f"fps must be positive, got {fps}",
+               None if noise_m >= 0 else "noise_m must be >= 0",
+               None if span > 0 else "nothing to sample"], context="sample_trajectory")
+    t_video = np.arange(int(math.floor(span * fps + 1e-9)) + 1) / fps
+    rng = rng or np.random.default_rng()
+    columns = {"t_s": t_video}
+    for name, col in (("back_x_m", 0), ("front_x_m", 1)):
+        x = np.interp(t_video + time_offset_s, t_s, states[:, col])
+        columns[name] = x + (rng.normal(0.0, noise_m, t_video.size) if noise_m > 0 else 0.0)
+    return pd.DataFrame(columns)
+
