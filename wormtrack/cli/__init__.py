@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "track",
     "analyze",
     "report",
+    "fit",
     "incline",
 )
 
