@@ -5,7 +5,9 @@ grey surface at known sub-pixel positions, anti-aliased by exact pixel coverage)
 measures
 
 - ``decode_fps``: a bare ``cv2.VideoCapture.read()`` loop (the limit of any tracker);
-- PyAV decoding to BGR, and :func:`wormtrack.video.iter_frames` alone (for reference);
+- PyAV decoding to BGR, PyAV decoding with no colour conversion at all (the floor:
+  wormtrack converts only the windows it searches), and
+  :func:`wormtrack.video.iter_frames` alone (for reference);
 - ``wormtrack_fps``: :func:`wormtrack.track.track_targets` end to end (probe, threaded
   decoding, tracking both blocks), and its RMSE against the known centres;
 - OpenCV's own trackers that this build has (CSRT, KCF, MIL; legacy ones when
@@ -114,6 +116,20 @@ def decode_pyav(path: Path) -> int:
     return n
 
 
+def decode_pyav_planes(path: Path) -> int:
+    """Decoding without any colour conversion: the floor under every tracker."""
+    import av
+
+    n = 0
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        for frame in container.decode(stream):
+            frame.planes  # noqa: B018 - touch the frame as a consumer would
+            n += 1
+    return n
+
+
 def decode_iter_frames(path: Path) -> int:
     return sum(1 for _ in iter_frames(path))
 
@@ -188,11 +204,13 @@ def main(argv=None) -> int:
             {
                 "cv": lambda: decode_opencv(path),
                 "pyav": lambda: decode_pyav(path),
+                "planes": lambda: decode_pyav_planes(path),
                 "iter": lambda: decode_iter_frames(path),
                 "wormtrack": lambda: track_targets(path, config, progress=False),
             },
         )
         t_cv, t_av, t_it, t_wt = times["cv"], times["pyav"], times["iter"], times["wormtrack"]
+        t_planes = times["planes"]
         tracks = outputs["wormtrack"]
         est = np.full((n, 2, 2), np.nan)
         for k in (0, 1):
@@ -207,6 +225,7 @@ def main(argv=None) -> int:
             "clip": {"width": WIDTH, "height": HEIGHT, "frames": n, "codec": "h264"},
             "decode_fps": decode_fps,
             "pyav_decode_fps": n / t_av,
+            "decode_no_bgr_fps": n / t_planes,
             "iter_frames_fps": n / t_it,
             "wormtrack_fps": n / t_wt,
             "ratio_to_decode": (n / t_wt) / decode_fps,
@@ -225,6 +244,7 @@ def main(argv=None) -> int:
     rows = [
         ("cv2 read() loop (decode only)", results["decode_fps"], None, 1.0),
         ("PyAV decode + BGR", results["pyav_decode_fps"], None, results["pyav_decode_fps"] / decode_fps),
+        ("PyAV decode, no BGR conversion", results["decode_no_bgr_fps"], None, results["decode_no_bgr_fps"] / decode_fps),
         ("wormtrack iter_frames (threaded)", results["iter_frames_fps"], None, results["iter_frames_fps"] / decode_fps),
         ("wormtrack track_targets", results["wormtrack_fps"], wt_rmse, results["ratio_to_decode"]),
     ]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from wormtrack.errors import InputError, VideoError
-from wormtrack.video import VideoInfo, iter_frames, probe_video, read_frame, write_video
+from wormtrack.video import LazyImage, VideoInfo, iter_frames, probe_video, read_frame, write_video
 
 W, H = 64, 48
 
@@ -215,3 +215,31 @@ def test_no_warning_on_a_complete_clip(clip):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(list(iter_frames(clip))) == 30
+
+
+def test_lazy_images_convert_windows_like_whole_frames(tmp_path):
+    rng = np.random.default_rng(5)
+    frames = [cv2.GaussianBlur(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), (5, 5), 1.5) for _ in range(3)]
+    path = write_video(tmp_path / "colour.mp4", frames, fps=10)
+    eager = [f.image for f in iter_frames(path, backend="pyav")]
+    lazy = list(iter_frames(path, backend="pyav", lazy=True))
+    assert [f.index for f in lazy] == [0, 1, 2]
+    for full, frame in zip(eager, lazy):
+        image = frame.image
+        assert isinstance(image, LazyImage) and image.shape == (H, W, 3)
+        whole = image.bgr()
+        # OpenCV's BT.601 conversion against FFmpeg's: within a few grey levels.
+        assert np.abs(whole.astype(int) - full.astype(int)).max() <= 4
+        np.testing.assert_array_equal(np.asarray(image), whole)
+        for roi in [(3, 5, 17, 9), (0, 0, 64, 48), (63, 47, 1, 1), (10, 1, 2, 46)]:
+            x, y, w, h = roi
+            np.testing.assert_array_equal(image.bgr(roi), whole[y : y + h, x : x + w])
+
+
+def test_lazy_images_fall_back_to_bgr(tmp_path):
+    frames = [np.full((H, W, 3), (10, 200, 90), np.uint8)] * 2
+    path = write_video(tmp_path / "444.mp4", frames, fps=10, pix_fmt="yuv444p")
+    eager = [f.image for f in iter_frames(path, backend="pyav")]
+    for backend in ("pyav", "opencv"):
+        lazy = [f.image for f in iter_frames(path, backend=backend, lazy=True)]
+        np.testing.assert_array_equal(lazy[0].bgr((1, 2, 5, 7)), eager[0][2:9, 1:6])

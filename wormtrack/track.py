@@ -15,9 +15,11 @@ The pipeline for one frame is
    for again over the whole frame.
 
 Speed (see ``NOTES-tracking.md``): decoding is the limit, so frames are decoded in a
-background thread (:func:`wormtrack.video.iter_frames`) while this module works only in
-small windows around each target's predicted position; the full frame is searched to
-acquire targets and to recover lost ones.
+background thread (:func:`wormtrack.video.iter_frames`) and kept in their 4:2:0 planes
+(:class:`wormtrack.video.LazyImage`), while this module converts and searches only small
+windows around each target's predicted position; the full frame is searched (and
+converted) only to acquire targets and to recover lost ones. About 0.25 ms of CPU per
+target and frame at 720p, against ≈ 1.2 ms to decode and convert the frame.
 
 The same functions serve the robot analysis: :func:`measure_extent_along_axis` (and
 :func:`blob_extent`) give the extent of a casing along the travel axis from the same soft
@@ -41,7 +43,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.video import Frame, VideoInfo, iter_frames, probe_video
+from wormtrack.video import Frame, LazyImage, VideoInfo, iter_frames, probe_video
 
 __all__ = [
     "ColorModel",
@@ -441,8 +443,8 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
     return weights
 
 
-def _median_colour(patch: np.ndarray, where: np.ndarray, max_pixels: int = 400) -> np.ndarray:
-    """Per-channel median of the masked pixels (a regular subsample of at most ~400)."""
+def _median_colour(patch: np.ndarray, where: np.ndarray, max_pixels: int = 200) -> np.ndarray:
+    """Per-channel median of the masked pixels (a regular subsample of at most ~200)."""
     index = np.flatnonzero(where)
     step = max(1, len(index) // max_pixels)
     pixels = patch.reshape(-1, patch.shape[-1])[index[::step]]
@@ -457,6 +459,7 @@ def detect_blobs(
     roi: tuple[int, int, int, int] | None = None,
     min_area_px: float = 6.0,
     margin_px: int = 3,
+    origin: tuple[int, int] = (0, 0),
 ) -> list[Blob]:
     """Find the blobs of one colour in an image (or in a region of it).
 
@@ -472,15 +475,19 @@ def detect_blobs(
         Smaller hard-mask components are noise.
     margin_px : int
         Soft-mask support beyond the hard mask (see :func:`soft_weights`).
+    origin : (int, int)
+        Where ``image``'s top-left pixel lies in the frame, when ``image`` is itself a
+        window cut from a frame.
 
     Returns
     -------
     list of Blob
-        Largest first; coordinates in the whole image's frame.
+        Largest first; coordinates in the frame's pixels.
     """
     if color.auto:
         raise InputError("colour model 'auto' must be learnt from the video first (learn_color)")
     x0, y0 = (roi[0], roi[1]) if roi is not None else (0, 0)
+    x0, y0 = x0 + origin[0], y0 + origin[1]
     patch = _crop(image, roi)
     if patch.size == 0:
         return []
@@ -506,12 +513,13 @@ def detect_blobs(
         core = core8.view(bool)
         others = mask[sy0:sy1, sx0:sx1].view(bool) & ~core
         weights = soft_weights(patch[sy0:sy1, sx0:sx1], core, margin_px=margin_px, exclude=others if others.any() else None)
-        moments = cv2.moments(weights)
-        total = float(moments["m00"])
+        columns = weights.sum(axis=0, dtype=np.float64)
+        total = float(columns.sum())
         if total <= 0:
             continue
-        cx = moments["m10"] / total + sx0 + x0
-        cy = moments["m01"] / total + sy0 + y0
+        rows = weights.sum(axis=1, dtype=np.float64)
+        cx = float(columns @ np.arange(columns.size)) / total + sx0 + x0
+        cy = float(rows @ np.arange(rows.size)) / total + sy0 + y0
         blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0)))
     blobs.sort(key=lambda b: b.area_px, reverse=True)
     return blobs
@@ -678,7 +686,8 @@ class TrackConfig:
         Frame-rate override (slow-motion footage), see :func:`wormtrack.video.iter_frames`.
     search_px : float
         Margin (pixels) searched around each target's predicted box; multiplied by
-        1 + the frames it has been unseen, up to 4.
+        1 + the frames it has been unseen, up to 4 (and by 4 until its velocity is
+        known).
     max_missing : int
         Frames a target may stay unseen before the whole frame is searched again.
     min_area_px : float
@@ -703,7 +712,7 @@ class TrackConfig:
     start_s: float | None = None
     end_s: float | None = None
     fps: float | None = None
-    search_px: float = 24.0
+    search_px: float = 16.0
     max_missing: int = 15
     min_area_px: float = 6.0
     max_jump_px: float | None = None
@@ -756,6 +765,7 @@ class _Target:
     missing: int = 0
     area: float = float("nan")
     size: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    moving_known: bool = False  # velocity measured (two sightings in a row, or across a gap)
 
     @property
     def acquired(self) -> bool:
@@ -769,6 +779,7 @@ class _Target:
         if self.pos is not None:
             # Averaged over a gap (a crossing, a short loss) this is still the velocity.
             self.vel = (new - self.pos) / max(1, frame - self.last_frame)
+            self.moving_known = True
         self.pos = new
         self.last_frame = frame
         self.missing = 0
@@ -789,8 +800,12 @@ class _Tracker:
         self.n_full = 0
 
     # -- detection ------------------------------------------------------------
-    def _detect(self, image: np.ndarray, roi) -> list[Blob]:
+    def _detect(self, image, roi) -> list[Blob]:
         c = self.config
+        if isinstance(image, LazyImage):
+            # Convert only this window to BGR (see LazyImage).
+            origin = (roi[0], roi[1]) if roi is not None else (0, 0)
+            return detect_blobs(image.bgr(roi), self.color, min_area_px=c.min_area_px, margin_px=c.margin_px, origin=origin)
         return detect_blobs(image, self.color, roi=roi, min_area_px=c.min_area_px, margin_px=c.margin_px)
 
     def _full(self, image: np.ndarray) -> list[Blob]:
@@ -801,7 +816,7 @@ class _Tracker:
         p = target.predict(frame)
         # The window grows while a target is unseen, up to 4x (beyond that the whole
         # frame is cheaper, and comes after max_missing frames anyway).
-        reach = self.config.search_px * min(1 + target.missing, 4)
+        reach = self.config.search_px * self._growth(target)
         half = 0.5 * target.size + reach
         x0, y0, x1, y1 = self.bounds
         wx0 = int(max(x0, math.floor(p[0] - half[0])))
@@ -813,7 +828,12 @@ class _Tracker:
     def _gate(self, target: _Target) -> float:
         if self.config.max_jump_px is not None:
             return self.config.max_jump_px
-        return self.config.search_px * min(1 + target.missing, 4) + 0.5 * float(target.size.max())
+        return self.config.search_px * self._growth(target) + 0.5 * float(target.size.max())
+
+    @staticmethod
+    def _growth(target: _Target) -> int:
+        # Until its velocity is known, a target may be anywhere near: search 4x wider.
+        return 4 if not target.moving_known else min(1 + target.missing, 4)
 
     def _windowed(self, image: np.ndarray, active: list[_Target], frame: int) -> list[Blob] | None:
         """Detections in merged windows around the active targets; None if a blob was
@@ -1007,7 +1027,8 @@ def track_targets(
     """
     info = probe_video(path)
     config.check_video(info)
-    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
+    # PyAV with lazy images: only the windows searched are converted to BGR.
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=True)
     color = config.color
     buffered: list[Frame] = []
     if color.auto:
@@ -1021,7 +1042,7 @@ def track_targets(
         prior = None if color.name == "auto" else color
         try:
             color = learn_color(
-                [f.image for f in buffered], config.n_targets, prior=prior, roi=config.roi, min_area_px=config.min_area_px
+                [np.asarray(f.image) for f in buffered], config.n_targets, prior=prior, roi=config.roi, min_area_px=config.min_area_px
             )
         except InputError as error:
             frames.close()

@@ -16,6 +16,11 @@ decoded in a background thread that overlaps the caller's work. Two decoders:
     the same thread kept ≈ 0.95x (measured with ``benchmarks/bench_track.py``).
     Reports a damaged stream with FFmpeg's own error.
 
+``lazy=True`` (what the tracker uses, with PyAV): frames stay in their 4:2:0 planes
+and :class:`LazyImage` converts to BGR only the windows asked for. The whole-frame
+BGR conversion is 20-60 % of ``read()``'s cost; skipping it lets a tracker that works
+in windows run *faster* than a bare ``read()`` loop (``benchmarks/bench_track.py``).
+
 Metadata (:func:`probe_video`: frame count, rate, timestamps, sample aspect ratio) and
 writing (:func:`write_video`, H.264 through PyAV's libx264; OpenCV's wheel writes only
 MPEG-4 part 2) always use PyAV. A stream that ends before the container's frame count
@@ -37,11 +42,12 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Literal, NamedTuple
 
+import cv2
 import numpy as np
 
 from wormtrack.errors import InputError, VideoError, check_all
 
-__all__ = ["VideoInfo", "Frame", "probe_video", "iter_frames", "write_video", "read_frame"]
+__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame"]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -93,6 +99,79 @@ class Frame(NamedTuple):
     index: int
     t_s: float
     image: np.ndarray
+
+
+class LazyImage:
+    """A decoded frame that converts to BGR only where it is looked at.
+
+    Converting a whole frame to BGR costs 20-60 % of decoding it; a tracker that works
+    in small windows around its targets needs only those windows. A 4:2:0 frame
+    (``yuv420p``, limited range: nearly every camera and phone video) is kept in its
+    planes and each window is converted on request (OpenCV's BT.601 conversion, within
+    3 grey levels of FFmpeg's); any other frame is held as a BGR array.
+
+    ``np.asarray(image)`` gives the whole BGR frame.
+    """
+
+    __slots__ = ("_frame", "_planes", "_bgr", "shape")
+
+    def __init__(self, frame=None, *, bgr: np.ndarray | None = None):
+        self._frame = frame
+        self._bgr = bgr
+        self._planes = None
+        if bgr is not None:
+            self.shape = bgr.shape
+        else:
+            planes = frame.planes
+            views = []
+            for k, plane in enumerate(planes[:3]):
+                width = frame.width if k == 0 else frame.width // 2
+                views.append(np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :width])
+            self._planes = views
+            self.shape = (frame.height, frame.width, 3)
+
+    @staticmethod
+    def accepts(frame) -> bool:
+        """Whether ``frame`` (a PyAV VideoFrame) can stay planar."""
+        return (
+            frame.format.name == "yuv420p"
+            and frame.width % 2 == 0
+            and frame.height % 2 == 0
+            and int(getattr(frame, "color_range", 0) or 0) != 2  # full ("JPEG") range: let FFmpeg convert
+        )
+
+    def bgr(self, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """BGR pixels of the whole frame or of ``roi = (x, y, w, h)`` (a new array).
+
+        With planes, the window is widened to even coordinates internally (chroma
+        comes in 2x2 blocks) and cropped back, so the result has exactly ``roi``'s size.
+        """
+        if self._planes is None:
+            if roi is None:
+                return self._bgr
+            x, y, w, h = roi
+            return self._bgr[y : y + h, x : x + w]
+        height, width = self.shape[:2]
+        x, y, w, h = roi if roi is not None else (0, 0, width, height)
+        x0, y0 = x & ~1, y & ~1
+        x1, y1 = min(width, (x + w + 1) & ~1), min(height, (y + h + 1) & ~1)
+        if x1 <= x0 or y1 <= y0:
+            return np.zeros((max(0, h), max(0, w), 3), np.uint8)
+        ww, hh = x1 - x0, y1 - y0
+        Y, U, V = self._planes
+        buf = np.empty((hh * 3 // 2, ww), np.uint8)
+        buf[:hh] = Y[y0:y1, x0:x1]
+        flat = buf.reshape(-1)
+        q = (hh // 2) * (ww // 2)
+        start = hh * ww
+        flat[start : start + q] = U[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2].reshape(-1)
+        flat[start + q : start + 2 * q] = V[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2].reshape(-1)
+        out = cv2.cvtColor(buf, cv2.COLOR_YUV2BGR_I420)
+        return out[y - y0 : y - y0 + h, x - x0 : x - x0 + w]
+
+    def __array__(self, dtype=None, copy=None):
+        image = self.bgr()
+        return image if dtype is None else image.astype(dtype)
 
 
 @dataclass(frozen=True)
@@ -218,8 +297,8 @@ class _End(NamedTuple):
     n_decoded: int
 
 
-def _decode_pyav(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
-    """Yield (index, container time in s or None, to_bgr) for every frame of the file."""
+def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
+    """Yield (index, container time in s or None, to_image) for every frame of the file."""
     import av
 
     container = _open_container(probe.info.path)
@@ -255,7 +334,10 @@ def _decode_pyav(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, fl
                 t = float((pts - start) * tb)
             # One swscale thread: the decoding thread already runs beside the caller's,
             # and FFmpeg's own pool only adds hand-offs on a busy 2-core machine.
-            yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
+            if lazy:
+                yield index, t, (lambda f=frame: LazyImage(f) if LazyImage.accepts(f) else LazyImage(bgr=f.to_ndarray(format="bgr24", threads=1)))
+            else:
+                yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
             index += 1
         if broke is not None:
             raise _StreamBroke(broke)
@@ -263,8 +345,7 @@ def _decode_pyav(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, fl
         container.close()
 
 
-def _decode_opencv(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
-    import cv2
+def _decode_opencv(probe: _Probe, stop: threading.Event, lazy: bool = False) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
 
     capture = cv2.VideoCapture(str(probe.info.path))
     if not capture.isOpened():
@@ -275,7 +356,10 @@ def _decode_opencv(probe: _Probe, stop: threading.Event) -> Iterator[tuple[int, 
             if not capture.grab():
                 return
             t = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0 if probe.info.has_timestamps else None
-            yield index, t, (lambda: capture.retrieve()[1])
+            if lazy:
+                yield index, t, (lambda: LazyImage(bgr=capture.retrieve()[1]))
+            else:
+                yield index, t, (lambda: capture.retrieve()[1])
             index += 1
     finally:
         capture.release()
@@ -294,6 +378,7 @@ def iter_frames(
     backend: Backend = "opencv",
     threaded: bool = True,
     queue_size: int = 8,
+    lazy: bool = False,
 ) -> Iterator[Frame]:
     """Iterate over a video's frames, decoded in a background thread.
 
@@ -315,6 +400,10 @@ def iter_frames(
         work.
     queue_size : int
         Frames decoded ahead at most.
+    lazy : bool
+        Yield :class:`LazyImage` images that convert to BGR only the windows asked
+        for (``image.bgr(roi)``). Meant for trackers; use with ``backend="pyav"``
+        (OpenCV always converts whole frames).
 
     Yields
     ------
@@ -354,7 +443,7 @@ def iter_frames(
         context="iter_frames",
     )
     probe = _probe(path)
-    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size)
+    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy)
 
 
 def _frame_time(index: int, t_container: float | None, info: VideoInfo, fps: float | None) -> float:
@@ -365,13 +454,13 @@ def _frame_time(index: int, t_container: float | None, info: VideoInfo, fps: flo
     return index / info.fps
 
 
-def _produce(probe, start_s, end_s, fps, backend, stop) -> Iterator[Frame | _End]:
+def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[Frame | _End]:
     """Decode and select frames; ends with an :class:`_End` record."""
     decode = _decode_pyav if backend == "pyav" else _decode_opencv
     info = probe.info
     read = 0
     try:
-        for index, t_container, to_bgr in decode(probe, stop):
+        for index, t_container, to_bgr in decode(probe, stop, lazy):
             read += 1
             t_s = _frame_time(index, t_container, info, fps)
             # Skipped frames are decoded but never converted to BGR (the costly part).
@@ -390,12 +479,12 @@ def _produce(probe, start_s, end_s, fps, backend, stop) -> Iterator[Frame | _End
     yield _End(None, read)
 
 
-def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size) -> Iterator[Frame]:
+def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False) -> Iterator[Frame]:
     stop = threading.Event()
     if threaded:
-        source = _threaded(_produce(probe, start_s, end_s, fps, backend, stop), stop, queue_size)
+        source = _threaded(_produce(probe, start_s, end_s, fps, backend, stop, lazy), stop, queue_size)
     else:
-        source = _produce(probe, start_s, end_s, fps, backend, stop)
+        source = _produce(probe, start_s, end_s, fps, backend, stop, lazy)
     n_read = 0
     try:
         for item in source:
