@@ -266,6 +266,26 @@ def test_loss_and_recovery(tmp_path):
     assert tracks.attrs["full_searches"] >= 1
 
 
+def test_lighting_fading_to_half(tmp_path):
+    """The soft mask takes its colours from each frame: a light dimming to 55 %
+    (a cloud, a lamp warming up) moves neither the centroids nor the identities."""
+    n, shape = 40, (120, 240)
+    rng = np.random.default_rng(4)
+    t = np.arange(n)
+    truth = np.stack([np.stack([40 + 2.2 * t, 50 + 0 * t], 1), np.stack([200 - 1.7 * t, 80 + 0.1 * t], 1)], 1)
+    frames = []
+    for f in range(n):
+        image = _background(shape, rng)
+        for x, y in truth[f]:
+            image = _paint(image, _disc_coverage(shape, x, y, 7.0), YELLOW)
+        frames.append(_to_u8(image * (1.0 - 0.45 * f / (n - 1))))
+    path = write_video(tmp_path / "dusk.mp4", frames, fps=30)
+    tracks = track_targets(path, TrackConfig(n_targets=2), progress=False)
+    assert tracks.ok.all()
+    for k in (0, 1):
+        assert _errors(tracks, truth, k, k).max() < 0.3
+
+
 def test_target_appearing_late_and_roi(tmp_path):
     n = 30
     t = np.arange(n)
