@@ -6,7 +6,6 @@ See the package docstring (:mod:`wormtrack.fit`) for the method.
 from __future__ import annotations
 
 import math
-import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -15,6 +14,7 @@ from typing import Any, Literal, Mapping, Sequence
 import numpy as np
 import pandas as pd
 import scipy.optimize
+import scipy.stats
 
 from wormtrack.errors import InputError, WormtrackError, check_all
 from wormtrack.fit._threads import single_threaded_blas
@@ -102,6 +102,20 @@ class FitOptions:
         the covariance. Stick/slip events make the cost rugged on the scale of a
         per cent; the fitted quadratic averages over them where the Jacobian
         would not (0 points: Jacobian only).
+    jackknife_groups, jackknife_generations : int
+        Delete-a-group jackknife over segments (0: none): the segments are dealt into
+        this many groups, the fit is repeated without each group (CMA-ES from the
+        optimum for this many generations) and the spread of the repeats, with
+        Student's t, bounds the interval from below. On simulated experiments the
+        curvature alone gave intervals two to five times too narrow: stick/slip
+        events put jumps in the cost, so the optimum found wanders more than the
+        curvature says.
+    ci_scale : float
+        Factor applied to the half-widths from the curvature and the jackknife,
+        before the likelihood-ratio and scan widening. On simulated table-1
+        experiments (30 s, 0.2 mm noise, 30 fps) the errors of k, mu_s_high and
+        mu_s_low reached 2.5-3 standard deviations of that estimate (5 of the
+        curvature alone): the plain intervals would be confidently wrong.
     relaxed_start : bool
         The first rest shows the relaxed robot: the extension offset is then
         known to the precision of that rest's positions (a Gaussian prior);
@@ -138,6 +152,9 @@ class FitOptions:
     max_misfit: float = 3.0
     n_scan: int = 15
     n_surface: int = 160
+    jackknife_groups: int = 5
+    jackknife_generations: int = 20
+    ci_scale: float = 2.5
     surface_rounds: int = 3
     relaxed_start: bool = True
     max_runs_per_call: int = 256
@@ -176,6 +193,10 @@ class FitOptions:
                 None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
                 None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
                 None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
+                None if self.jackknife_groups == 0 or self.jackknife_groups >= 3
+                else f"jackknife_groups must be 0 or >= 3, got {self.jackknife_groups}",
+                None if self.jackknife_generations >= 1 else "jackknife_generations must be >= 1",
+                None if self.ci_scale >= 1 else f"ci_scale must be >= 1, got {self.ci_scale}",
                 None if self.max_runs_per_call >= 1 else "max_runs_per_call must be >= 1",
                 None if isinstance(self.simulation, SimOptions) else "simulation must be SimOptions",
             ],
@@ -651,12 +672,20 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     valid_all = np.append(problem.valid, True)
     cluster = np.append(problem.segment_of_residual(), problem.n_seg)
 
-    def residual_batch(zs: Sequence[np.ndarray]) -> np.ndarray:
-        """Residuals of full vectors; the prior on the extension offset is one more residual."""
+    relax = {"sd": e0_sd}  # the relaxed-start prior's width: the first rest's precision, then (starts fitted) tight
+
+    def residual_batch(zs: Sequence[np.ndarray], starts: Sequence[np.ndarray] | None = None) -> np.ndarray:
+        """Residuals of full vectors; the relaxed-start prior is one more residual."""
         zs = np.asarray(zs, dtype=float).reshape(-1, n_free + 2)
         params = [_make_params(fixed, free, np.exp(z[:n_free])) for z in zs]
-        res = problem.residuals(params, zs[:, i_off], zs[:, i_ext])
-        prior = zs[:, i_ext:i_ext + 1] * (noise / e0_sd) if options.relaxed_start else np.zeros((len(zs), 1))
+        res = problem.residuals(params, zs[:, i_off], zs[:, i_ext], starts)
+        first = (np.array([p[0] for p in starts]) if starts is not None
+                 else np.tile(problem.x0[0, :2], (len(zs), 1)))
+        if options.relaxed_start:
+            # The spring is at its rest length at the first rest: simulated extension 0 there.
+            prior = (first[:, 1] - first[:, 0] - zs[:, i_ext])[:, None] * (noise / relax["sd"])
+        else:
+            prior = np.zeros((len(zs), 1))
         return np.hstack([res, prior])
 
     def robust_cost(res: np.ndarray) -> np.ndarray:
@@ -708,6 +737,75 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     z_best, best_cost = min(stage1, key=lambda s: s[1])
     z_best, best_cost = min([(z_best, best_cost), cma_on(active, z_best, options.cma_sigma / 3)], key=lambda s: s[1])
 
+    # ---- joint polish: parameters and every rest position (errors in the starts are errors too)
+    n_seg = problem.n_seg
+    k_act = int(active.sum())
+    seg_rows = np.append(problem.segment_of_residual(), 0)  # the prior row belongs to the first rest
+    pos0 = problem.x0[:, :2].copy()
+    relax["sd"] = min(e0_sd, noise * 1e-2)
+    h_pos = options.extension_step_m
+
+    def unpack(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z = z_best.copy()
+        z[active] = v[:k_act]
+        return z, v[k_act:].reshape(n_seg, 2)
+
+    def jac_joint(v: np.ndarray) -> np.ndarray:
+        z, pos = unpack(np.asarray(v, dtype=float))
+        idx = np.flatnonzero(active)
+        points, starts, h = [], [], np.empty(idx.size)
+        for k, j in enumerate(idx):
+            up, down = z.copy(), z.copy()
+            up[j] = min(z[j] + steps[j], z_hi[j])  # one-sided at a bound
+            down[j] = max(z[j] - steps[j], z_lo[j])
+            h[k] = up[j] - down[j]
+            points += [up, down]
+            starts += [pos, pos]
+        for col in (0, 1):
+            # One shift of every rest at once: each moves only its own segment.
+            shift = np.zeros_like(pos)
+            shift[:, col] = h_pos
+            points += [z, z]
+            starts += [pos + shift, pos - shift]
+        res = residual_batch(points, starts)
+        jac = np.zeros((res.shape[1], k_act + 2 * n_seg))
+        for k in range(idx.size):
+            if h[k] > 0:
+                jac[:, k] = (res[2 * k] - res[2 * k + 1]) / h[k]
+        for col in (0, 1):
+            d = (res[2 * idx.size + 2 * col] - res[2 * idx.size + 2 * col + 1]) / (2 * h_pos)
+            jac[np.arange(d.size), k_act + 2 * seg_rows + col] = d
+        return jac
+
+    def fun_joint(v: np.ndarray) -> np.ndarray:
+        z, pos = unpack(np.asarray(v, dtype=float))
+        return residual_batch([z], [pos])[0]
+
+    v0 = np.concatenate([z_best[active], pos0.ravel()])
+    v_lo = np.concatenate([z_lo[active], np.full(2 * n_seg, -np.inf)])
+    v_hi = np.concatenate([z_hi[active], np.full(2 * n_seg, np.inf)])
+    v_best = v0
+    cost_v0 = float(robust_cost(fun_joint(v0)[None, :])[0])
+    if options.max_nfev:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            polished = scipy.optimize.least_squares(
+                fun_joint, v0, jac=jac_joint, bounds=(v_lo, v_hi), method="trf", loss=options.loss, f_scale=f_scale,
+                max_nfev=options.max_nfev, x_scale=np.concatenate([steps[active] / options.fd_step,
+                                                                   np.full(2 * n_seg, 1e-4)]),
+                xtol=1e-6, ftol=1e-9, gtol=1e-9,
+            )
+        if float(robust_cost(fun_joint(polished.x)[None, :])[0]) < cost_v0:
+            v_best = polished.x
+    res_joint = fun_joint(v_best)
+    joint_stats = _uncertainty(res_joint, jac_joint(v_best), valid_all, cluster, options.loss, f_scale)
+    z_best, pos_best = unpack(v_best)
+    # From here on the segments start from the fitted rests.
+    problem.x0[:, :2] = pos_best
+    problem.clear_cache()
+    evaluated.clear()
+    best_cost = float(cost_of([z_best])[0])
+
     cache: dict[bytes, np.ndarray] = {}
 
     def fun_full(z: np.ndarray) -> np.ndarray:
@@ -719,47 +817,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         return cache[key]
 
     def jac_full(z: np.ndarray) -> np.ndarray:
-        """Central differences over the active coordinates (one-sided at a bound), one batch."""
-        idx = np.flatnonzero(active)
-        points, h = [], np.empty(idx.size)
-        for k, j in enumerate(idx):
-            up, down = z.copy(), z.copy()
-            up[j] = min(z[j] + steps[j], z_hi[j])
-            down[j] = max(z[j] - steps[j], z_lo[j])
-            h[k] = up[j] - down[j]
-            points += [up, down]
-        res = residual_batch(points)
-        jac = np.zeros((res.shape[1], idx.size))
-        for k in range(idx.size):
-            if h[k] > 0:
-                jac[:, k] = (res[2 * k] - res[2 * k + 1]) / h[k]
-        return jac
-
-    if options.max_nfev:
-        base = z_best.copy()
-
-        def fun(u: np.ndarray) -> np.ndarray:
-            z = base.copy()
-            z[active] = u
-            return fun_full(z)
-
-        def jac(u: np.ndarray) -> np.ndarray:
-            z = base.copy()
-            z[active] = u
-            return jac_full(z)
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            polished = scipy.optimize.least_squares(
-                fun, np.clip(base[active], z_lo[active], z_hi[active]), jac=jac, bounds=(z_lo[active], z_hi[active]),
-                method="trf", loss=options.loss, f_scale=f_scale, max_nfev=options.max_nfev,
-                x_scale=steps[active] / options.fd_step, xtol=1e-6, ftol=1e-9, gtol=1e-9,
-            )
-        z_pol = base.copy()
-        z_pol[active] = polished.x
-        cost_pol = float(cost_of([z_pol])[0])
-        if cost_pol < best_cost:
-            z_best, best_cost = z_pol, cost_pol
+        return jac_joint(np.concatenate([z[active], problem.x0[:, :2].ravel()]))[:, :k_act]
 
     # ---- scans through the optimum (a lower cost restarts the local stage once)
     scans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -780,8 +838,9 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     res = fun_full(z_best)
     stats = _uncertainty(res, jac_full(z_best), valid_all, cluster, options.loss, f_scale)
     s2 = stats["s2"]
-    sigma = stats["sigma"]
-    corr_active = stats["corr"]
+    # The joint Jacobian carries the uncertainty of the rest positions into the parameters.
+    sigma = np.maximum(stats["sigma"], joint_stats["sigma"][:k_act])
+    corr_active = joint_stats["corr"][:k_act, :k_act]
     if options.n_surface:
         cov0 = np.where(np.isfinite(stats["cov"]), stats["cov"], 0.0)
         cov0[np.diag_indices(cov0.shape[0])] = np.where(np.isfinite(sigma), sigma, np.inf) ** 2
@@ -800,13 +859,36 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
                 stats = _uncertainty(res, jac_full(z_best), valid_all, cluster, options.loss, f_scale)
             cov_rs = surface["cov"]
             sigma_rs = np.sqrt(np.where(np.isfinite(np.diag(cov_rs)), np.maximum(np.diag(cov_rs), 0.0), np.inf))
-            sigma = np.maximum(stats["sigma"], sigma_rs)
+            sigma = np.maximum(np.maximum(stats["sigma"], joint_stats["sigma"][:k_act]), sigma_rs)
             with np.errstate(invalid="ignore"):
                 corr_rs = cov_rs / np.outer(sigma_rs, sigma_rs)
             corr_active = np.clip(np.where(np.isfinite(corr_rs), corr_rs, np.nan), -1.0, 1.0)
             np.fill_diagonal(corr_active, 1.0)
     z_act = z_best[active]
-    ci = np.column_stack([z_act - 1.96 * sigma, z_act + 1.96 * sigma])
+    half = 1.96 * sigma
+    groups = min(options.jackknife_groups, problem.n_seg)
+    if groups >= 3:
+        row_group = np.append(problem.segment_of_residual() % groups, -1)  # the prior row stays in every replicate
+        replicates = []
+        for g in range(groups):
+            keep = row_group != g
+
+            def cost_without(us: Sequence[np.ndarray], keep=keep) -> np.ndarray:
+                zs = np.tile(z_best, (len(us), 1))
+                zs[:, active] = np.asarray(us, dtype=float)
+                return robust_cost(residual_batch(zs)[:, keep])
+
+            # Steps at the scale of the curvature interval: the cost is far sharper in k than in friction.
+            jk_scale = np.where(np.isfinite(sigma) & (sigma > 0), sigma, steps[active])
+            u, _, _ = cma_es(cost_without, z_act, jk_scale, z_lo[active], z_hi[active],
+                             population=options.cma_population, generations=options.jackknife_generations,
+                             sigma0=1.0, tol=1e-3, seed=options.seed + 10 + g)
+            replicates.append(u)
+        replicates = np.array(replicates)
+        sd_jack = np.sqrt((groups - 1) / groups * ((replicates - replicates.mean(axis=0)) ** 2).sum(axis=0))
+        half = np.maximum(half, scipy.stats.t.ppf(0.975, groups - 1) * sd_jack)
+    half = half * options.ci_scale
+    ci = np.column_stack([z_act - half, z_act + half])
     # The cost is not quadratic where stick/slip events switch: every point evaluated within the
     # 95 % likelihood-ratio threshold of the best one widens the interval.
     all_points = np.concatenate([p for p, _ in evaluated])
@@ -829,8 +911,6 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             ci[k, 1] = np.inf
     ci = np.column_stack([np.maximum(ci[:, 0], z_lo[active]), np.minimum(ci[:, 1], z_hi[active])])
 
-    if os.environ.get("WT_FIT_DUMP"):
-        np.savez(os.environ["WT_FIT_DUMP"], z=z_best, s2=s2, active=active, sigma=sigma)
     # ---- results
     z_all = z_best
     ci_all = np.column_stack([z_all, z_all])

@@ -84,6 +84,10 @@ class ShootingProblem:
         self._stacks: dict[bytes, tuple[list[ActuationInputs], np.ndarray, np.ndarray]] = {}
         self._windows: dict[tuple[int, int], tuple[ActuationInputs, np.ndarray, np.ndarray]] = {}
 
+    def clear_cache(self) -> None:
+        """Forget cached input windows (after the rest positions changed)."""
+        self._stacks.clear()
+
     def segment_of_residual(self) -> np.ndarray:
         """Segment of each residual (both casings), shape (2 n,)."""
         return np.concatenate([self.seg_of, self.seg_of])
@@ -115,9 +119,12 @@ class ShootingProblem:
             self._stacks[key] = cached
         return cached
 
-    def _starts(self, params: RobotParams, band_fa: np.ndarray, band_inf: np.ndarray, e0: float) -> np.ndarray:
+    def _starts(self, params: RobotParams, band_fa: np.ndarray, band_inf: np.ndarray, e0: float,
+                positions: np.ndarray | None = None) -> np.ndarray:
         """Starting states of every segment for one candidate, moved into its stick band."""
         x0 = self.x0.copy()
+        if positions is not None:
+            x0[:, :2] = positions
         x0[:, 1] -= e0
         mu_s, _ = params.friction_table()
         normal = params.normal_forces
@@ -142,8 +149,13 @@ class ShootingProblem:
         return x0
 
     def simulate_positions(self, params: Sequence[RobotParams | None], offsets: Sequence[float],
-                           ext_offsets: Sequence[float]) -> np.ndarray:
-        """Predicted measured positions at every sample: (runs, 2 n), back then front; NaN for rejected runs."""
+                           ext_offsets: Sequence[float], starts: Sequence[np.ndarray | None] | None = None) -> np.ndarray:
+        """Predicted measured positions at every sample: (runs, 2 n), back then front; NaN for rejected runs.
+
+        ``starts`` optionally gives, per run, the rest positions (S, 2) to start from
+        instead of the measured ones.
+        """
+        rest_positions = starts
         runs = len(params)
         n = self.index.size
         out = np.full((runs, 2 * n), np.nan)
@@ -156,11 +168,12 @@ class ShootingProblem:
             windows, x0s, interp = [], [], []
             for r in chunk:
                 offset = float(offsets[r])
-                starts = np.round((t_cut + offset - t0) / self.ts).astype(int)
-                seg_windows, band_fa, band_inf = self._all_windows(starts)
+                first_steps = np.round((t_cut + offset - t0) / self.ts).astype(int)
+                seg_windows, band_fa, band_inf = self._all_windows(first_steps)
                 windows += seg_windows
-                x0s.append(self._starts(params[r], band_fa, band_inf, float(ext_offsets[r])))
-                pos = (t_idx + offset - t0) / self.ts - starts[self.seg_of]
+                x0s.append(self._starts(params[r], band_fa, band_inf, float(ext_offsets[r]),
+                                        None if rest_positions is None else rest_positions[r]))
+                pos = (t_idx + offset - t0) / self.ts - first_steps[self.seg_of]
                 il = np.clip(np.floor(pos).astype(int), 0, self.length - 2)
                 interp.append((il, pos - il))
             batch = simulate_batch([params[r] for r in chunk for _ in range(self.n_seg)], windows,
@@ -177,9 +190,9 @@ class ShootingProblem:
         return out
 
     def residuals(self, params: Sequence[RobotParams | None], offsets: Sequence[float],
-                  ext_offsets: Sequence[float]) -> np.ndarray:
+                  ext_offsets: Sequence[float], starts: Sequence[np.ndarray | None] | None = None) -> np.ndarray:
         """Predicted minus measured positions, (runs, 2 n); 0 at missing samples."""
-        predicted = self.simulate_positions(params, offsets, ext_offsets)
+        predicted = self.simulate_positions(params, offsets, ext_offsets, starts)
         res = np.where(self.valid, predicted - self.obs, 0.0)
         bad = ~np.isfinite(res).all(axis=1)
         res[bad] = np.where(self.valid, REJECTED_RESIDUAL_M, 0.0)

@@ -1,0 +1,249 @@
+"""Tests of wormtrack.fit against simulator-made experiments with known parameters."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wormtrack.cli import main
+from wormtrack.errors import InputError
+from wormtrack.fit import FitOptions, find_rests, fit_model, load_actuation, load_trajectory, sample_trajectory
+from wormtrack.gait import Table1Gait
+from wormtrack.model import RobotParams
+from wormtrack.simulate import simulate
+
+TRUTH = {"k": 260.0, "c": 1.8, "mu_s_high": 0.7, "mu_s_low": 0.16}
+# Issue 6: k and c within 5 %, mu_s_high within 3 %, mu_s_low within 10 %.
+TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10}
+# A lighter search for the tests that check behaviour rather than accuracy.
+QUICK = FitOptions(n_global=64, cma_generations=30, jackknife_groups=0, n_surface=60, surface_rounds=2, n_scan=7)
+
+
+def _experiment(duration_s, rng, *, truth=TRUTH, offset_s=0.0, noise_m=2e-4):
+    params = RobotParams(**truth)
+    inputs = Table1Gait().inputs(duration_s + 3.0, params.ts)
+    run = simulate(params, inputs, catch_sign_change=True)
+    video = sample_trajectory(run.time, run.states, duration_s=duration_s, noise_m=noise_m, rng=rng,
+                              time_offset_s=offset_s)
+    return video, inputs
+
+
+def _start(factor_signs):
+    return {name: TRUTH[name] * (1 + 0.3 * s) for name, s in zip(TRUTH, factor_signs)}
+
+
+@pytest.fixture(scope="module")
+def main_fit():
+    """30 s table-1 experiment, 0.2 mm noise, a 0.25 s video/actuation offset, NaN frames and outliers."""
+    rng = np.random.default_rng(20190418)
+    video, inputs = _experiment(30.0, rng, offset_s=0.25)
+    drop = rng.choice(len(video), size=len(video) // 50, replace=False)
+    video.loc[drop, "front_x_m"] = np.nan
+    spikes = rng.choice(len(video), size=5, replace=False)
+    video.loc[spikes, "back_x_m"] += 0.005
+    result = fit_model(video, inputs, initial=_start((1, -1, -1, 1)))
+    return result
+
+
+@pytest.mark.parametrize("name", list(TRUTH))
+def test_fit_recovers_simulated_parameters(main_fit, name):
+    truth = TRUTH[name]
+    low, high = main_fit.ci95[name]
+    # Never a confident wrong number: the interval covers the truth whatever the flag says.
+    assert low <= truth <= high, (name, main_fit.values[name], (low, high))
+    if main_fit.identifiable[name]:
+        assert abs(main_fit.values[name] / truth - 1) <= TOLERANCE[name], (name, main_fit.values[name])
+
+
+def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
+    assert main_fit.success
+    assert abs(main_fit.time_offset_s - 0.25) < 0.005
+    # Residuals of a right model are the measurement noise (0.2 mm), outliers aside.
+    assert 1.5e-4 < main_fit.noise_sigma_m < 2.5e-4
+    assert main_fit.residual_rms_m < 3 * main_fit.noise_sigma_m
+    assert abs(main_fit.n_segments - 2 * 10) <= 1  # two rests per 3 s stride
+    sim = main_fit.simulated
+    assert list(sim.columns) == ["t_s", "back_x_m", "front_x_m"]
+    assert len(sim) == len(main_fit.measured)
+    corr = np.asarray(main_fit.correlation)
+    assert corr.shape == (4, 4) and np.allclose(np.diag(corr), 1.0)
+    record = json.loads(json.dumps(main_fit.to_dict(), default=float))
+    assert set(record["values"]) == set(TRUTH) and set(record["ci95"]) == set(TRUTH)
+
+
+def test_fit_plot(main_fit):
+    fig = main_fit.plot()
+    assert len(fig.axes) == 2
+
+
+def test_anchor_that_never_slips_leaves_mu_s_high_unidentified(rng):
+    # mu_s_high = 15 holds against 29 N, more than the 18.6 N the actuator can push with: the anchors never
+    # slip, so the data hold only a lower bound on mu_s_high (about fa / (m g) = 9.5).
+    truth = {**TRUTH, "mu_s_high": 15.0}
+    video, inputs = _experiment(15.0, rng, truth=truth)
+    start = {"k": 230.0, "c": 1.6, "mu_s_high": 12.0, "mu_s_low": 0.14}
+    result = fit_model(video, inputs, initial=start, bounds={"mu_s_high": (0.05, 50.0)}, options=QUICK)
+    low, high = result.ci95["mu_s_high"]
+    assert not result.identifiable["mu_s_high"]
+    assert low <= 15.0 <= high
+    assert high / low > 2
+    assert abs(result.values["k"] / 260 - 1) < 0.05  # the stroke still gives k
+
+
+def test_find_rests_on_steps():
+    t = np.arange(120) / 30
+    x = np.where(t < 1.0, 0.0, np.where(t < 2.5, 0.02, 0.05))
+    rests, noise = find_rests(pd.DataFrame({"t_s": t, "back_x_m": x, "front_x_m": 0.5 * x}))
+    assert len(rests) == 3
+    assert np.allclose(rests["back_x_m"], [0.0, 0.02, 0.05])
+    assert rests["t_first_s"].iloc[1] > 1.0 and rests["t_last_s"].iloc[1] < 2.5
+    assert noise == 0.0
+
+
+def test_sample_trajectory_offset_convention():
+    t = np.arange(0, 10.0, 0.001)
+    states = np.column_stack([t, 2 * t])
+    video = sample_trajectory(t, states, fps=30, duration_s=5.0, time_offset_s=0.5)
+    assert np.allclose(video["back_x_m"], video["t_s"] + 0.5)
+
+
+def test_load_trajectory_marks_failed_detections(tmp_path):
+    table = pd.DataFrame({"frame": [0, 1, 2], "t_s": [0.0, 1 / 30, 2 / 30], "back_x_m": [0.0, 0.1, 0.2],
+                          "front_x_m": [0.1, 0.2, 0.3], "cm_x_m": [0.05, 0.15, 0.25],
+                          "back_ok": [True, False, True], "front_ok": [1, 1, 0]})
+    (tmp_path / "run").mkdir()
+    table.to_csv(tmp_path / "run" / "trajectory.csv", index=False)
+    loaded = load_trajectory(tmp_path / "run")
+    assert list(loaded.columns) == ["t_s", "back_x_m", "front_x_m"]
+    assert np.isnan(loaded["back_x_m"][1]) and np.isnan(loaded["front_x_m"][2])
+    assert loaded["back_x_m"][2] == 0.2
+
+
+def test_pressure_log_gives_the_gait_inputs(tmp_path):
+    gait = Table1Gait()
+    inputs = gait.inputs(12.0)
+    log = inputs.pressures_kpa[["t_s", "front_kpa", "central_kpa", "back_kpa"]].iloc[::10]
+    log.to_csv(tmp_path / "pressures.csv", index=False)
+    loaded = load_actuation(tmp_path / "pressures.csv", 12.0)
+    n = min(len(loaded.t_s), len(inputs.t_s)) - 20
+    # fa = p_central * sa (eq. 1), anchors at half their threshold: the same as the gait's own.
+    # (a log every 10 ms, interpolated, misses the kinks of the pressure lag by up to half a newton)
+    assert np.abs(loaded.fa_n[:n] - inputs.fa_n[:n]).max() < 0.6
+    assert np.abs(loaded.fa_n[:n] - inputs.fa_n[:n]).mean() < 0.02
+    assert np.mean(loaded.inflated[:n] == inputs.inflated[:n]) > 0.99
+
+
+def test_gait_toml_inputs(tmp_path):
+    (tmp_path / "gait.toml").write_text('direction = "forward"\nprotrusion_s = 1.2\nstance_s = 1.8\nlag_s = 0.1\n'
+                                        "[pressures]\nfront = 8.6\ncentral = 19.3\nback = 7.6\n")
+    loaded = load_actuation(tmp_path / "gait.toml", 9.0, switch_fraction=0.6)
+    expected = Table1Gait(switch_fraction=0.6).inputs(9.0)
+    assert np.allclose(loaded.fa_n, expected.fa_n) and np.array_equal(loaded.inflated, expected.inflated)
+
+
+@pytest.fixture(scope="module")
+def short_case():
+    video, inputs = _experiment(12.0, np.random.default_rng(7))
+    return video, inputs
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"free": ("k", "stiffness")}, "unknown free parameter 'stiffness'"),
+        ({"bounds": {"k": (500.0, 100.0)}}, "bounds of 'k'"),
+        ({"bounds": {"c": (-1.0, 5.0)}}, "bounds of 'c'"),
+        ({"bounds": {"mu_k_ratio": (0.5, 1.5)}, "free": ("k", "mu_k_ratio")}, "cannot exceed 1"),
+        ({"initial": {"k": 1e6}}, "outside its bounds"),
+        ({"time_offset": 5.0}, "shorter than the trajectory"),
+    ],
+)
+def test_bad_arguments(short_case, kwargs, message):
+    video, inputs = short_case
+    with pytest.raises(InputError, match=message):
+        fit_model(video, inputs, **kwargs)
+
+
+def test_inputs_shorter_than_trajectory(short_case):
+    video, _ = short_case
+    with pytest.raises(InputError, match="shorter than the trajectory"):
+        fit_model(video, Table1Gait().inputs(6.0), options=QUICK)
+
+
+def test_too_few_strides(short_case):
+    video, inputs = short_case
+    with pytest.raises(InputError, match="too few strides"):
+        fit_model(video[video["t_s"] < 3.2], inputs, options=QUICK)
+
+
+def test_no_rest(short_case):
+    _, inputs = short_case
+    t = np.arange(300) / 30
+    moving = pd.DataFrame({"t_s": t, "back_x_m": 0.01 * t, "front_x_m": 0.01 * t + 0.001 * np.sin(t)})
+    with pytest.raises(InputError, match="no moment with both casings at rest"):
+        fit_model(moving, inputs)
+
+
+def test_pressure_log_lacking_a_column(tmp_path):
+    pd.DataFrame({"t_s": [0.0, 1.0], "front_kpa": [0.0, 1.0], "back_kpa": [0.0, 1.0]}).to_csv(tmp_path / "p.csv", index=False)
+    with pytest.raises(InputError, match="central_kpa"):
+        load_actuation(tmp_path / "p.csv", 1.0)
+
+
+def test_cli_fit_writes_outputs(tmp_path, short_case, capsys):
+    video, _ = short_case
+    video.to_csv(tmp_path / "trajectory.csv", index=False)
+    (tmp_path / "gait.toml").write_text('direction = "forward"\n')
+    out = tmp_path / "out"
+    code = main(["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "gait.toml"), "--out", str(out),
+                 "--free", "k,mu_s_high", "--fix", "c=1.8,mu_s_low=0.16", "--init", "k=200,mu_s_high=0.9",
+                 "--time-offset-s", "0"])
+    assert code == 0, capsys.readouterr().err
+    record = json.loads((out / "fit.json").read_text())
+    assert set(record["values"]) == {"k", "mu_s_high"}
+    assert abs(record["values"]["k"] / 260 - 1) < 0.05
+    lo, hi = record["ci95"]["k"]
+    assert lo <= 260 <= hi
+    assert record["provenance"]["inputs"]["trajectory"]["sha256"]
+    assert {"residual_rms_m", "time_offset_s", "n_simulations", "seconds", "identifiable", "correlation"} <= set(record)
+    simulated = pd.read_csv(out / "fit.csv")
+    assert list(simulated.columns) == ["t_s", "back_x_m", "front_x_m"]
+    assert (out / "fit.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--free", "k,bogus"], "unknown free parameter 'bogus'"),
+        (["--fix", "mass=3"], "unknown parameter 'mass'"),
+        (["--fix", "k=200"], "'k' is both free and fixed"),
+        (["--bounds", "k=300:100"], "bounds of 'k'"),
+    ],
+)
+def test_cli_bad_input_is_one_line(tmp_path, short_case, capsys, extra, message):
+    video, _ = short_case
+    video.to_csv(tmp_path / "trajectory.csv", index=False)
+    (tmp_path / "gait.toml").write_text('direction = "forward"\n')
+    code = main(["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "gait.toml"),
+                 "--out", str(tmp_path / "out"), *extra])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("wormtrack: error:") and message in err and err.count("\n") == 1
+
+
+def test_cli_missing_pressure_column(tmp_path, short_case, capsys):
+    video, _ = short_case
+    video.to_csv(tmp_path / "trajectory.csv", index=False)
+    pd.DataFrame({"t_s": [0.0, 20.0], "front_kpa": [0.0, 0.0], "back_kpa": [0.0, 0.0]}).to_csv(tmp_path / "p.csv", index=False)
+    code = main(["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "p.csv"), "--out", str(tmp_path / "o")])
+    assert code == 2 and "central_kpa" in capsys.readouterr().err
+
+
+def test_fit_options_validation():
+    with pytest.raises(InputError, match="fd_step"):
+        FitOptions(fd_step=0.0)
+    with pytest.raises(InputError, match="offset_range_s"):
+        FitOptions(offset_range_s=(1.0, -1.0))
