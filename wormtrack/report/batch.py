@@ -331,6 +331,15 @@ def _failure(task: _Task, message: str) -> ExperimentResult:
 _DIED = "the worker process died while analysing this video (a crash or out of memory)"
 
 
+def _init_worker() -> None:
+    """Pool workers run side by side: one OpenCV thread each, so they do not oversubscribe the cores."""
+    try:
+        import cv2
+    except ImportError:  # pragma: no cover - OpenCV is a dependency
+        return
+    cv2.setNumThreads(1)
+
+
 def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
     """Run on a local process pool, at most ``jobs`` tasks in flight.
 
@@ -341,7 +350,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
     pending = list(tasks)[::-1]
     while pending:
         suspects: list[_Task] = []
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_init_worker) as pool:
             running: dict = {}
             while pending or running:
                 while pending and len(running) < jobs and not suspects:
