@@ -401,9 +401,8 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
     core : ndarray of bool
         ``(h, w)`` hard mask of the target's component in the patch.
     margin_px : int
-        The soft mask's support is ``core`` dilated by this many pixels (a square
-        neighbourhood; the blur width of the edge); the background ring lies 1-3
-        pixels beyond.
+        The soft mask's support is ``core`` dilated by a disc of this radius (the
+        blur width of the edge); the background ring lies 1-3 pixels beyond.
     exclude : ndarray of bool, optional
         Pixels that belong to other targets: weight 0, and not background.
 
@@ -413,8 +412,10 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
         ``(h, w)`` float32 weights in [0, 1].
     """
     core8 = core.view(np.uint8) if core.dtype == np.bool_ else core.astype(np.uint8)
-    # Repeated 3x3 dilations (square neighbourhoods) cost a fraction of one large disc.
-    support8 = cv2.dilate(core8, _SQUARE3, iterations=margin_px)
+    # The support is a disc (a square would reach margin·√2 into the corners and take
+    # in more of the surroundings); the ring beyond only feeds a median, so three cheap
+    # 3x3 dilations do.
+    support8 = cv2.dilate(core8, _disk(margin_px))
     outer = cv2.dilate(support8, _SQUARE3, iterations=3).view(bool)
     support = support8.view(bool)
     ring = outer & ~support
@@ -507,11 +508,14 @@ def detect_blobs(
         sx1, sy1 = min(pw, x + w + pad), min(ph, y + h + pad)
         core8 = np.zeros((sy1 - sy0, sx1 - sx0), np.uint8)
         cv2.drawContours(core8, [contour], -1, 1, thickness=cv2.FILLED, offset=(-sx0, -sy0))
-        area = int(np.count_nonzero(core8))
+        sub_mask = mask[sy0:sy1, sx0:sx1].view(bool)
+        # The component's own pixels: the filled outline without its holes (a pale
+        # patch inside a marker is not the marker's colour).
+        core = core8.view(bool) & sub_mask
+        area = int(np.count_nonzero(core))
         if area < min_area_px:
             continue
-        core = core8.view(bool)
-        others = mask[sy0:sy1, sx0:sx1].view(bool) & ~core
+        others = sub_mask & ~core8.view(bool)
         weights = soft_weights(patch[sy0:sy1, sx0:sx1], core, margin_px=margin_px, exclude=others if others.any() else None)
         columns = weights.sum(axis=0, dtype=np.float64)
         total = float(columns.sum())
@@ -712,7 +716,7 @@ class TrackConfig:
     start_s: float | None = None
     end_s: float | None = None
     fps: float | None = None
-    search_px: float = 16.0
+    search_px: float = 24.0
     max_missing: int = 15
     min_area_px: float = 6.0
     max_jump_px: float | None = None
@@ -1027,8 +1031,13 @@ def track_targets(
     """
     info = probe_video(path)
     config.check_video(info)
-    # PyAV with lazy images: only the windows searched are converted to BGR.
-    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=True)
+    # Large frames stay in their planes and only the windows searched are converted to
+    # BGR (LazyImage): at 720p that is what keeps tracking at the decoding rate. Small
+    # frames are converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have
+    # exactly the colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion
+    # differs by 1-3 grey levels).
+    lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
     color = config.color
     buffered: list[Frame] = []
     if color.auto:
@@ -1093,6 +1102,9 @@ def track_targets(
         )
     table.attrs.update(video=info, color=color, n_frames=n_frames, full_searches=tracker.n_full)
     return table
+
+
+_LAZY_MIN_PIXELS = 640 * 480
 
 
 def _chain(first: list[Frame], rest):
