@@ -331,13 +331,22 @@ def _failure(task: _Task, message: str) -> ExperimentResult:
 _DIED = "the worker process died while analysing this video (a crash or out of memory)"
 
 
-def _init_worker() -> None:
-    """Pool workers run side by side: one OpenCV thread each, so they do not oversubscribe the cores."""
-    try:
-        import cv2
-    except ImportError:  # pragma: no cover - OpenCV is a dependency
-        return
-    cv2.setNumThreads(1)
+def _pool_context():
+    """Start method of the local pool: ``forkserver`` where there is one.
+
+    ``fork`` copies the calling process with whatever OpenCV, FFmpeg or BLAS thread
+    pools it has started (a report run from a notebook or a test that decoded a
+    video); a child that touches such a pool can deadlock on a lock whose owner
+    thread was not copied. A fork server is a clean, single-threaded process that
+    has imported this module once, so workers start fast and safe.
+    """
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context()  # spawn (Windows, macOS default)
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["wormtrack.report.batch"])
+    return context
 
 
 def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
@@ -350,7 +359,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
     pending = list(tasks)[::-1]
     while pending:
         suspects: list[_Task] = []
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=_pool_context()) as pool:
             running: dict = {}
             while pending or running:
                 while pending and len(running) < jobs and not suspects:
@@ -372,7 +381,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
                     running.clear()
                     break
         for task in suspects:
-            with ProcessPoolExecutor(max_workers=1) as alone:
+            with ProcessPoolExecutor(max_workers=1, mp_context=_pool_context()) as alone:
                 try:
                     yield alone.submit(_run_task, task).result()
                 except BrokenProcessPool:
