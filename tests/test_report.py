@@ -452,7 +452,8 @@ def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
 
 @pytest.fixture
 def dask_cluster():
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
                                        dashboard_address=None)
     try:
@@ -532,7 +533,6 @@ def test_cli_config_reaches_the_analysis(sim_set, tmp_path):
 
 
 def test_cli_config_for_the_default_analysis_is_checked(sim_set, tmp_path, capsys):
-    pytest.importorskip("wormtrack.analyze")
     config = tmp_path / "settings.toml"
     for text, message in (("[analysis]\nedgy = 1\n", "unknown analysis settings ['edgy']"),
                           ("[analysis]\nedge = 'middle'\n", "unknown edge 'middle'"),
@@ -616,7 +616,8 @@ def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(
 @pytest.fixture(scope="module")
 def rendered_set(tmp_path_factory):
     """Two rendered 7 s crawls (HDPE and wood, 320x240) with the renderer's ground truth."""
-    synth = pytest.importorskip("wormtrack.synth")
+    from wormtrack import synth
+
     folder = tmp_path_factory.mktemp("rendered")
     for name, surface in (("hdpe_clip", "hdpe"), ("wood_clip", "wood")):
         experiment = synth.simulate_crawl(surface, "forward", 7.0)
@@ -628,7 +629,6 @@ def rendered_set(tmp_path_factory):
 
 
 def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
-    pytest.importorskip("wormtrack.analyze")  # the analysis of issue 4
     report = run_report(rendered_set, tmp_path / "report", jobs=2, with_paper=True, progress=False, n_resamples=200,
                         figure_formats=("png",))
     assert report.failures.empty, report.failures["error"].tolist()

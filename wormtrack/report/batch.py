@@ -302,9 +302,10 @@ def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str
     """
     folder = Path(folder)
     (folder / CACHE_FILE).unlink(missing_ok=True)
-    settings = {"experiment": dataclasses.asdict(experiment), "config": _config_record(config)}
+    settings = {"experiment": {**dataclasses.asdict(experiment), "video": display_path(experiment.video)},
+                "config": _config_record(config)}
     record = provenance(settings=settings)
-    paths = {"video": experiment.video, "sidecar": str(Path(experiment.video).with_suffix(".json"))}
+    paths = {"video": display_path(experiment.video), "sidecar": display_path(Path(experiment.video).with_suffix(".json"))}
     record["inputs"] = {name: {"path": paths.get(name), "sha256": sha} for name, sha in inputs.items() if sha}
     save_csv(folder / "strides.csv", result.strides)
     if result.trajectory is not None:
@@ -314,6 +315,19 @@ def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str
     save_json(folder / "summary.json", {**result.summary, "provenance": record})
     save_json(folder / CACHE_FILE, {"key": key, "inputs": dict(inputs), "elapsed_s": result.elapsed_s,
                                     "warnings": list(result.warnings)})
+
+
+def display_path(path: str | os.PathLike) -> str:
+    """``path`` relative to the working directory when it lies below it, else absolute.
+
+    Recorded paths then read ``datasets/samples/x.mp4`` in a report made from the
+    repository, not the absolute path of one machine.
+    """
+    path = Path(path).absolute()
+    try:
+        return path.relative_to(Path.cwd()).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def default_jobs() -> int:

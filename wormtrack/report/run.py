@@ -19,7 +19,7 @@ from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, s
 from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
-    default_jobs, execute, load_cached, save_result,
+    default_jobs, display_path, execute, load_cached, save_result,
 )
 from wormtrack.report.figures import plot_speed_vs_length, plot_surface_bars, plot_trajectory_grid, row_label
 from wormtrack.report.manifest import load_manifest
@@ -364,10 +364,10 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
         for fmt in figure_formats:
             files[f"figures/{stem}.{fmt}"] = out_dir / "figures" / f"{stem}.{fmt}"
 
-    record = provenance(settings=settings, inputs={"manifest": manifest_path} if manifest_path else None)
+    record = provenance(settings=settings, inputs={"manifest": display_path(manifest_path)} if manifest_path else None)
     n_failed = len(failures)
     meta = {
-        "manifest": str(manifest_path) if manifest_path else "(table)",
+        "manifest": display_path(manifest_path) if manifest_path else "(table)",
         "created (UTC)": record["created_utc"],
         "wormtrack": __version__,
         "videos": f"{len(experiments)} ({int((experiments['status'] == 'cached').sum())} from cache, {n_failed} failed"
@@ -385,6 +385,7 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
         "wall_s": wall_s,
         "videos": [
             {**{k: r[k] for k in ("row", "name", "video", "surface", "status", "strides", "elapsed_s", "error", "warnings", "note")},
+             "video": display_path(r["video"]) if r["video"] else None,
              "strides": None if pd.isna(r["strides"]) else int(r["strides"]),
              "folder": f"videos/{r['name']}" if r["status"] in ("analysed", "cached") else None}
             for r in experiments.to_dict("records")
