@@ -128,8 +128,14 @@ def test_scale_from_casing_length_and_marker(clips):
     assert by_length.calibration.px_per_m == pytest.approx(PX_PER_M, rel=3e-3)
     assert max(r for r, _ in displacement_errors(by_length, truth).values()) <= 0.2e-3
     by_marker = analyze_video(video, AnalysisConfig(marker_mm=30.0))
-    assert by_marker.calibration.method == "marker"
-    assert by_marker.calibration.px_per_m == pytest.approx(PX_PER_M, rel=5e-3)
+    # No perspective here: the marker's sides give a uniform scale, its own homography
+    # (which extrapolates its corner errors across the frame) is only recorded.
+    assert by_marker.calibration.method == "line"
+    assert by_marker.calibration.details["scale_source"] == "marker sides"
+    assert by_marker.calibration.details["c_per_px"] == 0.0
+    assert by_marker.summary["calibration"]["perspective"]["base"]["method"] == "marker"
+    assert by_marker.calibration.px_per_m == pytest.approx(PX_PER_M, rel=2e-3)
+    assert max(r for r, _ in displacement_errors(by_marker, truth).values()) <= 0.1e-3
 
 
 def test_edges_and_incline(clips):

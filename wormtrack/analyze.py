@@ -13,8 +13,22 @@ The pipeline of :func:`analyze_video` (``wormtrack analyze``):
    casing's length or area departs from its usual value (a hand over it, a merge) are
    flagged as not seen;
 4. calibration (:mod:`wormtrack.calibrate`): a given scale, an ArUco ``DICT_4X4_50``
-   marker (a homography of the surface plane, which also undoes perspective) or the
-   known casing length;
+   marker (a homography of the surface plane) or the known casing length; then the
+   perspective along the travel axis, self-calibrated from the casings: in the frames
+   where a casing stands still its length along the axis is measured, and a camera
+   that does not look square at the robot sees it change with position. A 1-D
+   projective map of the axis coordinate, ``x = k t / (1 + c t)``, is fitted to all
+   those lengths (:func:`wormtrack.calibrate.fit_line_perspective`, one length per
+   casing, ``c`` shared); when the scale changes by more than 0.5 % across the
+   tracked span it replaces the uniform map (:meth:`Calibration.from_line`), its
+   scale at the casings' mean position taken from the casing length when it is known
+   (given, or the sidecar's ``casing_length_mm``), else from the marker's sides seen
+   through the corrected map, else from the given px/m. A small marker's own
+   homography extrapolates its corner errors into percents of scale at the robot
+   (3.6 % on the hard sample), and px/m stated for an uncorrected view holds nowhere
+   in particular: the casings, measured hundreds of times on the line of motion
+   itself, are the better-conditioned source. ``summary.json`` records the fit and
+   the calibration it replaced (``calibration.perspective``);
 5. trajectories: each casing's reference point (by default the middle of its two
    edges, see :class:`AnalysisConfig` ``edge``) is mapped to metres, the travel axis
    re-estimated there from all the positions, and positions along it (forward = back
@@ -44,7 +58,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from wormtrack.calibrate import Calibration, estimate_travel_axis
+from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_axis, fit_line_perspective
 from wormtrack.errors import InputError, check_all
 from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, segment_strides, summarize_strides
 from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
@@ -118,6 +132,16 @@ class AnalysisConfig:
         ~25 % (measured on renders with an exposure of 0.6 frame), hence 0.3.
     margin_px : int
         Soft-mask margin of the tracker (:class:`wormtrack.track.TrackConfig`).
+    perspective : {"auto", "on", "off"}
+        Correct the perspective along the travel axis from the casings' lengths
+        (:func:`wormtrack.calibrate.fit_line_perspective`): a camera that does not look
+        square at the robot sees the casings longer at one side of the frame, and that
+        change of length is the change of scale. ``"auto"`` (default) corrects when the
+        scale changes measurably (> 0.5 % across the tracked span, > 5 standard
+        errors, see :meth:`wormtrack.calibrate.LinePerspective.is_significant`); ``"on"`` always; ``"off"`` never. When it corrects, the scale at the
+        casings' mean position comes from the casing length if one is known (given, or
+        the sidecar's ``casing_length_mm``), else from the chosen calibration (scale or
+        marker) at that position. See :func:`analyze_video`.
     progress : bool, optional
         Progress bar (default: on a terminal, for videos longer than 5 s).
     """
@@ -142,6 +166,7 @@ class AnalysisConfig:
     use_sidecar: bool = True
     max_length_change: float = 0.3
     margin_px: int = 3
+    perspective: Literal["auto", "on", "off"] = "auto"
     progress: bool | None = None
 
     def __post_init__(self) -> None:
@@ -169,6 +194,7 @@ class AnalysisConfig:
             else f"end_s ({self.end_s}) must be after start_s ({self.start_s})",
             None if incline_ok else f"incline_deg must be a number in (-60, 60) or 'auto', not {incline!r}",
             None if 0 < self.max_length_change < 1 else "max_length_change must lie in (0, 1)",
+            None if self.perspective in ("auto", "on", "off") else f"perspective must be 'auto', 'on' or 'off', not {self.perspective!r}",
         ]
         check_all(problems, context="analysis settings")
         if self.color is not None:
@@ -357,18 +383,73 @@ def _acquire(images: list[np.ndarray], config: AnalysisConfig, name: str) -> tup
     return color, u / np.hypot(*u)
 
 
-def _quality(length: np.ndarray, ok: np.ndarray, limit: float, *, guard: float = 0.02) -> np.ndarray:
-    """Frames in which the casing looks like itself: its length along the axis near the median.
+def _edge_speed(rear: np.ndarray, front: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Per frame, the slower of the two edges' speeds along the axis, px/frame (central
+    differences over the seen neighbours; 0 where no neighbour was seen)."""
+    speeds = []
+    for edge in (rear, front):
+        e = np.where(ok, edge, np.nan)
+        steps = np.vstack([np.abs(e - np.r_[np.nan, e[:-1]]), np.abs(np.r_[e[1:], np.nan] - e)])
+        seen = np.isfinite(steps)
+        total = np.where(seen, steps, 0.0).sum(axis=0)
+        count = seen.sum(axis=0)
+        speeds.append(np.divide(total, count, out=np.zeros(e.shape), where=count > 0))
+    return np.minimum(*speeds)
 
-    Next to a frame where it was lost, a casing is usually half covered by whatever
-    hid it: there the length must be within ``guard`` of the median (two frames deep).
+
+def _reference_length(length: np.ndarray, centre: np.ndarray, good: np.ndarray, limit: float) -> np.ndarray:
+    """The casing's expected length in each frame: a robust straight line in its position.
+
+    Under perspective a casing looks longer at one side of the frame than at the other
+    (±4 % across the hard sample): a single median would call the far ends deviant.
+    """
+    use = good & np.isfinite(centre)
+    l_med = float(np.median(length[use]))
+    reference = np.full(length.shape, l_med)
+    for _ in range(3):
+        with np.errstate(invalid="ignore"):
+            inlier = use & (np.abs(length / reference - 1.0) <= min(limit, 0.05))
+        if inlier.sum() < 10 or np.ptp(centre[inlier]) < 0.5 * l_med:
+            break
+        slope, intercept = np.polyfit(centre[inlier], length[inlier], 1)
+        reference = np.where(np.isfinite(centre), intercept + slope * centre, l_med)
+    return reference
+
+
+def _quality(
+    length: np.ndarray,
+    ok: np.ndarray,
+    limit: float,
+    *,
+    rear: np.ndarray | None = None,
+    front: np.ndarray | None = None,
+    guard: float = 0.02,
+) -> np.ndarray:
+    """Frames in which the casing looks like itself: its length along the axis near the expected one.
+
+    The expected length follows the casing's position (perspective, see
+    :func:`_reference_length`). Motion blur shortens a fast casing's soft mask by up to
+    the distance it moves in a frame (the smear beyond the mask's margin is lost, at
+    both ends alike, so its centre stays right): a shortfall no larger than the slower
+    edge's speed (px/frame) is not counted. A hand or a frame edge that cuts the casing
+    leaves its other edge still, so it gets no such allowance. Next to a frame where it
+    was lost, a casing is usually half covered by whatever hid it: there the length must
+    be within ``guard`` of the expected one (two frames deep).
     """
     good = ok & np.isfinite(length)
     if good.sum() < 3:
         return good
-    l_med = np.median(length[good])
+    if rear is not None and front is not None:
+        centre = 0.5 * (rear + front)
+        reference = _reference_length(length, centre, good, limit)
+        allowance = _edge_speed(rear, front, good)
+    else:
+        reference = np.full(length.shape, float(np.median(length[good])))
+        allowance = np.zeros(length.shape)
     with np.errstate(invalid="ignore"):
-        deviation = np.abs(length / l_med - 1.0)
+        shortfall = np.clip(reference - length - allowance, 0.0, None)
+        excess = np.clip(length - reference, 0.0, None)
+        deviation = np.maximum(shortfall, excess) / reference
     good &= deviation <= limit
     for _ in range(2):
         lost = ~good
@@ -414,6 +495,125 @@ def _calibrate(
         f"no scale for {path.name}: give --px-per-m, --marker-mm (an ArUco DICT_4X4_50 marker in view) "
         "or --casing-length-mm, or put px_per_m / marker / casing_length_mm in its sidecar JSON"
     )
+
+
+def _fit_perspective(per: dict[str, dict[str, np.ndarray]], axis: np.ndarray, s0_px: float) -> tuple[LinePerspective | None, str | None]:
+    """The perspective along the travel axis from both casings' lengths (frames where they stand still)."""
+    rear, front, group = [], [], []
+    for i, which in enumerate(("back", "front")):
+        d = per[which]
+        # A casing moving more than a pixel per frame is shortened by motion blur.
+        still = d["ok"] & (d["speed_px"] < 1.0)
+        rear.append(d["rear_px"][still])
+        front.append(d["front_px"][still])
+        group.append(np.full(int(still.sum()), i))
+    rear_all, front_all = np.concatenate(rear), np.concatenate(front)
+    try:
+        return fit_line_perspective(rear_all, front_all, group=np.concatenate(group), axis=axis, s0_px=s0_px,
+                                    min_samples=20), None
+    except InputError as error:
+        return None, str(error)
+
+
+def _correct_perspective(
+    base: Calibration,
+    source: str,
+    config: AnalysisConfig,
+    per: dict[str, dict[str, np.ndarray]],
+    axis: np.ndarray,
+    aspect: float,
+    length_mm: float | None,
+) -> tuple[Calibration, str, dict[str, Any]]:
+    """The calibration to use once the casings' perspective fit is known; its source; a record.
+
+    With a significant perspective (or ``perspective="on"``) ``base`` is replaced by a
+    line calibration whose scale comes from the casing length, else the marker's
+    sides, else ``base``'s px/m. Without one, a marker calibration is still replaced:
+    by the uniform scale of its sides (its own homography extrapolates errors of a few
+    hundredths of a pixel at its corners into 0.2-1.5 mm at the robot, measured on
+    the shipped samples), turned to the marker's axes.
+    """
+    record: dict[str, Any] = {"mode": config.perspective, "applied": False}
+    if config.perspective == "off":
+        return base, source, record
+    # The reference point: the mean tracked position, on the line of motion.
+    points = np.vstack([np.column_stack([per[w]["x_px"], per[w]["y_px"]]) for w in ("back", "front")])
+    origin = points[np.isfinite(points).all(axis=1)].mean(axis=0)
+    fit, problem = _fit_perspective(per, axis, float(origin @ axis))
+    if fit is None:
+        record["reason"] = problem
+        return base, source, record
+    record["fit"] = fit.to_dict()
+    record["significant"] = fit.is_significant()
+    apply = config.perspective == "on" or record["significant"]
+    if not apply:
+        record["reason"] = "no significant change of scale along the travel axis"
+        if base.method != "marker":
+            return base, source, record
+        fit = dataclasses.replace(fit, c_per_px=0.0)
+    record["reference_px"] = [float(v) for v in origin]
+    record["base"] = base.to_dict()
+    if apply and length_mm is not None:
+        calibration = Calibration.from_line(fit, origin, length_m=length_mm / 1000.0, pixel_aspect=aspect,
+                                            scale_source="casing length")
+        new_source = f"perspective from the casings, scale from the casing length ({source})"
+        k_back, k_front = fit.group_lengths_px
+        if abs(k_back / k_front - 1.0) > 0.005:
+            # The two casings are the same length: one of them is measured off by
+            # what lies beside it, and the scale (their mean) by half the difference.
+            record["warning"] = (
+                f"the two casings measure {k_back:.2f} and {k_front:.2f} px at the same scale "
+                f"({100 * abs(k_back / k_front - 1.0):.1f} % apart): the scale from the casing length is uncertain "
+                f"by about {50 * abs(k_back / k_front - 1.0):.1f} %"
+            )
+    elif base.method == "marker":
+        # The marker's sides seen through the casings' perspective give the scale;
+        # its top edge gives the metric x axis (a level marker keeps its meaning).
+        unit = Calibration.from_line(fit, origin, px_per_m=1.0, pixel_aspect=aspect)
+        corners = np.asarray(base.details["corners_px"], float)
+        x_m, y_m = unit.to_metres(corners[:, 0], corners[:, 1])
+        side = float(np.mean(np.hypot(np.roll(x_m, -1) - x_m, np.roll(y_m, -1) - y_m)))
+        top = np.array([x_m[1] - x_m[0], y_m[1] - y_m[0]])
+        calibration = Calibration.from_line(fit, origin, px_per_m=side / base.details["side_m"], pixel_aspect=aspect,
+                                            angle_rad=math.atan2(top[1], top[0]), scale_source="marker sides")
+        new_source = (f"perspective from the casings, scale from the marker's sides ({source})" if apply
+                      else f"uniform scale from the marker's sides ({source})")
+    else:
+        # A uniform scale is taken to hold at the casings' mean position.
+        calibration = Calibration.from_line(fit, origin, px_per_m=base.px_per_m, pixel_aspect=aspect,
+                                            scale_source="px_per_m at the reference point")
+        new_source = f"perspective from the casings, scale from the {source} at their mean position"
+    record["applied"] = bool(apply)
+    return calibration, new_source, record
+
+
+def _marker_axes(calibration: Calibration) -> bool:
+    """Whether the metric axes are the marker's (its homography, or a line map turned to it)."""
+    return calibration.method == "marker" or calibration.details.get("scale_source") == "marker sides"
+
+
+def _casing_length_mm(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> float | None:
+    """The casing length known for a perspective fit: given, else the sidecar's."""
+    if config.casing_length_mm is not None:
+        return config.casing_length_mm
+    return (sidecar or {}).get("casing_length_mm")
+
+
+def _measured_length_mm(calibration: Calibration, per: dict[str, dict[str, np.ndarray]], axis: np.ndarray) -> float | None:
+    """Median casing length on the surface: both edges of each seen casing mapped to metres."""
+    lengths = []
+    for d in per.values():
+        still = d["ok"] & (d["speed_px"] < 1.0)
+        if not still.any():
+            continue
+        across = np.column_stack([d["x_px"][still], d["y_px"][still]])
+        centre = 0.5 * (d["rear_px"][still] + d["front_px"][still])
+        ends = [across + (d[k][still] - centre)[:, None] * axis[None, :] for k in ("rear_px", "front_px")]
+        (xr, yr), (xf, yf) = (calibration.to_metres(e[:, 0], e[:, 1]) for e in ends)
+        lengths.append(np.hypot(xf - xr, yf - yr))
+    if not lengths:
+        return None
+    return float(np.median(np.concatenate(lengths))) * 1000.0
 
 
 def _from_casings(lengths_px: np.ndarray, length_mm: float, axis: np.ndarray, aspect: float, path: Path) -> Calibration:
@@ -471,8 +671,11 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         _calibrate(path, config, {}, info, np.array([]), np.array([1.0, 0.0]))  # raises the "no scale" error
     front_side = config.front_side or "right"
     config = dataclasses.replace(config, front_side=front_side)
+    # A casing hidden for more than two frames is looked for in the whole frame: its
+    # last velocity was measured on a half-covered casing (a hand crossing it), and
+    # extrapolating it sent the search window away while the casing stood still.
     track_config = TrackConfig(n_targets=2, color="yellow", roi=config.roi, start_s=config.start_s, end_s=config.end_s,
-                               fps=config.fps, margin_px=config.margin_px)
+                               fps=config.fps, margin_px=config.margin_px, max_missing=2)
     track_config.check_video(info)
 
     images = _first_frames(path, config, 5)
@@ -505,7 +708,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         ok = rows["ok"].to_numpy().astype(bool)
         lo, hi = rows["lo_px"].to_numpy(), rows["hi_px"].to_numpy()
         length = hi - lo
-        good = _quality(length, ok, config.max_length_change)
+        good = _quality(length, ok, config.max_length_change, rear=lo, front=hi)
         cx, cy = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
         s_c = cx * u0[0] + cy * u0[1]
         if config.edge == "centroid":
@@ -517,7 +720,9 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             s_ref = pick[config.edge]
         px = np.where(good, cx + (s_ref - s_c) * u0[0], np.nan)
         py = np.where(good, cy + (s_ref - s_c) * u0[1], np.nan)
-        per[which] = {"ok": good, "x_px": px, "y_px": py, "length_px": np.where(good, length, np.nan), "seen": ok}
+        per[which] = {"ok": good, "x_px": px, "y_px": py, "length_px": np.where(good, length, np.nan), "seen": ok,
+                      "rear_px": np.where(good, lo, np.nan), "front_px": np.where(good, hi, np.nan),
+                      "speed_px": _edge_speed(lo, hi, good)}
 
     n_frames = len(frames)
     for which in ("back", "front"):
@@ -529,6 +734,13 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
 
     lengths = np.concatenate([per["back"]["length_px"], per["front"]["length_px"]])
     calibration, scale_source = _calibrate(path, config, sidecar_scale, info, lengths, u0)
+    aspect = config.pixel_aspect if config.pixel_aspect is not None else info.sample_aspect
+    calibration, scale_source, perspective = _correct_perspective(
+        calibration, scale_source, config, per, u0, aspect, _casing_length_mm(config, sidecar)
+    )
+    if "warning" in perspective:
+        notes.append(perspective["warning"])
+        warnings.warn(f"{path.name}: {perspective['warning']}", stacklevel=2)
 
     metric = {}
     for which in ("back", "front"):
@@ -551,7 +763,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     incline_source = "given" if incline is not None else None
     if incline == "auto":
         incline, incline_source = elevation_deg, "detected"
-    elif incline is not None and calibration.method == "marker" and abs(float(incline) - elevation_deg) > 2.0:
+    elif incline is not None and _marker_axes(calibration) and abs(float(incline) - elevation_deg) > 2.0:
         warnings.warn(
             f"{path.name}: incline {float(incline):.1f} deg given, but the casings move {elevation_deg:.1f} deg above "
             "the marker's horizontal; positions are measured along the direction of motion",
@@ -609,7 +821,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         "front_side": front_side,
         "incline_deg": None if incline is None else float(incline),
         "incline_source": incline_source,
-        "calibration": {**calibration.to_dict(), "source": scale_source},
+        "calibration": {**calibration.to_dict(), "source": scale_source, "perspective": perspective},
         "axis": {
             "image_direction": [float(v) for v in u0],
             "image_angle_deg": math.degrees(math.atan2(-u0[1], u0[0])),
@@ -627,7 +839,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             "back_start_along_m": start_positions["back"],
             "front_start_along_m": start_positions["front"],
             "casing_length_px": float(np.nanmedian(lengths)) if np.isfinite(lengths).any() else None,
-            "casing_length_mm": float(np.nanmedian(lengths)) / calibration.px_per_m * 1000.0 if np.isfinite(lengths).any() else None,
+            "casing_length_mm": _measured_length_mm(calibration, per, u0),
             "noise_m": events.attrs.get("noise_m"),
             "motion_threshold_m": events.attrs.get("threshold_m"),
             "full_frame_searches": int(tracks.attrs.get("full_searches", 0)),
