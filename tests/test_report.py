@@ -402,6 +402,24 @@ def test_cache_hit_and_invalidation(sim_set, tmp_path):
     assert len(calls(sim_set.parent)) == 16
 
 
+def test_cache_follows_the_analysis_code(sim_set, tmp_path, monkeypatch):
+    """Editing the analysis (a user's module here) invalidates its cached results, as a version bump would."""
+    import importlib
+
+    module = tmp_path / "lab_analysis.py"
+    module.write_text("from test_report import fake_analysis\n\ndef analyse(experiment, config):\n"
+                      "    return fake_analysis(experiment, config)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    lab = importlib.import_module("lab_analysis")
+    options = dict(jobs=1, **FAST)
+    run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options)
+    assert run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 4
+    module.write_text(module.read_text() + "# scale fixed\n")
+    lab = importlib.reload(lab)
+    assert run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 0
+    assert len(calls(sim_set.parent)) == 8
+
+
 def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
     data = sim_set.parent
     write_video(data, "broken.mp4", fail="no yellow casing found in broken.mp4")

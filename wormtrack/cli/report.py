@@ -68,13 +68,15 @@ def _run(args: argparse.Namespace) -> int:
     )
     experiments = report.experiments
     failed = report.failures
-    ok = len(experiments) - len(failed)
+    skipped = int((experiments["status"] == "skipped").sum())
+    ok = len(experiments) - len(failed) - skipped
     if len(failed):
         listed = "; ".join(f"{r['name']}: {r['error']}" for r in failed.head(5).to_dict("records"))
         more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
-        warnings.warn(f"{len(failed)} of {len(experiments)} videos failed ({listed}{more}); see report.html")
+        warnings.warn(f"{len(failed)} of {len(experiments) - skipped} videos failed ({listed}{more}); see report.html")
     print(f"{len(report.table)} rows (surface × direction) from {ok} videos ({report.n_cached} from cache, "
-          f"{len(failed)} failed); wrote {Path(args.out) / 'report.html'}, table.csv, table.md")
+          f"{len(failed)} failed{f', {skipped} skipped: not crawls' if skipped else ''}); "
+          f"wrote {Path(args.out) / 'report.html'}, table.csv, table.md")
     if ok == 0:
         print("wormtrack: error: no video could be analysed; the report lists why", file=sys.stderr)
         return 1

@@ -10,8 +10,8 @@ of picklable arguments, so the same call runs in-process, in a local
 Results are written (by the calling process, so Dask workers need no access to the
 output folder) into one folder per video with a cache key: the SHA-256 of the
 video file, the experiment's analysis settings, the global analysis configuration,
-the analysis function's name and the wormtrack version (and the SHA-256 of the
-video's sidecar JSON, which the analysis reads). A later run whose key is
+the analysis function's name, the wormtrack version and a fingerprint of the analysis
+code (and the SHA-256 of the video's sidecar JSON, which the analysis reads). A later run whose key is
 unchanged loads the folder instead of analysing again; a change to any of those
 invalidates it. Failures are not cached: they are retried on the next run.
 """
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import json
 import math
 import os
@@ -45,6 +46,7 @@ __all__ = [
     "analyze_experiment",
     "run_experiment",
     "cache_key",
+    "code_fingerprint",
     "load_cached",
     "save_result",
     "execute",
@@ -247,11 +249,37 @@ def _function_name(fn: Callable) -> str:
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
 
 
-def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: Any, analyze: AnalyzeFn) -> str:
+def code_fingerprint(analyze: AnalyzeFn) -> str:
+    """SHA-256 of the analysis code: wormtrack's modules (less report/ and cli/) and the file defining ``analyze``.
+
+    The version alone would keep stale results across edits of a development tree
+    or a patched install; hashing the sources costs a few milliseconds per run.
+    """
+    source_file = _source_file(analyze)
+    package = Path(__file__).resolve().parents[1]
+    files = sorted(p for p in package.rglob("*.py") if not {"report", "cli"} & set(p.relative_to(package).parts[:-1]))
+    if source_file and Path(source_file).is_file() and package not in Path(source_file).resolve().parents:
+        files.append(Path(source_file))
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _source_file(fn: Callable) -> str | None:
+    try:
+        return inspect.getsourcefile(fn)
+    except TypeError:
+        return None
+
+
+def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: Any, analyze: AnalyzeFn, *,
+              code: str | None = None) -> str:
     """SHA-256 of everything an analysis result depends on (see the module docstring).
 
     ``inputs`` maps input names (``video``, ``sidecar``) to their files' SHA-256
-    (None for an absent file).
+    (None for an absent file); ``code`` is :func:`code_fingerprint` of ``analyze``
+    (computed when not given).
     """
     from wormtrack import __version__
 
@@ -261,6 +289,7 @@ def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: 
         "config": _config_record(config),
         "analysis": _function_name(analyze),
         "wormtrack_version": __version__,
+        "code": code_fingerprint(analyze) if code is None else code,
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True, default=repr).encode()).hexdigest()
 

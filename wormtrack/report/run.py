@@ -19,7 +19,7 @@ from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, s
 from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
-    default_jobs, display_path, execute, load_cached, save_result,
+    code_fingerprint, default_jobs, display_path, execute, load_cached, save_result,
 )
 from wormtrack.report.figures import plot_speed_vs_length, plot_surface_bars, plot_trajectory_grid, row_label
 from wormtrack.report.manifest import load_manifest
@@ -238,6 +238,7 @@ def run_report(
     hashes: dict[str, dict[str, str | None]] = {}
     keys: dict[str, str] = {}
     tasks: list[_Task] = []
+    code = code_fingerprint(analyze)
     bar = _progress(len(table_in), progress)
     try:
         for row in table_in.to_dict("records"):
@@ -259,7 +260,7 @@ def run_report(
                 errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
                 bar.update()
                 continue
-            keys[name] = cache_key(hashes[name], experiment, config, analyze)
+            keys[name] = cache_key(hashes[name], experiment, config, analyze, code=code)
             hit = load_cached(out_dir / "videos" / name, keys[name], name) if cache else None
             if hit is not None:
                 results[name] = hit
