@@ -63,6 +63,9 @@ class FitOptions:
         of its starting value, clipped to the bounds.
     n_refine : int
         Best global candidates refined by the local stage.
+    restarts : int
+        CMA-ES restarts from the optimum with twice the first step, looking for a
+        second mode of the likelihood.
     cma_population, cma_generations, cma_sigma, cma_tol
         The local CMA-ES: candidates per generation, most generations, first step
         (0.1 = 10 % in every parameter) and the step at which it stops.
@@ -93,6 +96,11 @@ class FitOptions:
     max_misfit : float
         Residual RMS over the measured noise above which the model is taken not
         to explain the data: then no parameter is flagged identifiable.
+    min_noise_m : float
+        Floor of the noise estimate, m. The scatter of a tracker at rest can be
+        far below its error in motion (a rendered video tracks to microns at rest,
+        to 0.1 mm in motion); the robust loss, the relaxed-start prior and the
+        misfit test use at least this.
     n_scan : int
         Points of each one-dimensional cost scan through the optimum (0: none).
     n_surface, surface_rounds : int
@@ -131,7 +139,8 @@ class FitOptions:
 
     n_global: int = 256
     search_span: float = 3.0
-    n_refine: int = 3
+    n_refine: int = 2
+    restarts: int = 1
     cma_population: int = 24
     cma_generations: int = 60
     cma_sigma: float = 0.1
@@ -150,10 +159,11 @@ class FitOptions:
     min_segments: int = 4
     max_rel_ci: float = 0.25
     max_misfit: float = 3.0
+    min_noise_m: float = 5e-5
     n_scan: int = 15
     n_surface: int = 160
     jackknife_groups: int = 5
-    jackknife_generations: int = 20
+    jackknife_generations: int = 15
     ci_scale: float = 2.5
     surface_rounds: int = 3
     relaxed_start: bool = True
@@ -172,6 +182,7 @@ class FitOptions:
                 None if self.n_global >= 0 else f"n_global must be >= 0, got {self.n_global}",
                 None if self.search_span >= 1 else f"search_span must be >= 1, got {self.search_span}",
                 None if self.n_refine >= 1 else f"n_refine must be >= 1, got {self.n_refine}",
+                None if self.restarts >= 0 else f"restarts must be >= 0, got {self.restarts}",
                 None if self.cma_population >= 4 else f"cma_population must be >= 4, got {self.cma_population}",
                 None if self.cma_generations >= 0 else f"cma_generations must be >= 0, got {self.cma_generations}",
                 None if self.cma_sigma > 0 else f"cma_sigma must be positive, got {self.cma_sigma}",
@@ -190,6 +201,7 @@ class FitOptions:
                 None if self.min_segments >= 1 else f"min_segments must be >= 1, got {self.min_segments}",
                 None if self.max_rel_ci > 0 else f"max_rel_ci must be positive, got {self.max_rel_ci}",
                 None if self.max_misfit > 1 else f"max_misfit must exceed 1, got {self.max_misfit}",
+                None if self.min_noise_m > 0 else f"min_noise_m must be positive, got {self.min_noise_m}",
                 None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
                 None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
                 None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
@@ -624,7 +636,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
                          "at rests (positions must be in metres; else set FitOptions.rest_speed_m_s)")
     if not (np.isfinite(noise) and noise > 0):
         noise = noise_from_differences(back)
-    noise = max(float(noise) if np.isfinite(noise) else 1e-4, 1e-6)
+    noise = max(float(noise) if np.isfinite(noise) else 1e-4, options.min_noise_m)
     origin = rests[["back_x_m", "front_x_m"]].to_numpy()[0].copy()
     rests = rests.assign(back_x_m=rests["back_x_m"] - origin[0], front_x_m=rests["front_x_m"] - origin[1])
     back_rel, front_rel = back - origin[0], front - origin[1]
@@ -708,10 +720,10 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             return cost_of(zs)
         return cost_sub
 
-    def cma_on(mask: np.ndarray, base: np.ndarray, sigma0: float) -> tuple[np.ndarray, float]:
+    def cma_on(mask: np.ndarray, base: np.ndarray, sigma0: float, seed_shift: int = 1) -> tuple[np.ndarray, float]:
         u, cost, _ = cma_es(on(mask, base), base[mask], steps[mask] / options.fd_step, z_lo[mask], z_hi[mask],
                             population=options.cma_population, generations=options.cma_generations, sigma0=sigma0,
-                            tol=options.cma_tol, seed=options.seed + 1)
+                            tol=options.cma_tol, seed=options.seed + seed_shift)
         z = base.copy()
         z[mask] = u
         return z, cost
@@ -736,6 +748,13 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     stage1 = [cma_on(physical, p, options.cma_sigma) for p in picks]
     z_best, best_cost = min(stage1, key=lambda s: s[1])
     z_best, best_cost = min([(z_best, best_cost), cma_on(active, z_best, options.cma_sigma / 3)], key=lambda s: s[1])
+    # Restarts with a wider step from the optimum look for a second mode of the likelihood (the
+    # extension offset, mu_s_low and mu_s_high can trade against each other across a stick/slip barrier).
+    for restart in range(options.restarts):
+        z_r, _ = cma_on(physical, z_best, 2 * options.cma_sigma, seed_shift=20 + restart)
+        z_r, cost_r = cma_on(active, z_r, options.cma_sigma / 3, seed_shift=40 + restart)
+        if cost_r < best_cost:
+            z_best, best_cost = z_r, cost_r
 
     # ---- joint polish: parameters and every rest position (errors in the starts are errors too)
     n_seg = problem.n_seg
@@ -935,7 +954,9 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     corr = corr[:n_free, :n_free]
     # Covariance in SI units from the log-parameter one (d theta = theta d log theta).
     sd = theta * sigma_all[:n_free]
-    cov = np.where(np.isfinite(np.outer(sd, sd)), np.nan_to_num(corr) * np.outer(sd, sd), np.inf)
+    with np.errstate(invalid="ignore"):
+        outer = np.outer(sd, sd)
+        cov = np.where(np.isfinite(outer), np.nan_to_num(corr) * np.where(np.isfinite(outer), outer, 0.0), np.inf)
     params = _make_params(fixed, free, theta)
     predicted = problem.simulate_positions([params], [z_all[i_off]], [z_all[i_ext]])[0]
     n = problem.index.size
