@@ -213,7 +213,10 @@ def run_experiment(experiment: Experiment, config: Any = None, analyze: AnalyzeF
     """Analyse one experiment; never raises (the error goes into the result).
 
     Warnings the analysis emits are recorded in the result rather than printed, so
-    that those of worker processes reach the report.
+    that those of worker processes reach the report. (Python's warning filters are
+    process-wide: on a Dask worker running several threads, a warning may be
+    recorded against a neighbouring task; with one thread per worker, or processes,
+    it is not.)
     """
     analyze = analyze_experiment if analyze is None else analyze
     start = time.perf_counter()
