@@ -45,6 +45,19 @@ def clips(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def perspective_clip(tmp_path_factory) -> Path:
+    """The shipped hard sample's camera, smaller: yawed 6 deg, rolled 4 deg, with its noise,
+    blur, flicker and compression (no hand), 640x360 at 2000 px/m (casings 64 px long)."""
+    from wormtrack.synth import CameraConfig, RenderConfig, render_experiment, simulate_crawl
+
+    experiment = simulate_crawl("hdpe", "forward", DURATION_S)
+    camera = CameraConfig(size=(640, 360), px_per_m=2000.0, roll_deg=4.0, perspective_deg=6.0)
+    render = RenderConfig(noise_sigma=3.0, blur=0.6, blur_samples=3, flicker=0.03, crf=24, seed=5, preset="veryfast")
+    folder = tmp_path_factory.mktemp("perspective")
+    return render_experiment(folder / "perspective.mp4", experiment, camera, render, progress=False).video
+
+
+@pytest.fixture(scope="session")
 def analyses(clips) -> dict[str, object]:
     return {name: analyze_video(path) for name, path in clips.items()}
 
@@ -83,6 +96,51 @@ def test_displacements_and_strides_match_truth(analyses, clips, name, limit_m):
         assert rmse <= limit_m, (which, rmse)
         assert seen >= 0.99, (which, seen)
     assert_strides_match(analysis.strides, strides)
+
+
+def _true_line_scale(video: Path, axis, s0_px: float) -> tuple[float, float]:
+    """From the renderer's scene homography (ground truth, never used by the analysis): the
+    projective coefficient c (1/px) of the casings' line along ``axis`` at ``s0_px`` and the
+    scale there (px/m along the line)."""
+    sidecar = json.loads(video.with_suffix(".json").read_text())
+    h = np.array(sidecar["camera"]["homography_m_to_px"])
+    geometry = sidecar["geometry"]
+    height = (geometry["casing_height_mm"] / 2 + geometry["anchor_lift_mm"] / 2) / 1000.0
+    u = np.linspace(-0.3, 0.3, 6001)  # scene X along the board (level, facing right)
+    p = np.column_stack([u, np.full_like(u, height), np.ones_like(u)]) @ h.T
+    s = (p[:, :2] / p[:, 2:]) @ np.asarray(axis)
+    scale = np.gradient(s, u)  # px per metre along the line
+    # The local scale goes as (1 + c t)^2: its square root is a straight line in t.
+    near = np.abs(s - s0_px) < 150
+    slope, root0 = np.polyfit(s[near] - s0_px, np.sqrt(scale[near]), 1)
+    return slope / root0, root0 ** 2
+
+
+def test_perspective_is_corrected_from_the_casings(perspective_clip):
+    truth, strides = truth_of(perspective_clip)
+    analysis = analyze_video(perspective_clip)
+    for which, (rmse, seen) in displacement_errors(analysis, truth).items():
+        assert rmse <= 0.3e-3, (which, rmse)
+        assert seen >= 0.99, (which, seen)
+    assert_strides_match(analysis.strides, strides)
+    record = analysis.summary["calibration"]["perspective"]
+    assert record["applied"] and record["significant"]
+    assert analysis.calibration.method == "line"
+    assert analysis.calibration.details["scale_source"] == "casing length"  # the sidecar's casing_length_mm
+    assert record["base"]["method"] == "scale"
+    fit = record["fit"]
+    c_true, px_per_m_true = _true_line_scale(perspective_clip, fit["axis"], fit["s0_px"])
+    assert fit["c_per_px"] == pytest.approx(c_true, rel=0.05)
+    assert analysis.calibration.px_per_m == pytest.approx(px_per_m_true, rel=0.004)
+    assert analysis.summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, abs=0.1)
+    # The uncorrected view: the stated 2000 px/m holds only before perspective.
+    flat = analyze_video(perspective_clip, AnalysisConfig(perspective="off"))
+    assert flat.calibration.method == "scale"
+    assert max(r for r, _ in displacement_errors(flat, truth).values()) > 1e-3
+    # A marker given instead: the casing length still sets the scale under perspective.
+    by_marker = analyze_video(perspective_clip, AnalysisConfig(marker_mm=30.0))
+    assert by_marker.summary["calibration"]["perspective"]["base"]["method"] == "marker"
+    assert max(r for r, _ in displacement_errors(by_marker, truth).values()) <= 0.3e-3
 
 
 def test_trajectory_never_invents_values(analyses, clips):

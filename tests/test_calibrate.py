@@ -13,6 +13,7 @@ from wormtrack.calibrate import (
     Calibration,
     detect_markers,
     estimate_travel_axis,
+    fit_line_perspective,
     project_onto_axis,
     resolve_calibration,
 )
@@ -193,3 +194,96 @@ def test_resolve_calibration(realdata):
         resolve_calibration(ramp, required=True)
     with pytest.raises(InputError, match="not both"):
         resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
+
+
+# ---------------------------------------------------------------------------------
+# Perspective along a line, self-calibrated from an object of constant length
+
+
+def _object_ends(x_m: np.ndarray, length_m: float, k: float, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """Image positions (px from the reference point) of an object's ends at x and x + L (m)
+    under x(t) = k t / (1 + c t), i.e. t(x) = x / (k - c x)."""
+    ends = [x_m, x_m + length_m]
+    return tuple(e / (k - c * e) for e in ends)
+
+
+def test_line_perspective_fit_on_synthetic_numbers(rng):
+    k, c, length = 4e-4, 1.2e-4, 0.032  # 2500 px/m at the reference, +-4 % per 300 px
+    # Object 0 visits the left half, object 1 the right half; object 1 measures 0.4 px too
+    # long (a bias from what lies beside it), which must not pass for perspective.
+    x0 = rng.uniform(-0.12, -0.01, 150)
+    x1 = rng.uniform(0.0, 0.11, 150)
+    r0, f0 = _object_ends(x0, length, k, c)
+    r1, f1 = _object_ends(x1, length, k, c)
+    f1 = f1 + 0.4
+    rear = np.r_[r0, r1] + rng.normal(0, 0.05, 300)
+    front = np.r_[f0, f1] + rng.normal(0, 0.05, 300)
+    rear[::37] = np.nan
+    group = np.r_[np.zeros(150, int), np.ones(150, int)]
+    fit = fit_line_perspective(rear, front, group=group, s0_px=0.0)
+    assert fit.c_per_px == pytest.approx(c, rel=0.02)
+    assert fit.c_std_per_px < 0.02 * c
+    assert fit.group_lengths_px[0] == pytest.approx(length / k, abs=0.03)
+    assert fit.group_lengths_px[1] == pytest.approx(length / k + 0.4, abs=0.03)
+    assert fit.residual_px == pytest.approx(0.05 * math.sqrt(2), rel=0.25)
+    assert fit.n_used == 300 - len(range(0, 300, 37))
+    assert fit.is_significant() and fit.scale_change() > 0.05
+    # One length for both objects: the bias is taken for perspective.
+    shared = fit_line_perspective(rear, front, s0_px=0.0)
+    assert abs(shared.c_per_px / c - 1) > 0.03
+    # No perspective: nothing significant.
+    r, f = _object_ends(rng.uniform(-0.1, 0.1, 200), length, k, 0.0)
+    flat = fit_line_perspective(r + rng.normal(0, 0.05, 200), f + rng.normal(0, 0.05, 200))
+    assert not flat.is_significant()
+    assert abs(flat.c_per_px) < 5 * flat.c_std_per_px
+
+
+def test_line_calibration_undoes_a_yawed_camera():
+    """A plane seen by a camera yawed 8 deg and rolled 5 deg: along the line of motion
+    the fitted map gives true distances; the scale at the reference is the true one."""
+    f, cx, cy = 1280.0, 639.5, 359.5
+    intr = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])
+    yaw, roll = math.radians(8.0), math.radians(5.0)
+    ry = np.array([[math.cos(yaw), 0, math.sin(yaw)], [0, 1, 0], [-math.sin(yaw), 0, math.cos(yaw)]])
+    base = np.array([[2500.0 * math.cos(roll), 2500.0 * math.sin(roll), 600.0],
+                     [-2500.0 * math.sin(roll), 2500.0 * math.cos(roll), 420.0], [0, 0, 1.0]])
+    world_to_px = intr @ ry @ np.linalg.inv(intr) @ base
+    line = _apply(world_to_px, np.array([[-0.2, 0.0], [0.2, 0.0]]))
+    along = (line[1] - line[0]) / np.hypot(*(line[1] - line[0]))  # image direction of the line of motion
+    xs = np.linspace(-0.15, 0.12, 60)
+    length = 0.032
+    ends = [_apply(world_to_px, np.column_stack([x, np.zeros_like(x)])) for x in (xs, xs + length)]
+    s_rear, s_front = ends[0] @ along, ends[1] @ along
+    fit = fit_line_perspective(s_rear, s_front, axis=along)
+    assert fit.is_significant() and fit.residual_px < 1e-3
+    origin = _apply(world_to_px, np.array([[0.0, 0.0]]))[0]
+    fit = fit_line_perspective(s_rear, s_front, axis=along, s0_px=float(origin @ along))
+    cal = Calibration.from_line(fit, origin, length_m=length)
+    assert cal.method == "line" and cal.details["scale_source"] == "length"
+    x_m, y_m = cal.to_metres(*ends[0].T)
+    distance = np.hypot(x_m - x_m[0], y_m - y_m[0])
+    np.testing.assert_allclose(distance, xs - xs[0], atol=2e-7)
+    # The local scale at the reference point: the world's, in metres per pixel along the axis.
+    step = _apply(world_to_px, np.array([[-5e-5, 0.0], [5e-5, 0.0]]))
+    true_m_per_px = 1e-4 / float(np.hypot(*(step[1] - step[0])))
+    assert cal.metres_per_px(origin, along) == pytest.approx(true_m_per_px, rel=1e-4)
+    assert cal.px_per_m == pytest.approx(1 / true_m_per_px, rel=1e-4)
+    # The same map from the scale at the reference, with the metric axes turned.
+    turned = Calibration.from_line(fit, origin, px_per_m=cal.px_per_m, angle_rad=math.atan2(along[1], along[0]))
+    tx, ty = turned.to_metres(*ends[0].T)
+    np.testing.assert_allclose(np.hypot(tx - tx[0], ty - ty[0]), distance, atol=1e-9)
+    assert abs(math.degrees(math.atan2(ty[-1] - ty[0], tx[-1] - tx[0]))) < 0.01  # along x_m now
+
+
+def test_line_perspective_bad_input():
+    with pytest.raises(InputError, match="at least 10 observations"):
+        fit_line_perspective([0.0, 1.0], [80.0, 81.0])
+    with pytest.raises(InputError, match="beyond its rear end"):
+        fit_line_perspective(np.arange(20.0), np.arange(20.0) - 1)
+    with pytest.raises(InputError, match="same length"):
+        fit_line_perspective(np.arange(20.0), np.arange(19.0))
+    fit = fit_line_perspective(np.arange(20.0), np.arange(20.0) + 80)
+    with pytest.raises(InputError, match="exactly one"):
+        Calibration.from_line(fit, (0.0, 0.0))
+    with pytest.raises(InputError, match="length_m"):
+        Calibration.from_line(fit, (0.0, 0.0), length_m=-1.0)
