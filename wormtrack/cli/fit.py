@@ -92,7 +92,10 @@ def _run(args: argparse.Namespace) -> int:
         time_offset: float | str = "estimate"
     else:
         time_offset = _number("time offset", args.time_offset_s, "--time-offset-s")
-    options = FitOptions(offset_range_s=_offset_range(args.offset_range_s), seed=args.seed)
+    from wormtrack.simulate import SimOptions
+
+    options = FitOptions(offset_range_s=_offset_range(args.offset_range_s), seed=args.seed,
+                         simulation=SimOptions(catch_sign_change=not args.no_catch_sign_change))
     trajectory = load_trajectory(args.trajectory)
     t_last = float(trajectory["t_s"].max()) if len(trajectory) else 0.0
     # A gait file is turned into inputs that cover the video whatever the offset.
@@ -165,5 +168,8 @@ def register(subparsers) -> None:
                         help="inputs time minus video time, s, or 'estimate' (default)")
     parser.add_argument("--offset-range-s", default="-2,2", help="range searched for the time offset (default -2,2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the global search (default 0)")
+    parser.add_argument("--no-catch-sign-change", action="store_true",
+                        help="simulate without stopping a block whose speed changes sign within a step (the "
+                             "simulator's default; use it for data made that way)")
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
     parser.set_defaults(handler=_run)
