@@ -100,3 +100,18 @@ def test_friction_block_cases_of_eq_5():
     force, _ = friction_force(-5e-4, 3.0, 1.0, 0.75, normal, vs, breakaway="oppose_velocity")
     assert force == pytest.approx(0.75 * normal)
     assert math.isclose(friction_force(0.0, 0.0, 0.0, 0.0, normal, vs)[0], 0.0)
+
+
+def test_expm_matches_scipy_on_plants_and_rough_matrices(rng):
+    import scipy.linalg
+
+    from wormtrack.model import _expm
+
+    for params in (RobotParams(), RobotParams(k=2000.0, c=10.0, m1=0.05), RobotParams(k=1.0, c=0.0)):
+        a, _, b1 = state_matrices(params)
+        block = np.zeros((7, 7))
+        block[:4, :4], block[:4, 4:] = a, b1
+        for ts in (1e-4, 1e-3, 1e-2):
+            np.testing.assert_allclose(_expm(block * ts), scipy.linalg.expm(block * ts), rtol=1e-11, atol=1e-14)
+    m = rng.normal(size=(5, 5)) * 2
+    np.testing.assert_allclose(_expm(m), scipy.linalg.expm(m), rtol=1e-10)

@@ -21,8 +21,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
-import scipy.linalg
 
 from wormtrack.errors import check_all
 
@@ -196,8 +196,51 @@ def discretize_zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray,
     block = np.zeros((n + m, n + m))
     block[:n, :n] = a
     block[:n, n:] = b
-    expm = scipy.linalg.expm(block * ts)
+    expm = _expm(block * ts)
     return expm[:n, :n], expm[:n, n:]
+
+
+@numba.njit(cache=True)
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    n = a.shape[0]
+    out = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            aik = a[i, k]
+            for j in range(n):
+                out[i, j] += aik * b[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _expm(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix by scaling and squaring a Taylor series.
+
+    Written out in loops rather than calling ``scipy.linalg.expm``: fits discretise
+    a new plant for every candidate right after numba's parallel batches, and the
+    BLAS thread pool behind scipy then fights numba's for the two cores (a 7x7 expm
+    measured at 5-9 ms instead of 10 µs). Accurate to a few ulps for |m| ts <~ 10.
+    """
+    n = m.shape[0]
+    norm = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += abs(m[i, j])
+        norm = max(norm, row)
+    squarings = 0
+    while norm > 0.25:
+        norm *= 0.5
+        squarings += 1
+    scaled = m / (2.0 ** squarings)
+    result = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 19):  # 0.25**19 / 19! is far below machine precision
+        term = _matmul(term, scaled) / k
+        result += term
+    for _ in range(squarings):
+        result = _matmul(result, result)
+    return result
 
 
 @dataclass(frozen=True)
