@@ -4,8 +4,10 @@ Each run re-analyses every video (``cache=False``) into a fresh temporary folder
 the figures include the analysis, the statistics and the writing of the report. One
 job runs the videos in this process; two use a local process pool of two workers.
 Before the timed runs, one video is analysed once so that imports and JIT caches
-are warm. The speed-up is bounded by the machine's cores (2 here) and by the longest
-single video: the report cannot finish before its slowest video does.
+are warm. The speed-up is bounded by the machine's cores (2 here), by the cores one
+analysis already keeps busy (its decoder runs in a thread of its own: about 1.1-1.3
+cores per video), and by the longest single video. On a shared machine, the load
+average around each run is recorded with it; ``--repeats`` alternates the job counts.
 
     python benchmarks/bench_report.py [--manifest datasets/samples/manifest.csv] [--jobs 1,2] [--json FILE]
 """
@@ -43,24 +45,27 @@ def main() -> int:
         warm = time.perf_counter()
         run_report(usable.head(1), Path(tmp) / "warm-up", jobs=1, cache=False, progress=False, figure_formats=("png",))
         warm_s = time.perf_counter() - warm
-        runs = {}
-        for jobs in jobs_list:
-            best = None
-            for repeat in range(args.repeats):
+        runs: dict[int, dict] = {}
+        # Job counts alternate within each repeat, so that a neighbour's load on a shared
+        # machine falls on both alike; the best run of each count is kept.
+        for repeat in range(args.repeats):
+            for jobs in jobs_list:
+                load_before = os.getloadavg()[0]
                 start = time.perf_counter()
                 report = run_report(manifest, Path(tmp) / f"jobs{jobs}-{repeat}", jobs=jobs, cache=False, progress=False)
                 wall = time.perf_counter() - start
-                if best is None or wall < best["wall_s"]:
+                if jobs not in runs or wall < runs[jobs]["wall_s"]:
                     done = report.experiments[report.experiments["status"] == "analysed"]
-                    best = {
+                    runs[jobs] = {
                         "wall_s": wall,
                         "videos_analysed": int(len(done)),
                         "videos_failed": int(len(report.failures)),
                         "analysis_s_sum": float(done["elapsed_s"].sum()),
                         "analysis_s_max": float(done["elapsed_s"].max()) if len(done) else 0.0,
                         "strides": int(len(report.strides)),
+                        "load_avg_1min_before": load_before,
+                        "load_avg_1min_after": os.getloadavg()[0],
                     }
-            runs[jobs] = best
     base = runs[jobs_list[0]]["wall_s"]
     figures = {
         "manifest": str(args.manifest),
@@ -74,7 +79,7 @@ def main() -> int:
     for jobs, r in runs.items():
         print(f"  jobs={jobs}: {r['wall_s']:7.1f} s wall   ({r['videos_analysed']} videos analysed, {r['videos_failed']} failed, "
               f"{r['strides']} strides; analysis {r['analysis_s_sum']:.1f} s summed, slowest video {r['analysis_s_max']:.1f} s)"
-              f"   speed-up x{base / r['wall_s']:.2f}")
+              f"   speed-up x{base / r['wall_s']:.2f}   (load {r['load_avg_1min_before']:.1f} -> {r['load_avg_1min_after']:.1f})")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(figures, handle, indent=2)
