@@ -16,8 +16,9 @@ import pandas as pd
 import scipy.optimize
 import scipy.stats
 
+from threadpoolctl import threadpool_limits
+
 from wormtrack.errors import InputError, WormtrackError, check_all
-from wormtrack.fit._threads import single_threaded_blas
 from wormtrack.fit.io import TRAJECTORY_COLUMNS
 from wormtrack.fit.rests import find_rests, noise_from_differences, windowed_slope
 from wormtrack.fit.search import cma_es, cost_scans, latin_hypercube
@@ -590,7 +591,10 @@ def fit_model(
     >>> round(fit.values["k"])  # doctest: +SKIP
     260
     """
-    with single_threaded_blas():
+    # numba's parallel batches alternate with BLAS calls here; on two cores the two
+    # thread pools fight (a 7x7 product measured at 5-9 ms instead of 10 µs), and one
+    # BLAS thread costs nothing at these matrix sizes.
+    with threadpool_limits(limits=1, user_api="blas"):
         return _fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial, bounds=bounds,
                           time_offset=time_offset, options=options)
 
