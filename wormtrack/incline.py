@@ -393,9 +393,10 @@ def detect_board_line(
     degree on a long, sharp edge and its standard error.
 
     Which line is the board: candidates within ``tolerance_deg`` of ``expected_deg``
-    (when given); the line closest *below* ``near_px`` (an object resting on the
-    board, e.g. the tracked robot); otherwise, among the lines parallel (±2°) to the
-    strongest line whose refined edge is longest, the uppermost one (a board seen from
+    (when given); among the sharp lines (length over scatter at least 0.3 of the
+    best), the one closest *below* ``near_px`` (an object resting on the board, e.g.
+    the tracked robot); otherwise, among the sharp lines parallel (±1.5°) to the
+    best one, the uppermost one (a board seen from
     the side shows two parallel edges; objects rest on the top one).
 
     Parameters
@@ -474,20 +475,21 @@ def detect_board_line(
     # A line through two different edges also collects many points, but scattered:
     # rank by length over scatter, among the lines at least half as long as the longest.
     found = [line for line in found if line.length_px >= 0.5 * longest]
-    if near_px is not None:
-        # distance_px is positive below a line; an object rests just above the board.
-        above = [(-float(line.distance_px(*near_px)), line) for line in found]
-        above = [(dist, line) for dist, line in above if dist > -3.0]
-        if above:
-            return min(above, key=lambda item: item[0])[1]
 
     def score(line: BoardLine) -> float:
         return line.length_px / max(line.rms_px, 0.2)
 
     best = max(found, key=score)
-    family = [
-        line for line in found if abs(_angle_diff(line.angle_deg, best.angle_deg)) < 1.5 and score(line) > 0.3 * score(best)
-    ]
+    sharp = [line for line in found if score(line) > 0.3 * score(best)]
+    if near_px is not None:
+        # distance_px is positive below a line; an object rests just above the board.
+        # Only sharp lines: one that runs along the object's foot and on along the
+        # edge beyond it passes closer below the object than the edge itself does.
+        above = [(-float(line.distance_px(*near_px)), line) for line in sharp]
+        above = [(dist, line) for dist, line in above if dist > -3.0]
+        if above:
+            return min(above, key=lambda item: item[0])[1]
+    family = [line for line in sharp if abs(_angle_diff(line.angle_deg, best.angle_deg)) < 1.5]
     centre_x = smooth.shape[1] / 2.0
 
     def height_at_centre(line: BoardLine) -> float:
@@ -1529,6 +1531,115 @@ def _motion_angle(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
     return _angle_of(d), d
 
 
+def _link_runs(frames: np.ndarray, xs: np.ndarray, ys: np.ndarray, *, max_jump_px: float, max_gap_frames: int) -> list[np.ndarray]:
+    """Re-link the tracker's detections (all targets pooled) into runs of consistent motion.
+
+    ``xs``, ``ys`` are ``(n_frames, n_targets)``. Frame by frame, each detection joins
+    the open run whose constant-velocity prediction it is nearest to, within
+    ``max_jump_px`` (greedy, nearest pairs first, one detection per run); any other
+    detection starts a run. A run closes after ``max_gap_frames`` frames without a
+    detection. Returns each run as an array of ``(row, target)`` pairs.
+
+    Why: once the block has left the view (or while it is hidden), a tracker target
+    latches onto any other blob of the colour; those detections jump, so here they
+    form short runs of their own instead of bending the block's path. Pooling the
+    targets also follows the block across a swap of target numbers.
+    """
+    runs: list[list[tuple[int, int]]] = []
+    open_runs: list[int] = []
+    for row in range(len(frames)):
+        seen = np.nonzero(np.isfinite(xs[row]) & np.isfinite(ys[row]))[0]
+        if not len(seen):
+            continue
+        frame = frames[row]
+        open_runs = [r for r in open_runs if frame - frames[runs[r][-1][0]] <= max_gap_frames + 1]
+        pairs = []
+        for r in open_runs:
+            run = runs[r]
+            (j, tj), (k, tk) = run[-1], run[max(0, len(run) - 4)]
+            vx = vy = 0.0
+            if j != k:
+                step = frames[j] - frames[k]
+                vx, vy = (xs[j, tj] - xs[k, tk]) / step, (ys[j, tj] - ys[k, tk]) / step
+            gap = frame - frames[j]
+            px, py = xs[j, tj] + vx * gap, ys[j, tj] + vy * gap
+            for target in seen:
+                dist = math.hypot(xs[row, target] - px, ys[row, target] - py)
+                if dist <= max_jump_px:
+                    pairs.append((dist, r, int(target)))
+        used_runs, used_targets = set(), set()
+        for _, r, target in sorted(pairs):
+            if r not in used_runs and target not in used_targets:
+                runs[r].append((row, target))
+                used_runs.add(r)
+                used_targets.add(target)
+        for target in seen:
+            if int(target) not in used_targets:
+                runs.append([(row, int(target))])
+                open_runs.append(len(runs) - 1)
+    return [np.array(run) for run in runs]
+
+
+def _sliding_path(wide: pd.DataFrame, *, max_jump_px: float, max_gap_frames: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Positions of the sliding object (NaN outside its run) and its travel, pixels.
+
+    The sliding object is the run of consistent motion (:func:`_link_runs`) that
+    travels farthest; a static object of the colour travels a few pixels, and stray
+    blobs give short, jumping runs.
+    """
+    targets = _targets(wide)
+    xs = wide[[f"x{k}_px" for k in targets]].to_numpy(float)
+    ys = wide[[f"y{k}_px" for k in targets]].to_numpy(float)
+    x = np.full(len(wide), np.nan)
+    y = np.full(len(wide), np.nan)
+    runs = _link_runs(wide["frame"].to_numpy(), xs, ys, max_jump_px=max_jump_px, max_gap_frames=max_gap_frames)
+    if not runs:
+        return x, y, 0.0
+
+    def travel(run: np.ndarray) -> float:
+        return float(np.hypot(np.ptp(xs[run[:, 0], run[:, 1]]), np.ptp(ys[run[:, 0], run[:, 1]])))
+
+    best = max(runs, key=travel)
+    x[best[:, 0]] = xs[best[:, 0], best[:, 1]]
+    y[best[:, 0]] = ys[best[:, 0], best[:, 1]]
+    return x, y, travel(best)
+
+
+def _middle_of_travel(x: np.ndarray, y: np.ndarray, lo_pct: float = 10.0, hi_pct: float = 90.0) -> np.ndarray:
+    """Samples between the 10th and 90th percentiles of the position along the path."""
+    _, direction = _motion_angle(x, y)
+    along = (x - np.nanmedian(x)) * direction[0] + (y - np.nanmedian(y)) * direction[1]
+    lo, hi = np.nanpercentile(along, [lo_pct, hi_pct])
+    return np.isfinite(along) & (along >= lo) & (along <= hi)
+
+
+def _board_lines_under(video_path, frames, x, y, middle, n_frames, motion_deg, *, start_s, end_s, fps) -> list[BoardLine]:
+    """The board edge under the object in ``n_frames`` frames spread over the middle of its travel.
+
+    The object rests on the board's top edge: the line just below its centroid is the
+    edge (``near_px``), parallel to its path within 5°. Frames without the object
+    would leave only the parallel-line heuristics of :func:`detect_board_line`,
+    which can pick another edge of the board.
+    """
+    from wormtrack.video import iter_frames
+
+    rows = np.nonzero(middle)[0]
+    rows = np.unique(rows[np.linspace(0, len(rows) - 1, min(n_frames, len(rows))).round().astype(int)])
+    wanted = {int(frames[r]): (float(x[r]), float(y[r])) for r in rows}
+    lines: list[BoardLine] = []
+    last = max(wanted)
+    for frame in iter_frames(video_path, start_s=start_s, end_s=end_s, fps=fps):
+        near = wanted.get(frame.index)
+        if near is not None:
+            try:
+                lines.append(detect_board_line(frame.image, expected_deg=motion_deg, tolerance_deg=5.0, near_px=near))
+            except InputError:
+                pass
+        if frame.index >= last:
+            break
+    return lines
+
+
 def analyze_slide(
     video_path: str | os.PathLike,
     *,
@@ -1545,14 +1656,24 @@ def analyze_slide(
     noise_floor_px: float = 0.05,
     fit_span_s: tuple[float, float] | None = None,
     g_m_s2: float = G_M_S2,
+    max_jump_px: float = 6.0,
+    max_gap_frames: int = 5,
 ) -> SlideResult:
     """Kinetic friction from a block sliding down a fixed slope.
 
-    1. Up to ``candidates`` objects of ``color`` are tracked; the sliding one is the
-       one whose path is longest (other objects of the colour in view stay put).
+    1. Up to ``candidates`` objects of ``color`` are tracked, and their detections
+       re-linked into runs of consistent motion (no jump beyond ``max_jump_px`` from
+       a constant-velocity prediction, no gap longer than ``max_gap_frames``): the
+       sliding object is the run that travels farthest. Other objects of the colour
+       stay put, and the stray blobs a tracker target latches onto once the block
+       has left the view form runs of their own, so they neither enter the fit nor
+       bend the path.
     2. The board's top edge is measured in ``n_angle_frames`` frames spread over the
-       clip (expected parallel to the path, ±5°); θ is their median, its uncertainty
-       the larger of the edge fit's standard error and the spread between frames.
+       middle of that run, as the edge just below the object (parallel to its path
+       within 5°); θ is their median, its uncertainty the larger of the edge fit's
+       standard error and the spread between frames, with half the difference
+       between the board and the path angles over the fitted span added in
+       quadrature (and a warning beyond 2°).
     3. The position along the board (downhill positive) is fitted with constant
        acceleration over the longest span a parabola fits within the noise
        (:func:`fit_constant_acceleration`), which leaves out release and stop.
@@ -1583,6 +1704,9 @@ def analyze_slide(
     fit_span_s : (t0, t1), optional
         Fit this time span instead of searching.
     g_m_s2 : float
+    max_jump_px, max_gap_frames :
+        Linking of the object's run (step 1): largest distance from the predicted
+        position, pixels, and longest gap, frames.
 
     Returns
     -------
@@ -1597,7 +1721,7 @@ def analyze_slide(
     >>> r = analyze_slide("SlidingFriction_R1.mp4", color="green", fps=240)  # doctest: +SKIP
     >>> round(r.theta_deg, 1), round(r.accel_px_s2)
     """
-    from wormtrack.video import iter_frames, probe_video
+    from wormtrack.video import probe_video
 
     check_all(
         [
@@ -1608,51 +1732,28 @@ def analyze_slide(
             None if isinstance(candidates, (int, np.integer)) and candidates >= 1 else f"candidates must be an integer >= 1, not {candidates!r}",
             None if isinstance(n_angle_frames, (int, np.integer)) and n_angle_frames >= 1 else f"n_angle_frames must be an integer >= 1, not {n_angle_frames!r}",
             None if _positive(g_m_s2) else "g_m_s2 must be positive",
+            None if _positive(max_jump_px) else f"max_jump_px must be positive, not {max_jump_px!r}",
+            None if isinstance(max_gap_frames, (int, np.integer)) and max_gap_frames >= 0 else f"max_gap_frames must be an integer >= 0, not {max_gap_frames!r}",
         ],
         context="slide test",
     )
     info = probe_video(video_path)
     wide = _track(video_path, color=color, n_targets=candidates, fps=fps, start_s=start_s, end_s=end_s, roi=roi)
-    best_k, best_path = None, -1.0
-    for k in _targets(wide):
-        x, y = wide[f"x{k}_px"].to_numpy(), wide[f"y{k}_px"].to_numpy()
-        ok = np.isfinite(x) & np.isfinite(y)
-        if ok.sum() < min_points:
-            continue
-        path = float(np.hypot(np.ptp(x[ok]), np.ptp(y[ok])))
-        if path > best_path:
-            best_k, best_path = k, path
-    if best_k is None:
-        raise InputError(f"{info.path.name}: the {color} object is seen in fewer than {min_points} frames")
-    x = wide[f"x{best_k}_px"].to_numpy(float)
-    y = wide[f"y{best_k}_px"].to_numpy(float)
-    t = wide["t_s"].to_numpy(float)
-    if best_path < 10:
-        raise InputError(f"{info.path.name}: the {color} object moves by {best_path:.1f} px only: no slide to analyse")
-    motion_deg, path_dir = _motion_angle(x, y)
-    # Refine on the middle of the travel: the start and the end of a clip (hand,
-    # stop at the bottom, tracker jumping to another object) are off the path.
-    along = (x - np.nanmedian(x)) * path_dir[0] + (y - np.nanmedian(y)) * path_dir[1]
-    lo_q, hi_q = np.nanpercentile(along, [10, 90])
-    middle = (along >= lo_q) & (along <= hi_q)
-    if middle.sum() >= min_points:
-        motion_deg, _ = _motion_angle(x[middle], y[middle])
-
-    # Board edge in a few frames spread over the span (the board does not move).
     frames = wide["frame"].to_numpy()
-    picks = set(np.unique(np.linspace(frames[0], frames[-1], n_angle_frames).round().astype(int)).tolist())
-    lines: list[BoardLine] = []
-    for frame in iter_frames(video_path, start_s=start_s, end_s=end_s, fps=fps):
-        if frame.index in picks:
-            try:
-                lines.append(detect_board_line(frame.image, expected_deg=motion_deg, tolerance_deg=5.0))
-            except InputError:
-                pass
-        if frame.index >= max(picks):
-            break
+    t = wide["t_s"].to_numpy(float)
+    x, y, travel = _sliding_path(wide, max_jump_px=max_jump_px, max_gap_frames=max_gap_frames)
+    if np.isfinite(x).sum() < min_points:
+        raise InputError(f"{info.path.name}: the {color} object is seen in fewer than {min_points} frames")
+    if travel < 10:
+        raise InputError(f"{info.path.name}: the {color} object moves by {travel:.1f} px only: no slide to analyse")
+    # The middle of the travel: at its start a hand may hold the block, at its end it
+    # hits the stop or leaves the board.
+    middle = _middle_of_travel(x, y)
+    motion_deg, _ = _motion_angle(x[middle], y[middle])
+    lines = _board_lines_under(video_path, frames, x, y, middle, n_angle_frames, motion_deg, start_s=start_s, end_s=end_s, fps=fps)
     if not lines:
         raise InputError(
-            f"{info.path.name}: no board edge parallel to the object's path ({motion_deg:.1f}°) found: "
+            f"{info.path.name}: no board edge parallel to the object's path ({motion_deg:.1f}°) found under it: "
             "is the board's edge in view?"
         )
     angles = np.array([line.angle_deg for line in lines])
@@ -1708,6 +1809,8 @@ def analyze_slide(
         "noise_floor_px": noise_floor_px,
         "fit_span_s": fit_span_s,
         "g_m_s2": g_m_s2,
+        "max_jump_px": max_jump_px,
+        "max_gap_frames": max_gap_frames,
         "board_angles_deg": angles.tolist(),
     }
     return SlideResult(
