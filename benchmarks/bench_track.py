@@ -74,7 +74,9 @@ def make_clip(path: Path, n_frames: int, seed: int = 1) -> np.ndarray:
                 image[y0:y1, x0:x1] = cov * YELLOW.astype(np.float32) + (1 - cov) * image[y0:y1, x0:x1]
             yield np.clip(np.round(image), 0, 255).astype(np.uint8)
 
-    write_video(path, frames(), fps=30, crf=20, options={"preset": "veryfast"})
+    # x264's lookahead and threads, as before write_video became deterministic by
+    # default: keeps the clip's bit rate (and so the decoding figures) comparable.
+    write_video(path, frames(), fps=30, crf=20, options={"preset": "veryfast"}, deterministic=False)
     return centres
 
 

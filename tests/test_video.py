@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 import warnings
 from fractions import Fraction
 
@@ -197,6 +198,54 @@ def test_write_video_validates(tmp_path):
     with pytest.raises(InputError, match="no frames"):
         write_video(tmp_path / "none.mp4", [], fps=10)
     assert not list(tmp_path.iterdir())  # atomic: nothing half-written left behind
+
+
+def _textured_frames(n: int, seed: int) -> list[np.ndarray]:
+    """A soft colour texture sliding right 3 px a frame under fresh sensor noise.
+
+    With x264's lookahead and threads, these frames handed over at a renderer's pace
+    gave a different file on each of 6 runs (PyAV 18, x264 core 165)."""
+    rng = np.random.default_rng(seed)
+    base = cv2.GaussianBlur(rng.normal(120, 40, (120, 160 + 3 * n, 3)), (0, 0), 2.0)
+    return [(base[:, 3 * i:3 * i + 160] + rng.normal(0, 4, (120, 160, 3))).clip(0, 255).astype(np.uint8) for i in range(n)]
+
+
+def _at_a_renderers_pace(frames, rng):
+    """The frames as a renderer hands them over: irregular gaps, buffers at odd addresses."""
+    for image in frames:
+        time.sleep(float(rng.uniform(0, 0.004)))
+        offset = int(rng.integers(0, 16))
+        buf = np.empty(image.nbytes + 16, np.uint8)[offset:offset + image.nbytes].reshape(image.shape)
+        buf[...] = image
+        yield buf
+
+
+def test_write_video_same_frames_same_bytes(tmp_path):
+    frames = _textured_frames(40, seed=2)
+    paths = [
+        write_video(tmp_path / f"run{k}.mp4", _at_a_renderers_pace(frames, np.random.default_rng(k)), fps=30)
+        for k in range(3)
+    ]
+    data = [p.read_bytes() for p in paths]
+    assert data[0] == data[1] == data[2]
+    # Faststart: the index (moov) comes before the media data (mdat).
+    assert data[0].index(b"moov") < data[0].index(b"mdat")
+    # And it is the video of those frames, at those times.
+    decoded = list(iter_frames(paths[0], backend="pyav"))
+    np.testing.assert_allclose([f.t_s for f in decoded], np.arange(40) / 30, atol=1e-6)
+    assert len(decoded) == 40
+
+    def error(a, b):
+        return np.abs(a.astype(int) - b.astype(int)).mean()
+
+    # Each decoded frame is its own source frame up to the coding loss (sigma-4 noise
+    # alone is a mean |error| of 3.2 grey levels), and nearer to it than to the next one.
+    own = [error(f.image, image) for f, image in zip(decoded, frames)]
+    assert max(own) < 5.0
+    assert all(error(decoded[i].image, frames[i + 1]) > own[i] for i in range(39))
+    # Other frames, other bytes (the equality above is not that of a constant output).
+    other = write_video(tmp_path / "other.mp4", _textured_frames(40, seed=3), fps=30)
+    assert other.read_bytes() != data[0]
 
 
 def test_real_clips_metadata(realdata):

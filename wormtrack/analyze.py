@@ -944,7 +944,9 @@ def write_overlay(analysis: Analysis, path: str | os.PathLike) -> Path:
             yield image
 
     fps = config.fps or analysis.video.fps
-    return write_video(path, frames(), fps, crf=23, options={"preset": "veryfast"})
+    # A visual check, not data: x264's lookahead makes it 2-3x smaller and faster, and
+    # its bytes need not repeat from run to run.
+    return write_video(path, frames(), fps, crf=23, options={"preset": "veryfast"}, deterministic=False)
 
 
 def plot_trajectory(

@@ -33,6 +33,7 @@ from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.simulate import SimOptions, simulate
 from wormtrack.synth.render import FrameRenderer, Pose
 from wormtrack.synth.scene import SURFACES, CameraConfig, RenderConfig, Scene
+from wormtrack.video import write_video
 
 __all__ = [
     "Experiment",
@@ -457,60 +458,6 @@ def _renderer_for(experiment: Experiment, camera: CameraConfig, render: RenderCo
     return FrameRenderer(scene, camera, render, start_u_m=start, pivot_x_m=pivot, board_range_m=board_range)
 
 
-def _encode_h264(path: Path, frames, fps: float, *, crf: int, preset: str) -> Path:
-    """H.264 (libx264, yuv420p) into an .mp4, atomically, reproducibly.
-
-    Measured here (PyAV 18, x264 core 165): with its lookahead (rc-lookahead,
-    mbtree, adaptive B-frames, scenecut) x264 gave a slightly different stream on each
-    run when frames arrive at the pace of a renderer, even single-threaded; without it
-    the same frames give the same file. Frame timestamps are explicit.
-    """
-    from fractions import Fraction
-
-    import av
-
-    from wormtrack.outputs import atomic_write
-
-    rate = Fraction(fps).limit_denominator(100_000)
-
-    def write(tmp: Path) -> None:
-        with av.open(str(tmp), "w", format="mp4") as container:
-            stream = None
-            for i, image in enumerate(frames):
-                if stream is None:
-                    stream = container.add_stream(
-                        "libx264", rate=rate,
-                        options={"crf": str(crf), "preset": preset, "threads": "1", "x264-params": "threads=1:sync-lookahead=0:rc-lookahead=0:b-adapt=0:scenecut=0:mbtree=0"},
-                    )
-                    stream.width, stream.height, stream.pix_fmt = image.shape[1], image.shape[0], "yuv420p"
-                    stream.codec_context.time_base = 1 / rate
-                frame = av.VideoFrame.from_ndarray(image, format="bgr24").reformat(format="yuv420p")
-                # The planes' row padding is uninitialised memory, and x264 output depends on it.
-                for plane in frame.planes:
-                    rows = np.frombuffer(plane, dtype=np.uint8).reshape(-1, plane.line_size)
-                    rows[:, plane.width:] = 0
-                frame.pts = i
-                frame.time_base = 1 / rate
-                container.mux(stream.encode(frame))
-            container.mux(stream.encode(None))
-
-    return atomic_write(path, write)
-
-
-def _aligned_bgr(rgb: np.ndarray, align: int = 64) -> np.ndarray:
-    """BGR copy of a frame in a 64-byte-aligned buffer.
-
-    FFmpeg's RGB -> YUV conversion takes SIMD or plain-C paths depending on the
-    buffer's alignment, and the two round differently: without this the same frames
-    encode to slightly different videos from run to run.
-    """
-    buf = np.empty(rgb.nbytes + align, dtype=np.uint8)
-    offset = (-buf.ctypes.data) % align
-    out = buf[offset:offset + rgb.nbytes].reshape(rgb.shape)
-    out[...] = rgb[..., ::-1]
-    return out
-
-
 def _frame_poses(motion: pd.DataFrame, t: np.ndarray) -> list[Pose]:
     t_src = motion["t_s"].to_numpy()
     cols = {c: np.interp(t, t_src, motion[c].to_numpy(dtype=float)) for c in
@@ -573,9 +520,13 @@ def render_experiment(
             image, info = renderer.render(subs[i], t_s=float(t_frames[i]), index=i)
             elapsed[0] += time.perf_counter() - t0
             infos.append(info)
-            yield _aligned_bgr(image)
+            yield image[..., ::-1]  # RGB -> BGR
 
-    _encode_h264(path, frames(), fps, crf=render.crf, preset=render.preset)
+    # Deterministic (write_video's default): the same experiment and seed give the same
+    # file. The index stays at the end, as the renderer has always written it: the
+    # committed datasets/samples re-render byte for byte, and tests cut these files to
+    # get a video that has lost its index.
+    write_video(path, frames(), fps, crf=render.crf, options={"preset": render.preset}, faststart=False)
     stem = path.with_suffix("")
     left = []
     for p in mid:
