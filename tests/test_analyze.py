@@ -280,19 +280,12 @@ def test_cli_truncated_video(clips, tmp_path, capsys):
 
 
 def test_cli_video_breaking_midway_keeps_frames_read(clips, tmp_path, capsys):
-    import av
-
-    from wormtrack.video import iter_frames
+    from wormtrack.video import iter_frames, write_video
 
     frames = [f.image for f in iter_frames(clips["clean"])]
-    whole = tmp_path / "whole.mp4"
-    # The index first (faststart), so that a cut file still announces all its frames.
-    with av.open(str(whole), "w", options={"movflags": "faststart"}) as container:
-        stream = container.add_stream("libx264", rate=30)
-        stream.width, stream.height, stream.pix_fmt = SIZE[0], SIZE[1], "yuv420p"
-        for image in frames:
-            container.mux(stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")))
-        container.mux(stream.encode())
+    # The index first (faststart, write_video's default), so that a cut file still
+    # announces all its frames.
+    whole = write_video(tmp_path / "whole.mp4", frames, 30, crf=None, deterministic=False)
     data = whole.read_bytes()
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(data[: int(len(data) * 0.7)])
