@@ -309,6 +309,69 @@ def test_angle_log_errors(tmp_path):
         load_angle_log(bad.with_suffix(".mcap").resolve().parent)  # a folder: treated as a split bag
 
 
+def _write_angle_mcap(path, t_s, angle_deg, *, topic="/board/angle", start_ns=1_700_000_000_000_000_000):
+    """A JSON-encoded MCAP channel ``{"angle_deg": ...}`` at log times start + t."""
+    from mcap.writer import Writer
+
+    schema = json.dumps({"type": "object", "properties": {"angle_deg": {"type": "number"}}}).encode()
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        writer.start()
+        channel = writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=writer.register_schema(name="Angle", encoding="jsonschema", data=schema)
+        )
+        for k, (t, a) in enumerate(zip(t_s, angle_deg)):
+            stamp = start_ns + round(float(t) * 1e9)
+            writer.add_message(channel_id=channel, log_time=stamp, publish_time=stamp, data=json.dumps({"angle_deg": float(a)}).encode(), sequence=k)
+        writer.finish()
+    return path
+
+
+def test_mcap_angle_log(tmp_path):
+    t = np.arange(0, 2.0, 0.05)
+    angle = 3.0 + 10.0 * t
+    log = load_angle_log(_write_angle_mcap(tmp_path / "angle.mcap", t, angle), topic="/board/angle", field="angle_deg")
+    assert list(log.columns) == ["t_s", "angle_deg"]
+    assert np.allclose(log["t_s"], t, atol=1e-9) and np.allclose(log["angle_deg"], angle)
+    with pytest.raises(InputError, match="topic"):
+        load_angle_log(tmp_path / "angle.mcap")
+    with pytest.raises(InputError, match="/missing"):
+        load_angle_log(tmp_path / "angle.mcap", topic="/missing")
+
+
+def test_cli_tilt_several_videos_with_mcap_and_csv_logs(rendered, tmp_path, capsys):
+    """Two trials, one with the true angles as an MCAP log, one with a CSV log 0.6° high.
+
+    The robot slips at the same moment in both (same video), so θ* differs by exactly
+    the logs' offset: mean θ* = truth + 0.3°, std = 0.6° / √2.
+    """
+    video, side, truth = rendered["tilt"]
+    mcap_log = _write_angle_mcap(tmp_path / "angles.mcap", truth["t_s"], truth["incline_deg"])
+    csv_log = tmp_path / "angles_high.csv"
+    truth[["t_s"]].assign(angle_deg=truth["incline_deg"] + 0.6).to_csv(csv_log, index=False)
+    out = tmp_path / "out"
+    argv = ["incline", "tilt", str(video), str(video), "--angle-log", str(mcap_log), "--angle-log", str(csv_log)]
+    assert main([*argv, "--angle-topic", "/board/angle", "--angle-field", "angle_deg", "--out", str(out)]) == 0
+    first = json.loads((out / "01_tilt" / "tilt.json").read_text())
+    second = json.loads((out / "02_tilt" / "tilt.json").read_text())
+    assert first["angle_source"] == "angles.mcap" and second["angle_source"] == "angles_high.csv"
+    assert first["angle_log_check_deg"] < 0.15
+    assert abs(first["theta_star_deg"] - side["theta_star_deg"]) < 0.5
+    assert second["theta_star_deg"] - first["theta_star_deg"] == pytest.approx(0.6, abs=1e-6)
+    summary = json.loads((out / "tilt_summary.json").read_text())
+    assert summary["n_trials"] == 2 and summary["n_slipped"] == 2
+    assert summary["theta_star_mean_deg"] == pytest.approx(first["theta_star_deg"] + 0.3, abs=1e-6)
+    assert summary["theta_star_std_deg"] == pytest.approx(0.6 / math.sqrt(2), abs=1e-6)
+    assert "provenance" in summary
+    assert "2 of 2 trials slipped" in capsys.readouterr().out
+
+
+def test_cli_tilt_needs_one_log_per_video(rendered, tmp_path, capsys):
+    video = str(rendered["tilt"][0])
+    assert main(["incline", "tilt", video, video, "--angle-log", "a.csv", "--out", str(tmp_path)]) == 2
+    assert "one per video" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------------------
 # Rendered slide test
 
@@ -379,6 +442,94 @@ def test_phystrack_slides_physics(phystrack_slides):
     assert fit.mu_k_spread < 0.03
     assert 0.2 < fit.mu_k < 0.45
     assert 300 < fit.scale_px_per_m < 700
+
+
+def test_sliding_path_ignores_a_static_object_and_stray_blobs(rng):
+    """Target 1 follows the block, then latches onto stray blobs once it has left."""
+    from wormtrack.incline import _sliding_path
+
+    n = 400
+    frames = np.arange(n)
+    t = frames / 240.0
+    slide = (frames >= 50) & (frames < 250)
+    s = 0.5 * 800.0 * np.clip(t - 50 / 240, 0, None) ** 2
+    a = math.radians(28.0)
+    x1 = np.where(frames < 250, 290 - s * math.cos(a), np.nan) + rng.normal(0, 0.1, n)
+    y1 = np.where(frames < 250, 35 + s * math.sin(a), np.nan) + rng.normal(0, 0.1, n)
+    # After the block is gone: a flickering blob in a corner, and one far away.
+    stray = np.zeros(n, bool)
+    stray[300::7] = True
+    x1[stray], y1[stray] = 2.0 + rng.normal(0, 1, stray.sum()), 193.0 + rng.normal(0, 5, stray.sum())
+    x1[320], y1[320] = 48.6, 2.2
+    wide = pd.DataFrame({"frame": frames, "t_s": t, "x0_px": 5.0 + rng.normal(0, 0.3, n), "y0_px": 230.0 + rng.normal(0, 0.3, n), "x1_px": x1, "y1_px": y1})
+    x, y, travel = _sliding_path(wide, max_jump_px=6.0, max_gap_frames=5)
+    seen = np.isfinite(x)
+    assert np.array_equal(np.nonzero(seen)[0], np.arange(250))  # the block's run, strays left out
+    assert travel == pytest.approx(float(np.hypot(np.ptp(x1[:250]), np.ptp(y1[:250]))))
+    assert abs(abs(_motion_angle_of(x[slide], y[slide])) - 28.0) < 0.05
+
+
+def _motion_angle_of(x, y):
+    from wormtrack.incline import _motion_angle
+
+    return _motion_angle(x, y)[0]
+
+
+def _shifted_frames(monkeypatch, shift_bgr):
+    """Shift every decoded frame (the tracker's and the board's) by ``shift_bgr`` levels.
+
+    Returns the list of backends used, so a test can check that both readers were hit.
+    """
+    from wormtrack import track, video
+
+    original = video.iter_frames
+    backends = []
+
+    def shifted(*args, **kwargs):
+        backends.append(kwargs.get("backend", "opencv"))
+        for frame in original(*args, **kwargs):
+            image = np.clip(np.asarray(frame.image).astype(np.int16) + np.asarray(shift_bgr, np.int16), 0, 255)
+            yield frame._replace(image=image.astype(np.uint8))
+
+    monkeypatch.setattr(video, "iter_frames", shifted)
+    monkeypatch.setattr(track, "iter_frames", shifted)
+    return backends
+
+
+@pytest.mark.parametrize("clip, shift_bgr", [(3, (0, -2, 0)), (4, (0, -2, 0)), (4, (-2, -2, -2))])
+def test_phystrack_board_angle_is_stable_under_small_colour_changes(phystrack_slides, monkeypatch, clip, shift_bgr):
+    """A 2-level colour change moved R4's board angle by 0.6° when stray blobs bent the path."""
+    reference = phystrack_slides[clip - 1]
+    backends = _shifted_frames(monkeypatch, shift_bgr)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = analyze_slide(reference.video, color="green", fps=240.0)
+    assert {"pyav", "opencv"} <= set(backends)  # tracker and board frames both shifted
+    assert abs(r.theta_deg - reference.theta_deg) < 0.05
+    assert abs(r.theta_motion_deg - r.theta_deg) < 0.5
+
+
+def test_phystrack_board_edge_under_the_block_across_decoders(phystrack_slides):
+    """The edge under the block in single frames: both decoders, ±2 grey levels, within 0.1° of θ."""
+    from wormtrack.video import iter_frames
+
+    for r in phystrack_slides:
+        tr = r.trajectory[r.trajectory["in_fit"]]
+        rows = tr.iloc[[len(tr) // 3, 2 * len(tr) // 3]]
+        wanted = {int(f): (float(x), float(y)) for f, x, y in zip(rows["frame"], rows["x_px"], rows["y_px"])}
+        expected = float(np.median(r.settings["board_angles_deg"]))
+        angles = []
+        for backend in ("opencv", "pyav"):
+            for frame in iter_frames(r.video, fps=240.0, backend=backend, threaded=False):
+                if frame.index in wanted:
+                    for shift in (-2, 2):
+                        image = np.clip(frame.image.astype(np.int16) + shift, 0, 255).astype(np.uint8)
+                        line = detect_board_line(image, expected_deg=expected, tolerance_deg=5.0, near_px=wanted[frame.index])
+                        angles.append(line.tilt_deg)
+                if frame.index >= max(wanted):
+                    break
+        assert len(angles) == 8
+        assert np.max(np.abs(np.array(angles) - r.theta_deg)) < 0.1, (r.video, angles)
 
 
 # ---------------------------------------------------------------------------------
