@@ -355,6 +355,9 @@ def test_cli_tilt_several_videos_with_mcap_and_csv_logs(rendered, tmp_path, caps
     first = json.loads((out / "01_tilt" / "tilt.json").read_text())
     second = json.loads((out / "02_tilt" / "tilt.json").read_text())
     assert first["angle_source"] == "angles.mcap" and second["angle_source"] == "angles_high.csv"
+    # The log is an input of the result: its path and hash are in the provenance.
+    assert first["provenance"]["inputs"]["angle_log"]["path"] == str(mcap_log)
+    assert len(first["provenance"]["inputs"]["angle_log"]["sha256"]) == 64
     assert first["angle_log_check_deg"] < 0.15
     assert abs(first["theta_star_deg"] - side["theta_star_deg"]) < 0.5
     assert second["theta_star_deg"] - first["theta_star_deg"] == pytest.approx(0.6, abs=1e-6)

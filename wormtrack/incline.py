@@ -89,12 +89,47 @@ def _positive(value: Any) -> bool:
     return _finite(value) and float(value) > 0
 
 
+_RULES = {
+    "positive": ("positive", _positive),
+    ">= 0": ("a number >= 0", lambda v: _finite(v) and float(v) >= 0),
+    "number": ("a number", _finite),
+    "integer >= 1": ("an integer >= 1", lambda v: isinstance(v, (int, np.integer)) and v >= 1),
+    "integer >= 0": ("an integer >= 0", lambda v: isinstance(v, (int, np.integer)) and v >= 0),
+}
+
+
+def _problems(rule: str, values: Mapping[str, Any], *, optional: bool = False) -> list[str | None]:
+    """One message per value breaking ``rule`` (a key of ``_RULES``), for :func:`check_all`.
+
+    With ``optional``, ``None`` passes.
+    """
+    what, ok = _RULES[rule]
+    return [None if (optional and v is None) or ok(v) else f"{name} must be {what}, not {v!r}" for name, v in values.items()]
+
+
+def _settings(arguments: Mapping[str, Any], *skip: str) -> dict[str, Any]:
+    """A call's arguments (``locals()`` on entry) for the provenance record.
+
+    Paths become strings; tables (an angle log given as a DataFrame) are left out.
+    """
+    return {
+        name: str(value) if isinstance(value, os.PathLike) else value
+        for name, value in arguments.items()
+        if name not in skip and not isinstance(value, pd.DataFrame)
+    }
+
+
 def _opt(value: Any) -> Any:
     """``None`` for missing / non-finite numbers, a Python float otherwise (JSON-friendly)."""
     if value is None:
         return None
     value = float(value)
     return value if math.isfinite(value) else None
+
+
+def _numbers(obj: Any, names: str) -> dict[str, Any]:
+    """``{name: _opt(obj.name)}`` for the space-separated ``names`` (JSON records)."""
+    return {name: _opt(getattr(obj, name)) for name in names.split()}
 
 
 # ---------------------------------------------------------------------------------
@@ -363,10 +398,7 @@ def _refine_twice(smooth, p0, d, polarity, half_width_px, step_px):
 def _check_detect_args(expected_deg, tolerance_deg, near_px, roi, smooth_px, step_px) -> None:
     problems = [
         None if expected_deg is None or (_finite(expected_deg) and -90 < float(expected_deg) <= 90) else f"expected_deg must lie in (-90, 90], not {expected_deg!r}",
-        None if _positive(tolerance_deg) else f"tolerance_deg must be positive, not {tolerance_deg!r}",
-        None if _positive(smooth_px) else f"smooth_px must be positive, not {smooth_px!r}",
-        None if _positive(step_px) else f"step_px must be positive, not {step_px!r}",
-    ]
+    ] + _problems("positive", {"tolerance_deg": tolerance_deg, "smooth_px": smooth_px, "step_px": step_px})
     if near_px is not None and (len(near_px) != 2 or not all(_finite(v) for v in near_px)):
         problems.append(f"near_px must be a point (x, y), not {near_px!r}")
     if roi is not None and (len(roi) != 4 or any(int(v) != v for v in roi) or roi[2] <= 0 or roi[3] <= 0):
@@ -543,7 +575,7 @@ def measure_board_angles(
     """
     from wormtrack.video import iter_frames
 
-    check_all([None if isinstance(every, (int, np.integer)) and every >= 1 else f"every must be an integer >= 1, not {every!r}"], context="measure_board_angles")
+    check_all(_problems("integer >= 1", {"every": every}), context="measure_board_angles")
     rows = []
     previous: BoardLine | None = None
     lost = 0
@@ -823,24 +855,13 @@ class TiltResult:
         return f"no slip up to {self.max_angle_deg:.2f}°: μs > {self.mu_s_lower_bound:.3f}"
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "video": self.video,
-            "slipped": bool(self.slipped),
-            "theta_star_deg": _opt(self.theta_star_deg),
-            "theta_star_uncertainty_deg": _opt(self.theta_star_uncertainty_deg),
-            "mu_s": _opt(self.mu_s),
-            "mu_s_uncertainty": _opt(self.mu_s_uncertainty),
-            "max_angle_deg": _opt(self.max_angle_deg),
-            "mu_s_lower_bound": _opt(self.mu_s_lower_bound),
-            "onset_t_s": _opt(self.onset_t_s),
-            "onset_uncertainty_s": _opt(self.onset_uncertainty_s),
-            "angle_rate_deg_s": _opt(self.angle_rate_deg_s),
-            "angle_source": self.angle_source,
-            "angle_log_check_deg": _opt(self.angle_log_check_deg),
-            "displacement_noise": _opt(self.noise),
-            "displacement_units": self.units,
-            "message": self.message,
-        }
+        numbers = "theta_star_deg theta_star_uncertainty_deg mu_s mu_s_uncertainty max_angle_deg mu_s_lower_bound"
+        return (
+            {"video": self.video, "slipped": bool(self.slipped)}
+            | _numbers(self, numbers + " onset_t_s onset_uncertainty_s angle_rate_deg_s")
+            | {"angle_source": self.angle_source, "angle_log_check_deg": _opt(self.angle_log_check_deg)}
+            | {"displacement_noise": _opt(self.noise), "displacement_units": self.units, "message": self.message}
+        )
 
     def plot(self, ax=None):
         return plot_tilt(self, ax=ax)
@@ -964,19 +985,17 @@ def analyze_tilt(
     >>> result.message
     'slipped at θ* = 29.87 ± 0.05°: μs = 0.574 ± 0.001'
     """
+    settings = _settings(locals(), "video_path")
     check_all(
         [
             None if Path(video_path).exists() else f"video not found: {video_path}",
-            None if isinstance(n_targets, (int, np.integer)) and n_targets >= 1 else f"n_targets must be an integer >= 1, not {n_targets!r}",
-            None if fps is None or _positive(fps) else f"fps must be positive, not {fps!r}",
-            None if px_per_m is None or _positive(px_per_m) else f"px_per_m must be positive, not {px_per_m!r}",
-            None if _positive(k_sigma) else f"k_sigma must be positive, not {k_sigma!r}",
-            None if _finite(min_departure_px) and min_departure_px >= 0 else f"min_departure_px must be >= 0, not {min_departure_px!r}",
-            None if isinstance(sustain_frames, (int, np.integer)) and sustain_frames >= 1 else f"sustain_frames must be an integer >= 1, not {sustain_frames!r}",
-            None if angle_window_s is None or _positive(angle_window_s) else f"angle_window_s must be positive, not {angle_window_s!r}",
-            None if _finite(angle_log_offset_s) else f"angle_log_offset_s must be a number, not {angle_log_offset_s!r}",
             None if angle_log is None or isinstance(angle_log, pd.DataFrame) or Path(angle_log).exists() else f"angle log not found: {angle_log}",
-        ],
+        ]
+        + _problems("integer >= 1", {"n_targets": n_targets, "sustain_frames": sustain_frames})
+        + _problems("positive", {"fps": fps, "px_per_m": px_per_m, "angle_window_s": angle_window_s}, optional=True)
+        + _problems("positive", {"k_sigma": k_sigma})
+        + _problems(">= 0", {"min_departure_px": min_departure_px})
+        + _problems("number", {"angle_log_offset_s": angle_log_offset_s}),
         context="tilt test",
     )
     log = None
@@ -1090,20 +1109,7 @@ def analyze_tilt(
             f"displacement_{units}": s / scale,
         }
     )
-    settings = {
-        "color": color,
-        "n_targets": n_targets,
-        "fps": fps,
-        "px_per_m": px_per_m,
-        "start_s": start_s,
-        "end_s": end_s,
-        "roi": roi,
-        "k_sigma": k_sigma,
-        "min_departure_px": min_departure_px,
-        "sustain_frames": sustain_frames,
-        "angle_log_offset_s": angle_log_offset_s,
-        "pivot_px": pivot.tolist(),
-    }
+    settings |= {"pivot_px": pivot.tolist()}
     return TiltResult(
         video=str(video_path),
         slipped=onset.slipped,
@@ -1151,17 +1157,11 @@ class TrialSummary:
         return "; ".join(parts)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "n_trials": self.n_trials,
-            "n_slipped": self.n_slipped,
-            "theta_star_mean_deg": _opt(self.theta_star_mean_deg),
-            "theta_star_std_deg": _opt(self.theta_star_std_deg),
-            "mu_s_mean": _opt(self.mu_s_mean),
-            "mu_s_std": _opt(self.mu_s_std),
-            "mu_s_lower_bound": _opt(self.mu_s_lower_bound),
-            "message": self.message,
-            "trials": self.trials.to_dict(orient="records"),
-        }
+        return (
+            {"n_trials": self.n_trials, "n_slipped": self.n_slipped}
+            | _numbers(self, "theta_star_mean_deg theta_star_std_deg mu_s_mean mu_s_std mu_s_lower_bound")
+            | {"message": self.message, "trials": self.trials.to_dict(orient="records")}
+        )
 
 
 def summarize_trials(results: Sequence[TiltResult]) -> TrialSummary:
@@ -1427,11 +1427,10 @@ def mu_k_from_slide(
     check_all(
         [
             None if _finite(theta_deg) and 0 <= abs(theta_deg) < 90 else f"theta_deg must lie in (-90, 90), not {theta_deg!r}",
-            None if _finite(accel_m_s2) else f"accel_m_s2 must be a number, not {accel_m_s2!r}",
-            None if _finite(theta_uncertainty_deg) and theta_uncertainty_deg >= 0 else "theta_uncertainty_deg must be >= 0",
-            None if _finite(accel_uncertainty_m_s2) and accel_uncertainty_m_s2 >= 0 else "accel_uncertainty_m_s2 must be >= 0",
-            None if _positive(g_m_s2) else "g_m_s2 must be positive",
-        ],
+        ]
+        + _problems("number", {"accel_m_s2": accel_m_s2})
+        + _problems(">= 0", {"theta_uncertainty_deg": theta_uncertainty_deg, "accel_uncertainty_m_s2": accel_uncertainty_m_s2})
+        + _problems("positive", {"g_m_s2": g_m_s2}),
         context="mu_k_from_slide",
     )
     th = math.radians(abs(theta_deg))
@@ -1493,29 +1492,19 @@ class SlideResult:
 
     def to_dict(self) -> dict[str, Any]:
         scaled = bool(np.isfinite(self.px_per_m))
-        return {
-            "video": self.video,
-            "theta_deg": _opt(self.theta_deg),
-            "theta_uncertainty_deg": _opt(self.theta_uncertainty_deg),
-            "theta_motion_deg": _opt(self.theta_motion_deg),
-            "accel_m_s2": _opt(self.accel_m_s2),
-            "accel_m_s2_uncertainty": _opt(self.accel_m_s2_uncertainty),
-            "accel_px_s2": _opt(self.accel_px_s2),
-            "accel_px_s2_uncertainty": _opt(self.accel_px_s2_uncertainty),
-            "accel_units": "m/s^2" if scaled else "px/s^2",
-            "mu_k": _opt(self.mu_k),
-            "mu_k_uncertainty": _opt(self.mu_k_uncertainty),
-            "px_per_m": _opt(self.px_per_m),
-            "fit_start_s": self.fit.t_start_s,
-            "fit_end_s": self.fit.t_end_s,
-            "fit_points": self.fit.n_points,
-            "fit_rms_px": self.fit.rms,
-            "position_noise_px": self.fit.noise,
-            "accel_px_s2_stat_uncertainty": _opt(self.fit.accel_stat_uncertainty),
-            "accel_px_s2_span_sensitivity": _opt(self.fit.accel_span_sensitivity),
-            "speed_at_fit_start_px_s": self.fit.v0,
-            "message": self.message,
-        }
+        fit = self.fit
+        return (
+            {"video": self.video}
+            | _numbers(self, "theta_deg theta_uncertainty_deg theta_motion_deg accel_m_s2 accel_m_s2_uncertainty")
+            | _numbers(self, "accel_px_s2 accel_px_s2_uncertainty")
+            | {"accel_units": "m/s^2" if scaled else "px/s^2"}
+            | _numbers(self, "mu_k mu_k_uncertainty px_per_m")
+            | {"fit_start_s": fit.t_start_s, "fit_end_s": fit.t_end_s, "fit_points": fit.n_points, "fit_rms_px": fit.rms}
+            | {"position_noise_px": fit.noise}
+            | {"accel_px_s2_stat_uncertainty": _opt(fit.accel_stat_uncertainty)}
+            | {"accel_px_s2_span_sensitivity": _opt(fit.accel_span_sensitivity)}
+            | {"speed_at_fit_start_px_s": fit.v0, "message": self.message}
+        )
 
     def plot(self, ax=None):
         return plot_slide(self, ax=ax)
@@ -1721,20 +1710,18 @@ def analyze_slide(
     >>> r = analyze_slide("SlidingFriction_R1.mp4", color="green", fps=240)  # doctest: +SKIP
     >>> round(r.theta_deg, 1), round(r.accel_px_s2)
     """
+    settings = _settings(locals(), "video_path")
     from wormtrack.video import probe_video
 
     check_all(
         [
             None if isinstance(color, str) and color.strip() else "color is required (e.g. green)",
-            None if fps is None or _positive(fps) else f"fps must be positive, not {fps!r}",
-            None if px_per_m is None or _positive(px_per_m) else f"px_per_m must be positive, not {px_per_m!r}",
-            None if _finite(px_per_m_uncertainty) and px_per_m_uncertainty >= 0 else "px_per_m_uncertainty must be >= 0",
-            None if isinstance(candidates, (int, np.integer)) and candidates >= 1 else f"candidates must be an integer >= 1, not {candidates!r}",
-            None if isinstance(n_angle_frames, (int, np.integer)) and n_angle_frames >= 1 else f"n_angle_frames must be an integer >= 1, not {n_angle_frames!r}",
-            None if _positive(g_m_s2) else "g_m_s2 must be positive",
-            None if _positive(max_jump_px) else f"max_jump_px must be positive, not {max_jump_px!r}",
-            None if isinstance(max_gap_frames, (int, np.integer)) and max_gap_frames >= 0 else f"max_gap_frames must be an integer >= 0, not {max_gap_frames!r}",
-        ],
+        ]
+        + _problems("positive", {"fps": fps, "px_per_m": px_per_m}, optional=True)
+        + _problems("positive", {"g_m_s2": g_m_s2, "max_jump_px": max_jump_px})
+        + _problems(">= 0", {"px_per_m_uncertainty": px_per_m_uncertainty})
+        + _problems("integer >= 1", {"candidates": candidates, "n_angle_frames": n_angle_frames})
+        + _problems("integer >= 0", {"max_gap_frames": max_gap_frames}),
         context="slide test",
     )
     info = probe_video(video_path)
@@ -1795,24 +1782,7 @@ def analyze_slide(
             "in_fit": fit.mask,
         }
     )
-    settings = {
-        "color": color,
-        "fps": fps,
-        "px_per_m": px_per_m,
-        "px_per_m_uncertainty": px_per_m_uncertainty,
-        "start_s": start_s,
-        "end_s": end_s,
-        "roi": roi,
-        "candidates": candidates,
-        "n_angle_frames": n_angle_frames,
-        "min_points": min_points,
-        "noise_floor_px": noise_floor_px,
-        "fit_span_s": fit_span_s,
-        "g_m_s2": g_m_s2,
-        "max_jump_px": max_jump_px,
-        "max_gap_frames": max_gap_frames,
-        "board_angles_deg": angles.tolist(),
-    }
+    settings |= {"board_angles_deg": angles.tolist()}
     return SlideResult(
         video=str(video_path),
         theta_deg=theta,
@@ -1878,18 +1848,11 @@ class MultiTiltFit:
         return iter((self.scale_px_per_m, self.mu_k, self.uncertainties))
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "scale_px_per_m": _opt(self.scale_px_per_m),
-            "scale_uncertainty_px_per_m": _opt(self.scale_uncertainty_px_per_m),
-            "mu_k": _opt(self.mu_k),
-            "mu_k_uncertainty": _opt(self.mu_k_uncertainty),
-            "mu_k_spread": _opt(self.mu_k_spread),
-            "slope_px_s2": _opt(self.slope),
-            "intercept_px_s2": _opt(self.intercept),
-            "chi2": _opt(self.chi2),
-            "dof": self.dof,
-            "points": self.points.to_dict(orient="records"),
-        }
+        return (
+            _numbers(self, "scale_px_per_m scale_uncertainty_px_per_m mu_k mu_k_uncertainty mu_k_spread")
+            | {"slope_px_s2": _opt(self.slope), "intercept_px_s2": _opt(self.intercept), "chi2": _opt(self.chi2)}
+            | {"dof": self.dof, "points": self.points.to_dict(orient="records")}
+        )
 
     def plot(self, ax=None):
         return plot_multi_tilt(self, ax=ax)
@@ -2054,16 +2017,11 @@ class KineticResult:
         return text
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "force_n": self.force_n,
-            "mass_kg": self.mass_kg,
-            "mu_k": self.mu_k,
-            "mu_k_uncertainty": self.mu_k_uncertainty,
-            "mu_s": _opt(self.mu_s),
-            "ratio_k_s": _opt(self.ratio_k_s),
-            "ratio_uncertainty": _opt(self.ratio_uncertainty),
-            "message": self.message,
-        }
+        return (
+            {"force_n": self.force_n, "mass_kg": self.mass_kg, "mu_k": self.mu_k, "mu_k_uncertainty": self.mu_k_uncertainty}
+            | _numbers(self, "mu_s ratio_k_s ratio_uncertainty")
+            | {"message": self.message}
+        )
 
 
 def kinetic_from_force(
@@ -2087,15 +2045,10 @@ def kinetic_from_force(
     0.75
     """
     check_all(
-        [
-            None if _finite(force_n) and force_n >= 0 else f"force_n must be a number >= 0, not {force_n!r}",
-            None if _positive(mass_kg) else f"mass_kg must be positive, not {mass_kg!r}",
-            None if mu_s is None or _positive(mu_s) else f"mu_s must be positive, not {mu_s!r}",
-            None if _finite(force_uncertainty_n) and force_uncertainty_n >= 0 else "force_uncertainty_n must be >= 0",
-            None if _finite(mass_uncertainty_kg) and mass_uncertainty_kg >= 0 else "mass_uncertainty_kg must be >= 0",
-            None if _finite(mu_s_uncertainty) and mu_s_uncertainty >= 0 else "mu_s_uncertainty must be >= 0",
-            None if _positive(g_m_s2) else "g_m_s2 must be positive",
-        ],
+        _problems("positive", {"mass_kg": mass_kg, "g_m_s2": g_m_s2})
+        + _problems("positive", {"mu_s": mu_s}, optional=True)
+        + _problems(">= 0", {"force_n": force_n, "force_uncertainty_n": force_uncertainty_n})
+        + _problems(">= 0", {"mass_uncertainty_kg": mass_uncertainty_kg, "mu_s_uncertainty": mu_s_uncertainty}),
         context="kinetic friction",
     )
     mu = float(force_n) / (float(mass_kg) * g_m_s2)
@@ -2118,15 +2071,6 @@ def kinetic_from_force(
 
 # ---------------------------------------------------------------------------------
 # Plots and files
-
-
-def _axes(ax, nrows: int = 1, **kwargs):
-    import matplotlib.pyplot as plt
-
-    if ax is not None:
-        return ax.figure, [ax] if nrows == 1 else None
-    fig, axes = plt.subplots(nrows, 1, sharex=True, **kwargs)
-    return fig, list(np.atleast_1d(axes))
 
 
 def plot_tilt(result: TiltResult, ax=None):
