@@ -3,27 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
+
+from wormtrack.cli._common import finite_number
 
 __all__ = ["register"]
 
 
-def _number(flag: str):
-    def convert(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} must be a number, not {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{flag} must be finite, not {text!r}")
-        return value
-
-    return convert
-
-
 def _incline(text: str):
-    return "auto" if text.strip().lower() == "auto" else _number("--incline-deg")(text)
+    return "auto" if text.strip().lower() == "auto" else finite_number("--incline-deg")(text)
 
 
 def register(subparsers) -> None:
@@ -40,16 +28,16 @@ def register(subparsers) -> None:
     parser.add_argument("video", type=Path, help="video file")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
     scale = parser.add_mutually_exclusive_group()
-    scale.add_argument("--px-per-m", type=_number("--px-per-m"), metavar="F", help="scale on the surface plane, pixels per metre")
-    scale.add_argument("--marker-mm", type=_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
-    scale.add_argument("--casing-length-mm", type=_number("--casing-length-mm"), metavar="F", help="length of one casing along the travel axis, mm")
+    scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale on the surface plane, pixels per metre")
+    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
+    scale.add_argument("--casing-length-mm", type=finite_number("--casing-length-mm"), metavar="F", help="length of one casing along the travel axis, mm")
     parser.add_argument("--front", choices=("right", "left"), help="image side of the front casing (default right)")
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
-    parser.add_argument("--fps", type=_number("--fps"), metavar="F", help="true frame rate (slow-motion footage)")
-    parser.add_argument("--start", type=_number("--start"), metavar="S", help="start time, s")
-    parser.add_argument("--end", type=_number("--end"), metavar="S", help="end time, s")
+    parser.add_argument("--fps", type=finite_number("--fps"), metavar="F", help="true frame rate (slow-motion footage)")
+    parser.add_argument("--start", type=finite_number("--start"), metavar="S", help="start time, s")
+    parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
     parser.add_argument("--incline-deg", type=_incline, metavar="F|auto", help="board angle, degrees (forward uphill positive), or auto")
     parser.add_argument("--edge", choices=("centre", "rear", "front", "left", "right", "centroid"), default="centre",
                         help="point of each casing to follow (default centre: both edges averaged)")

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
+from wormtrack.cli._common import print_usage
 from wormtrack.errors import InputError
 
 __all__ = ["register"]
@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     info.add_argument("--json", action="store_true", help='print {"channels": [...], "start_ns", "end_ns"} as JSON')
     info.add_argument("--scan", action="store_true", help="count every message instead of trusting the file's statistics record")
     info.set_defaults(handler=_info)
-    mcap.set_defaults(handler=lambda args: _usage(mcap))
+    mcap.set_defaults(handler=lambda args: print_usage(mcap))
 
     pressures = subparsers.add_parser(
         "pressures",
@@ -41,11 +41,6 @@ def register(subparsers) -> None:
     pressures.add_argument("--time-source", choices=("log", "header"), default="log", help="MCAP log time (default) or the header stamp in each message")
     pressures.add_argument("--out", metavar="DIR", required=True, help="output folder")
     pressures.set_defaults(handler=_pressures)
-
-
-def _usage(parser: argparse.ArgumentParser) -> int:
-    parser.print_usage()
-    return 2
 
 
 def parse_topics(text: str | None) -> dict[str, str] | None:

@@ -3,31 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import math
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from wormtrack.calibrate import resolve_calibration
+from wormtrack.cli._common import finite_number
 from wormtrack.errors import InputError
 from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.track import TrackConfig, track_targets
 
 CSV_COLUMNS = ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok"]
-
-
-def _number(kind: str):
-    def convert(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{kind} must be a number, not {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{kind} must be finite, not {text!r}")
-        return value
-
-    return convert
 
 
 def register(subparsers) -> None:
@@ -49,18 +36,18 @@ def register(subparsers) -> None:
         "(OpenCV HSV, H 0-179). Default yellow",
     )
     scale = parser.add_mutually_exclusive_group()
-    scale.add_argument("--px-per-m", type=_number("--px-per-m"), metavar="F", help="scale: pixels per metre (along image y)")
-    scale.add_argument("--marker-mm", type=_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
+    scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale: pixels per metre (along image y)")
+    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
     parser.add_argument(
         "--pixel-aspect",
-        type=_number("--pixel-aspect"),
+        type=finite_number("--pixel-aspect"),
         metavar="F",
         help="pixel width/height (default: the container's sample aspect ratio, else 1)",
     )
-    parser.add_argument("--fps", type=_number("--fps"), metavar="F", help="true frame rate (slow-motion footage); times become frame/F")
+    parser.add_argument("--fps", type=finite_number("--fps"), metavar="F", help="true frame rate (slow-motion footage); times become frame/F")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="track only inside this rectangle (pixels)")
-    parser.add_argument("--start", type=_number("--start"), metavar="S", help="start time, s")
-    parser.add_argument("--end", type=_number("--end"), metavar="S", help="end time, s")
+    parser.add_argument("--start", type=finite_number("--start"), metavar="S", help="start time, s")
+    parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
