@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from wormtrack.errors import InputError, VideoError
-from wormtrack.video import LazyImage, VideoInfo, iter_frames, probe_video, read_frame, write_video
+from wormtrack.video import LazyImage, VideoInfo, iter_frames, probe_video, read_frame, read_frames, write_video
 
 W, H = 64, 48
 
@@ -129,6 +129,14 @@ def test_read_frame(clip):
     assert _which_frames([read_frame(clip, 7)]) == [7]
     with pytest.raises(InputError, match="no frame 99"):
         read_frame(clip, 99)
+
+
+def test_read_frames_gives_the_first_n_of_the_span(clip):
+    assert _which_frames(read_frames(clip, 4)) == [0, 1, 2, 3]
+    assert _which_frames(read_frames(clip, 3, start_s=0.4, backend="pyav")) == [10, 11, 12]  # 0.4 s = frame 10 at 25 fps
+    assert _which_frames(read_frames(clip, 99)) == list(range(30))  # the clip is shorter
+    with pytest.raises(InputError, match="n >= 1"):
+        read_frames(clip, 0)
 
 
 @pytest.mark.parametrize("backend", ["pyav", "opencv"])

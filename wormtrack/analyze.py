@@ -62,7 +62,7 @@ from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_ax
 from wormtrack.errors import InputError, check_all
 from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, segment_strides, summarize_strides
 from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
-from wormtrack.video import VideoInfo, iter_frames, probe_video
+from wormtrack.video import VideoInfo, iter_frames, probe_video, read_frames
 
 __all__ = [
     "AnalysisConfig",
@@ -321,19 +321,6 @@ def _with_sidecar(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> tup
 
 # ---------------------------------------------------------------------------------
 # The analysis
-
-
-def _first_frames(path: Path, config: AnalysisConfig, n: int) -> list[np.ndarray]:
-    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
-    images = []
-    try:
-        for frame in frames:
-            images.append(frame.image)
-            if len(images) >= n:
-                break
-    finally:
-        frames.close()
-    return images
 
 
 def _acquire(images: list[np.ndarray], config: AnalysisConfig, name: str) -> tuple[ColorModel, np.ndarray]:
@@ -678,7 +665,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
                                fps=config.fps, margin_px=config.margin_px, max_missing=2)
     track_config.check_video(info)
 
-    images = _first_frames(path, config, 5)
+    images = read_frames(path, 5, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
     if not images:
         raise InputError(f"{path.name}: no frames in the selected span")
     color, axis0 = _acquire(images, config, path.name)

@@ -173,18 +173,10 @@ class Calibration:
         )
         name = "the images"
         if isinstance(source, (str, os.PathLike)):
-            from wormtrack.video import iter_frames
+            from wormtrack.video import read_frames
 
             name = os.fspath(source)
-            images = []
-            frames = iter_frames(source)
-            try:
-                for frame in frames:
-                    images.append(frame.image)
-                    if len(images) >= n_frames:
-                        break
-            finally:
-                frames.close()
+            images = read_frames(source, n_frames)
         else:
             images = list(source)[:n_frames]
         per_frame = [detect_markers(image) for image in images]

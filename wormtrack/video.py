@@ -32,6 +32,7 @@ Frames are BGR ``uint8`` arrays (OpenCV's order), image x to the right, y down.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import queue
@@ -48,7 +49,7 @@ import numpy as np
 
 from wormtrack.errors import InputError, VideoError, check_all
 
-__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame"]
+__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames"]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -553,6 +554,36 @@ def _threaded(producer: Iterator, stop: threading.Event, queue_size: int) -> Ite
             except queue.Empty:
                 pass
         thread.join()
+
+
+def read_frames(
+    path: str | os.PathLike,
+    n: int,
+    *,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    fps: float | None = None,
+    backend: Backend = "opencv",
+) -> list[np.ndarray]:
+    """The first ``n`` frames of a video (of its ``start_s``-``end_s`` span) as BGR arrays.
+
+    Fewer when the video or the span is shorter; the decoder stops as soon as it has
+    them. ``start_s``, ``end_s``, ``fps`` and ``backend`` are those of :func:`iter_frames`.
+
+    Raises
+    ------
+    InputError
+        ``n`` < 1, or bad options.
+    VideoError
+        The file is not a readable video.
+    """
+    if n < 1:
+        raise InputError(f"read_frames needs n >= 1, not {n}")
+    frames = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend=backend)
+    try:
+        return [frame.image for frame in itertools.islice(frames, n)]
+    finally:
+        frames.close()
 
 
 def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "opencv") -> np.ndarray:
