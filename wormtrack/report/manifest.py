@@ -85,25 +85,16 @@ def _blank(value: Any) -> bool:
     return isinstance(value, str) and not value.strip()
 
 
-def _positive_float(name: str, value: Any) -> float:
+def _float(name: str, value: Any, *, positive: bool = False) -> float:
+    """A manifest cell as a finite (or positive) number; NaN when blank."""
     if _blank(value):
         return math.nan
     try:
         number = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(number) and number > 0):
+    if positive and not (math.isfinite(number) and number > 0):
         raise ValueError(f"{name} must be positive, got {value!r}")
-    return number
-
-
-def _float(name: str, value: Any) -> float:
-    if _blank(value):
-        return math.nan
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(number):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return number
@@ -192,11 +183,11 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         "direction": parse_direction,
         "incline_deg": lambda v: _float("incline_deg", v),
         "repeat": lambda v: _int_or_none("repeat", v),
-        "px_per_m": lambda v: _positive_float("px_per_m", v),
-        "marker_mm": lambda v: _positive_float("marker_mm", v),
+        "px_per_m": lambda v: _float("px_per_m", v, positive=True),
+        "marker_mm": lambda v: _float("marker_mm", v, positive=True),
         "front_side": _front_side,
-        "fps": lambda v: _positive_float("fps", v),
-        "casing_length_mm": lambda v: _positive_float("casing_length_mm", v),
+        "fps": lambda v: _float("fps", v, positive=True),
+        "casing_length_mm": lambda v: _float("casing_length_mm", v, positive=True),
     }
     row["skip"] = None
     direction_text = value("direction")
