@@ -60,7 +60,7 @@ import pandas as pd
 
 from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_axis, fit_line_perspective
 from wormtrack.errors import InputError, check_all
-from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, segment_strides, summarize_strides
+from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, empty_stride_table, segment_strides, summarize_strides
 from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
 from wormtrack.video import VideoInfo, iter_frames, probe_video, read_frames
 
@@ -973,7 +973,7 @@ def plot_trajectory(
     else:
         axes = list(ax)
         fig = axes[0].figure
-    strides = strides if strides is not None else pd.DataFrame(columns=list(STRIDE_COLUMNS))
+    strides = strides if strides is not None else empty_stride_table()
     if zoom_s is None:
         if len(strides) >= 2:
             mid = len(strides) // 2 - 1
