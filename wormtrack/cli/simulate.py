@@ -124,6 +124,13 @@ def _summary_with_provenance(summary: dict, settings: dict, command: str) -> dic
     return {**summary, "provenance": provenance(settings={"command": command, **settings})}
 
 
+def _save_sweep(out: Path, stem: str, table, figure, settings: dict, command: str) -> None:
+    """A sweep's STEM.csv (the table), STEM.png (its figure) and STEM.json (provenance)."""
+    save_csv(out / f"{stem}.csv", table)
+    save_figure(out / f"{stem}.png", figure)
+    save_json(out / f"{stem}.json", provenance(settings={"command": command, **settings}))
+
+
 def _run_feedforward(args: argparse.Namespace) -> int:
     from wormtrack.simulate import simulate
 
@@ -153,9 +160,8 @@ def _run_phase_sweep(args: argparse.Namespace) -> int:
     phis = np.linspace(0.0, 2 * math.pi, args.n_phases)
     table = phase_sweep(params, phis, duration_s=args.duration_s, options=options, **feedforward)
     out = Path(args.out)
-    save_csv(out / "phase_sweep.csv", table[["phi_rad", "x1_final_m", "x2_final_m", "x_cm_final_m"]])
-    save_figure(out / "phase_sweep.png", plot_phase_sweep(table, mark_phi_rad=1.64 * math.pi))
-    save_json(out / "phase_sweep.json", provenance(settings={"command": "phase-sweep", **settings}))
+    _save_sweep(out, "phase_sweep", table[["phi_rad", "x1_final_m", "x2_final_m", "x_cm_final_m"]],
+                plot_phase_sweep(table, mark_phi_rad=1.64 * math.pi), settings, "phase-sweep")
     reversal = bool((table["x_cm_final_m"] > 0).any() and (table["x_cm_final_m"] < 0).any())
     print(f"{len(table)} phases; x_cm from {table['x_cm_final_m'].min():+.2f} to {table['x_cm_final_m'].max():+.2f} m"
           f" ({'with' if reversal else 'without'} a direction reversal); wrote {out}/phase_sweep.csv, phase_sweep.png")
@@ -173,9 +179,7 @@ def _run_frequency_sweep(args: argparse.Namespace) -> int:
     freqs = np.linspace(0.01, 1.0, args.n_freqs)
     table = frequency_sweep(params, freqs, freqs, duration_s=args.duration_s, options=options, **feedforward)
     out = Path(args.out)
-    save_csv(out / "frequency_sweep.csv", table)
-    save_figure(out / "frequency_sweep.png", plot_frequency_sweep(table))
-    save_json(out / "frequency_sweep.json", provenance(settings={"command": "frequency-sweep", **settings}))
+    _save_sweep(out, "frequency_sweep", table, plot_frequency_sweep(table), settings, "frequency-sweep")
     best = table.loc[table["x1_final_m"].abs().idxmax()]
     print(f"{len(table)} runs; largest |x1| {best['x1_final_m']:+.2f} m at fa {best['fa_freq_hz']:.3f} Hz, "
           f"friction {best['friction_freq_hz']:.3f} Hz; wrote {out}/frequency_sweep.csv, frequency_sweep.png")
@@ -194,9 +198,7 @@ def _run_conventions(args: argparse.Namespace) -> int:
     phases = np.linspace(0.0, 2 * math.pi, args.n_phases, endpoint=False)
     table = convention_sweep(params, fa_phases_rad=phases, duration_s=args.duration_s, options=options, **feedforward)
     out = Path(args.out)
-    save_csv(out / "conventions.csv", table)
-    save_figure(out / "conventions.png", plot_convention_sweep(table))
-    save_json(out / "conventions.json", provenance(settings={"command": "conventions", **settings}))
+    _save_sweep(out, "conventions", table, plot_convention_sweep(table), settings, "conventions")
     closest = table.iloc[(table["x_cm_final_m"] - 2.4).abs().argsort()[:3]]
     print(f"{len(table)} readings; x_cm from {table['x_cm_final_m'].min():+.2f} to {table['x_cm_final_m'].max():+.2f} m; "
           f"closest to 2.4 m:")
