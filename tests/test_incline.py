@@ -499,9 +499,10 @@ def _shifted_frames(monkeypatch, shift_bgr):
     return backends
 
 
-@pytest.mark.parametrize("clip, shift_bgr", [(3, (0, -2, 0)), (4, (0, -2, 0)), (4, (-2, -2, -2))])
-def test_phystrack_board_angle_is_stable_under_small_colour_changes(phystrack_slides, monkeypatch, clip, shift_bgr):
-    """A 2-level colour change moved R4's board angle by 0.6° when stray blobs bent the path."""
+@pytest.mark.parametrize("clip, shift_bgr", [(1, (-2, -2, -2)), (3, (0, -2, 0)), (4, (0, -2, 0))])
+def test_phystrack_slide_is_stable_under_small_colour_changes(phystrack_slides, monkeypatch, clip, shift_bgr):
+    """2-level colour changes once moved R4's board angle by 0.6° (stray blobs bent the
+    path) and R1's acceleration by 20 % (a fit span chosen at the noise threshold)."""
     reference = phystrack_slides[clip - 1]
     backends = _shifted_frames(monkeypatch, shift_bgr)
     with warnings.catch_warnings():
@@ -510,6 +511,7 @@ def test_phystrack_board_angle_is_stable_under_small_colour_changes(phystrack_sl
     assert {"pyav", "opencv"} <= set(backends)  # tracker and board frames both shifted
     assert abs(r.theta_deg - reference.theta_deg) < 0.05
     assert abs(r.theta_motion_deg - r.theta_deg) < 0.5
+    assert r.accel_px_s2 == pytest.approx(reference.accel_px_s2, rel=0.015)
 
 
 def test_phystrack_board_edge_under_the_block_across_decoders(phystrack_slides):

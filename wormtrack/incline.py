@@ -1286,8 +1286,14 @@ def fit_constant_acceleration(
     fit is not made over the whole clip: among the samples between the start of the
     motion (first sustained departure from rest, :func:`find_slip_onset`) and the
     farthest point reached, the longest contiguous span is chosen whose quadratic fit
-    is within the noise, i.e. whose reduced χ² (with the noise σ estimated from the
-    second differences of the positions, robustly) stays below ``1 + 3 √(2/dof)``.
+    is within the noise, i.e. whose reduced χ² stays below ``1 + 3 √(2/dof)``. The
+    noise σ is the larger of the frame-to-frame estimate (second differences,
+    robust) and the median residual of quadratic fits over windows of
+    ``2 min_points`` samples: video noise is correlated over a few frames, and with
+    the frame-to-frame σ alone every long span sits at the threshold, so that a
+    1-grey-level change of the frames moved the chosen span (and ``a``, by up to 20 %
+    on the PhysTrack clips). With the windowed σ the span ends where the motion
+    stops being uniformly accelerated (release, stop).
     Searching every span is quadratic in their number, each fit in O(1) from prefix
     sums.
 
@@ -1345,7 +1351,12 @@ def fit_constant_acceleration(
         end = int(np.argmax(sg))
         if end - start + 1 < min_points:
             raise InputError(f"the motion spans only {end - start + 1} samples: need at least {min_points}")
-        noise = max(_robust_sigma(d2[start : max(end - 1, start + 1)]) / math.sqrt(6.0), noise_floor)
+        noise = max(
+            _robust_sigma(d2[start : max(end - 1, start + 1)]) / math.sqrt(6.0),
+            # From the onset on: a window across the start of the motion is no parabola.
+            _window_noise(tg[onset.index : end + 1], sg[onset.index : end + 1], 2 * min_points),
+            noise_floor,
+        )
         # Centre and scale time for a well-conditioned normal matrix.
         tc = (tg - tg[start:end + 1].mean()) / max(np.ptp(tg[start:end + 1]) / 2, 1e-12)
         seg_t, seg_s = tc[start : end + 1], sg[start : end + 1]
@@ -1398,6 +1409,22 @@ def fit_constant_acceleration(
         accel_span_sensitivity=float(sensitivity),
         mask=mask,
     )
+
+
+def _window_noise(t: np.ndarray, s: np.ndarray, window: int) -> float:
+    """Median residual σ of quadratic fits over windows of ``window`` samples (half overlapping).
+
+    Video position noise is correlated over a few frames (compression blocks, the
+    object's texture moving over the pixel grid), so the frame-to-frame estimate from
+    second differences is too small for fits over many frames.
+    """
+    sigmas = []
+    for i in range(0, len(s) - window + 1, max(1, window // 2)):
+        tt, ss = t[i : i + window] - t[i], s[i : i + window]
+        design = np.column_stack([np.ones_like(tt), tt, tt**2])
+        resid = ss - design @ np.linalg.lstsq(design, ss, rcond=None)[0]
+        sigmas.append(math.sqrt(float(resid @ resid) / (window - 3)))
+    return float(np.median(sigmas)) if sigmas else 0.0
 
 
 def _quadratic_fit(tt: np.ndarray, ss: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray, float]:
