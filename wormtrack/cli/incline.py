@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from wormtrack.cli._common import print_usage
 from wormtrack.errors import InputError
 
 __all__ = ["register"]
@@ -18,7 +19,7 @@ def register(subparsers) -> None:
         "a block sliding down a fixed slope (μk = tan θ - a/(g cos θ)), or a spring-scale pull (μk = F/(M g)).",
     )
     commands = incline.add_subparsers(dest="incline_command", metavar="SUBCOMMAND")
-    incline.set_defaults(handler=lambda args: _usage(incline))
+    incline.set_defaults(handler=lambda args: print_usage(incline))
 
     tilt = commands.add_parser(
         "tilt",
@@ -77,17 +78,19 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
 
 
-def _usage(parser: argparse.ArgumentParser) -> int:
-    parser.print_usage()
-    return 2
+def _common_options(args) -> dict:
+    """The library keywords of the options :func:`_common` adds."""
+    roi = None
+    if args.roi is not None:
+        from wormtrack.track import parse_roi
+
+        roi = parse_roi(args.roi)
+    return {"fps": args.fps, "px_per_m": args.px_per_m, "start_s": args.start, "end_s": args.end, "roi": roi}
 
 
-def _roi(text: str | None):
-    if text is None:
-        return None
-    from wormtrack.track import parse_roi
-
-    return parse_roi(text)
+def _inputs(videos: list[str]) -> dict[str, str]:
+    """The videos of a multi-video summary, for its provenance."""
+    return {f"video{k}": v for k, v in enumerate(videos)}
 
 
 def _folders(out: Path, videos: list[str]) -> list[Path]:
@@ -105,74 +108,63 @@ def _check_videos(videos: list[str]) -> None:
         raise InputError("video not found: " + ", ".join(missing))
 
 
-def _tilt(args) -> int:
-    from wormtrack.incline import analyze_tilt, save_tilt, summarize_trials
+def _each_video(args, analyze, save, options) -> list:
+    """Analyse and save every video (one folder each when several), printing each message.
+
+    ``options`` gives the keyword arguments of ``analyze`` per video, as a list of
+    mappings in the order of ``args.videos``.
+    """
+    _check_videos(args.videos)
+    common = _common_options(args)
+    results = []
+    for video, folder, kwargs in zip(args.videos, _folders(Path(args.out), args.videos), options):
+        result = analyze(video, **common, **kwargs)
+        save(result, folder)
+        results.append(result)
+        print(f"{Path(video).name}: {result.message}")
+    return results
+
+
+def _save_summary(path: Path, record: dict, videos: list[str]) -> None:
     from wormtrack.outputs import provenance, save_json
 
-    _check_videos(args.videos)
+    save_json(path, record | {"provenance": provenance(inputs=_inputs(videos))})
+
+
+def _tilt(args) -> int:
+    from wormtrack.incline import analyze_tilt, save_tilt, summarize_trials
+
     logs = args.angle_log or [None] * len(args.videos)
     if len(logs) != len(args.videos):
         raise InputError(f"--angle-log given {len(logs)} times for {len(args.videos)} videos: give one per video")
-    out = Path(args.out)
-    results = []
-    for video, log, folder in zip(args.videos, logs, _folders(out, args.videos)):
-        result = analyze_tilt(
-            video,
-            angle_log=log,
-            angle_topic=args.angle_topic,
-            angle_field=args.angle_field,
-            angle_log_offset_s=args.angle_offset,
-            color=args.color,
-            n_targets=args.targets,
-            fps=args.fps,
-            px_per_m=args.px_per_m,
-            start_s=args.start,
-            end_s=args.end,
-            roi=_roi(args.roi),
-        )
-        save_tilt(result, folder)
-        results.append(result)
-        print(f"{Path(video).name}: {result.message}")
+    common = {
+        "angle_topic": args.angle_topic,
+        "angle_field": args.angle_field,
+        "angle_log_offset_s": args.angle_offset,
+        "color": args.color,
+        "n_targets": args.targets,
+    }
+    results = _each_video(args, analyze_tilt, save_tilt, [common | {"angle_log": log} for log in logs])
     if len(results) > 1:
         summary = summarize_trials(results)
-        save_json(
-            out / "tilt_summary.json",
-            summary.to_dict() | {"provenance": provenance(inputs={f"video{k}": v for k, v in enumerate(args.videos)})},
-        )
+        _save_summary(Path(args.out) / "tilt_summary.json", summary.to_dict(), args.videos)
         print(summary.message)
     return 0
 
 
 def _slide(args) -> int:
     from wormtrack.incline import analyze_slide, fit_multi_tilt, save_slide
-    from wormtrack.outputs import provenance, save_figure, save_json
+    from wormtrack.outputs import save_figure
 
-    _check_videos(args.videos)
-    out = Path(args.out)
-    results = []
-    for video, folder in zip(args.videos, _folders(out, args.videos)):
-        result = analyze_slide(
-            video,
-            color=args.color,
-            fps=args.fps,
-            px_per_m=args.px_per_m,
-            start_s=args.start,
-            end_s=args.end,
-            roi=_roi(args.roi),
-        )
-        save_slide(result, folder)
-        results.append(result)
-        print(f"{Path(video).name}: {result.message}")
+    results = _each_video(args, analyze_slide, save_slide, [{"color": args.color}] * len(args.videos))
     if len(results) > 1:
         try:
             fit = fit_multi_tilt(results)
         except InputError as error:
             print(f"multi-tilt fit skipped: {error}")
             return 0
-        save_json(
-            out / "multi_tilt.json",
-            fit.to_dict() | {"provenance": provenance(inputs={f"video{k}": v for k, v in enumerate(args.videos)})},
-        )
+        out = Path(args.out)
+        _save_summary(out / "multi_tilt.json", fit.to_dict(), args.videos)
         save_figure(out / "multi_tilt.png", fit.plot())
         print(
             f"multi-tilt fit ({len(results)} tilts): scale = {fit.scale_px_per_m:.1f} ± {fit.scale_uncertainty_px_per_m:.1f} px/m, "
