@@ -24,7 +24,6 @@ Accuracy only, no timing: figures are the same on any machine.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import warnings
@@ -32,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from wormtrack.outputs import save_json
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -95,7 +96,7 @@ def main() -> int:
             flush=True,
         )
     if args.json:
-        Path(args.json).write_text(json.dumps({"marker": args.marker, "samples": rows}, indent=2) + "\n")
+        save_json(args.json, {"marker": args.marker, "samples": rows})
     return 0
 
 

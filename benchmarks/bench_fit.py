@@ -15,7 +15,6 @@ how often each 95 % interval covered the truth.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -24,6 +23,7 @@ import numpy as np
 from wormtrack.fit import FitOptions, fit_model, sample_trajectory
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
+from wormtrack.outputs import save_json
 from wormtrack.simulate import simulate
 
 TRUTH = {"k": 260.0, "c": 1.8, "mu_s_high": 0.7, "mu_s_low": 0.16}
@@ -120,8 +120,7 @@ def main(argv=None) -> int:
             print(f"  {name:10s} interval covered the truth {cov['covered']}/{cov['runs']}, "
                   f"largest error {cov['max_abs_error_pct']:.2f} %")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(record, handle, indent=2)
+        save_json(args.json, record)
     return 0
 
 

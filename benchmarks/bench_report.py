@@ -15,7 +15,6 @@ average around each run is recorded with it; ``--repeats`` alternates the job co
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -33,6 +32,7 @@ def main() -> int:
     parser.add_argument("--json", help="write the figures to this JSON file")
     args = parser.parse_args()
 
+    from wormtrack.outputs import save_json
     from wormtrack.report import load_manifest, run_report
 
     if not args.manifest.is_file():
@@ -81,8 +81,7 @@ def main() -> int:
               f"{r['strides']} strides; analysis {r['analysis_s_sum']:.1f} s summed, slowest video {r['analysis_s_max']:.1f} s)"
               f"   speed-up x{base / r['wall_s']:.2f}   (load {r['load_avg_1min_before']:.1f} -> {r['load_avg_1min_after']:.1f})")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(figures, handle, indent=2)
+        save_json(args.json, figures)
     return 0
 
 

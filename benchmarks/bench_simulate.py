@@ -10,13 +10,13 @@ sweep < 5 s, ratio > 100x.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
 
 from wormtrack.gait import feedforward_inputs
 from wormtrack.model import RobotParams
+from wormtrack.outputs import save_json
 from wormtrack.simulate import frequency_sweep, simulate, simulate_python
 
 
@@ -60,8 +60,7 @@ def main() -> None:
     print(f"ratio vs Python loop:             {python_loop / single:8.0f} x   (target > 100x)")
     print(f"25 x 25 frequency sweep (625 x 60 s): {sweep:6.2f} s    (target < 5 s)")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(figures, handle, indent=2)
+        save_json(args.json, figures)
 
 
 if __name__ == "__main__":

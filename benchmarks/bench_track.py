@@ -105,7 +105,9 @@ def decode_opencv(path: Path) -> int:
     return n
 
 
-def decode_pyav(path: Path) -> int:
+def decode_pyav(path: Path, *, bgr: bool = True) -> int:
+    """PyAV decoding to BGR; ``bgr=False``: without any colour conversion, the floor
+    under every tracker."""
     import av
 
     n = 0
@@ -113,21 +115,10 @@ def decode_pyav(path: Path) -> int:
         stream = container.streams.video[0]
         stream.thread_type = "AUTO"
         for frame in container.decode(stream):
-            frame.to_ndarray(format="bgr24", threads=1)
-            n += 1
-    return n
-
-
-def decode_pyav_planes(path: Path) -> int:
-    """Decoding without any colour conversion: the floor under every tracker."""
-    import av
-
-    n = 0
-    with av.open(str(path)) as container:
-        stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        for frame in container.decode(stream):
-            frame.planes  # noqa: B018 - touch the frame as a consumer would
+            if bgr:
+                frame.to_ndarray(format="bgr24", threads=1)
+            else:
+                frame.planes  # noqa: B018 - touch the frame as a consumer would
             n += 1
     return n
 
@@ -206,7 +197,7 @@ def main(argv=None) -> int:
             {
                 "cv": lambda: decode_opencv(path),
                 "pyav": lambda: decode_pyav(path),
-                "planes": lambda: decode_pyav_planes(path),
+                "planes": lambda: decode_pyav(path, bgr=False),
                 "iter": lambda: decode_iter_frames(path),
                 "wormtrack": lambda: track_targets(path, config, progress=False),
             },
