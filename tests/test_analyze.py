@@ -276,7 +276,7 @@ def test_cli_truncated_video(clips, tmp_path, capsys):
     broken = tmp_path / "cut.mp4"
     data = clips["clean"].read_bytes()
     broken.write_bytes(data[: len(data) // 2])  # the index (moov) of this mp4 sits at its end
-    _fails(["analyze", str(broken), "--px-per-m", "1200"], capsys, "truncated")
+    _fails(["analyze", str(broken), "--px-per-m", "1200", "--out", str(tmp_path / "out")], capsys, "truncated")
 
 
 def test_cli_video_breaking_midway_keeps_frames_read(clips, tmp_path, capsys):
