@@ -38,7 +38,7 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "errors": ("WormtrackError", "InputError", "VideoError"),
-    "video": ("VideoInfo", "probe_video", "iter_frames", "write_video"),
+    "video": ("VideoInfo", "probe_video", "iter_frames", "read_frames", "write_video"),
     "calibrate": ("Calibration", "estimate_travel_axis", "fit_line_perspective"),
     "track": ("ColorModel", "TrackConfig", "track_targets"),
     "strides": ("STRIDE_COLUMNS", "segment_strides", "stride_table_from_schedule", "summarize_strides"),
