@@ -6,10 +6,16 @@ between video and actuation; the fit starts 30 % off. Prints the wall time, the
 simulations run, their rate against one plain ``simulate`` of the whole record
 (the baseline, measured in the same run), and the accuracy and intervals achieved.
 
-``--coverage N`` repeats the fit on N noise realisations (30 s each) and reports
-how often each 95 % interval covered the truth.
+``--coverage N`` repeats the fit on N noise realisations of each parameter set of
+``--sets`` (A: the one above, B: the paper's k = 200, c = 1.3, mu_s_high = 1.0,
+mu_s_low = 0.13, C: k = 320, c = 1.0, mu_s_high = 0.55, mu_s_low = 0.2) and each
+duration of ``--coverage-durations-s``, and reports how often each 95 % interval
+covered the truth, the error distribution, how often each parameter was flagged
+identifiable, and the fits that break issue 6's rule (error beyond the tolerance
+without an interval that covers the truth and a flag saying so).
 
-    python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N]
+    python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
+                                   [--coverage-durations-s 30,60]]
 """
 
 from __future__ import annotations
@@ -27,11 +33,18 @@ from wormtrack.outputs import save_json
 from wormtrack.simulate import simulate
 
 TRUTH = {"k": 260.0, "c": 1.8, "mu_s_high": 0.7, "mu_s_low": 0.16}
+SETS = {
+    "A": TRUTH,
+    "B": {"k": 200.0, "c": 1.3, "mu_s_high": 1.0, "mu_s_low": 0.13},
+    "C": {"k": 320.0, "c": 1.0, "mu_s_high": 0.55, "mu_s_low": 0.2},
+}
+# Issue 6: k and c within 5 %, mu_s_high within 3 %, mu_s_low within 10 %.
+TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10}
 TARGET_S = 30.0
 
 
-def experiment(duration_s: float, seed: int, offset_s: float = 0.25):
-    params = RobotParams(**TRUTH)
+def experiment(duration_s: float, seed: int, offset_s: float = 0.25, truth: dict[str, float] = TRUTH):
+    params = RobotParams(**truth)
     inputs = Table1Gait().inputs(duration_s + 3.0, params.ts)
     run = simulate(params, inputs, catch_sign_change=True)
     video = sample_trajectory(run.time, run.states, duration_s=duration_s, noise_m=2e-4,
@@ -39,26 +52,77 @@ def experiment(duration_s: float, seed: int, offset_s: float = 0.25):
     return video, inputs
 
 
-def start(seed: int) -> dict[str, float]:
-    signs = np.random.default_rng(seed + 100).choice([-1, 1], len(TRUTH))
-    return {name: TRUTH[name] * (1 + 0.3 * s) for name, s in zip(TRUTH, signs)}
+def start(seed: int, truth: dict[str, float] = TRUTH) -> dict[str, float]:
+    signs = np.random.default_rng(seed + 100).choice([-1, 1], len(truth))
+    return {name: truth[name] * (1 + 0.3 * s) for name, s in zip(truth, signs)}
 
 
-def accuracy(result) -> dict[str, dict[str, float | bool]]:
+def accuracy(result, truth: dict[str, float] = TRUTH) -> dict[str, dict[str, float | bool]]:
     out = {}
-    for name, truth in TRUTH.items():
+    for name, value in truth.items():
         low, high = result.ci95[name]
-        out[name] = {"value": result.values[name], "error_pct": 100 * (result.values[name] / truth - 1),
-                     "ci95": [low, high], "covers": bool(low <= truth <= high),
-                     "identifiable": bool(result.identifiable[name])}
+        error = result.values[name] / value - 1
+        covers = bool(low <= value <= high)
+        identifiable = bool(result.identifiable[name])
+        out[name] = {"value": result.values[name], "error_pct": 100 * error, "ci95": [low, high], "covers": covers,
+                     "identifiable": identifiable,
+                     "rel_half_width_pct": 100 * max(high - result.values[name], result.values[name] - low)
+                     / result.values[name],
+                     "breaks_rule": not (abs(error) <= TOLERANCE[name] or (covers and not identifiable))}
     return out
+
+
+def coverage(n: int, sets: list[str], durations: list[float]) -> dict:
+    """Fits of n noise realisations per (set, duration); coverage, errors and flags per parameter."""
+    runs = []
+    for d_index, duration in enumerate(durations):
+        for s_index, name in enumerate(sets):
+            truth = SETS[name]
+            for i in range(n):
+                seed = 1000 * (1 + d_index) + 100 * s_index + i
+                video, inputs = experiment(duration, seed, truth=truth)
+                fit = fit_model(video, inputs, initial=start(seed, truth))
+                acc = accuracy(fit, truth)
+                runs.append({"set": name, "duration_s": duration, "seed": seed, "seconds": fit.seconds,
+                             "accuracy": acc})
+                print(f"  set {name} {duration:.0f} s seed {seed}: {fit.seconds:.1f} s, " + ", ".join(
+                    f"{p} {a['error_pct']:+.2f} % ±{a['rel_half_width_pct']:.1f}"
+                    f"{'' if a['identifiable'] else ' (n.i.)'}{'' if a['covers'] else ' NOT COVERED'}"
+                    f"{' BREAKS RULE' if a['breaks_rule'] else ''}" for p, a in acc.items()), flush=True)
+    summary = {}
+    for duration in durations:
+        group = [r for r in runs if r["duration_s"] == duration]
+        summary[f"{duration:g}"] = table = {}
+        for p in TRUTH:
+            errors = np.abs([r["accuracy"][p]["error_pct"] for r in group])
+            table[p] = {
+                "runs": len(group),
+                "covered": int(sum(r["accuracy"][p]["covers"] for r in group)),
+                "identifiable": int(sum(r["accuracy"][p]["identifiable"] for r in group)),
+                "breaks_rule": int(sum(r["accuracy"][p]["breaks_rule"] for r in group)),
+                "median_abs_error_pct": float(np.median(errors)),
+                "p90_abs_error_pct": float(np.percentile(errors, 90)),
+                "max_abs_error_pct": float(errors.max()),
+                "median_rel_half_width_pct": float(np.median([r["accuracy"][p]["rel_half_width_pct"] for r in group])),
+            }
+        print(f"coverage over {len(group)} fits of {duration:g} s experiments (sets {','.join(sets)}):")
+        print(f"  {'':10s} {'covered':>8s} {'|err| med':>9s} {'p90':>6s} {'max':>6s} {'±CI med':>8s} "
+              f"{'flagged':>8s} {'breaks rule':>11s}")
+        for p, row in table.items():
+            print(f"  {p:10s} {row['covered']:>3d}/{row['runs']:<4d} {row['median_abs_error_pct']:>8.2f}% "
+                  f"{row['p90_abs_error_pct']:>5.2f}% {row['max_abs_error_pct']:>5.2f}% "
+                  f"{row['median_rel_half_width_pct']:>7.1f}% {row['identifiable']:>4d}/{row['runs']:<3d} "
+                  f"{row['breaks_rule']:>7d}")
+    return {"runs": runs, "summary": summary, "mean_seconds": float(np.mean([r["seconds"] for r in runs]))}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--duration-s", type=float, default=60.0)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--coverage", type=int, default=0, help="also repeat 30 s fits on this many seeds")
+    parser.add_argument("--coverage", type=int, default=0, help="also fit this many seeds per set and duration")
+    parser.add_argument("--sets", default="A,B,C", help="parameter sets of the coverage runs (default A,B,C)")
+    parser.add_argument("--coverage-durations-s", default="30,60", help="experiment durations of the coverage runs")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
 
@@ -68,8 +132,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     simulate(params, inputs, catch_sign_change=True)
     baseline_s = time.perf_counter() - t0
-    fit_model(video.iloc[:300], inputs, initial=start(args.seed), options=FitOptions(n_global=8, cma_generations=2,
-              jackknife_groups=0, n_surface=0, n_scan=0, max_nfev=1))  # warm-up (numba caches)
+    fit_model(video.iloc[:300], inputs, initial=start(args.seed), options=FitOptions(  # warm-up (numba caches)
+        n_global=8, cma_generations=2, restarts=0, alternations=0, n_surface=0, n_scan=0, max_nfev=1))
     t0 = time.perf_counter()
     result = fit_model(video, inputs, initial=start(args.seed))
     seconds = time.perf_counter() - t0
@@ -85,6 +149,7 @@ def main(argv=None) -> int:
         "time_offset_s": result.time_offset_s,
         "residual_rms_m": result.residual_rms_m,
         "accuracy": accuracy(result),
+        "stages": result.interval_parts.get("stages"),
     }
     print(f"{args.duration_s:.0f} s experiment, {result.n_segments} segments: fit in {seconds:.1f} s "
           f"(target < {TARGET_S:.0f} s), {steps} segment simulations; one full simulation takes "
@@ -95,30 +160,8 @@ def main(argv=None) -> int:
     print(f"  time offset {result.time_offset_s:+.4f} s (truth +0.25), residual RMS {result.residual_rms_m * 1e3:.3f} mm")
 
     if args.coverage:
-        hits = {name: 0 for name in TRUTH}
-        errors = {name: [] for name in TRUTH}
-        times = []
-        for seed in range(100, 100 + args.coverage):
-            video, inputs = experiment(30.0, seed)
-            t0 = time.perf_counter()
-            fit = fit_model(video, inputs, initial=start(seed))
-            times.append(time.perf_counter() - t0)
-            confident_wrong = []
-            for name, acc in accuracy(fit).items():
-                hits[name] += acc["covers"]
-                errors[name].append(acc["error_pct"])
-                if acc["identifiable"] and not acc["covers"]:
-                    confident_wrong.append(f"{name} {acc['error_pct']:+.2f} %")
-            print(f"  seed {seed}: {times[-1]:.1f} s, " + ", ".join(
-                f"{n} {a['error_pct']:+.2f} %{'' if a['identifiable'] else ' (n.i.)'}{'' if a['covers'] else ' NOT COVERED'}"
-                for n, a in accuracy(fit).items()), flush=True)
-        record["coverage"] = {name: {"covered": hits[name], "runs": args.coverage,
-                                     "max_abs_error_pct": float(np.max(np.abs(errors[name])))} for name in TRUTH}
-        record["coverage_mean_seconds"] = float(np.mean(times))
-        print(f"coverage over {args.coverage} fits of 30 s experiments (mean {np.mean(times):.1f} s each):")
-        for name, cov in record["coverage"].items():
-            print(f"  {name:10s} interval covered the truth {cov['covered']}/{cov['runs']}, "
-                  f"largest error {cov['max_abs_error_pct']:.2f} %")
+        record["coverage"] = coverage(args.coverage, args.sets.split(","),
+                                      [float(d) for d in args.coverage_durations_s.split(",")])
     if args.json:
         save_json(args.json, record)
     return 0

@@ -20,7 +20,7 @@ TRUTH = {"k": 260.0, "c": 1.8, "mu_s_high": 0.7, "mu_s_low": 0.16}
 # Issue 6: k and c within 5 %, mu_s_high within 3 %, mu_s_low within 10 %.
 TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10}
 # A lighter search for the tests that check behaviour rather than accuracy.
-QUICK = FitOptions(n_global=64, cma_generations=30, jackknife_groups=0, n_surface=60, surface_rounds=2, n_scan=7)
+QUICK = FitOptions(n_global=64, cma_generations=30, restarts=0, alternations=0, n_surface=60, surface_rounds=2, n_scan=7)
 
 
 def _experiment(duration_s, rng, *, truth=TRUTH, offset_s=0.0, noise_m=2e-4):
@@ -49,14 +49,41 @@ def main_fit():
     return result
 
 
-@pytest.mark.parametrize("name", list(TRUTH))
-def test_fit_recovers_simulated_parameters(main_fit, name):
-    truth = TRUTH[name]
-    low, high = main_fit.ci95[name]
-    # Never a confident wrong number: the interval covers the truth whatever the flag says.
-    assert low <= truth <= high, (name, main_fit.values[name], (low, high))
-    if main_fit.identifiable[name]:
-        assert abs(main_fit.values[name] / truth - 1) <= TOLERANCE[name], (name, main_fit.values[name])
+# A second parameter set (stiffer, less damped, other friction), another seed and start.
+OTHER_TRUTH = {"k": 320.0, "c": 1.0, "mu_s_high": 0.55, "mu_s_low": 0.2}
+
+
+@pytest.fixture(scope="module")
+def other_fit():
+    video, inputs = _experiment(18.0, np.random.default_rng(301), truth=OTHER_TRUTH, offset_s=-0.4)
+    start = {name: v * f for (name, v), f in zip(OTHER_TRUTH.items(), (0.7, 1.3, 1.3, 0.7))}
+    return fit_model(video, inputs, initial=start)
+
+
+def _assert_never_confidently_wrong(result, truth):
+    """Issue 6: each parameter within its tolerance, or an interval covering the truth and the flag down."""
+    for name, value in truth.items():
+        error = result.values[name] / value - 1
+        low, high = result.ci95[name]
+        within = abs(error) <= TOLERANCE[name]
+        honest = low <= value <= high and not result.identifiable[name]
+        assert within or honest, (name, f"error {100 * error:+.2f} %", (low, high), result.identifiable[name])
+        # What the flag promises: an identifiable parameter's interval is at most +-10 % wide.
+        if result.identifiable[name]:
+            assert max(high - result.values[name], result.values[name] - low) <= 0.10 * result.values[name]
+        else:
+            assert result.not_identifiable_because[name]
+
+
+def test_fit_is_never_confidently_wrong(main_fit):
+    _assert_never_confidently_wrong(main_fit, TRUTH)
+    # k and mu_s_high, the parameters every gait pins down, are measured, not just bounded.
+    assert main_fit.identifiable["k"] and main_fit.identifiable["mu_s_high"]
+
+
+def test_fit_is_never_confidently_wrong_other_parameters(other_fit):
+    _assert_never_confidently_wrong(other_fit, OTHER_TRUTH)
+    assert abs(other_fit.time_offset_s + 0.4) < 0.005
 
 
 def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
@@ -89,6 +116,7 @@ def test_anchor_that_never_slips_leaves_mu_s_high_unidentified(rng):
     result = fit_model(video, inputs, initial=start, bounds={"mu_s_high": (0.05, 50.0)}, options=QUICK)
     low, high = result.ci95["mu_s_high"]
     assert not result.identifiable["mu_s_high"]
+    assert any(word in result.not_identifiable_because["mu_s_high"] for word in ("bound", "wider", "flat"))
     assert low <= 15.0 <= high
     assert high / low > 2
     assert abs(result.values["k"] / 260 - 1) < 0.05  # the stroke still gives k
@@ -248,6 +276,28 @@ def test_fit_options_validation():
         FitOptions(fd_step=0.0)
     with pytest.raises(InputError, match="offset_range_s"):
         FitOptions(offset_range_s=(1.0, -1.0))
+    with pytest.raises(InputError, match="max_abs_correlation"):
+        FitOptions(max_abs_correlation=1.5)
+
+
+def test_identifiable_rule():
+    from wormtrack.fit.core import _why_not_identifiable
+
+    free = ("k", "c")
+    corr = np.array([[1.0, 0.5], [0.5, 1.0]])
+    bounds = (np.log(5.0), np.log(20000.0))
+    options = FitOptions()
+
+    def why(low, high, *, corr=corr, fits=True, sigma=0.01):
+        return _why_not_identifiable(0, free, {"k": 100.0, "c": 1.0}, {"k": (low, high), "c": (0.9, 1.1)}, sigma,
+                                     bounds, (np.log(low), np.log(high)), corr, fits, options)
+
+    assert why(92.0, 109.0) == ""  # +-10 % at most: a measurement
+    assert "wider than +-10 %" in why(92.0, 111.0)  # asymmetric intervals count by their wider side
+    assert "search bound" in why(5.0, 109.0)
+    assert "flat direction" in why(92.0, 109.0, sigma=np.inf)
+    assert "does not explain" in why(92.0, 109.0, fits=False)
+    assert "correlation +0.995 with c" in why(92.0, 109.0, corr=np.array([[1.0, 0.995], [0.995, 1.0]]))
 
 
 SAMPLES = Path(__file__).resolve().parents[1] / "datasets" / "samples"
@@ -265,7 +315,7 @@ def test_track_then_fit_rendered_video(tmp_path):
     free = ("k", "c", "mu_s_high", "mu_s_low", "front_mu_s_high")
     start = {name: model[name] * f for name, f in zip(free, (1.3, 0.7, 1.3, 0.7, 0.7))}
     # Fitted with the simulator options the renderer used.
-    options = FitOptions(simulation=SimOptions(**meta["simulation"]), jackknife_groups=0, n_surface=80)
+    options = FitOptions(simulation=SimOptions(**meta["simulation"]), n_surface=80, restarts=0, alternations=0)
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=start, options=options)
     assert result.success, result.message
     for name in ("k", "mu_s_high", "front_mu_s_high"):

@@ -130,7 +130,8 @@ def _run(args: argparse.Namespace) -> int:
         written.append("results.mcap")
     for name in free:
         low, high = result.ci95[name]
-        note = "" if result.identifiable[name] else "  (not identifiable from these data)"
+        why = result.not_identifiable_because.get(name)
+        note = f"  (not identifiable: {why})" if why else ""
         print(f"{name:>16s} = {result.values[name]:.5g}   95% CI [{low:.5g}, {high:.5g}]{note}")
     print(f"residual RMS {result.residual_rms_m * 1e3:.3f} mm (noise {result.noise_sigma_m * 1e3:.3f} mm), "
           f"time offset {result.time_offset_s:+.4f} s, {result.n_segments} segments, "

@@ -27,13 +27,20 @@ accumulate over the strides. So:
    :func:`~wormtrack.simulate.simulate_batch`, all segments in a few calls.
 4. **Local stage**: CMA-ES, which copes with the discontinuities stick/slip events
    put in the cost, then a :func:`scipy.optimize.least_squares` polish (robust
-   ``soft_l1`` loss scaled to the noise, batched central differences).
-5. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum, widened where a sandwich
-   estimate clustered by segment is larger, and by every evaluated point (CMA-ES
-   population, cost scans) within the 95 % likelihood-ratio threshold. A
-   parameter is flagged not identifiable when its interval is wide
-   (``max_rel_ci``), reaches a bound, is undefined (null space of the Jacobian) or
-   the model does not fit (residual RMS over ``max_misfit`` noise deviations).
+   ``soft_l1`` loss scaled to the noise, batched central differences) of the
+   parameters and every rest position jointly; with the rests fitted, another
+   round of CMA-ES and polish (``alternations``) looks for the joint optimum.
+5. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly), widened
+   where a sandwich estimate clustered by segment or a quadratic response surface
+   is larger, multiplied by ``FitOptions.ci_scale`` (calibrated by a simulation
+   study, see :class:`~wormtrack.fit.FitOptions`: the curvature alone is too narrow
+   on stick/slip data), then widened by every evaluated point within the 95 %
+   likelihood-ratio threshold.
+6. **Identifiable** means "use the value as a measurement": the model explains
+   the data, the interval is defined, reaches no bound, is at most ±10 %
+   (``max_rel_ci``) of the value and the parameter is not correlated beyond
+   ``max_abs_correlation`` with another. Otherwise ``not_identifiable_because``
+   says which rule failed; read the interval, not the value.
 
 Modules: :mod:`~wormtrack.fit.core` (fit_model, FitOptions, FitResult),
 :mod:`~wormtrack.fit.io` (load_trajectory, load_actuation, sample_trajectory),

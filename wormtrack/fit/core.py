@@ -66,7 +66,13 @@ class FitOptions:
         Best global candidates refined by the local stage.
     restarts : int
         CMA-ES restarts from the optimum with twice the first step, looking for a
-        second mode of the likelihood.
+        second mode of the likelihood, before the rests are fitted.
+    alternations : int
+        Rounds of CMA-ES (twice the first step) and least-squares polish after
+        the rests have been fitted jointly with the parameters: with the rests
+        moved, the cost's valleys move too, and the first optimum (found with
+        the rests at their noisy measured positions) is often not the joint one.
+        A round is kept only if it lowers the cost.
     cma_population, cma_generations, cma_sigma, cma_tol
         The local CMA-ES: candidates per generation, most generations, first step
         (0.1 = 10 % in every parameter) and the step at which it stops.
@@ -92,8 +98,15 @@ class FitOptions:
     min_segments : int
         Fewest movement phases between rests; fewer cannot identify friction.
     max_rel_ci : float
-        Relative half-width of the 95 % interval above which a parameter is
-        flagged not identifiable.
+        Largest relative half-width of the 95 % interval, ``max(hi - v, v - lo) / v``,
+        of a parameter flagged identifiable. The default, 0.10, is the loosest
+        accuracy issue 6 asks for (mu_s_low within 10 %): a flagged parameter
+        whose interval covers the truth is within 10 % of it.
+    max_abs_correlation : float
+        A parameter whose correlation with another free parameter exceeds this in
+        magnitude is flagged not identifiable: the data then pin down a
+        combination of the two, the cost is a long thin valley and its curvature
+        (the basis of the interval) is not to be trusted; fix one of the pair.
     max_misfit : float
         Residual RMS over the measured noise above which the model is taken not
         to explain the data: then no parameter is flagged identifiable.
@@ -111,20 +124,11 @@ class FitOptions:
         the covariance. Stick/slip events make the cost rugged on the scale of a
         per cent; the fitted quadratic averages over them where the Jacobian
         would not (0 points: Jacobian only).
-    jackknife_groups, jackknife_generations : int
-        Delete-a-group jackknife over segments (0: none): the segments are dealt into
-        this many groups, the fit is repeated without each group (CMA-ES from the
-        optimum for this many generations) and the spread of the repeats, with
-        Student's t, bounds the interval from below. On simulated experiments the
-        curvature alone gave intervals two to five times too narrow: stick/slip
-        events put jumps in the cost, so the optimum found wanders more than the
-        curvature says.
     ci_scale : float
-        Factor applied to the half-widths from the curvature and the jackknife,
-        before the likelihood-ratio and scan widening. On simulated table-1
-        experiments (30 s, 0.2 mm noise, 30 fps) the errors of k, mu_s_high and
-        mu_s_low reached 2.5-3 standard deviations of that estimate (5 of the
-        curvature alone): the plain intervals would be confidently wrong.
+        Factor applied to the curvature half-widths ``1.96 sigma`` before the
+        likelihood-ratio and scan widening. See the Notes: the curvature alone
+        gives intervals that are too narrow on stick/slip data, and this factor
+        is calibrated by a simulation study, not derived from the data at hand.
     relaxed_start : bool
         The first rest shows the relaxed robot: the extension offset is then
         known to the precision of that rest's positions (a Gaussian prior);
@@ -142,6 +146,7 @@ class FitOptions:
     search_span: float = 3.0
     n_refine: int = 2
     restarts: int = 1
+    alternations: int = 1
     cma_population: int = 24
     cma_generations: int = 60
     cma_sigma: float = 0.1
@@ -158,13 +163,12 @@ class FitOptions:
     min_rest_s: float = 0.2
     rest_speed_m_s: float | None = None
     min_segments: int = 4
-    max_rel_ci: float = 0.25
+    max_rel_ci: float = 0.10
+    max_abs_correlation: float = 0.99
     max_misfit: float = 3.0
     min_noise_m: float = 5e-5
     n_scan: int = 15
     n_surface: int = 160
-    jackknife_groups: int = 5
-    jackknife_generations: int = 15
     ci_scale: float = 2.5
     surface_rounds: int = 3
     relaxed_start: bool = True
@@ -206,9 +210,9 @@ class FitOptions:
                 None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
                 None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
                 None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
-                None if self.jackknife_groups == 0 or self.jackknife_groups >= 3
-                else f"jackknife_groups must be 0 or >= 3, got {self.jackknife_groups}",
-                None if self.jackknife_generations >= 1 else "jackknife_generations must be >= 1",
+                None if self.alternations >= 0 else f"alternations must be >= 0, got {self.alternations}",
+                None if 0 < self.max_abs_correlation <= 1
+                else f"max_abs_correlation must lie in (0, 1], got {self.max_abs_correlation}",
                 None if self.ci_scale >= 1 else f"ci_scale must be >= 1, got {self.ci_scale}",
                 None if self.max_runs_per_call >= 1 else "max_runs_per_call must be >= 1",
                 None if isinstance(self.simulation, SimOptions) else "simulation must be SimOptions",
@@ -230,9 +234,17 @@ class FitResult:
     ci95 : dict
         95 % confidence interval ``(low, high)`` of each estimate.
     identifiable : dict
-        False where the data do not pin the parameter down (wide or undefined
-        interval, one that reaches a bound, or a model that does not fit): read
-        the interval, not the value.
+        True when the value can be used as a measurement: the model explains the
+        data (residual RMS within ``max_misfit`` noise deviations), the interval
+        is defined, does not reach a search bound, its relative half-width
+        ``max(hi - v, v - lo) / v`` is at most ``options.max_rel_ci`` (10 %), and
+        the parameter's correlation with every other free one is at most
+        ``options.max_abs_correlation`` in magnitude. False: read the interval,
+        not the value, and see ``not_identifiable_because``.
+    not_identifiable_because : dict
+        For each parameter flagged not identifiable, the first rule it failed, in
+        words (what to do: a longer record, fixing a correlated parameter, wider
+        bounds).
     correlation, cov : ndarray (p, p)
         Correlation and covariance of the estimates (SI units; ``inf`` for a
         parameter whose variance is undefined).
@@ -267,12 +279,21 @@ class FitResult:
         The trajectory fitted, ``t_s, back_x_m, front_x_m``.
     segments : DataFrame
         ``segment, t_start_s, t_end_s, back_x0_m, front_x0_m, rms_m``.
+    interval_parts : dict
+        Diagnostics of the interval, in the log-parameter coordinates searched
+        (``names``: the free parameters, then the offsets estimated): ``z`` the
+        estimate, ``sigma_jacobian``, ``sigma_joint`` (rests fitted too),
+        ``sigma_surface`` (response surface, if fitted) and their maximum
+        ``sigma``, ``lr_range`` (extent of the points within the likelihood-ratio
+        threshold), ``ci``, ``s2``, ``cost``, and ``stages`` (name, elapsed s,
+        simulations so far) of the fit.
     """
 
     free: tuple[str, ...]
     values: dict[str, float]
     ci95: dict[str, tuple[float, float]]
     identifiable: dict[str, bool]
+    not_identifiable_because: dict[str, str]
     correlation: np.ndarray
     cov: np.ndarray
     params: RobotParams
@@ -289,6 +310,7 @@ class FitResult:
     simulated: pd.DataFrame = field(repr=False)
     measured: pd.DataFrame = field(repr=False)
     segments: pd.DataFrame = field(repr=False)
+    interval_parts: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the body of ``fit.json``, provenance aside)."""
@@ -296,6 +318,7 @@ class FitResult:
             "values": dict(self.values),
             "ci95": {k: [float(lo), float(hi)] for k, (lo, hi) in self.ci95.items()},
             "identifiable": {k: bool(v) for k, v in self.identifiable.items()},
+            "not_identifiable_because": dict(self.not_identifiable_because),
             "correlation": {"names": list(self.free), "matrix": np.asarray(self.correlation).tolist()},
             "cov": {"names": list(self.free), "matrix": np.asarray(self.cov).tolist()},
             "residual_rms_m": self.residual_rms_m,
@@ -452,6 +475,29 @@ def _uncertainty(res: np.ndarray, jac: np.ndarray, valid: np.ndarray, cluster: n
     corr[:, undefined] = np.nan
     np.fill_diagonal(corr, 1.0)
     return {"sigma": sigma, "corr": corr, "s2": s2, "cov": cov, "undefined": undefined}
+
+
+def _why_not_identifiable(j: int, free: tuple[str, ...], values: Mapping[str, float],
+                          ci95: Mapping[str, tuple[float, float]], sigma_log: float, log_bounds: tuple[float, float],
+                          log_ci: tuple[float, float], corr: np.ndarray, fits: bool, options: FitOptions) -> str:
+    """Why parameter ``j`` is not identifiable, or "" if it is (the rule of :attr:`FitResult.identifiable`)."""
+    name = free[j]
+    if not fits:
+        return "the model does not explain the data"
+    if not np.isfinite(sigma_log):
+        return "the data do not constrain it (flat direction of the cost)"
+    if log_ci[0] <= log_bounds[0] + 1e-9 or log_ci[1] >= log_bounds[1] - 1e-9:
+        return "its interval reaches a search bound"
+    value, (low, high) = values[name], ci95[name]
+    rel = max(high - value, value - low) / value
+    if not rel <= options.max_rel_ci:
+        return f"95 % interval -{100 * (1 - low / value):.1f} %/+{100 * (high / value - 1):.1f} %, wider than " \
+               f"+-{100 * options.max_rel_ci:g} %"
+    row = np.where(np.arange(len(free)) == j, 0.0, np.abs(np.nan_to_num(corr[j], nan=0.0)))
+    if row.size and row.max() > options.max_abs_correlation:
+        other = int(np.argmax(row))
+        return f"correlation {corr[j, other]:+.3f} with {free[other]}: the data pin down a combination; fix one"
+    return ""
 
 
 def _quadratic_features(u: np.ndarray) -> np.ndarray:
@@ -732,6 +778,12 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         z[mask] = u
         return z, cost
 
+    stages: list[tuple[str, float, int]] = []
+
+    def mark(stage: str) -> None:
+        stages.append((stage, time.perf_counter() - started, int(problem.n_simulations)))
+
+    mark("setup")
     # ---- global stage: Latin hypercube of the physical parameters around the start, batched
     span = math.log(options.search_span)
     box_lo = np.maximum(log_lo, log_start - span)
@@ -746,6 +798,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         if all(np.max(np.abs(candidates[i, :n_free] - p[:n_free]) / (box_hi - box_lo + 1e-12)) > 0.05 for p in picks):
             picks.append(candidates[i])
 
+    mark("global")
     # ---- local stage: CMA-ES on the physical parameters (offsets held), then on everything, then a polish
     physical = np.zeros(n_free + 2, dtype=bool)
     physical[:n_free] = True
@@ -760,16 +813,18 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         if cost_r < best_cost:
             z_best, best_cost = z_r, cost_r
 
+    mark("local")
     # ---- joint polish: parameters and every rest position (errors in the starts are errors too)
     n_seg = problem.n_seg
     k_act = int(active.sum())
     seg_rows = np.append(problem.segment_of_residual(), 0)  # the prior row belongs to the first rest
-    pos0 = problem.x0[:, :2].copy()
     relax["sd"] = min(e0_sd, noise * 1e-2)
     h_pos = options.extension_step_m
 
+    base_z = {"z": z_best}
+
     def unpack(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z = z_best.copy()
+        z = base_z["z"].copy()
         z[active] = v[:k_act]
         return z, v[k_act:].reshape(n_seg, 2)
 
@@ -804,28 +859,46 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         z, pos = unpack(np.asarray(v, dtype=float))
         return residual_batch([z], [pos])[0]
 
-    v0 = np.concatenate([z_best[active], pos0.ravel()])
     v_lo = np.concatenate([z_lo[active], np.full(2 * n_seg, -np.inf)])
     v_hi = np.concatenate([z_hi[active], np.full(2 * n_seg, np.inf)])
-    v_best = v0
-    cost_v0 = float(robust_cost(fun_joint(v0)[None, :])[0])
-    if options.max_nfev:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            polished = scipy.optimize.least_squares(
-                fun_joint, v0, jac=jac_joint, bounds=(v_lo, v_hi), method="trf", loss=options.loss, f_scale=f_scale,
-                max_nfev=options.max_nfev, x_scale=np.concatenate([steps[active] / options.fd_step,
-                                                                   np.full(2 * n_seg, 1e-4)]),
-                xtol=1e-6, ftol=1e-9, gtol=1e-9,
-            )
-        if float(robust_cost(fun_joint(polished.x)[None, :])[0]) < cost_v0:
-            v_best = polished.x
-    res_joint = fun_joint(v_best)
-    joint_stats = _uncertainty(res_joint, jac_joint(v_best), valid_all, cluster, options.loss, f_scale)
-    z_best, pos_best = unpack(v_best)
-    # From here on the segments start from the fitted rests.
-    problem.x0[:, :2] = pos_best
-    problem.clear_cache()
+
+    def polish(z: np.ndarray, max_nfev: int = options.max_nfev) -> tuple[np.ndarray, float]:
+        """Least-squares polish of z and of the rests; the segments then start from the fitted rests."""
+        base_z["z"] = z
+        v0 = np.concatenate([z[active], problem.x0[:, :2].ravel()])
+        v_best = v0
+        cost_v0 = float(robust_cost(fun_joint(v0)[None, :])[0])
+        if max_nfev:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                polished = scipy.optimize.least_squares(
+                    fun_joint, v0, jac=jac_joint, bounds=(v_lo, v_hi), method="trf", loss=options.loss,
+                    f_scale=f_scale, max_nfev=max_nfev,
+                    x_scale=np.concatenate([steps[active] / options.fd_step, np.full(2 * n_seg, 1e-4)]),
+                    xtol=1e-6, ftol=1e-9, gtol=1e-9,
+                )
+            if float(robust_cost(fun_joint(polished.x)[None, :])[0]) < cost_v0:
+                v_best = polished.x
+        z_new, pos_new = unpack(v_best)
+        problem.x0[:, :2] = pos_new
+        problem.clear_cache()
+        return z_new, float(robust_cost(fun_joint(v_best)[None, :])[0])
+
+    z_best, best_cost = polish(z_best)
+    # With the rests fitted the cost's valleys move: search the parameters again from there.
+    for round_ in range(options.alternations):
+        z_r, _ = cma_on(physical, z_best, 2 * options.cma_sigma, seed_shift=60 + round_)
+        saved = problem.x0[:, :2].copy()
+        z_r, cost_r = polish(z_r)
+        if cost_r < best_cost:
+            z_best, best_cost = z_r, cost_r
+        else:
+            problem.x0[:, :2] = saved
+            problem.clear_cache()
+    base_z["z"] = z_best
+    joint_stats = _uncertainty(fun_joint(np.concatenate([z_best[active], problem.x0[:, :2].ravel()])),
+                               jac_joint(np.concatenate([z_best[active], problem.x0[:, :2].ravel()])),
+                               valid_all, cluster, options.loss, f_scale)
     evaluated.clear()
     best_cost = float(cost_of([z_best])[0])
 
@@ -842,6 +915,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     def jac_full(z: np.ndarray) -> np.ndarray:
         return jac_joint(np.concatenate([z[active], problem.x0[:, :2].ravel()]))[:, :k_act]
 
+    mark("polish")
     # ---- scans through the optimum (a lower cost restarts the local stage once)
     scans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     if options.n_scan:
@@ -857,12 +931,16 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             if cost_new < best_cost:
                 z_best, best_cost = z_new, cost_new
 
+    mark("scans")
     # ---- uncertainty: Jacobian (with a clustered sandwich), response surface, every point under the threshold
     res = fun_full(z_best)
     stats = _uncertainty(res, jac_full(z_best), valid_all, cluster, options.loss, f_scale)
     s2 = stats["s2"]
     # The joint Jacobian carries the uncertainty of the rest positions into the parameters.
     sigma = np.maximum(stats["sigma"], joint_stats["sigma"][:k_act])
+    active_names = [name for name, a in zip(list(free) + ["time_offset_s", "extension_offset_m"], active) if a]
+    parts: dict[str, Any] = {"names": active_names, "sigma_jacobian": stats["sigma"].copy(),
+                             "sigma_joint": joint_stats["sigma"][:k_act].copy()}
     corr_active = joint_stats["corr"][:k_act, :k_act]
     if options.n_surface:
         cov0 = np.where(np.isfinite(stats["cov"]), stats["cov"], 0.0)
@@ -883,34 +961,15 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             cov_rs = surface["cov"]
             sigma_rs = np.sqrt(np.where(np.isfinite(np.diag(cov_rs)), np.maximum(np.diag(cov_rs), 0.0), np.inf))
             sigma = np.maximum(np.maximum(stats["sigma"], joint_stats["sigma"][:k_act]), sigma_rs)
+            parts["sigma_surface"] = sigma_rs.copy()
             with np.errstate(invalid="ignore"):
                 corr_rs = cov_rs / np.outer(sigma_rs, sigma_rs)
             corr_active = np.clip(np.where(np.isfinite(corr_rs), corr_rs, np.nan), -1.0, 1.0)
             np.fill_diagonal(corr_active, 1.0)
+    mark("surface")
     z_act = z_best[active]
-    half = 1.96 * sigma
-    groups = min(options.jackknife_groups, problem.n_seg)
-    if groups >= 3:
-        row_group = np.append(problem.segment_of_residual() % groups, -1)  # the prior row stays in every replicate
-        replicates = []
-        for g in range(groups):
-            keep = row_group != g
-
-            def cost_without(us: Sequence[np.ndarray], keep=keep) -> np.ndarray:
-                zs = np.tile(z_best, (len(us), 1))
-                zs[:, active] = np.asarray(us, dtype=float)
-                return robust_cost(residual_batch(zs)[:, keep])
-
-            # Steps at the scale of the curvature interval: the cost is far sharper in k than in friction.
-            jk_scale = np.where(np.isfinite(sigma) & (sigma > 0), sigma, steps[active])
-            u, _, _ = cma_es(cost_without, z_act, jk_scale, z_lo[active], z_hi[active],
-                             population=options.cma_population, generations=options.jackknife_generations,
-                             sigma0=1.0, tol=1e-3, seed=options.seed + 10 + g)
-            replicates.append(u)
-        replicates = np.array(replicates)
-        sd_jack = np.sqrt((groups - 1) / groups * ((replicates - replicates.mean(axis=0)) ** 2).sum(axis=0))
-        half = np.maximum(half, scipy.stats.t.ppf(0.975, groups - 1) * sd_jack)
-    half = half * options.ci_scale
+    parts.update(stages=stages, s2=s2, cost=float(robust_cost(res[None, :])[0]), z=z_act.copy(), sigma=sigma.copy())
+    half = 1.96 * options.ci_scale * sigma
     ci = np.column_stack([z_act - half, z_act + half])
     # The cost is not quadratic where stick/slip events switch: every point evaluated within the
     # 95 % likelihood-ratio threshold of the best one widens the interval.
@@ -919,6 +978,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     chi2 = 2 * all_costs / s2
     threshold = float(chi2.min()) + _CHI2_95_1DOF
     inside = all_points[chi2 <= threshold][:, active]
+    parts["lr_range"] = (inside.min(axis=0), inside.max(axis=0)) if inside.size else None
     if inside.size:
         ci[:, 0] = np.minimum(ci[:, 0], inside.min(axis=0))
         ci[:, 1] = np.maximum(ci[:, 1], inside.max(axis=0))
@@ -933,6 +993,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         if ok[-1] and grid[-1] < z_hi[j]:
             ci[k, 1] = np.inf
     ci = np.column_stack([np.maximum(ci[:, 0], z_lo[active]), np.minimum(ci[:, 1], z_hi[active])])
+    parts["ci"] = ci.copy()
 
     # ---- results
     z_all = z_best
@@ -946,16 +1007,14 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     fits = rms <= options.max_misfit * noise
     values = {name: float(v) for name, v in zip(free, theta)}
     ci95 = {name: (float(np.exp(ci_all[j, 0])), float(np.exp(ci_all[j, 1]))) for j, name in enumerate(free)}
-    identifiable = {}
-    for j, name in enumerate(free):
-        half = max(ci_all[j, 1] - z_all[j], z_all[j] - ci_all[j, 0])
-        at_bound = ci_all[j, 0] <= log_lo[j] + 1e-9 or ci_all[j, 1] >= log_hi[j] - 1e-9
-        identifiable[name] = bool(fits and np.isfinite(sigma_all[j]) and not at_bound
-                                  and math.expm1(half) <= options.max_rel_ci)
     corr_active = stats["corr"]
     corr = np.full((z_all.size, z_all.size), np.nan)
     corr[np.ix_(active, active)] = corr_active
     corr = corr[:n_free, :n_free]
+    reasons = {name: _why_not_identifiable(j, free, values, ci95, sigma_all[j], (log_lo[j], log_hi[j]),
+                                           (ci_all[j, 0], ci_all[j, 1]), corr, fits, options)
+               for j, name in enumerate(free)}
+    identifiable = {name: not why for name, why in reasons.items()}
     # Covariance in SI units from the log-parameter one (d theta = theta d log theta).
     sd = theta * sigma_all[:n_free]
     with np.errstate(invalid="ignore"):
@@ -976,12 +1035,12 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         "front_x0_m": problem.x0[:, 1] + origin[1],
         "rms_m": [float(np.sqrt(np.mean(res[(seg_res == j) & problem.valid] ** 2))) for j in range(problem.n_seg)],
     })
-    weak = [name for name, ok in identifiable.items() if not ok]
+    weak = [f"{name} ({why})" for name, why in reasons.items() if why]
     if not fits:
         message = (f"the model does not explain the data: residual RMS {rms * 1e3:.3f} mm is more than "
                    f"{options.max_misfit:g} times the noise ({noise * 1e3:.3f} mm); no parameter is identifiable")
     elif weak:
-        message = f"converged; not identifiable from these data: {', '.join(weak)} (read their ci95)"
+        message = f"converged; not identifiable from these data: {'; '.join(weak)} (read their ci95)"
     else:
         message = "converged"
     return FitResult(
@@ -989,6 +1048,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         values=values,
         ci95=ci95,
         identifiable=identifiable,
+        not_identifiable_because={name: why for name, why in reasons.items() if why},
         correlation=corr,
         cov=cov,
         params=params,
@@ -1005,4 +1065,5 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         simulated=simulated,
         measured=table.copy(),
         segments=segments,
+        interval_parts=parts,
     )

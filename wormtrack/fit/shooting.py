@@ -25,6 +25,30 @@ REJECTED_RESIDUAL_M = 1.0
 """Residual given to every sample of a parameter set the model rejects (invalid RobotParams)."""
 
 
+def _band_extremes(band_fa: np.ndarray, band_inf: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """Largest and smallest force of each segment's band in each on/off anchor state.
+
+    Returns ``(fa_max, fa_min, inf1, inf2)``, each (S, 4) over the four states (NaN
+    where a state does not occur), or None when an anchor is partly inflated
+    somewhere in a band (then the band is computed step by step).
+    """
+    live = np.isfinite(band_fa)
+    inf = band_inf[live]
+    if not np.all((inf == 0.0) | (inf == 1.0)):
+        return None
+    states = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]])
+    fa_max = np.full((band_fa.shape[0], 4), np.nan)
+    fa_min = np.full((band_fa.shape[0], 4), np.nan)
+    for c, (a, b) in enumerate(states):
+        member = live & (band_inf[:, :, 0] == a) & (band_inf[:, :, 1] == b)
+        seen = member.any(axis=1)
+        fa_max[seen, c] = np.where(member, band_fa, -np.inf).max(axis=1)[seen]
+        fa_min[seen, c] = np.where(member, band_fa, np.inf).min(axis=1)[seen]
+    inf1 = np.broadcast_to(states[:, 0], fa_max.shape)
+    inf2 = np.broadcast_to(states[:, 1], fa_max.shape)
+    return fa_max, fa_min, inf1, inf2
+
+
 class ShootingProblem:
     """The segments of one record and their simulation for many parameter sets at once.
 
@@ -113,15 +137,20 @@ class ShootingProblem:
         cached = self._stacks.get(key)
         if cached is None:
             parts = [self._window(j, int(s)) for j, s in enumerate(starts)]
-            cached = ([p[0] for p in parts], np.stack([p[1] for p in parts]), np.stack([p[2] for p in parts]))
+            band_fa, band_inf = np.stack([p[1] for p in parts]), np.stack([p[2] for p in parts])
+            cached = ([p[0] for p in parts], band_fa, band_inf, _band_extremes(band_fa, band_inf))
             if len(self._stacks) > 256:
                 self._stacks.clear()
             self._stacks[key] = cached
         return cached
 
     def _starts(self, params: RobotParams, band_fa: np.ndarray, band_inf: np.ndarray, e0: float,
-                positions: np.ndarray | None = None) -> np.ndarray:
-        """Starting states of every segment for one candidate, moved into its stick band."""
+                positions: np.ndarray | None = None, extremes: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+        """Starting states of every segment for one candidate, moved into its stick band.
+
+        ``extremes`` (from :func:`_band_extremes`, for on/off anchors) gives the same
+        band from the extreme forces of each anchor state instead of every step.
+        """
         x0 = self.x0.copy()
         if positions is not None:
             x0[:, :2] = positions
@@ -130,13 +159,22 @@ class ShootingProblem:
         normal = params.normal_forces
         g_along = params.g * math.sin(params.incline_rad)
         g1, g2 = -params.m1 * g_along, -params.m2 * g_along
-        mu1 = mu_s[0, 0] + (mu_s[0, 1] - mu_s[0, 0]) * band_inf[:, :, 0]
-        mu2 = mu_s[1, 0] + (mu_s[1, 1] - mu_s[1, 0]) * band_inf[:, :, 1]
+        if extremes is None:
+            mu1 = mu_s[0, 0] + (mu_s[0, 1] - mu_s[0, 0]) * band_inf[:, :, 0]
+            mu2 = mu_s[1, 0] + (mu_s[1, 1] - mu_s[1, 0]) * band_inf[:, :, 1]
         k = max(params.k, 1e-12)
         # fn1 = k e - fa + g1 and fn2 = -k e + fa + g2 (eq. 8 at rest) must stay within their static bands.
+        if extremes is not None:
+            # The bounds rise with fa at fixed friction, and rounding keeps that order, so the extreme
+            # over the steps of one anchor state is the bound at that state's extreme force: exact.
+            fa_max, fa_min, inf1, inf2 = extremes
+            mu1 = mu_s[0, 0] + (mu_s[0, 1] - mu_s[0, 0]) * inf1
+            mu2 = mu_s[1, 0] + (mu_s[1, 1] - mu_s[1, 0]) * inf2
+        else:
+            fa_max = fa_min = band_fa
         with np.errstate(invalid="ignore"):
-            lo = np.fmax((band_fa - g1 - mu1 * normal[0]) / k, (band_fa + g2 - mu2 * normal[1]) / k)
-            hi = np.fmin((band_fa - g1 + mu1 * normal[0]) / k, (band_fa + g2 + mu2 * normal[1]) / k)
+            lo = np.fmax((fa_max - g1 - mu1 * normal[0]) / k, (fa_max + g2 - mu2 * normal[1]) / k)
+            hi = np.fmin((fa_min - g1 + mu1 * normal[0]) / k, (fa_min + g2 + mu2 * normal[1]) / k)
         lo = np.nanmax(lo, axis=1)
         hi = np.nanmin(hi, axis=1)
         ext = x0[:, 1] - x0[:, 0]
@@ -169,10 +207,10 @@ class ShootingProblem:
             for r in chunk:
                 offset = float(offsets[r])
                 first_steps = np.round((t_cut + offset - t0) / self.ts).astype(int)
-                seg_windows, band_fa, band_inf = self._all_windows(first_steps)
+                seg_windows, band_fa, band_inf, extremes = self._all_windows(first_steps)
                 windows += seg_windows
                 x0s.append(self._starts(params[r], band_fa, band_inf, float(ext_offsets[r]),
-                                        None if rest_positions is None else rest_positions[r]))
+                                        None if rest_positions is None else rest_positions[r], extremes))
                 pos = (t_idx + offset - t0) / self.ts - first_steps[self.seg_of]
                 il = np.clip(np.floor(pos).astype(int), 0, self.length - 2)
                 interp.append((il, pos - il))
