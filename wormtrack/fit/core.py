@@ -140,6 +140,23 @@ class FitOptions:
         within a step, so that it cannot skip over the ±vs band.
     seed : int
         Seed of the Latin hypercube and of CMA-ES.
+
+    Notes
+    -----
+    Calibration of ``ci_scale`` (``benchmarks/bench_fit.py --coverage``; table-1 gait,
+    0.2 mm noise, 30 fps, start 30 % off; 26 fits over three parameter sets, A: k 260,
+    c 1.8, mu_s_high 0.7, mu_s_low 0.16; B: 200, 1.3, 1.0, 0.13; C: 320, 1.0, 0.55,
+    0.2; 16 fits of 30 s and 10 of 60 s records). The error over the curvature
+    ``sigma`` had a median of 0.7-1.3 (30 s) and 1.3-3 (60 s), a 90th percentile of
+    2.3-6.5 (30 s), and a second optimum (k +0.5 %, mu_s_high -4.5 %, mu_s_low
+    -21 %, worse than the truth) was found in 1 of 10 long runs. With the default
+    2.5 the 95 % intervals covered the truth in 23/26 (k), 26/26 (c), 21/26
+    (mu_s_high) and 20/26 (mu_s_low) fits: below the nominal 95 %, because the
+    error is not proportional to the curvature. With ``max_rel_ci`` = 0.10, 3 of
+    the 104 estimates broke issue 6's rule (outside the tolerance yet flagged
+    identifiable), all in two 60 s runs of set A (mu_s_low -11.9 % and -21.5 %,
+    mu_s_high -4.5 %). The intervals are therefore a calibrated guide, not exact
+    95 % intervals.
     """
 
     n_global: int = 256
