@@ -171,6 +171,37 @@ def test_edges_survive_h264_chroma_subsampling(rng, tmp_path):
     assert np.sqrt(np.mean(centroid**2)) < 0.05
 
 
+def test_edges_against_several_backgrounds(rng, tmp_path):
+    """A casing-like block between a grey shadow (left), a dark cap (top) and a white
+    body (right), stepped by sub-pixel amounts through H.264: each edge is unmixed
+    against the background next to it (measured: 0.07 px RMSE, 0.16 px worst). With
+    one median colour for the whole ring, as before, the rear edge was off by up to
+    1.2 px (RMSE 0.66 px)."""
+    shape = (120, 200)
+    yellow = ColorModel.parse("yellow")
+    truths, images = [], []
+    for k in range(12):
+        x0 = 60.0 + 0.37 * k + rng.uniform(-0.1, 0.1)
+        x1 = x0 + 52.6
+        image = np.empty((*shape, 3))
+        image[:] = (150.0, 150.0, 148.0)  # the shadow behind the robot
+        image = _paint(image, _rect_coverage(shape, x1, 200.0, 0.0, 120.0), np.array([212.0, 218.0, 214.0]))  # body
+        image = _paint(image, _rect_coverage(shape, x0 - 20.0, x1 + 20.0, 72.0, 120.0), np.array([206.0, 214.0, 215.0]))  # board
+        image = _paint(image, _rect_coverage(shape, x0 + 1.0, x1 - 1.0, 14.0, 26.0), np.array([52.0, 50.0, 48.0]))  # cap
+        image = _paint(image, _rect_coverage(shape, x0, x1, 26.0, 72.0), YELLOW)
+        images.append(_to_u8(image + rng.normal(0, 1.0, image.shape)))
+        truths.append((x0, x1))
+    path = write_video(tmp_path / "casing.mp4", images, fps=10, crf=18)
+    errors = []
+    for (x0, x1), frame in zip(truths, iter_frames(path)):
+        blob = max(detect_blobs(frame.image, yellow), key=lambda b: b.area_px)
+        extent = blob_extent(blob, (1.0, 0.0))
+        errors += [extent.lo_px - x0, extent.hi_px - x1]
+    errors = np.array(errors)
+    print("edge errors vs exact (px): RMSE %.3f, max %.3f" % (np.sqrt(np.mean(errors**2)), np.abs(errors).max()))
+    assert np.sqrt(np.mean(errors**2)) < 0.1 and np.abs(errors).max() < 0.25, errors
+
+
 def test_extent_along_a_rolled_axis(rng):
     yellow = ColorModel.parse("yellow")
     shape = (150, 200)

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import cv2
+import numba
 import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
@@ -386,13 +387,19 @@ def _disk(radius: int) -> np.ndarray:
 def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exclude: np.ndarray | None = None) -> np.ndarray:
     """A soft mask that is linear in colour, from a patch and a hard mask of one target.
 
-    The target's colour ``c_t`` is the median over the hard mask's interior, the
-    background's ``c_b`` the median over a ring just outside the soft mask's support;
-    each pixel ``p`` weighs ``clip((p - c_b)·(c_t - c_b) / |c_t - c_b|², 0, 1)``. A
-    pixel that mixes target and background in proportion ``a`` (optical blur,
-    anti-aliasing, chroma subsampling) thus weighs ``a``, and sums of weights measure
-    areas and edge positions to a small fraction of a pixel. HSV saturation would not:
-    it is not linear in the mixture.
+    The target's colour ``c_t`` is the median over the hard mask's interior. Each pixel
+    ``p`` of the support is unmixed against the background *around it*: ``b`` is the
+    mean colour of the background ring (1-3 pixels outside the support) in a box of
+    about 10 pixels around ``p``, and ``p`` weighs
+    ``clip((p - b)·(c_t - b) / |c_t - b|², 0, 1)``. A pixel that mixes target and
+    background in proportion ``a`` (optical or motion blur, anti-aliasing, chroma
+    subsampling) thus weighs ``a``, and sums of weights measure areas and edge
+    positions to a small fraction of a pixel. HSV saturation would not: it is not
+    linear in the mixture. Nor would one background colour for the whole ring when
+    the target stands against several (a casing between a shadow, a dark cap and a
+    white body): the ring's median then jumps between them from frame to frame, and
+    the edges with it. Where no ring pixel is near, or the local background has no
+    contrast with the target, the ring's median colour is used.
 
     Parameters
     ----------
@@ -412,9 +419,9 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
         ``(h, w)`` float32 weights in [0, 1].
     """
     core8 = core.view(np.uint8) if core.dtype == np.bool_ else core.astype(np.uint8)
+    core = core8.view(bool)
     # The support is a disc (a square would reach margin·√2 into the corners and take
-    # in more of the surroundings); the ring beyond only feeds a median, so three cheap
-    # 3x3 dilations do.
+    # in more of the surroundings); the ring beyond is three cheap 3x3 dilations.
     support8 = cv2.dilate(core8, _disk(margin_px))
     outer = cv2.dilate(support8, _SQUARE3, iterations=3).view(bool)
     support = support8.view(bool)
@@ -430,18 +437,109 @@ def soft_weights(patch: np.ndarray, core: np.ndarray, *, margin_px: int = 3, exc
     c_t = _median_colour(patch, interior)
     c_b = _median_colour(patch, ring)
     d = c_t - c_b
-    dd = float(d @ d)
-    if dd < 100.0:  # target and background within ~10 grey levels: no contrast to use
+    if float(d @ d) < 100.0:  # target and background within ~10 grey levels: no contrast to use
         return core.astype(np.float32)
-    g = d / dd
-    # w = (p - c_b)·g as one affine colour transform (OpenCV, no temporaries).
-    transform = np.array([[g[0], g[1], g[2], -float(c_b @ g)]], np.float32)
-    weights = cv2.transform(patch.astype(np.float32), transform)
-    if weights.ndim == 3:
-        weights = weights[..., 0]
-    np.clip(weights, 0.0, 1.0, out=weights)
-    weights[~support] = 0.0
+    if patch.dtype != np.uint8 or not patch.flags.c_contiguous:
+        patch = np.ascontiguousarray(patch, dtype=np.uint8)
+    weights = np.empty(core.shape, np.float32)
+    # Cells of 2x2 pixels, the ring's mean over the 5x5 cells around each: a box of 10
+    # pixels reaches the ring from the support and from the hard mask's edge pixels,
+    # while staying on one side of the target (a larger box mixes in more of the
+    # neighbouring sides' ring at corners).
+    _unmix(patch, support, ring, c_t, c_b, 2, weights)
     return weights
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_means(patch, mask, reach):  # pragma: no cover - compiled
+    """Mean colour of the masked pixels around each 2x2 cell of the patch.
+
+    ``means[cy, cx, :3]`` is the mean over the masked pixels of the cells within
+    ``reach`` cells (a box of ``2 * (2 * reach + 1)`` pixels), ``means[cy, cx, 3]`` their
+    count. Cells of 2x2 pixels make it four times cheaper than per pixel, and a local
+    background averaged over a dozen pixels does not need finer steps.
+    """
+    h, w = mask.shape
+    ch = (h + 1) // 2
+    cw = (w + 1) // 2
+    sums = np.zeros((ch + 1, cw + 1, 4), np.int32)
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x]:
+                cy = y // 2 + 1
+                cx = x // 2 + 1
+                sums[cy, cx, 0] += patch[y, x, 0]
+                sums[cy, cx, 1] += patch[y, x, 1]
+                sums[cy, cx, 2] += patch[y, x, 2]
+                sums[cy, cx, 3] += 1
+    for cy in range(1, ch + 1):
+        for c in range(4):
+            run = 0
+            for cx in range(1, cw + 1):
+                run += sums[cy, cx, c]
+                sums[cy, cx, c] = sums[cy - 1, cx, c] + run
+    means = np.zeros((ch, cw, 4), np.float32)
+    for cy in range(ch):
+        ya = max(0, cy - reach)
+        yb = min(ch, cy + reach + 1)
+        for cx in range(cw):
+            xa = max(0, cx - reach)
+            xb = min(cw, cx + reach + 1)
+            n = sums[yb, xb, 3] - sums[ya, xb, 3] - sums[yb, xa, 3] + sums[ya, xa, 3]
+            if n > 0:
+                for c in range(3):
+                    means[cy, cx, c] = (sums[yb, xb, c] - sums[ya, xb, c] - sums[yb, xa, c] + sums[ya, xa, c]) / n
+                means[cy, cx, 3] = n
+    return means
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix(patch, support, ring, c_t, c_b, reach, out):  # pragma: no cover - compiled
+    """Weights of the support pixels against their local background (see soft_weights)."""
+    local = _cell_means(patch, ring, reach)
+    ch, cw = local.shape[0], local.shape[1]
+    # Per cell, the weight is an affine function of the colour: w = p·g + k.
+    coef = np.empty((ch, cw, 4), np.float32)
+    d0 = c_t[0] - c_b[0]
+    d1 = c_t[1] - c_b[1]
+    d2 = c_t[2] - c_b[2]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    for cy in range(ch):
+        for cx in range(cw):
+            b0 = c_b[0]
+            b1 = c_b[1]
+            b2 = c_b[2]
+            e0 = d0
+            e1 = d1
+            e2 = d2
+            ee = dd
+            if local[cy, cx, 3] > 0:
+                f0 = c_t[0] - local[cy, cx, 0]
+                f1 = c_t[1] - local[cy, cx, 1]
+                f2 = c_t[2] - local[cy, cx, 2]
+                ff = f0 * f0 + f1 * f1 + f2 * f2
+                if ff >= 100.0:
+                    b0 = c_t[0] - f0
+                    b1 = c_t[1] - f1
+                    b2 = c_t[2] - f2
+                    e0 = f0
+                    e1 = f1
+                    e2 = f2
+                    ee = ff
+            coef[cy, cx, 0] = e0 / ee
+            coef[cy, cx, 1] = e1 / ee
+            coef[cy, cx, 2] = e2 / ee
+            coef[cy, cx, 3] = -(b0 * e0 + b1 * e1 + b2 * e2) / ee
+    h, w = support.shape
+    for y in range(h):
+        cy = y >> 1
+        for x in range(w):
+            if support[y, x]:
+                cx = x >> 1
+                v = patch[y, x, 0] * coef[cy, cx, 0] + patch[y, x, 1] * coef[cy, cx, 1] + patch[y, x, 2] * coef[cy, cx, 2] + coef[cy, cx, 3]
+                out[y, x] = min(max(v, 0.0), 1.0)
+            else:
+                out[y, x] = 0.0
 
 
 def _median_colour(patch: np.ndarray, where: np.ndarray, max_pixels: int = 200) -> np.ndarray:
