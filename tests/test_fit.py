@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -278,6 +279,22 @@ def test_fit_options_validation():
         FitOptions(offset_range_s=(1.0, -1.0))
     with pytest.raises(InputError, match="max_abs_correlation"):
         FitOptions(max_abs_correlation=1.5)
+    with pytest.raises(InputError, match="n_guard.*guard_step.*guard_nfev"):
+        FitOptions(n_guard=-1, guard_step=0.0, guard_nfev=0)
+
+
+def test_guard_optima_lie_inside_the_intervals(main_fit):
+    """Every second optimum of the guard as good as the fit (chi-square threshold) is inside the ci95."""
+    parts = main_fit.interval_parts
+    assert "guard" in [stage for stage, _, _ in parts["stages"]]
+    assert len(parts["alternatives"]) >= 1
+    for alt in parts["alternatives"]:
+        assert alt["delta_chi2"] >= 0  # a better one would have been adopted
+        if alt["delta_chi2"] <= parts["chi2_threshold_alternatives"]:
+            for name, z in zip(parts["names"], alt["z"]):
+                if name in main_fit.ci95:
+                    low, high = main_fit.ci95[name]
+                    assert low * (1 - 1e-9) <= math.exp(z) <= high * (1 + 1e-9), name
 
 
 def test_identifiable_rule():

@@ -73,6 +73,19 @@ class FitOptions:
         moved, the cost's valleys move too, and the first optimum (found with
         the rests at their noisy measured positions) is often not the joint one.
         A round is kept only if it lowers the cost.
+    n_guard, guard_step, guard_nfev
+        A guard against a second optimum, run once the fit has converged: up to
+        ``n_guard`` extra starts, each polished jointly with the rests (from the
+        measured rests, at most ``guard_nfev`` evaluations). The first three move
+        the optimum by +1, -1 and +2 times ``guard_step`` in log mu_s_low (and a
+        fifth of that in log mu_s_high), the trade that long records showed
+        between the two across a stick/slip barrier; the others are the next
+        distinct global candidates. A start that reaches a lower cost is
+        adopted; one within the 95 % chi-square threshold for the number of
+        estimated quantities (noise-scaled cost) that lies outside the interval
+        widens it to cover both optima with their intervals (the other's taken
+        as wide as this one's), and those parameters are flagged not
+        identifiable ("two optima fit equally well"). 0: no guard.
     cma_population, cma_generations, cma_sigma, cma_tol
         The local CMA-ES: candidates per generation, most generations, first step
         (0.1 = 10 % in every parameter) and the step at which it stops.
@@ -164,6 +177,9 @@ class FitOptions:
     n_refine: int = 2
     restarts: int = 1
     alternations: int = 1
+    n_guard: int = 3
+    guard_step: float = 0.1
+    guard_nfev: int = 60
     cma_population: int = 24
     cma_generations: int = 60
     cma_sigma: float = 0.1
@@ -227,6 +243,9 @@ class FitOptions:
                 None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
                 None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
                 None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
+                None if self.n_guard >= 0 else f"n_guard must be >= 0, got {self.n_guard}",
+                None if self.guard_step > 0 else f"guard_step must be positive, got {self.guard_step}",
+                None if self.guard_nfev >= 1 else f"guard_nfev must be >= 1, got {self.guard_nfev}",
                 None if self.alternations >= 0 else f"alternations must be >= 0, got {self.alternations}",
                 None if 0 < self.max_abs_correlation <= 1
                 else f"max_abs_correlation must lie in (0, 1], got {self.max_abs_correlation}",
@@ -302,8 +321,10 @@ class FitResult:
         estimate, ``sigma_jacobian``, ``sigma_joint`` (rests fitted too),
         ``sigma_surface`` (response surface, if fitted) and their maximum
         ``sigma``, ``lr_range`` (extent of the points within the likelihood-ratio
-        threshold), ``ci``, ``s2``, ``cost``, and ``stages`` (name, elapsed s,
-        simulations so far) of the fit.
+        threshold), ``ci``, ``s2``, ``cost``, ``alternatives`` (the other optima
+        of the guard, see ``FitOptions.n_guard``: ``z`` and ``delta_chi2`` over
+        this one) with ``chi2_threshold_alternatives``, and ``stages`` (name,
+        elapsed s, simulations so far) of the fit.
     """
 
     free: tuple[str, ...]
@@ -901,6 +922,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         problem.clear_cache()
         return z_new, float(robust_cost(fun_joint(v_best)[None, :])[0])
 
+    x0_measured = problem.x0[:, :2].copy()  # the guard searches from these, as the local stage did
     z_best, best_cost = polish(z_best)
     # With the rests fitted the cost's valleys move: search the parameters again from there.
     for round_ in range(options.alternations):
@@ -912,6 +934,52 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         else:
             problem.x0[:, :2] = saved
             problem.clear_cache()
+    # ---- guard against a second optimum. On long records a worse optimum can hold the search (issue 6:
+    # mu_s_low -21 % with a tight interval); a start that ends lower is adopted, one that ends
+    # statistically as low elsewhere widens the interval (below, once s2 is known).
+    alternatives: list[tuple[np.ndarray, float]] = []
+    if options.n_guard:
+        # The first starts move along the trade seen in long records (mu_s_low by +1, -1 and +2 guard_steps,
+        # mu_s_high by a fifth of that: the two and the rests trade across a stick/slip barrier, issue 6),
+        # the others are the next distinct global candidates.
+        trade = np.array([{"mu_s_low": 1.0, "mu_s_high": 0.2}.get(name, 0.0) for name in free])
+        extra: list[np.ndarray] = []
+        for multiple in (1.0, -1.0, 2.0)[:options.n_guard if trade.any() else 0]:
+            z_w = z_best.copy()
+            z_w[:n_free] = np.clip(z_best[:n_free] + multiple * options.guard_step * trade,
+                                   z_lo[:n_free], z_hi[:n_free])
+            extra.append(z_w)
+        for i in np.argsort(costs):
+            if len(extra) >= options.n_guard:
+                break
+            if all(np.max(np.abs(candidates[i, :n_free] - p[:n_free]) / (box_hi - box_lo + 1e-12)) > 0.05
+                   for p in picks + extra + [z_best]):
+                extra.append(candidates[i])
+        found: list[tuple[np.ndarray, float, np.ndarray]] = []
+        # The rests fitted to the optimum favour it (a start in the other basin, polished with them,
+        # slides back): each start is polished jointly from the measured rests, and joint optima compared.
+        x0_best = problem.x0[:, :2].copy()
+        problem.x0[:, :2] = x0_measured
+        problem.clear_cache()
+        for g, cand in enumerate(extra):
+            z_g = cand.copy()
+            z_g[~physical] = z_best[~physical]  # the offsets of the optimum: only the physical mode differs
+            # A joint polish from the measured rests: with the optimum's rests the other basin is hidden.
+            z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
+            found.append((z_g, cost_g, problem.x0[:, :2].copy()))
+            problem.x0[:, :2] = x0_measured
+            problem.clear_cache()
+        problem.x0[:, :2] = x0_best
+        problem.clear_cache()
+        if found:
+            z_g, cost_g, x0_g = min(found, key=lambda f: f[1])
+            if cost_g < best_cost:
+                found.append((z_best, best_cost, problem.x0[:, :2].copy()))
+                z_best, best_cost = z_g, cost_g
+                problem.x0[:, :2] = x0_g
+                problem.clear_cache()
+            alternatives = [(z, c) for z, c, _ in found if c >= best_cost and z is not z_best]
+    mark("guard")
     base_z["z"] = z_best
     joint_stats = _uncertainty(fun_joint(np.concatenate([z_best[active], problem.x0[:, :2].ravel()])),
                                jac_joint(np.concatenate([z_best[active], problem.x0[:, :2].ravel()])),
@@ -1009,6 +1077,25 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             ci[k, 0] = -np.inf
         if ok[-1] and grid[-1] < z_hi[j]:
             ci[k, 1] = np.inf
+    # A second optimum of the guard as good as this one (chi-square for every estimated quantity)
+    # outside the interval: the data cannot choose; cover both.
+    two_optima: dict[int, float] = {}
+    chi2_p = float(scipy.stats.chi2.ppf(0.95, int(active.sum())))
+    parts["alternatives"] = []
+    for z_alt, cost_alt in alternatives:
+        delta = 2 * (cost_alt - best_cost) / s2
+        parts["alternatives"].append({"z": z_alt[active].copy(), "delta_chi2": float(delta)})
+        if delta > chi2_p:
+            continue
+        u = z_alt[active]
+        outside = (u < ci[:, 0]) | (u > ci[:, 1])
+        for k, j in enumerate(np.flatnonzero(active)):
+            if j < n_free and outside[k]:
+                two_optima[int(j)] = float(np.exp(u[k]))
+        # Cover both optima with their intervals (the other's taken as wide as this one's).
+        ci[:, 0] = np.where(outside, np.minimum(ci[:, 0], u - (z_act - ci[:, 0])), ci[:, 0])
+        ci[:, 1] = np.where(outside, np.maximum(ci[:, 1], u + (ci[:, 1] - z_act)), ci[:, 1])
+    parts["chi2_threshold_alternatives"] = chi2_p
     ci = np.column_stack([np.maximum(ci[:, 0], z_lo[active]), np.minimum(ci[:, 1], z_hi[active])])
     parts["ci"] = ci.copy()
 
@@ -1031,6 +1118,9 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     reasons = {name: _why_not_identifiable(j, free, values, ci95, sigma_all[j], (log_lo[j], log_hi[j]),
                                            (ci_all[j, 0], ci_all[j, 1]), corr, fits, options)
                for j, name in enumerate(free)}
+    for j, other in two_optima.items():
+        reasons[free[j]] = (f"two optima fit equally well ({free[j]} {values[free[j]]:.4g} and {other:.4g}, "
+                            f"within the 95 % chi-square threshold); a longer record or another gait may choose")
     identifiable = {name: not why for name, why in reasons.items()}
     # Covariance in SI units from the log-parameter one (d theta = theta d log theta).
     sd = theta * sigma_all[:n_free]
