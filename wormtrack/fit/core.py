@@ -84,8 +84,10 @@ class FitOptions:
         adopted; one within the 95 % chi-square threshold for the number of
         estimated quantities (noise-scaled cost) that lies outside the interval
         widens it to cover both optima with their intervals (the other's taken
-        as wide as this one's), and those parameters are flagged not
-        identifiable ("two optima fit equally well"). 0: no guard.
+        as wide as this one's); a parameter whose widened interval then fails
+        the ``max_rel_ci`` rule is flagged not identifiable with the reason "two
+        optima fit equally well" (two optima within the accuracy asked for are
+        one measurement). 0: no guard.
     cma_population, cma_generations, cma_sigma, cma_tol
         The local CMA-ES: candidates per generation, most generations, first step
         (0.1 = 10 % in every parameter) and the step at which it stops.
@@ -169,7 +171,12 @@ class FitOptions:
     the 104 estimates broke issue 6's rule (outside the tolerance yet flagged
     identifiable), all in two 60 s runs of set A (mu_s_low -11.9 % and -21.5 %,
     mu_s_high -4.5 %). The intervals are therefore a calibrated guide, not exact
-    95 % intervals.
+    95 % intervals. That study predates the guard (``n_guard``); with it those two
+    runs (``bench_fit.experiment(60, seed)`` and ``start(seed)``, seeds 400 and 402)
+    no longer break the rule: in one the guard finds a lower optimum (mu_s_low
+    -4.3 %, mu_s_high -1.1 %), in the other an equally good one, and mu_s_low is
+    flagged with an interval covering the truth. The study has not been repeated
+    with the guard.
     """
 
     n_global: int = 256
@@ -1118,9 +1125,13 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     reasons = {name: _why_not_identifiable(j, free, values, ci95, sigma_all[j], (log_lo[j], log_hi[j]),
                                            (ci_all[j, 0], ci_all[j, 1]), corr, fits, options)
                for j, name in enumerate(free)}
+    # Two optima as good whose intervals together stay within max_rel_ci give one measurement; flag
+    # only those they make too uncertain, and say why.
     for j, other in two_optima.items():
-        reasons[free[j]] = (f"two optima fit equally well ({free[j]} {values[free[j]]:.4g} and {other:.4g}, "
-                            f"within the 95 % chi-square threshold); a longer record or another gait may choose")
+        if reasons[free[j]]:
+            reasons[free[j]] = (f"two optima fit equally well ({free[j]} {values[free[j]]:.4g} and {other:.4g}, "
+                                f"within the 95 % chi-square threshold; the interval covers both: "
+                                f"{reasons[free[j]]}); a longer record or another gait may choose")
     identifiable = {name: not why for name, why in reasons.items()}
     # Covariance in SI units from the log-parameter one (d theta = theta d log theta).
     sd = theta * sigma_all[:n_free]
