@@ -610,6 +610,13 @@ def _from_casings(lengths_px: np.ndarray, length_mm: float, axis: np.ndarray, as
     return Calibration.from_length(float(np.median(values)), length_mm / 1000.0, axis=axis, pixel_aspect=aspect)
 
 
+def _video_record(info: VideoInfo, fps_used: float) -> dict:
+    """The video's metadata, with the container's rate and the one used told apart."""
+    record = info.to_dict()
+    record["fps_container"] = record.pop("fps")
+    return {"path": record.pop("path"), "name": info.path.name, **record, "fps_used": fps_used}
+
+
 def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None) -> Analysis:
     """Track both casings of the robot in a video and segment its strides.
 
@@ -790,18 +797,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     net = float(cm[cm_valid[-1]] - cm[cm_valid[0]]) if cm_valid.size >= 2 else float("nan")
     net_time = float(t_s[cm_valid[-1]] - t_s[cm_valid[0]]) if cm_valid.size >= 2 else float("nan")
     summary = {
-        "video": {
-            "path": str(info.path),
-            "name": info.path.name,
-            "fps_container": info.fps,
-            "fps_used": fps_used,
-            "width": info.width,
-            "height": info.height,
-            "n_frames": info.n_frames,
-            "duration_s": info.duration_s,
-            "codec": info.codec,
-            "sample_aspect": info.sample_aspect,
-        },
+        "video": _video_record(info, fps_used),
         "sidecar": sidecar.get("_path") if sidecar else None,
         "settings": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("progress",)},
         "surface": config.surface,

@@ -94,6 +94,19 @@ class VideoInfo:
     has_timestamps: bool
     sample_aspect: float = 1.0
 
+    def to_dict(self) -> dict:
+        """The metadata outputs record: path, fps, size, frame count, duration, codec, pixel aspect."""
+        return {
+            "path": str(self.path),
+            "fps": self.fps,
+            "width": self.width,
+            "height": self.height,
+            "n_frames": self.n_frames,
+            "duration_s": self.duration_s,
+            "codec": self.codec,
+            "sample_aspect": self.sample_aspect,
+        }
+
 
 class Frame(NamedTuple):
     """One decoded frame: its index in the file (0-based), time in seconds, BGR image."""

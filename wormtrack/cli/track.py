@@ -113,16 +113,7 @@ def run(args: argparse.Namespace) -> int:
     }
     summary = {
         "provenance": provenance(settings=settings, inputs={"video": args.video}),
-        "video": {
-            "path": str(info.path),
-            "fps": info.fps,
-            "width": info.width,
-            "height": info.height,
-            "n_frames": info.n_frames,
-            "duration_s": info.duration_s,
-            "codec": info.codec,
-            "sample_aspect": info.sample_aspect,
-        },
+        "video": info.to_dict(),
         "frames_tracked": int(tracks.attrs["n_frames"]),
         "complete": not notes,
         "warnings": notes,
