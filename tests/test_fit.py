@@ -69,22 +69,39 @@ def _assert_never_confidently_wrong(result, truth):
         within = abs(error) <= TOLERANCE[name]
         honest = low <= value <= high and not result.identifiable[name]
         assert within or honest, (name, f"error {100 * error:+.2f} %", (low, high), result.identifiable[name])
-        # What the flag promises: an identifiable parameter's interval is at most +-10 % wide.
+        # What the flag promises: an identifiable parameter's interval lies within its tolerance.
         if result.identifiable[name]:
-            assert max(high - result.values[name], result.values[name] - low) <= 0.10 * result.values[name]
+            assert max(high - result.values[name], result.values[name] - low) <= TOLERANCE[name] * result.values[name]
         else:
             assert result.not_identifiable_because[name]
 
 
 def test_fit_is_never_confidently_wrong(main_fit):
     _assert_never_confidently_wrong(main_fit, TRUTH)
-    # k and mu_s_high, the parameters every gait pins down, are measured, not just bounded.
-    assert main_fit.identifiable["k"] and main_fit.identifiable["mu_s_high"]
+    # k, which every stroke pins down, is measured, not just bounded; mu_s_high, flagged or not, is on target.
+    assert main_fit.identifiable["k"]
+    assert abs(main_fit.values["mu_s_high"] / TRUTH["mu_s_high"] - 1) <= TOLERANCE["mu_s_high"]
 
 
 def test_fit_is_never_confidently_wrong_other_parameters(other_fit):
     _assert_never_confidently_wrong(other_fit, OTHER_TRUTH)
     assert abs(other_fit.time_offset_s + 0.4) < 0.005
+
+
+def test_fit_on_a_slope():
+    """A 5 degree incline (forward uphill), fixed in the model: the same parameters, never confidently wrong."""
+    truth = dict(TRUTH, incline_deg=5.0)
+    params = RobotParams(**truth)
+    inputs = Table1Gait().inputs(21.0, params.ts)
+    run = simulate(params, inputs, catch_sign_change=True)
+    video = sample_trajectory(run.time, run.states, duration_s=18.0, noise_m=2e-4, rng=np.random.default_rng(7),
+                              time_offset_s=0.1)
+    result = fit_model(video, inputs, fixed=RobotParams(incline_deg=5.0), initial=_start((1, -1, -1, 1)))
+    _assert_never_confidently_wrong(result, TRUTH)
+    assert result.identifiable["k"]
+    # Ignoring the slope is a wrong model: it fits worse.
+    level = fit_model(video, inputs, initial=_start((1, -1, -1, 1)), options=QUICK)
+    assert level.residual_rms_m > 1.2 * result.residual_rms_m
 
 
 def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
@@ -281,6 +298,8 @@ def test_fit_options_validation():
         FitOptions(max_abs_correlation=1.5)
     with pytest.raises(InputError, match="n_guard.*guard_step.*guard_nfev"):
         FitOptions(n_guard=-1, guard_step=0.0, guard_nfev=0)
+    with pytest.raises(InputError, match="unknown parameter 'q'.*'k' must be positive"):
+        FitOptions(max_rel_ci={"q": 0.1, "k": -1})
 
 
 def test_guard_optima_lie_inside_the_intervals(main_fit):
@@ -303,11 +322,15 @@ def test_identifiable_rule():
     free = ("k", "c")
     corr = np.array([[1.0, 0.5], [0.5, 1.0]])
     bounds = (np.log(5.0), np.log(20000.0))
-    options = FitOptions()
 
-    def why(low, high, *, corr=corr, fits=True, sigma=0.01):
+    def why(low, high, *, corr=corr, fits=True, sigma=0.01, options=FitOptions(max_rel_ci=0.10)):
         return _why_not_identifiable(0, free, {"k": 100.0, "c": 1.0}, {"k": (low, high), "c": (0.9, 1.1)}, sigma,
                                      bounds, (np.log(low), np.log(high)), corr, fits, options)
+
+    # By default each parameter is held to issue 6's tolerance of it: 5 % for k.
+    assert "wider than +-5 %" in why(96.0, 106.0, options=FitOptions())
+    assert why(96.0, 104.0, options=FitOptions()) == ""
+    assert "wider than +-20 %" in why(70.0, 110.0, options=FitOptions(max_rel_ci={"k": 0.2}))
 
     assert why(92.0, 109.0) == ""  # +-10 % at most: a measurement
     assert "wider than +-10 %" in why(92.0, 111.0)  # asymmetric intervals count by their wider side

@@ -37,8 +37,9 @@ accumulate over the strides. So:
    on stick/slip data), then widened by every evaluated point within the 95 %
    likelihood-ratio threshold.
 6. **Identifiable** means "use the value as a measurement": the model explains
-   the data, the interval is defined, reaches no bound, is at most ±10 %
-   (``max_rel_ci``) of the value and the parameter is not correlated beyond
+   the data, the interval is defined, reaches no bound, lies within the
+   parameter's tolerance (``max_rel_ci``: ±5 % for k and c, ±3 % for mu_s_high,
+   ±10 % else) and the parameter is not correlated beyond
    ``max_abs_correlation`` with another. Otherwise ``not_identifiable_because``
    says which rule failed; read the interval, not the value.
 
@@ -57,7 +58,7 @@ optimal control problems", IFAC Proc. 17 (1984) 1603-1608.
 N. Hansen, "The CMA evolution strategy: a tutorial", arXiv:1604.00772 (2016).
 """
 
-from wormtrack.fit.core import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions, FitResult, fit_model
+from wormtrack.fit.core import DEFAULT_BOUNDS, DEFAULT_MAX_REL_CI, FREE_PARAMETERS, FitOptions, FitResult, fit_model
 from wormtrack.fit.io import TRAJECTORY_COLUMNS, load_actuation, load_trajectory, sample_trajectory
 from wormtrack.fit.plot import plot_fit
 from wormtrack.fit.rests import find_rests
@@ -65,6 +66,7 @@ from wormtrack.fit.rests import find_rests
 __all__ = [
     "FREE_PARAMETERS",
     "DEFAULT_BOUNDS",
+    "DEFAULT_MAX_REL_CI",
     "TRAJECTORY_COLUMNS",
     "FitOptions",
     "FitResult",

@@ -27,7 +27,7 @@ from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams
 from wormtrack.simulate import SimOptions, simulate
 
-__all__ = ["FREE_PARAMETERS", "DEFAULT_BOUNDS", "FitOptions", "FitResult", "fit_model"]
+__all__ = ["FREE_PARAMETERS", "DEFAULT_BOUNDS", "DEFAULT_MAX_REL_CI", "FitOptions", "FitResult", "fit_model"]
 
 FREE_PARAMETERS = (
     "k", "c", "mu_s_high", "mu_s_low", "mu_k_ratio", "mu_k_high", "mu_k_low", "front_mu_s_high", "front_mu_s_low",
@@ -49,6 +49,20 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 
 SIMULATED_COLUMNS = ("t_s", "back_x_m", "front_x_m")
 _CHI2_95_1DOF = 3.841458820694124
+
+
+DEFAULT_MAX_REL_CI: dict[str, float] = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "front_mu_s_high": 0.03}
+"""Relative 95 % half-width up to which a parameter is flagged identifiable (issue 6's
+accuracy targets); parameters not named here: :data:`OTHER_MAX_REL_CI`."""
+OTHER_MAX_REL_CI = 0.10
+
+
+def _check_max_rel_ci(limits: Any) -> list[str | None]:
+    if isinstance(limits, Mapping):
+        return ([f"max_rel_ci names an unknown parameter {name!r}" for name in limits if name not in FREE_PARAMETERS]
+                + [None if isinstance(v, (int, float)) and v > 0 else f"max_rel_ci of {name!r} must be positive, got {v!r}"
+                   for name, v in limits.items()])
+    return [None if isinstance(limits, (int, float)) and limits > 0 else f"max_rel_ci must be positive, got {limits!r}"]
 
 
 @dataclass(frozen=True)
@@ -76,11 +90,14 @@ class FitOptions:
     n_guard, guard_step, guard_nfev
         A guard against a second optimum, run once the fit has converged: up to
         ``n_guard`` extra starts, each polished jointly with the rests (from the
-        measured rests, at most ``guard_nfev`` evaluations). The first three move
-        the optimum by +1, -1 and +2 times ``guard_step`` in log mu_s_low (and a
-        fifth of that in log mu_s_high), the trade that long records showed
-        between the two across a stick/slip barrier; the others are the next
-        distinct global candidates. A start that reaches a lower cost is
+        measured rests, at most ``guard_nfev`` evaluations). The first four move
+        the optimum by +1, -1, +2 and -2 times ``guard_step`` in log mu_s_low (and
+        a fifth of that in log mu_s_high), the trade that the simulation study
+        showed between the two across a stick/slip barrier, and are polished
+        first with mu_s_low held there (half the evaluations), then freely: a
+        free polish at once lets the rests pull the start back into the
+        optimum's basin. The others are the next distinct global candidates,
+        polished freely. A start that reaches a lower cost is
         adopted; one within the 95 % chi-square threshold for the number of
         estimated quantities (noise-scaled cost) that lies outside the interval
         widens it to cover both optima with their intervals (the other's taken
@@ -112,11 +129,13 @@ class FitOptions:
         ``None``: from the measured noise), see :func:`~wormtrack.fit.find_rests`.
     min_segments : int
         Fewest movement phases between rests; fewer cannot identify friction.
-    max_rel_ci : float
+    max_rel_ci : float or mapping
         Largest relative half-width of the 95 % interval, ``max(hi - v, v - lo) / v``,
-        of a parameter flagged identifiable. The default, 0.10, is the loosest
-        accuracy issue 6 asks for (mu_s_low within 10 %): a flagged parameter
-        whose interval covers the truth is within 10 % of it.
+        of a parameter flagged identifiable: one number for all, or ``name ->
+        number`` with 0.10 for the names left out. The default,
+        :data:`DEFAULT_MAX_REL_CI`, is the accuracy issue 6 asks for (k and c
+        within 5 %, mu_s_high within 3 %, the rest within 10 %): a flagged
+        parameter whose interval covers the truth is within its tolerance.
     max_abs_correlation : float
         A parameter whose correlation with another free parameter exceeds this in
         magnitude is flagged not identifiable: the data then pin down a
@@ -203,7 +222,7 @@ class FitOptions:
     min_rest_s: float = 0.2
     rest_speed_m_s: float | None = None
     min_segments: int = 4
-    max_rel_ci: float = 0.10
+    max_rel_ci: float | Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_MAX_REL_CI))
     max_abs_correlation: float = 0.99
     max_misfit: float = 3.0
     min_noise_m: float = 5e-5
@@ -215,6 +234,12 @@ class FitOptions:
     max_runs_per_call: int = 256
     simulation: SimOptions = SimOptions(catch_sign_change=True)
     seed: int = 0
+
+    def rel_ci_limit(self, name: str) -> float:
+        """The ``max_rel_ci`` of parameter ``name``."""
+        if isinstance(self.max_rel_ci, Mapping):
+            return float(self.max_rel_ci.get(name, OTHER_MAX_REL_CI))
+        return float(self.max_rel_ci)
 
     def __post_init__(self) -> None:
         try:
@@ -244,7 +269,7 @@ class FitOptions:
                 None if self.min_rest_s > 0 else f"min_rest_s must be positive, got {self.min_rest_s}",
                 None if self.rest_speed_m_s is None or self.rest_speed_m_s > 0 else "rest_speed_m_s must be positive",
                 None if self.min_segments >= 1 else f"min_segments must be >= 1, got {self.min_segments}",
-                None if self.max_rel_ci > 0 else f"max_rel_ci must be positive, got {self.max_rel_ci}",
+                *_check_max_rel_ci(self.max_rel_ci),
                 None if self.max_misfit > 1 else f"max_misfit must exceed 1, got {self.max_misfit}",
                 None if self.min_noise_m > 0 else f"min_noise_m must be positive, got {self.min_noise_m}",
                 None if self.n_scan == 0 or self.n_scan >= 3 else f"n_scan must be 0 or >= 3, got {self.n_scan}",
@@ -280,7 +305,8 @@ class FitResult:
         True when the value can be used as a measurement: the model explains the
         data (residual RMS within ``max_misfit`` noise deviations), the interval
         is defined, does not reach a search bound, its relative half-width
-        ``max(hi - v, v - lo) / v`` is at most ``options.max_rel_ci`` (10 %), and
+        ``max(hi - v, v - lo) / v`` is at most ``options.max_rel_ci`` (issue 6's
+        tolerance of the parameter: 5 % for k and c, 3 % for mu_s_high, 10 % else), and
         the parameter's correlation with every other free one is at most
         ``options.max_abs_correlation`` in magnitude. False: read the interval,
         not the value, and see ``not_identifiable_because``.
@@ -535,9 +561,10 @@ def _why_not_identifiable(j: int, free: tuple[str, ...], values: Mapping[str, fl
         return "its interval reaches a search bound"
     value, (low, high) = values[name], ci95[name]
     rel = max(high - value, value - low) / value
-    if not rel <= options.max_rel_ci:
+    limit = options.rel_ci_limit(name)
+    if not rel <= limit:
         return f"95 % interval -{100 * (1 - low / value):.1f} %/+{100 * (high / value - 1):.1f} %, wider than " \
-               f"+-{100 * options.max_rel_ci:g} %"
+               f"+-{100 * limit:g} %"
     row = np.where(np.arange(len(free)) == j, 0.0, np.abs(np.nan_to_num(corr[j], nan=0.0)))
     if row.size and row.max() > options.max_abs_correlation:
         other = int(np.argmax(row))
@@ -868,14 +895,15 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
 
     base_z = {"z": z_best}
 
-    def unpack(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def unpack(v: np.ndarray, mask: np.ndarray = active) -> tuple[np.ndarray, np.ndarray]:
         z = base_z["z"].copy()
-        z[active] = v[:k_act]
-        return z, v[k_act:].reshape(n_seg, 2)
+        k = int(mask.sum())
+        z[mask] = v[:k]
+        return z, v[k:].reshape(n_seg, 2)
 
-    def jac_joint(v: np.ndarray) -> np.ndarray:
-        z, pos = unpack(np.asarray(v, dtype=float))
-        idx = np.flatnonzero(active)
+    def jac_joint(v: np.ndarray, mask: np.ndarray = active) -> np.ndarray:
+        z, pos = unpack(np.asarray(v, dtype=float), mask)
+        idx = np.flatnonzero(mask)
         points, starts, h = [], [], np.empty(idx.size)
         for k, j in enumerate(idx):
             up, down = z.copy(), z.copy()
@@ -891,43 +919,42 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             points += [z, z]
             starts += [pos + shift, pos - shift]
         res = residual_batch(points, starts)
-        jac = np.zeros((res.shape[1], k_act + 2 * n_seg))
+        jac = np.zeros((res.shape[1], idx.size + 2 * n_seg))
         for k in range(idx.size):
             if h[k] > 0:
                 jac[:, k] = (res[2 * k] - res[2 * k + 1]) / h[k]
         for col in (0, 1):
             d = (res[2 * idx.size + 2 * col] - res[2 * idx.size + 2 * col + 1]) / (2 * h_pos)
-            jac[np.arange(d.size), k_act + 2 * seg_rows + col] = d
+            jac[np.arange(d.size), idx.size + 2 * seg_rows + col] = d
         return jac
 
-    def fun_joint(v: np.ndarray) -> np.ndarray:
-        z, pos = unpack(np.asarray(v, dtype=float))
+    def fun_joint(v: np.ndarray, mask: np.ndarray = active) -> np.ndarray:
+        z, pos = unpack(np.asarray(v, dtype=float), mask)
         return residual_batch([z], [pos])[0]
 
-    v_lo = np.concatenate([z_lo[active], np.full(2 * n_seg, -np.inf)])
-    v_hi = np.concatenate([z_hi[active], np.full(2 * n_seg, np.inf)])
-
-    def polish(z: np.ndarray, max_nfev: int = options.max_nfev) -> tuple[np.ndarray, float]:
-        """Least-squares polish of z and of the rests; the segments then start from the fitted rests."""
+    def polish(z: np.ndarray, max_nfev: int = options.max_nfev, mask: np.ndarray = active) -> tuple[np.ndarray, float]:
+        """Least-squares polish of z over ``mask`` and of the rests; the segments then start from the fitted rests."""
         base_z["z"] = z
-        v0 = np.concatenate([z[active], problem.x0[:, :2].ravel()])
+        v0 = np.concatenate([z[mask], problem.x0[:, :2].ravel()])
         v_best = v0
-        cost_v0 = float(robust_cost(fun_joint(v0)[None, :])[0])
+        cost_v0 = float(robust_cost(fun_joint(v0, mask)[None, :])[0])
         if max_nfev:
+            v_lo = np.concatenate([z_lo[mask], np.full(2 * n_seg, -np.inf)])
+            v_hi = np.concatenate([z_hi[mask], np.full(2 * n_seg, np.inf)])
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 polished = scipy.optimize.least_squares(
                     fun_joint, v0, jac=jac_joint, bounds=(v_lo, v_hi), method="trf", loss=options.loss,
-                    f_scale=f_scale, max_nfev=max_nfev,
-                    x_scale=np.concatenate([steps[active] / options.fd_step, np.full(2 * n_seg, 1e-4)]),
+                    f_scale=f_scale, max_nfev=max_nfev, args=(mask,),
+                    x_scale=np.concatenate([steps[mask] / options.fd_step, np.full(2 * n_seg, 1e-4)]),
                     xtol=1e-6, ftol=1e-9, gtol=1e-9,
                 )
-            if float(robust_cost(fun_joint(polished.x)[None, :])[0]) < cost_v0:
+            if float(robust_cost(fun_joint(polished.x, mask)[None, :])[0]) < cost_v0:
                 v_best = polished.x
-        z_new, pos_new = unpack(v_best)
+        z_new, pos_new = unpack(v_best, mask)
         problem.x0[:, :2] = pos_new
         problem.clear_cache()
-        return z_new, float(robust_cost(fun_joint(v_best)[None, :])[0])
+        return z_new, float(robust_cost(fun_joint(v_best, mask)[None, :])[0])
 
     x0_measured = problem.x0[:, :2].copy()  # the guard searches from these, as the local stage did
     z_best, best_cost = polish(z_best)
@@ -946,16 +973,19 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     # statistically as low elsewhere widens the interval (below, once s2 is known).
     alternatives: list[tuple[np.ndarray, float]] = []
     if options.n_guard:
-        # The first starts move along the trade seen in long records (mu_s_low by +1, -1 and +2 guard_steps,
-        # mu_s_high by a fifth of that: the two and the rests trade across a stick/slip barrier, issue 6),
-        # the others are the next distinct global candidates.
-        trade = np.array([{"mu_s_low": 1.0, "mu_s_high": 0.2}.get(name, 0.0) for name in free])
+        # The first starts move along the trade the simulation study showed (mu_s_low by +-1 and +-2
+        # guard_steps, mu_s_high by a fifth of that: the two and the rests trade across a stick/slip
+        # barrier), the others are the next distinct global candidates.
+        trade = np.array([{"mu_s_low": 1.0, "mu_s_high": 0.35}.get(name, 0.0) for name in free])
         extra: list[np.ndarray] = []
-        for multiple in (1.0, -1.0, 2.0)[:options.n_guard if trade.any() else 0]:
+        held = np.zeros(n_free + 2, dtype=bool)
+        held[:n_free] = trade == trade.max()
+        for multiple in (1.0, -1.0, 2.0, -2.0)[:options.n_guard if trade.any() else 0]:
             z_w = z_best.copy()
             z_w[:n_free] = np.clip(z_best[:n_free] + multiple * options.guard_step * trade,
                                    z_lo[:n_free], z_hi[:n_free])
             extra.append(z_w)
+        n_trade = len(extra)
         for i in np.argsort(costs):
             if len(extra) >= options.n_guard:
                 break
@@ -972,7 +1002,12 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             z_g = cand.copy()
             z_g[~physical] = z_best[~physical]  # the offsets of the optimum: only the physical mode differs
             # A joint polish from the measured rests: with the optimum's rests the other basin is hidden.
-            z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
+            if g < n_trade:
+                # Held first: polished freely at once, the rests pull the start back into the optimum's basin.
+                z_g, _ = polish(z_g, max_nfev=options.guard_nfev // 2, mask=active & ~held)
+                z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev - options.guard_nfev // 2)
+            else:
+                z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
             found.append((z_g, cost_g, problem.x0[:, :2].copy()))
             problem.x0[:, :2] = x0_measured
             problem.clear_cache()
