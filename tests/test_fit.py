@@ -247,9 +247,11 @@ def test_cli_fit_writes_outputs(tmp_path, short_case, capsys):
     out = tmp_path / "out"
     code = main(["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "gait.toml"), "--out", str(out),
                  "--free", "k,mu_s_high", "--fix", "c=1.8,mu_s_low=0.16", "--init", "k=200,mu_s_high=0.9",
-                 "--time-offset-s", "0"])
+                 "--time-offset-s", "0", "--max-rel-ci", "mu_s_high=0.2"])
     assert code == 0, capsys.readouterr().err
     record = json.loads((out / "fit.json").read_text())
+    assert record["provenance"]["settings"]["options"]["max_rel_ci"] == {"k": 0.05, "c": 0.05, "mu_s_high": 0.2,
+                                                                         "front_mu_s_high": 0.03}
     assert set(record["values"]) == {"k", "mu_s_high"}
     assert abs(record["values"]["k"] / 260 - 1) < 0.05
     lo, hi = record["ci95"]["k"]

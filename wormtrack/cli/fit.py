@@ -80,7 +80,7 @@ def _offset_range(text: str) -> tuple[float, float]:
 def _run(args: argparse.Namespace) -> int:
     import time
 
-    from wormtrack.fit import FitOptions, fit_model, load_actuation, load_trajectory
+    from wormtrack.fit import DEFAULT_MAX_REL_CI, FitOptions, fit_model, load_actuation, load_trajectory
     from wormtrack.outputs import provenance, save_csv, save_figure, save_json
 
     started = time.perf_counter()
@@ -94,7 +94,9 @@ def _run(args: argparse.Namespace) -> int:
         time_offset = _number("time offset", args.time_offset_s, "--time-offset-s")
     from wormtrack.simulate import SimOptions
 
-    options = FitOptions(offset_range_s=_offset_range(args.offset_range_s), seed=args.seed,
+    max_rel_ci = {**DEFAULT_MAX_REL_CI, **{name: _number(name, v, "--max-rel-ci")
+                                           for name, v in _pairs(args.max_rel_ci, "--max-rel-ci").items()}}
+    options = FitOptions(offset_range_s=_offset_range(args.offset_range_s), seed=args.seed, max_rel_ci=max_rel_ci,
                          simulation=SimOptions(catch_sign_change=not args.no_catch_sign_change))
     trajectory = load_trajectory(args.trajectory)
     t_last = float(trajectory["t_s"].max()) if len(trajectory) else 0.0
@@ -169,6 +171,9 @@ def register(subparsers) -> None:
                         help="inputs time minus video time, s, or 'estimate' (default)")
     parser.add_argument("--offset-range-s", default="-2,2", help="range searched for the time offset (default -2,2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the global search (default 0)")
+    parser.add_argument("--max-rel-ci", metavar="NAME=FRACTION,...",
+                        help="largest relative 95%% half-width of a parameter reported identifiable, e.g. "
+                             "mu_s_high=0.05 (default: k and c 0.05, mu_s_high 0.03, others 0.10)")
     parser.add_argument("--no-catch-sign-change", action="store_true",
                         help="simulate without stopping a block whose speed changes sign within a step (the "
                              "simulator's default; use it for data made that way)")
