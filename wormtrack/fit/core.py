@@ -91,13 +91,10 @@ class FitOptions:
         A guard against a second optimum, run once the fit has converged: up to
         ``n_guard`` extra starts, each polished jointly with the rests (from the
         measured rests, at most ``guard_nfev`` evaluations). The first (up to
-        six) move the optimum by +1 and -1 times ``guard_step`` in log mu_s_low
-        along two directions, then by +2 and -2 along the first: the valley of
-        the cost (the other parameters by their regression on mu_s_low in the
-        joint covariance) and a fixed trade of 0.35 in log mu_s_high per unit of
-        log mu_s_low. The simulation study showed mu_s_low, mu_s_high and the
-        rests trading across stick/slip barriers by 0.2 to 0.45, and neither
-        direction alone found every trap. They are polished
+        four) move the optimum by +1, -1, +2 and -2 times ``guard_step`` in log
+        mu_s_low (and 0.35 times that in log mu_s_high), the trade that the
+        simulation study showed between the two across stick/slip barriers
+        (0.2 to 0.45 was seen), and are polished
         first with mu_s_low held there (half the evaluations), then freely: a
         free polish at once lets the rests pull the start back into the
         optimum's basin. The others are the next distinct global candidates,
@@ -198,8 +195,21 @@ class FitOptions:
     runs (``bench_fit.experiment(60, seed)`` and ``start(seed)``, seeds 400 and 402)
     no longer break the rule: in one the guard finds a lower optimum (mu_s_low
     -4.3 %, mu_s_high -1.1 %), in the other an equally good one, and mu_s_low is
-    flagged with an interval covering the truth. The study has not been repeated
-    with the guard.
+    flagged with an interval covering the truth.
+
+    Repeated with the present guard (starts held at mu_s_low, trade 0.35; per-parameter
+    ``max_rel_ci``): 30 fits of 30 s records (sets A, B, C) and 9 of 60 s (set A). One
+    estimate broke the rule: 30 s set A seed 1000, mu_s_low +14.3 % flagged not
+    identifiable but with an interval whose lower end lies 0.7 % above the truth.
+    Four more were outside their interval though within tolerance (set C seeds 1203
+    and 1209: mu_s_high -2.1/-2.3 % with +-1.8/1.6 %, mu_s_low -6.5/-6.0 % with
+    +-4.4 %; 60 s seed 2006: mu_s_high +2.8 % with +-2.1 %). Where checked, such
+    optima are search failures, not the data's choice: with mu_s_low held at the
+    truth and the rest refitted, the cost was 4 to 19 chi-square units lower. Other
+    guard variants (no hold; valley direction from the joint covariance; both
+    directions) moved the failures to other seeds without removing them: a global
+    search along mu_s_low (an outer scan, the other parameters refitted at each
+    point) is what these data need.
     """
 
     n_global: int = 256
@@ -207,7 +217,7 @@ class FitOptions:
     n_refine: int = 2
     restarts: int = 1
     alternations: int = 1
-    n_guard: int = 4
+    n_guard: int = 3
     guard_step: float = 0.1
     guard_nfev: int = 60
     cma_population: int = 24
@@ -977,25 +987,16 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     # statistically as low elsewhere widens the interval (below, once s2 is known).
     alternatives: list[tuple[np.ndarray, float]] = []
     if options.n_guard:
-        # The first starts move mu_s_low by +-1 guard_step along the valley through the optimum (the others
-        # by their regression on it in the joint covariance) and along a fixed mu_s_low/mu_s_high trade,
-        # then by +-2 along the valley: the two and the rests trade across stick/slip barriers. The
-        # others are the next distinct global candidates.
+        # The first starts move along the trade the simulation study showed (mu_s_low by +-1 and +-2
+        # guard_steps, mu_s_high by 0.35 of that: the two and the rests trade across stick/slip
+        # barriers), the others are the next distinct global candidates.
         trade = np.array([{"mu_s_low": 1.0, "mu_s_high": 0.35}.get(name, 0.0) for name in free])
-        directions = [trade]
-        if "mu_s_low" in free:
-            v_opt = np.concatenate([z_best[active], problem.x0[:, :2].ravel()])
-            column = _uncertainty(fun_joint(v_opt), jac_joint(v_opt), valid_all, cluster, options.loss,
-                                  f_scale)["cov"][:n_free, free.index("mu_s_low")]
-            if np.isfinite(column).all() and column[free.index("mu_s_low")] > 0:
-                directions.insert(0, column / column[free.index("mu_s_low")])
         extra: list[np.ndarray] = []
         held = np.zeros(n_free + 2, dtype=bool)
         held[free.index("mu_s_low") if "mu_s_low" in free else int(np.argmax(trade))] = True
-        moves = [(m, d) for m in (1.0, -1.0) for d in directions] + [(2.0, directions[0]), (-2.0, directions[0])]
-        for multiple, direction in moves[:options.n_guard if trade.any() else 0]:
+        for multiple in (1.0, -1.0, 2.0, -2.0)[:options.n_guard if trade.any() else 0]:
             z_w = z_best.copy()
-            z_w[:n_free] = np.clip(z_best[:n_free] + multiple * options.guard_step * direction,
+            z_w[:n_free] = np.clip(z_best[:n_free] + multiple * options.guard_step * trade,
                                    z_lo[:n_free], z_hi[:n_free])
             extra.append(z_w)
         n_trade = len(extra)
