@@ -111,6 +111,13 @@ def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
     assert 1.5e-4 < main_fit.noise_sigma_m < 2.5e-4
     assert main_fit.residual_rms_m < 3 * main_fit.noise_sigma_m
     assert main_fit.n_segments >= 2 * 8 - 1  # at least two rests per 3 s stride
+    # The fitted rests stay where the casings were measured at rest (a rest the cost is flat in must not drift).
+    measured = main_fit.measured
+    near = [np.abs(measured["t_s"] - t0) <= 0.1 for t0 in main_fit.segments["t_start_s"]]  # spikes aside: medians
+    for casing in ("back", "front"):
+        at_cuts = np.array([np.nanmedian(measured.loc[m, f"{casing}_x_m"]) for m in near])
+        gap = np.abs(main_fit.segments[f"{casing}_x0_m"].to_numpy() - at_cuts)
+        assert np.max(gap) < 1e-3, casing
     sim = main_fit.simulated
     assert list(sim.columns) == ["t_s", "back_x_m", "front_x_m"]
     assert len(sim) == len(main_fit.measured)
@@ -298,8 +305,12 @@ def test_fit_options_validation():
         FitOptions(offset_range_s=(1.0, -1.0))
     with pytest.raises(InputError, match="max_abs_correlation"):
         FitOptions(max_abs_correlation=1.5)
-    with pytest.raises(InputError, match="n_guard.*guard_step.*guard_nfev"):
-        FitOptions(n_guard=-1, guard_step=0.0, guard_nfev=0)
+    with pytest.raises(InputError, match="n_guard.*guard_nfev"):
+        FitOptions(n_guard=-1, guard_nfev=0)
+    with pytest.raises(InputError, match="path_steps.*path_step.*path_nfev.*path_rounds"):
+        FitOptions(path_steps=-1, path_step=0.0, path_nfev=0, path_rounds=0)
+    with pytest.raises(InputError, match="rest_search_points must be 0 or odd.*rest_search_width_sigmas"):
+        FitOptions(rest_search_points=4, rest_search_width_sigmas=0.0)
     with pytest.raises(InputError, match="unknown parameter 'q'.*'k' must be positive"):
         FitOptions(max_rel_ci={"q": 0.1, "k": -1})
 

@@ -87,18 +87,33 @@ class FitOptions:
         moved, the cost's valleys move too, and the first optimum (found with
         the rests at their noisy measured positions) is often not the joint one.
         A round is kept only if it lowers the cost.
-    n_guard, guard_step, guard_nfev
-        A guard against a second optimum, run once the fit has converged: up to
-        ``n_guard`` extra starts, each polished jointly with the rests (from the
-        measured rests, at most ``guard_nfev`` evaluations). The first (up to
-        four) move the optimum by +1, -1, +2 and -2 times ``guard_step`` in log
-        mu_s_low (and 0.35 times that in log mu_s_high), the trade that the
-        simulation study showed between the two across stick/slip barriers
-        (0.2 to 0.45 was seen), and are polished
-        first with mu_s_low held there (half the evaluations), then freely: a
-        free polish at once lets the rests pull the start back into the
-        optimum's basin. The others are the next distinct global candidates,
-        polished freely. A start that reaches a lower cost is
+    path_steps, path_step, path_nfev, path_rounds
+        A walk along mu_s_low (when it is free), run once the fit has converged:
+        ``path_steps`` steps of ``path_step`` in log mu_s_low on each side of the
+        optimum, everything else (parameters, offsets, rests) first moved by its
+        regression on mu_s_low in the joint covariance, then refitted by a
+        polish of at most ``path_nfev`` evaluations with mu_s_low held. The
+        lowest point of each side, if below the optimum, is polished freely and
+        adopted if it stays lower, and then the walk is repeated from there (at
+        most ``path_rounds`` walks); every point of a walk within the 95 %
+        likelihood-ratio threshold widens the interval. The simulation study
+        found optima 5-15 % in mu_s_low from a better one, separated by stick/
+        slip ridges of a few chi-square units that a polish does not cross (see
+        the Notes). 0 steps: no walk.
+    rest_search_points, rest_search_width_sigmas
+        Before each joint polish of the parameters and the rests, every rest's
+        extension (front minus back, the spring's preload) is set to the best of
+        ``rest_search_points`` shifts within +-``rest_search_width_sigmas``
+        noise deviations, the parameters held: one batch of simulations, since
+        the segments are independent. A segment's cost can have several minima
+        in its rest's extension (whether an anchor slips), and a polish does not
+        leave the wrong one. Ties (the start's band projection can make the cost
+        flat) keep the rest. 0 points: no search.
+    n_guard, guard_nfev
+        A guard against a second optimum elsewhere: the ``n_guard`` next
+        distinct global candidates, each polished jointly with the rests (from
+        the measured rests, at most ``guard_nfev`` evaluations; the free polish
+        after the walk has as many). A start that reaches a lower cost is
         adopted; one within the 95 % chi-square threshold for the number of
         estimated quantities (noise-scaled cost) that lies outside the interval
         widens it to cover both optima with their intervals (the other's taken
@@ -217,8 +232,13 @@ class FitOptions:
     n_refine: int = 2
     restarts: int = 1
     alternations: int = 1
-    n_guard: int = 3
-    guard_step: float = 0.1
+    path_steps: int = 6
+    path_step: float = 0.025
+    path_nfev: int = 10
+    path_rounds: int = 3
+    rest_search_points: int = 33
+    rest_search_width_sigmas: float = 4.0
+    n_guard: int = 1
     guard_nfev: int = 60
     cma_population: int = 24
     cma_generations: int = 60
@@ -290,7 +310,14 @@ class FitOptions:
                 None if self.n_surface >= 0 else f"n_surface must be >= 0, got {self.n_surface}",
                 None if self.surface_rounds >= 1 else f"surface_rounds must be >= 1, got {self.surface_rounds}",
                 None if self.n_guard >= 0 else f"n_guard must be >= 0, got {self.n_guard}",
-                None if self.guard_step > 0 else f"guard_step must be positive, got {self.guard_step}",
+                None if self.path_steps >= 0 else f"path_steps must be >= 0, got {self.path_steps}",
+                None if self.path_step > 0 else f"path_step must be positive, got {self.path_step}",
+                None if self.path_nfev >= 1 else f"path_nfev must be >= 1, got {self.path_nfev}",
+                None if self.path_rounds >= 1 else f"path_rounds must be >= 1, got {self.path_rounds}",
+                None if self.rest_search_points == 0 or self.rest_search_points % 2 == 1
+                else f"rest_search_points must be 0 or odd (the grid holds the rest itself), got {self.rest_search_points}",
+                None if self.rest_search_width_sigmas > 0
+                else f"rest_search_width_sigmas must be positive, got {self.rest_search_width_sigmas}",
                 None if self.guard_nfev >= 1 else f"guard_nfev must be >= 1, got {self.guard_nfev}",
                 None if self.alternations >= 0 else f"alternations must be >= 0, got {self.alternations}",
                 None if 0 < self.max_abs_correlation <= 1
@@ -970,36 +997,102 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         problem.clear_cache()
         return z_new, float(robust_cost(fun_joint(v_best, mask)[None, :])[0])
 
+    def search_rests(z: np.ndarray) -> None:
+        """Move every rest to the best extension on a grid, the parameters held.
+
+        The segments are independent given the parameters, so one batch of
+        simulations tries every grid shift in every segment at once. A rest's
+        extension sets the spring's preload, and with it whether an anchor slips:
+        the cost of one segment has several minima in it, which a polish from the
+        wrong one does not leave.
+        """
+        width, n_grid = options.rest_search_width_sigmas * noise, options.rest_search_points
+        if not n_grid:
+            return
+        shifts = np.linspace(-width, width, n_grid)
+        base = problem.x0[:, :2].copy()
+        starts = [base + np.column_stack([-shifts[g] / 2 * np.ones(n_seg), shifts[g] / 2 * np.ones(n_seg)])
+                  for g in range(n_grid)]
+        res = residual_batch([z] * n_grid, starts)
+        rho, _ = _loss_rho((res / f_scale) ** 2, options.loss)
+        per_segment = np.stack([np.bincount(seg_rows, weights=r, minlength=n_seg) for r in rho])
+        best = np.argmin(per_segment, axis=0)
+        # Where the band projection of the starts makes the cost flat, ties keep the rest where it is.
+        zero = n_grid // 2
+        best = np.where(per_segment[zero] - per_segment[best, np.arange(n_seg)] > 1e-3, best, zero)
+        problem.x0[:, 0] = base[:, 0] - shifts[best] / 2
+        problem.x0[:, 1] = base[:, 1] + shifts[best] / 2
+        problem.clear_cache()
+
     x0_measured = problem.x0[:, :2].copy()  # the guard searches from these, as the local stage did
+    search_rests(z_best)
     z_best, best_cost = polish(z_best)
     # With the rests fitted the cost's valleys move: search the parameters again from there.
     for round_ in range(options.alternations):
         z_r, _ = cma_on(physical, z_best, 2 * options.cma_sigma, seed_shift=60 + round_)
         saved = problem.x0[:, :2].copy()
+        search_rests(z_r)
         z_r, cost_r = polish(z_r)
         if cost_r < best_cost:
             z_best, best_cost = z_r, cost_r
         else:
             problem.x0[:, :2] = saved
             problem.clear_cache()
-    # ---- guard against a second optimum. On long records a worse optimum can hold the search (issue 6:
-    # mu_s_low -21 % with a tight interval); a start that ends lower is adopted, one that ends
-    # statistically as low elsewhere widens the interval (below, once s2 is known).
+    # ---- a walk along mu_s_low. The optimum found can be a local one, a few chi-square units above a
+    # better one 5-15 % away in mu_s_low, with mu_s_high, the rests and the offsets moved with it
+    # (issue 6's simulation study): a walk in small steps, everything else refitted at each, crosses
+    # the stick/slip ridges between them that a polish from the optimum does not. Its points, each a
+    # joint fit, also feed the likelihood-ratio interval below.
+    path_points: list[tuple[np.ndarray, float]] = []
+    if options.path_steps and "mu_s_low" in free:
+        j_low = free.index("mu_s_low")
+        held = active.copy()
+        held[j_low] = False
+        for _ in range(options.path_rounds):  # again from a point adopted: the better basin may go on
+            z_before = z_best
+            x0_start = problem.x0[:, :2].copy()
+            v_opt = np.concatenate([z_best[active], x0_start.ravel()])
+            cov_low = _uncertainty(fun_joint(v_opt), jac_joint(v_opt), valid_all, cluster, options.loss,
+                                   f_scale)["cov"][:, j_low]
+            # Each step first moves everything by its regression on mu_s_low (the valley's direction).
+            slope = np.zeros(k_act + 2 * n_seg)
+            slope[j_low] = 1.0
+            if np.isfinite(cov_low).all() and cov_low[j_low] > 0:
+                slope = cov_low / cov_low[j_low]
+            lowest_per_side = []
+            for side in (1.0, -1.0):
+                z_walk = z_best.copy()
+                problem.x0[:, :2] = x0_start
+                walk = []
+                for _ in range(options.path_steps):
+                    step = side * options.path_step
+                    z_walk = z_walk.copy()
+                    z_walk[active] = np.clip(z_walk[active] + step * slope[:k_act], z_lo[active], z_hi[active])
+                    problem.x0[:, :2] += step * slope[k_act:].reshape(n_seg, 2)
+                    problem.clear_cache()
+                    z_walk, cost_walk = polish(z_walk, max_nfev=options.path_nfev, mask=held)
+                    walk.append((z_walk.copy(), cost_walk, problem.x0[:, :2].copy()))
+                path_points += [(z, c) for z, c, _ in walk]
+                lowest_per_side.append(min(walk, key=lambda w: w[1]))
+            problem.x0[:, :2] = x0_start
+            for z_w, cost_w, x0_w in lowest_per_side:
+                if cost_w < best_cost:
+                    problem.x0[:, :2] = x0_w
+                    problem.clear_cache()
+                    search_rests(z_w)
+                    z_f, cost_f = polish(z_w, max_nfev=options.guard_nfev)
+                    if cost_f < best_cost:
+                        z_best, best_cost, x0_start = z_f, cost_f, problem.x0[:, :2].copy()
+                    problem.x0[:, :2] = x0_start
+            problem.clear_cache()
+            if z_best is z_before:
+                break
+    mark("path")
+    # ---- guard against a second optimum elsewhere: the next distinct global candidates, polished. One
+    # that ends lower is adopted, one that ends statistically as low widens the interval (below).
     alternatives: list[tuple[np.ndarray, float]] = []
     if options.n_guard:
-        # The first starts move along the trade the simulation study showed (mu_s_low by +-1 and +-2
-        # guard_steps, mu_s_high by 0.35 of that: the two and the rests trade across stick/slip
-        # barriers), the others are the next distinct global candidates.
-        trade = np.array([{"mu_s_low": 1.0, "mu_s_high": 0.35}.get(name, 0.0) for name in free])
         extra: list[np.ndarray] = []
-        held = np.zeros(n_free + 2, dtype=bool)
-        held[free.index("mu_s_low") if "mu_s_low" in free else int(np.argmax(trade))] = True
-        for multiple in (1.0, -1.0, 2.0, -2.0)[:options.n_guard if trade.any() else 0]:
-            z_w = z_best.copy()
-            z_w[:n_free] = np.clip(z_best[:n_free] + multiple * options.guard_step * trade,
-                                   z_lo[:n_free], z_hi[:n_free])
-            extra.append(z_w)
-        n_trade = len(extra)
         for i in np.argsort(costs):
             if len(extra) >= options.n_guard:
                 break
@@ -1012,16 +1105,12 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         x0_best = problem.x0[:, :2].copy()
         problem.x0[:, :2] = x0_measured
         problem.clear_cache()
-        for g, cand in enumerate(extra):
+        for cand in extra:
             z_g = cand.copy()
             z_g[~physical] = z_best[~physical]  # the offsets of the optimum: only the physical mode differs
             # A joint polish from the measured rests: with the optimum's rests the other basin is hidden.
-            if g < n_trade:
-                # Held first: polished freely at once, the rests pull the start back into the optimum's basin.
-                z_g, _ = polish(z_g, max_nfev=options.guard_nfev // 2, mask=active & ~held)
-                z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev - options.guard_nfev // 2)
-            else:
-                z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
+            search_rests(z_g)
+            z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
             found.append((z_g, cost_g, problem.x0[:, :2].copy()))
             problem.x0[:, :2] = x0_measured
             problem.clear_cache()
@@ -1114,8 +1203,8 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     ci = np.column_stack([z_act - half, z_act + half])
     # The cost is not quadratic where stick/slip events switch: every point evaluated within the
     # 95 % likelihood-ratio threshold of the best one widens the interval.
-    all_points = np.concatenate([p for p, _ in evaluated])
-    all_costs = np.concatenate([c for _, c in evaluated])
+    all_points = np.concatenate([p for p, _ in evaluated] + [np.array([z for z, _ in path_points]).reshape(-1, z_best.size)])
+    all_costs = np.concatenate([c for _, c in evaluated] + [np.array([c for _, c in path_points])])
     chi2 = 2 * all_costs / s2
     threshold = float(chi2.min()) + _CHI2_95_1DOF
     inside = all_points[chi2 <= threshold][:, active]
