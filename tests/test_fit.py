@@ -309,8 +309,6 @@ def test_fit_options_validation():
         FitOptions(n_guard=-1, guard_nfev=0)
     with pytest.raises(InputError, match="path_steps.*path_step.*path_nfev.*path_rounds"):
         FitOptions(path_steps=-1, path_step=0.0, path_nfev=0, path_rounds=0)
-    with pytest.raises(InputError, match="rest_search_points must be 0 or odd.*rest_search_width_sigmas"):
-        FitOptions(rest_search_points=4, rest_search_width_sigmas=0.0)
     with pytest.raises(InputError, match="unknown parameter 'q'.*'k' must be positive"):
         FitOptions(max_rel_ci={"q": 0.1, "k": -1})
 

@@ -30,13 +30,18 @@ accumulate over the strides. So:
    ``soft_l1`` loss scaled to the noise, batched central differences) of the
    parameters and every rest position jointly; with the rests fitted, another
    round of CMA-ES and polish (``alternations``) looks for the joint optimum.
-5. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly), widened
+5. **Walk along mu_s_low**: in small steps each side of the optimum, everything
+   else refitted at each, repeated from any lower point found. The simulation
+   study found optima 5-15 % in mu_s_low from a better one, behind stick/slip
+   ridges that a polish does not cross. Then one more global candidate is
+   polished (``n_guard``); an equally good one widens the interval.
+6. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly), widened
    where a sandwich estimate clustered by segment or a quadratic response surface
    is larger, multiplied by ``FitOptions.ci_scale`` (calibrated by a simulation
    study, see :class:`~wormtrack.fit.FitOptions`: the curvature alone is too narrow
-   on stick/slip data), then widened by every evaluated point within the 95 %
-   likelihood-ratio threshold.
-6. **Identifiable** means "use the value as a measurement": the model explains
+   on stick/slip data), then widened by every evaluated point (and every point
+   of the walk) within the 95 % likelihood-ratio threshold.
+7. **Identifiable** means "use the value as a measurement": the model explains
    the data, the interval is defined, reaches no bound, lies within the
    parameter's tolerance (``max_rel_ci``: ±5 % for k and c, ±3 % for mu_s_high,
    ±10 % else) and the parameter is not correlated beyond

@@ -100,15 +100,6 @@ class FitOptions:
         found optima 5-15 % in mu_s_low from a better one, separated by stick/
         slip ridges of a few chi-square units that a polish does not cross (see
         the Notes). 0 steps: no walk.
-    rest_search_points, rest_search_width_sigmas
-        Before each joint polish of the parameters and the rests, every rest's
-        extension (front minus back, the spring's preload) is set to the best of
-        ``rest_search_points`` shifts within +-``rest_search_width_sigmas``
-        noise deviations, the parameters held: one batch of simulations, since
-        the segments are independent. A segment's cost can have several minima
-        in its rest's extension (whether an anchor slips), and a polish does not
-        leave the wrong one. Ties (the start's band projection can make the cost
-        flat) keep the rest. 0 points: no search.
     n_guard, guard_nfev
         A guard against a second optimum elsewhere: the ``n_guard`` next
         distinct global candidates, each polished jointly with the rests (from
@@ -236,8 +227,6 @@ class FitOptions:
     path_step: float = 0.025
     path_nfev: int = 10
     path_rounds: int = 3
-    rest_search_points: int = 33
-    rest_search_width_sigmas: float = 4.0
     n_guard: int = 1
     guard_nfev: int = 60
     cma_population: int = 24
@@ -314,10 +303,6 @@ class FitOptions:
                 None if self.path_step > 0 else f"path_step must be positive, got {self.path_step}",
                 None if self.path_nfev >= 1 else f"path_nfev must be >= 1, got {self.path_nfev}",
                 None if self.path_rounds >= 1 else f"path_rounds must be >= 1, got {self.path_rounds}",
-                None if self.rest_search_points == 0 or self.rest_search_points % 2 == 1
-                else f"rest_search_points must be 0 or odd (the grid holds the rest itself), got {self.rest_search_points}",
-                None if self.rest_search_width_sigmas > 0
-                else f"rest_search_width_sigmas must be positive, got {self.rest_search_width_sigmas}",
                 None if self.guard_nfev >= 1 else f"guard_nfev must be >= 1, got {self.guard_nfev}",
                 None if self.alternations >= 0 else f"alternations must be >= 0, got {self.alternations}",
                 None if 0 < self.max_abs_correlation <= 1
@@ -997,41 +982,12 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
         problem.clear_cache()
         return z_new, float(robust_cost(fun_joint(v_best, mask)[None, :])[0])
 
-    def search_rests(z: np.ndarray) -> None:
-        """Move every rest to the best extension on a grid, the parameters held.
-
-        The segments are independent given the parameters, so one batch of
-        simulations tries every grid shift in every segment at once. A rest's
-        extension sets the spring's preload, and with it whether an anchor slips:
-        the cost of one segment has several minima in it, which a polish from the
-        wrong one does not leave.
-        """
-        width, n_grid = options.rest_search_width_sigmas * noise, options.rest_search_points
-        if not n_grid:
-            return
-        shifts = np.linspace(-width, width, n_grid)
-        base = problem.x0[:, :2].copy()
-        starts = [base + np.column_stack([-shifts[g] / 2 * np.ones(n_seg), shifts[g] / 2 * np.ones(n_seg)])
-                  for g in range(n_grid)]
-        res = residual_batch([z] * n_grid, starts)
-        rho, _ = _loss_rho((res / f_scale) ** 2, options.loss)
-        per_segment = np.stack([np.bincount(seg_rows, weights=r, minlength=n_seg) for r in rho])
-        best = np.argmin(per_segment, axis=0)
-        # Where the band projection of the starts makes the cost flat, ties keep the rest where it is.
-        zero = n_grid // 2
-        best = np.where(per_segment[zero] - per_segment[best, np.arange(n_seg)] > 1e-3, best, zero)
-        problem.x0[:, 0] = base[:, 0] - shifts[best] / 2
-        problem.x0[:, 1] = base[:, 1] + shifts[best] / 2
-        problem.clear_cache()
-
     x0_measured = problem.x0[:, :2].copy()  # the guard searches from these, as the local stage did
-    search_rests(z_best)
     z_best, best_cost = polish(z_best)
     # With the rests fitted the cost's valleys move: search the parameters again from there.
     for round_ in range(options.alternations):
         z_r, _ = cma_on(physical, z_best, 2 * options.cma_sigma, seed_shift=60 + round_)
         saved = problem.x0[:, :2].copy()
-        search_rests(z_r)
         z_r, cost_r = polish(z_r)
         if cost_r < best_cost:
             z_best, best_cost = z_r, cost_r
@@ -1059,6 +1015,8 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             slope[j_low] = 1.0
             if np.isfinite(cov_low).all() and cov_low[j_low] > 0:
                 slope = cov_low / cov_low[j_low]
+            # A rest the cost is nearly flat in has a huge regression: at most half a noise deviation a step.
+            slope[k_act:] = np.clip(slope[k_act:], -0.5 * noise / options.path_step, 0.5 * noise / options.path_step)
             lowest_per_side = []
             for side in (1.0, -1.0):
                 z_walk = z_best.copy()
@@ -1079,7 +1037,6 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
                 if cost_w < best_cost:
                     problem.x0[:, :2] = x0_w
                     problem.clear_cache()
-                    search_rests(z_w)
                     z_f, cost_f = polish(z_w, max_nfev=options.guard_nfev)
                     if cost_f < best_cost:
                         z_best, best_cost, x0_start = z_f, cost_f, problem.x0[:, :2].copy()
@@ -1109,7 +1066,6 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             z_g = cand.copy()
             z_g[~physical] = z_best[~physical]  # the offsets of the optimum: only the physical mode differs
             # A joint polish from the measured rests: with the optimum's rests the other basin is hidden.
-            search_rests(z_g)
             z_g, cost_g = polish(z_g, max_nfev=options.guard_nfev)
             found.append((z_g, cost_g, problem.x0[:, :2].copy()))
             problem.x0[:, :2] = x0_measured
