@@ -203,19 +203,33 @@ class FitOptions:
     -4.3 %, mu_s_high -1.1 %), in the other an equally good one, and mu_s_low is
     flagged with an interval covering the truth.
 
-    Repeated with the present guard (starts held at mu_s_low, trade 0.35; per-parameter
-    ``max_rel_ci``): 30 fits of 30 s records (sets A, B, C) and 9 of 60 s (set A). One
-    estimate broke the rule: 30 s set A seed 1000, mu_s_low +14.3 % flagged not
-    identifiable but with an interval whose lower end lies 0.7 % above the truth.
-    Four more were outside their interval though within tolerance (set C seeds 1203
-    and 1209: mu_s_high -2.1/-2.3 % with +-1.8/1.6 %, mu_s_low -6.5/-6.0 % with
-    +-4.4 %; 60 s seed 2006: mu_s_high +2.8 % with +-2.1 %). Where checked, such
-    optima are search failures, not the data's choice: with mu_s_low held at the
-    truth and the rest refitted, the cost was 4 to 19 chi-square units lower. Other
-    guard variants (no hold; valley direction from the joint covariance; both
-    directions) moved the failures to other seeds without removing them: a global
-    search along mu_s_low (an outer scan, the other parameters refitted at each
-    point) is what these data need.
+    Repeated with the walk along mu_s_low (``path_steps``) and per-parameter
+    ``max_rel_ci``, 10 seeds of each set and duration (60 fits, 240 estimates):
+
+    ==========  ==============  ==============  ==============  ==============
+    30 s        k               c               mu_s_high       mu_s_low
+    covered     30/30           30/30           30/30           30/30
+    max |err|   0.25 %          1.61 %          2.31 %          9.98 %
+    flagged     30/30           30/30           22/30           20/30
+    60 s
+    covered     28/30           28/30           28/30           27/30
+    max |err|   0.30 %          1.59 %          2.81 %          14.06 %
+    flagged     30/30           30/30           24/30           22/30
+    ==========  ==============  ==============  ==============  ==============
+
+    One estimate broke the rule: 60 s set A seed 2006, mu_s_low +14.1 % flagged
+    identifiable with +-9.4 %. It is not a search failure: with mu_s_low held at the
+    truth and everything else refitted the cost is 11 chi-square units higher. The
+    likely cause is the rests, two free positions per segment (82 on a 60 s record):
+    profiling out that many nuisance parameters, each pinned by a few frames, makes
+    the likelihood overconfident (the Neyman-Scott effect), which would also explain
+    why the curvature needs ``ci_scale`` and why coverage drops with record length.
+    Treating the rests as random effects about their measured positions is the next
+    step. Variants tried and dropped: guard starts along a fixed mu_s_low/mu_s_high
+    trade (1 break in 30 short fits: 30 s set A seed 1000, mu_s_low +14.3 %, interval
+    0.7 % short of the truth; 4 more outside their interval), along the covariance
+    valley, and a grid search of every rest's extension before each polish (it made
+    wrong basins self-consistent: 3 of 30 long fits broke the rule).
     """
 
     n_global: int = 256
