@@ -39,8 +39,9 @@ accumulate over the strides. So:
    where a sandwich estimate clustered by segment or a quadratic response surface
    is larger, multiplied by ``FitOptions.ci_scale`` (calibrated by a simulation
    study, see :class:`~wormtrack.fit.FitOptions`: the curvature alone is too narrow
-   on stick/slip data), then widened by every evaluated point (and every point
-   of the walk) within the 95 % likelihood-ratio threshold.
+   on stick/slip data), then widened by every evaluated point within the 95 %
+   likelihood-ratio threshold, and by every point of the walk (a measured profile)
+   within the same calibrated level as the curvature (``ci_scale``² x 3.84).
 7. **Identifiable** means "use the value as a measurement": the model explains
    the data, the interval is defined, reaches no bound, lies within the
    parameter's tolerance (``max_rel_ci``: ±5 % for k and c, ±3 % for mu_s_high,

@@ -95,8 +95,10 @@ class FitOptions:
         polish of at most ``path_nfev`` evaluations with mu_s_low held. The
         lowest point of each side, if below the optimum, is polished freely and
         adopted if it stays lower, and then the walk is repeated from there (at
-        most ``path_rounds`` walks); every point of a walk within the 95 %
-        likelihood-ratio threshold widens the interval. The simulation study
+        most ``path_rounds`` walks). The walk is the profile likelihood along
+        mu_s_low, and every point of it within ``ci_scale``² x 3.84 of the best
+        cost (the rise at which a quadratic profile reaches the curvature's
+        ``ci_scale`` x 1.96 sigma) widens the interval. The simulation study
         found optima 5-15 % in mu_s_low from a better one, separated by stick/
         slip ridges of a few chi-square units that a polish does not cross (see
         the Notes). 0 steps: no walk.
@@ -203,33 +205,34 @@ class FitOptions:
     -4.3 %, mu_s_high -1.1 %), in the other an equally good one, and mu_s_low is
     flagged with an interval covering the truth.
 
-    Repeated with the walk along mu_s_low (``path_steps``) and per-parameter
-    ``max_rel_ci``, 10 seeds of each set and duration (60 fits, 240 estimates):
+    Repeated with the walk along mu_s_low (``path_steps``), its points read at the
+    ``ci_scale`` level, and per-parameter ``max_rel_ci``; 10 seeds of each set and
+    duration (60 fits, 240 estimates):
 
     ==========  ==============  ==============  ==============  ==============
     30 s        k               c               mu_s_high       mu_s_low
     covered     30/30           30/30           30/30           30/30
     max |err|   0.25 %          1.61 %          2.31 %          9.98 %
-    flagged     30/30           30/30           22/30           20/30
+    flagged     30/30           30/30           20/30           20/30
     60 s
-    covered     28/30           28/30           28/30           27/30
+    covered     30/30           29/30           30/30           30/30
     max |err|   0.30 %          1.59 %          2.81 %          14.06 %
-    flagged     30/30           30/30           24/30           22/30
+    flagged     30/30           30/30           20/30           20/30
     ==========  ==============  ==============  ==============  ==============
 
-    One estimate broke the rule: 60 s set A seed 2006, mu_s_low +14.1 % flagged
-    identifiable with +-9.4 %. It is not a search failure: with mu_s_low held at the
-    truth and everything else refitted the cost is 11 chi-square units higher. The
-    likely cause is the rests, two free positions per segment (82 on a 60 s record):
-    profiling out that many nuisance parameters, each pinned by a few frames, makes
-    the likelihood overconfident (the Neyman-Scott effect), which would also explain
-    why the curvature needs ``ci_scale`` and why coverage drops with record length.
-    Treating the rests as random effects about their measured positions is the next
-    step. Variants tried and dropped: guard starts along a fixed mu_s_low/mu_s_high
-    trade (1 break in 30 short fits: 30 s set A seed 1000, mu_s_low +14.3 %, interval
-    0.7 % short of the truth; 4 more outside their interval), along the covariance
-    valley, and a grid search of every rest's extension before each polish (it made
-    wrong basins self-consistent: 3 of 30 long fits broke the rule).
+    No estimate broke issue 6's rule (the one interval that missed, c +1.59 % with
+    +-1.1 %, is within tolerance). Read at the plain 95 % threshold (3.84) the walk
+    left one break: 60 s set A seed 2006, mu_s_low +14.1 % flagged identifiable
+    with +-9.4 %, 11 chi-square units better than the best fit with mu_s_low held at
+    the truth. Such rises at the truth average 2.6 (30 s) and 1.7 (60 s, without
+    seed 2006) over six seeds of set A, where a calibrated likelihood ratio averages 1:
+    the likelihood is overconfident, most likely because the rests are 82 free
+    nuisance positions on a 60 s record, each pinned by a few frames (the
+    Neyman-Scott effect). That is what ``ci_scale`` stands in for; deriving it
+    (random-effect rests) is the next step. Variants tried and dropped: guard starts
+    along a fixed mu_s_low/mu_s_high trade (1 break in 30 short fits), along the
+    covariance valley, and a grid search of every rest's extension before each
+    polish (it made wrong basins self-consistent: 3 of 30 long fits broke the rule).
     """
 
     n_global: int = 256
@@ -1173,8 +1176,8 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     ci = np.column_stack([z_act - half, z_act + half])
     # The cost is not quadratic where stick/slip events switch: every point evaluated within the
     # 95 % likelihood-ratio threshold of the best one widens the interval.
-    all_points = np.concatenate([p for p, _ in evaluated] + [np.array([z for z, _ in path_points]).reshape(-1, z_best.size)])
-    all_costs = np.concatenate([c for _, c in evaluated] + [np.array([c for _, c in path_points])])
+    all_points = np.concatenate([p for p, _ in evaluated])
+    all_costs = np.concatenate([c for _, c in evaluated])
     chi2 = 2 * all_costs / s2
     threshold = float(chi2.min()) + _CHI2_95_1DOF
     inside = all_points[chi2 <= threshold][:, active]
@@ -1182,6 +1185,17 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
     if inside.size:
         ci[:, 0] = np.minimum(ci[:, 0], inside.min(axis=0))
         ci[:, 1] = np.maximum(ci[:, 1], inside.max(axis=0))
+    # The walk is the profile along mu_s_low, each point a joint fit: its points widen the interval up to
+    # the level the curvature's half-widths stand for (ci_scale x 1.96 sigma on a quadratic profile: a rise
+    # of ci_scale^2 x 3.84), so that measured and quadratic profiles are read at one calibration.
+    if path_points:
+        walk_z = np.array([z for z, _ in path_points])[:, active]
+        walk_chi2 = 2 * np.array([c for _, c in path_points]) / s2
+        near = walk_z[walk_chi2 <= min(float(chi2.min()), float(walk_chi2.min())) + options.ci_scale**2 * _CHI2_95_1DOF]
+        parts["walk_range"] = (near.min(axis=0), near.max(axis=0)) if near.size else None
+        if near.size:
+            ci[:, 0] = np.minimum(ci[:, 0], near.min(axis=0))
+            ci[:, 1] = np.maximum(ci[:, 1], near.max(axis=0))
     for k, j in enumerate(np.flatnonzero(active)):
         if j not in scans:
             continue
