@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["WormtrackError", "InputError", "VideoError", "check_all"]
+__all__ = ["WormtrackError", "InputError", "VideoError", "OutputError", "check_all"]
 
 
 class WormtrackError(Exception):
@@ -22,6 +22,10 @@ class InputError(WormtrackError, ValueError):
 
 class VideoError(WormtrackError, OSError):
     """A video that cannot be opened or decoded."""
+
+
+class OutputError(WormtrackError, OSError):
+    """An output folder or file that cannot be written (a file in the way, no permission, disk full)."""
 
 
 def check_all(problems: Iterable[str | None], *, context: str = "") -> None:

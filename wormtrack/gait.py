@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from wormtrack.errors import check_all
+from wormtrack.errors import InputError, check_all
 from wormtrack.model import ACTUATOR_AREA_M2
 
 __all__ = [
@@ -64,12 +64,23 @@ def time_grid(duration_s: float, ts: float) -> np.ndarray:
     """Sample times 0, ts, 2 ts, ... up to and including ``duration_s``."""
     check_all(
         [
-            None if duration_s > 0 else f"duration_s must be positive, got {duration_s}",
-            None if ts > 0 else f"ts must be positive, got {ts}",
+            None if math.isfinite(duration_s) and duration_s > 0 else f"duration_s must be positive and finite, got {duration_s}",
+            None if math.isfinite(ts) and ts > 0 else f"ts must be positive and finite, got {ts}",
         ]
     )
     n = int(math.floor(duration_s / ts + 1e-9)) + 1
+    if n > MAX_SAMPLES:
+        # Inputs, states and outputs hold ~20 floats per step: beyond this a run needs
+        # gigabytes, and no experiment of the robot lasts that long.
+        raise InputError(
+            f"duration_s {duration_s:g} s at ts {ts:g} s is {n:.3g} steps, more than {MAX_SAMPLES:.0e}; "
+            "simulate a shorter span or a coarser step"
+        )
     return np.arange(n) * ts
+
+
+MAX_SAMPLES = 20_000_000
+"""Most simulation steps one run may take (about 5.5 h at the default 1 ms step)."""
 
 
 @dataclass(frozen=True)

@@ -1,18 +1,26 @@
-"""Writing results: atomic files and provenance metadata.
+"""Writing results: atomic files, whole output sets, and provenance metadata.
 
 Every output goes through these helpers, so that an interrupted run never leaves a
 half-written file behind (temporary file in the same folder, then ``os.replace``)
-and every JSON result records how it was made.
+and every JSON result records how it was made. Inside :func:`staged_output` the
+files of one run are collected in a hidden folder and moved into place together
+when the run succeeds, so that a failed or interrupted re-run leaves the previous
+set whole instead of a mix of old and new files.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import os
 import platform
+import shutil
+import signal
 import tempfile
-from collections.abc import Callable, Mapping
+import threading
+from collections.abc import Callable, Iterator, Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -20,12 +28,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wormtrack.errors import OutputError, WormtrackError
+
 __all__ = [
     "atomic_write",
+    "check_output_dir",
+    "staged_output",
     "save_text",
     "save_json",
     "save_csv",
     "save_figure",
+    "OutputError",
     "file_sha256",
     "provenance",
     "to_jsonable",
@@ -33,14 +46,29 @@ __all__ = [
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp_path)`` and move the result to ``path`` in one step."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    """Call ``write(tmp_path)`` and move the result to ``path`` in one step.
+
+    Inside :func:`staged_output`, a path in the staged folder is written into the
+    stage instead and moved to ``path`` when the stage is published. The returned
+    path is always the final one.
+    """
+    final = Path(path)
+    path = _STAGE.redirect(final)
+    _make_parents(path.parent)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    except OSError as error:
+        raise OutputError(f"cannot write into {final.parent}: {error.strerror or error}") from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        write(tmp)
+        try:
+            write(tmp)
+        except OSError as error:
+            if isinstance(error, WormtrackError):
+                raise
+            # A full disk, a quota, a device that refuses writes: the user's problem to fix, in one line.
+            raise OutputError(f"cannot write {final}: {error.strerror or error}") from None
         # mkstemp makes the file private (0600); outputs get the usual umask-based mode.
         umask = os.umask(0)
         os.umask(umask)
@@ -49,7 +77,173 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     finally:
         if tmp.exists():
             tmp.unlink()
-    return path
+    return final
+
+
+def _make_parents(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"cannot write into {folder}: a file of that name is in the way") from None
+    except OSError as error:
+        raise OutputError(f"cannot write into {folder}: {error.strerror or error}") from None
+
+
+def check_output_dir(folder: str | os.PathLike) -> Path:
+    """Make sure ``folder`` can take outputs before any work starts.
+
+    Creates it (and its parents) and writes and removes a probe file in it, so that
+    a bad ``--out`` (a file, below a file, read-only, a name too long, ``/proc``)
+    fails in a second rather than after a long analysis.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+        The output folder.
+
+    Returns
+    -------
+    Path
+        ``folder``.
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be created or written.
+    """
+    folder = Path(folder)
+    try:
+        is_file = folder.exists() and not folder.is_dir()
+    except OSError as error:
+        raise OutputError(f"cannot write into {folder}: {error.strerror or error}") from None
+    if is_file:
+        raise OutputError(f"the output folder {folder} is a file")
+    _make_parents(folder)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".wormtrack-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as error:
+        raise OutputError(f"cannot write into {folder}: {error.strerror or error}") from None
+    return folder
+
+
+class _Stage:
+    """The one active stage of this process: final folder, hidden stage folder, excluded subfolders."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.final: Path | None = None
+        self.stage: Path | None = None
+        self.exclude: tuple[str, ...] = ()
+
+    def redirect(self, path: Path) -> Path:
+        with self._lock:
+            if self.final is None:
+                return path
+            try:
+                relative = path.resolve().relative_to(self.final)
+            except ValueError:
+                return path
+            if relative.parts and relative.parts[0] in self.exclude:
+                return path
+            return self.stage / relative
+
+
+_STAGE = _Stage()
+
+
+@contextlib.contextmanager
+def staged_output(folder: str | os.PathLike, *, exclude: tuple[str, ...] = ()) -> Iterator[Path]:
+    """Collect every file written under ``folder`` and publish them together on success.
+
+    Files written through this module's helpers while the context is open go to a
+    hidden folder inside it; when the block ends without an exception they are moved
+    into ``folder`` (each with ``os.replace``, with SIGINT/SIGTERM held off while
+    they move), and files of ``folder`` the run did not write are left alone. When
+    the block raises, nothing is moved and the previous outputs stay as they were.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+        The output folder; checked with :func:`check_output_dir` first.
+    exclude : tuple of str
+        Top-level subfolders written directly (a cache that must survive an
+        interrupted run).
+
+    Yields
+    ------
+    Path
+        ``folder``.
+    """
+    folder = Path(folder)
+    created = _missing_folders(folder)
+    folder = check_output_dir(folder)
+    final = folder.resolve()
+    # Inside the folder itself: the same file system (so files move with a rename)
+    # and a place already known to be writable.
+    stage = Path(tempfile.mkdtemp(prefix=".wormtrack-staging-", dir=final))
+    with _STAGE._lock:
+        if _STAGE.final is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise RuntimeError("staged_output does not nest")
+        _STAGE.final, _STAGE.stage, _STAGE.exclude = final, stage, tuple(exclude)
+    published = False
+    try:
+        yield folder
+        with _STAGE._lock:
+            _STAGE.final = None
+        _publish(stage, final)
+        published = True
+    finally:
+        with _STAGE._lock:
+            _STAGE.final = _STAGE.stage = None
+            _STAGE.exclude = ()
+        shutil.rmtree(stage, ignore_errors=True)
+        if not published:
+            # A run that failed leaves no trace: not even the empty folders it made.
+            for made in created:
+                try:
+                    made.rmdir()
+                except OSError:
+                    break
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first."""
+    missing = []
+    try:
+        while not folder.exists():
+            missing.append(folder)
+            if folder.parent == folder:
+                break
+            folder = folder.parent
+    except OSError:  # a name too long: check_output_dir says so
+        pass
+    return missing
+
+
+def _publish(stage: Path, final: Path) -> None:
+    files = sorted(p for p in stage.rglob("*") if p.is_file())
+    held = {signal.SIGINT, signal.SIGTERM}
+    masked = threading.current_thread() is threading.main_thread()
+    if masked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        for source in files:
+            target = final / source.relative_to(stage)
+            _make_parents(target.parent)
+            try:
+                os.replace(source, target)
+            except IsADirectoryError:
+                raise OutputError(f"cannot write {target}: a folder of that name is in the way") from None
+            except OSError as error:
+                if error.errno != errno.EXDEV:
+                    raise OutputError(f"cannot write {target}: {error.strerror or error}") from None
+                shutil.move(source, target)
+    finally:
+        if masked:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
 def save_text(path: str | os.PathLike, text: str) -> Path:

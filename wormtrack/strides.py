@@ -189,8 +189,12 @@ def _crossing(t: np.ndarray, y: np.ndarray, lo: int, hi: int, level: float, max_
 
 def _moving_average(y: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average over ``width`` samples that skips NaN (NaN where none is finite)."""
+    if len(y) == 0:
+        return np.asarray(y, float).copy()
     finite = np.isfinite(y)
-    kernel = np.ones(width)
+    # np.convolve(mode="same") returns max(len(y), width) samples: a series shorter
+    # than the window would come back longer than itself.
+    kernel = np.ones(max(1, min(width, len(y))))
     total = np.convolve(np.where(finite, y, 0.0), kernel, mode="same")
     count = np.convolve(finite.astype(float), kernel, mode="same")
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -3,14 +3,22 @@
 A thin layer over the library: each module in this package adds its subcommands
 to the parser (``register(subparsers)``) and converts arguments into one library
 call. Errors the library raises on purpose become one line on stderr and exit
-code 2; an interrupted run exits 130.
+code 2; an interrupted run (SIGINT or SIGTERM) exits 130 or 143. A command whose
+parser sets ``output_dir`` (a function of the parsed arguments) has its folder
+checked before any work and its files published together when it succeeds
+(:func:`wormtrack.outputs.staged_output`), so a failed re-run leaves the previous
+outputs whole.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 
@@ -34,7 +42,7 @@ COMMAND_MODULES = (
 def build_parser() -> argparse.ArgumentParser:
     from wormtrack import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="wormtrack",
         description="Track, analyse, model and fit the earthworm-inspired crawling robot from video.",
     )
@@ -43,6 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(f"wormtrack.cli.{name}").register(subparsers)
     return parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in two lines (the error and where help is), not the whole usage.
+
+    A command with thirty flags would otherwise print thirty lines of usage above
+    the one line that says what was wrong.
+    """
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n{self.prog}: see '{self.prog} --help'\n")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -66,15 +85,74 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.simplefilter("ignore", category)  # libraries' notes to developers, not to users
         warnings.showwarning = _show_warning
         try:
-            return int(args.handler(args) or 0)
+            with _terminate_as_interrupt():
+                return _run_handler(args)
         except WormtrackError as error:
             message = " ".join(str(error).split())
             print(f"wormtrack: error: {message}", file=sys.stderr)
             return 2
+        except _Terminated:
+            print("wormtrack: terminated; outputs of this run were not published", file=sys.stderr)
+            return 143
         except KeyboardInterrupt:
-            print("wormtrack: interrupted", file=sys.stderr)
+            print("wormtrack: interrupted; outputs of this run were not published", file=sys.stderr)
             return 130
+        except BrokenPipeError:
+            # The reader of our output went away (``wormtrack ... | head``): not an error of ours.
+            _silence_stdout()
+            return 141
+        except MemoryError:
+            print("wormtrack: error: ran out of memory; use a shorter span or fewer steps", file=sys.stderr)
+            return 2
+        except OSError as error:
+            print(f"wormtrack: error: {error.strerror or error}" + (f": {error.filename}" if error.filename else ""), file=sys.stderr)
+            return 2
+        except Exception as error:  # a bug: one line, the traceback on request
+            if os.environ.get("WORMTRACK_DEBUG"):
+                raise
+            print(f"wormtrack: internal error ({type(error).__name__}: {' '.join(str(error).split())}); "
+                  "please report it (WORMTRACK_DEBUG=1 shows the traceback)", file=sys.stderr)
+            return 3
 
+
+def _run_handler(args: argparse.Namespace) -> int:
+    output_dir = getattr(args, "output_dir", None)
+    folder = output_dir(args) if output_dir is not None else None
+    if folder is None:
+        return int(args.handler(args) or 0)
+    from wormtrack.outputs import staged_output
+
+    with staged_output(folder, exclude=tuple(getattr(args, "output_exclude", ()))):
+        status = int(args.handler(args) or 0)
+    return status
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so it unwinds like Ctrl-C (temporary files removed)."""
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["finite_number", "print_usage"]
+__all__ = ["finite_number", "positive_int", "print_usage"]
 
 
 def finite_number(flag: str) -> Callable[[str], float]:
@@ -23,6 +23,21 @@ def finite_number(flag: str) -> Callable[[str], float]:
             raise argparse.ArgumentTypeError(f"{flag} must be a number, not {text!r}") from None
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{flag} must be finite, not {text!r}")
+        return value
+
+    return convert
+
+
+def positive_int(flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for counts and strides that must be at least 1, naming ``flag``."""
+
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a whole number, not {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{flag} must be at least 1, not {value}")
         return value
 
     return convert

@@ -45,7 +45,11 @@ def register(subparsers) -> None:
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (Foxglove)")
     parser.add_argument("--no-sidecar", action="store_true", help="ignore VIDEO.json")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(handler=run)
+    parser.set_defaults(handler=run, output_dir=_output_dir)
+
+
+def _output_dir(args: argparse.Namespace) -> Path:
+    return args.out if args.out is not None else Path("reports") / args.video.stem
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         progress=False if args.no_progress else None,
     )
     analysis = analyze_video(args.video, config)
-    out = args.out if args.out is not None else Path("reports") / args.video.stem
+    out = _output_dir(args)
     files = save_analysis(analysis, out)
     summary = analysis.summary
     parts = [f"{name}: {s['n_strides']} strides" for name, s in summary["strides"].items() if s["n_strides"]]

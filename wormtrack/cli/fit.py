@@ -178,4 +178,4 @@ def register(subparsers) -> None:
                         help="simulate without stopping a block whose speed changes sign within a step (the "
                              "simulator's default; use it for data made that way)")
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
-    parser.set_defaults(handler=_run)
+    parser.set_defaults(handler=_run, output_dir=lambda args: args.out)

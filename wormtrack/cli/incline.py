@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     tilt.add_argument("--color", default="yellow", help="colour of the robot's markers (default: yellow)")
     tilt.add_argument("--targets", type=int, default=2, metavar="N", help="markers of that colour on the robot (default: 2)")
     _common(tilt)
-    tilt.set_defaults(handler=_tilt)
+    tilt.set_defaults(handler=_tilt, output_dir=_output_dir)
 
     slide = commands.add_parser(
         "slide",
@@ -53,7 +53,7 @@ def register(subparsers) -> None:
     slide.add_argument("videos", nargs="+", metavar="VIDEO")
     slide.add_argument("--color", required=True, help="colour of the block: yellow, green, red, blue, auto or H1,S1,V1:H2,S2,V2")
     _common(slide)
-    slide.set_defaults(handler=_slide)
+    slide.set_defaults(handler=_slide, output_dir=_output_dir)
 
     kinetic = commands.add_parser(
         "kinetic",
@@ -66,7 +66,11 @@ def register(subparsers) -> None:
     kinetic.add_argument("--force-uncertainty-n", type=float, default=0.0, metavar="U")
     kinetic.add_argument("--mass-uncertainty-kg", type=float, default=0.0, metavar="U")
     kinetic.add_argument("--out", metavar="DIR", help="also write DIR/kinetic.json")
-    kinetic.set_defaults(handler=_kinetic)
+    kinetic.set_defaults(handler=_kinetic, output_dir=_output_dir)
+
+
+def _output_dir(args) -> Path | None:
+    return Path(args.out) if args.out is not None else None
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -185,6 +189,6 @@ def _kinetic(args) -> int:
         mass_uncertainty_kg=args.mass_uncertainty_kg,
     )
     if args.out:
-        save_json(Path(args.out) / "kinetic.json", result.to_dict() | {"provenance": provenance(settings=vars(args) | {"handler": None})})
+        save_json(Path(args.out) / "kinetic.json", result.to_dict() | {"provenance": provenance(settings={k: v for k, v in vars(args).items() if not callable(v)})})
     print(result.message)
     return 0

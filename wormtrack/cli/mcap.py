@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from wormtrack.cli._common import print_usage
 from wormtrack.errors import InputError
@@ -40,7 +41,7 @@ def register(subparsers) -> None:
     pressures.add_argument("--field", metavar="PATH", help="dotted path of the pressure field in each message (default: fluid_pressure, else data)")
     pressures.add_argument("--time-source", choices=("log", "header"), default="log", help="MCAP log time (default) or the header stamp in each message")
     pressures.add_argument("--out", metavar="DIR", required=True, help="output folder")
-    pressures.set_defaults(handler=_pressures)
+    pressures.set_defaults(handler=_pressures, output_dir=lambda args: Path(args.out))
 
 
 def parse_topics(text: str | None) -> dict[str, str] | None:

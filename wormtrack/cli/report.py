@@ -111,4 +111,5 @@ def register(subparsers) -> None:
     parser.add_argument("--figures", default="png,svg", metavar="FORMATS",
                         help="files written per figure in figures/ (png, svg, pdf; default png,svg)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.set_defaults(handler=_run)
+    # videos/ is the cache: what an interrupted report has analysed is kept.
+    parser.set_defaults(handler=_run, output_dir=lambda args: args.out, output_exclude=("videos",))

@@ -18,6 +18,7 @@ import typing
 from pathlib import Path
 
 from wormtrack import gait as gait_module
+from wormtrack.cli._common import finite_number, positive_int
 from wormtrack.errors import InputError
 from wormtrack.model import RobotParams, controllability
 from wormtrack.outputs import provenance, save_csv, save_figure, save_json
@@ -263,26 +264,26 @@ def register(subparsers) -> None:
     def common(name: str, help_: str, handler, sections: tuple[str, ...], duration: float) -> argparse.ArgumentParser:
         parser = commands.add_parser(name, help=help_)
         parser.add_argument("--out", required=True, type=Path, help="output folder")
-        parser.add_argument("--duration-s", type=float, default=duration, help=f"simulated time (default {duration:g} s)")
+        parser.add_argument("--duration-s", type=finite_number("--duration-s"), default=duration, help=f"simulated time (default {duration:g} s)")
         _add_model_flags(parser, sections)
-        parser.set_defaults(handler=handler)
+        parser.set_defaults(handler=handler, output_dir=lambda args: args.out)
         return parser
 
     fig7a = common("paper-fig7a", "figure 7(a,b): section-5 feedforward inputs", _run_feedforward,
                    ("params", "options", "feedforward"), 60.0)
-    fig7a.add_argument("--every", type=int, default=10, help="write every N-th step to timeseries.csv (default 10)")
+    fig7a.add_argument("--every", type=positive_int("--every"), default=10, help="write every N-th step to timeseries.csv (default 10)")
     sweep = common("phase-sweep", "figure 7(d): final positions versus phase difference", _run_phase_sweep,
                    ("params", "options", "feedforward"), 60.0)
-    sweep.add_argument("--n-phases", type=int, default=65, help="phases in [0, 2π] (default 65)")
+    sweep.add_argument("--n-phases", type=positive_int("--n-phases"), default=65, help="phases in [0, 2π] (default 65)")
     freq = common("frequency-sweep", "figure 7(c): final positions over a frequency grid", _run_frequency_sweep,
                   ("params", "options", "feedforward"), 60.0)
-    freq.add_argument("--n-freqs", type=int, default=25, help="frequencies per axis in [0.01, 1] Hz (default 25)")
+    freq.add_argument("--n-freqs", type=positive_int("--n-freqs"), default=25, help="frequencies per axis in [0.01, 1] Hz (default 25)")
     conventions = common("conventions", "sweep the section-5 readings the paper leaves open", _run_conventions,
                          ("params", "options", "feedforward"), 60.0)
-    conventions.add_argument("--n-phases", type=int, default=24, help="fa phases in [0, 2π) (default 24)")
+    conventions.add_argument("--n-phases", type=positive_int("--n-phases"), default=24, help="fa phases in [0, 2π) (default 24)")
     gait = common("gait", "the four-phase gait of table 1", _run_gait, ("params", "options", "gait"), 30.0)
     gait.add_argument("--direction", choices=("forward", "backward"), default="forward")
-    gait.add_argument("--every", type=int, default=10, help="write every N-th step to the CSVs (default 10)")
+    gait.add_argument("--every", type=positive_int("--every"), default=10, help="write every N-th step to the CSVs (default 10)")
 
     ctrb = subparsers.add_parser("controllability", help="controllability ranks and the reachable subspace")
     ctrb.add_argument("--json", action="store_true", help="print JSON")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from wormtrack.errors import InputError
 
@@ -63,26 +64,31 @@ def register(subparsers) -> None:
     crawl.add_argument("--transition-m", type=float, default=0.03, help="distance of the joint ahead of the robot, m")
     crawl.add_argument("--stride-period-s", type=float, default=None, help="default: the surface's table-2 period")
     _camera_render_options(crawl)
-    crawl.set_defaults(handler=_run)
+    crawl.set_defaults(handler=_run, output_dir=_video_folder)
     tilt = sub.add_parser("tilt", help="tilt test: the board angle ramps until the robot slides")
     tilt.add_argument("--rate-deg-s", type=float, default=1.0)
     tilt.add_argument("--hold-s", type=float, default=1.0)
     tilt.add_argument("--slide-m", type=float, default=0.12)
     _camera_render_options(tilt)
-    tilt.set_defaults(handler=_run)
+    tilt.set_defaults(handler=_run, output_dir=_video_folder)
     slide = sub.add_parser("slide", help="slide test: released on a slope steeper than its static limit")
     slide.add_argument("--incline-deg", type=float, default=None, help="default: static limit + 3 degrees")
     slide.add_argument("--hold-s", type=float, default=0.5)
     slide.add_argument("--slide-m", type=float, default=0.2)
     _camera_render_options(slide)
-    slide.set_defaults(handler=_run)
+    slide.set_defaults(handler=_run, output_dir=_video_folder)
     samples = sub.add_parser("samples", help="render the shipped sample set (datasets/samples)")
     samples.add_argument("--out", default="datasets/samples", help="output folder (default datasets/samples)")
     samples.add_argument("--only", nargs="+", default=None, metavar="NAME", help="render only these samples")
     samples.add_argument("--seed", type=int, default=2019)
     samples.add_argument("--no-progress", action="store_true")
-    samples.set_defaults(handler=_samples)
+    samples.set_defaults(handler=_samples, output_dir=lambda args: Path(args.out))
     parser.set_defaults(handler=lambda args: (parser.print_help(sys.stderr), 2)[1])
+
+
+def _video_folder(args) -> Path:
+    # The video and its ground-truth files are one set, published together.
+    return Path(args.out).parent
 
 
 def _configs(args):

@@ -50,7 +50,7 @@ def register(subparsers) -> None:
     parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(handler=run)
+    parser.set_defaults(handler=run, output_dir=lambda args: args.out)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -89,16 +89,6 @@ def _read_gait_toml(path: Path, overrides: Mapping[str, Any]) -> Table1Gait:
         raise InputError(f"gait file {path}: {error}") from None
 
 
-def _read_pressure_csv(path: Path) -> pd.DataFrame:
-    try:
-        table = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
-        raise InputError(f"pressure log {path} is not a readable CSV: {' '.join(str(error).split())}") from None
-    missing = [c for c in ("t_s", "front_kpa", "central_kpa", "back_kpa") if c not in table.columns]
-    check_all([f"lacks column {c!r}" for c in missing], context=f"pressure log {path}")
-    return table
-
-
 def load_actuation(
     spec: str | os.PathLike,
     duration_s: float,
@@ -149,16 +139,12 @@ def load_actuation(
     if suffix == ".toml":
         gait = _read_gait_toml(spec, thresholds)
         return gait.inputs(duration_s, ts, sa=sa)
-    if suffix == ".csv":
-        table = _read_pressure_csv(spec)
-    elif suffix == ".mcap" or spec.is_dir():
-        try:
-            from wormtrack.mcap_io import load_pressure_log
-        except ImportError:  # pragma: no cover - the module ships with wormtrack
-            raise InputError("reading MCAP pressure logs needs wormtrack.mcap_io, which is not available") from None
-        table = load_pressure_log(spec, topics=mcap_topics, field=mcap_field)
-    else:
+    if suffix not in (".csv", ".mcap") and not spec.is_dir():
         raise InputError(f"inputs {spec}: expected a gait .toml, a pressure-log .csv or an .mcap recording")
+    # One reader for every pressure log (CSV, MCAP, split bag), with its checks.
+    from wormtrack.mcap_io import load_pressure_log
+
+    table = load_pressure_log(spec, topics=mcap_topics, field=mcap_field)
     settings = {k: v for k, v in thresholds.items() if v is not None}
     return pressure_inputs(table, ts=ts, sa=sa, description={"source": str(spec)}, **settings)
 

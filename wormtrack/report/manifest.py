@@ -61,7 +61,7 @@ def parse_direction(value: Any) -> int:
     """``+1`` (forward), ``-1`` (backward) or ``0`` (auto: the analysis decides per stride).
 
     Accepts ``forward``/``backward``/``auto`` (also ``both``, ``bidirectional``),
-    ``+1``/``-1`` and the numbers 1 and -1. Raises :class:`ValueError` for anything
+    ``+1``/``-1`` and the numbers 1 and -1. Raises :class:`InputError` for anything
     else (``none``, which marks a run that is not a crawl, is handled by
     :func:`load_manifest`).
     """
@@ -70,10 +70,10 @@ def parse_direction(value: Any) -> int:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if value in (1, -1):
             return int(value)
-        raise ValueError(f"direction must be forward, backward, auto, +1 or -1, got {value!r}")
+        raise InputError(f"direction must be forward, backward, auto, +1 or -1, got {value!r}")
     key = str(value).strip().lower()
     if key not in _DIRECTIONS:
-        raise ValueError(f"direction must be forward, backward, auto, +1 or -1, got {value!r}")
+        raise InputError(f"direction must be forward, backward, auto, +1 or -1, got {value!r}")
     return _DIRECTIONS[key]
 
 

@@ -1,0 +1,168 @@
+"""Hostile inputs and faults: every one gets a one-line error and a non-zero exit (or a
+valid result), never a traceback, and never a half-written output folder."""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from wormtrack.cli import main
+from wormtrack.errors import OutputError
+from wormtrack.outputs import atomic_write, save_text, staged_output
+from wormtrack.video import read_frames, write_video
+
+from conftest import REPO_ROOT
+
+SAMPLES = REPO_ROOT / "datasets" / "samples"
+
+
+@pytest.fixture(scope="module")
+def short_clip(tmp_path_factory) -> Path:
+    """Seven frames of a shipped sample: too short for any stride."""
+    path = tmp_path_factory.mktemp("short") / "short7.mp4"
+    write_video(path, read_frames(SAMPLES / "hdpe_forward.mp4", 7), fps=30)
+    return path
+
+
+def _one_line_error(capsys, code: int, expected: str) -> None:
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip() and "warning" not in line]
+    assert code != 0
+    assert "Traceback" not in captured.err
+    assert lines and lines[0].startswith(("wormtrack: error:", "wormtrack ")), captured.err
+    assert expected in captured.err, captured.err
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["simulate", "gait", "--every", "0"], "--every must be at least 1"),
+        (["simulate", "gait", "--every", "-3"], "--every must be at least 1"),
+        (["simulate", "gait", "--duration-s", "1e7"], "more than 2e+07"),
+        (["simulate", "gait", "--duration-s", "inf"], "--duration-s must be finite"),
+        (["simulate", "phase-sweep", "--n-phases", "0"], "--n-phases must be at least 1"),
+        (["incline", "kinetic", "--force-n", "1e308", "--mass-kg", "1e-308", "--mu-s", "1"], "no finite mu_k"),
+    ],
+)
+def test_bad_numbers_are_refused_before_anything_is_written(tmp_path, capsys, argv, expected):
+    out = tmp_path / "out"
+    code = main([*argv, "--out", str(out)])
+    _one_line_error(capsys, code, expected)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_short_series_give_no_strides_not_a_crash(short_clip, tmp_path, capsys):
+    for extra in ([], ["--start", "0", "--end", "0.2"], ["--fps", "240", "--end", "0.25"]):
+        out = tmp_path / f"o{len(extra)}"
+        assert main(["analyze", str(short_clip), "--px-per-m", "2500", "--out", str(out), "--no-sidecar", *extra]) == 0
+        err = capsys.readouterr().err
+        assert "no complete stride" in err and "Traceback" not in err
+        assert (out / "trajectory.csv").is_file()
+
+
+def test_report_reference_with_a_bad_direction(tmp_path, capsys):
+    code = main(["report", str(SAMPLES / "manifest.csv"), "--out", str(tmp_path / "r"), "--reference", "marble:sideways"])
+    _one_line_error(capsys, code, "direction must be forward, backward")
+    assert not (tmp_path / "r").exists()
+
+
+def test_fit_with_text_in_the_pressure_log(tmp_path, capsys):
+    log = tmp_path / "pressures.csv"
+    log.write_text("t_s,front_kpa,central_kpa,back_kpa\n0,a,b,c\n1,2,3,4\n")
+    code = main(["fit", str(SAMPLES / "hdpe_forward_truth.csv"), "--inputs", str(log), "--out", str(tmp_path / "f")])
+    _one_line_error(capsys, code, "not numeric")
+
+
+def test_usage_errors_are_two_lines(capsys):
+    assert main(["track", "clip.mp4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "required: --out" in err[0] and "--help" in err[1]
+
+
+# -- output folders ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["file", "below a file", "name too long", "proc"])
+def test_bad_output_folder_fails_before_the_work(short_clip, tmp_path, capsys, kind):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("not a folder")
+    out = {
+        "file": blocker,
+        "below a file": blocker / "sub",
+        "name too long": tmp_path / ("x" * 300),
+        "proc": Path("/proc/wormtrack-out"),
+    }[kind]
+    started = time.perf_counter()
+    code = main(["analyze", str(short_clip), "--px-per-m", "2500", "--out", str(out), "--no-sidecar"])
+    _one_line_error(capsys, code, "wormtrack: error:")
+    assert time.perf_counter() - started < 5.0  # refused up front, not after the analysis
+    assert blocker.read_text() == "not a folder"
+
+
+def test_a_full_disk_is_one_line(tmp_path):
+    def fill(tmp: Path) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OutputError, match="No space left on device"):
+        atomic_write(tmp_path / "table.csv", fill)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_staged_outputs_are_published_together_or_not_at_all(tmp_path):
+    out = tmp_path / "run"
+    with staged_output(out):
+        save_text(out / "a.txt", "new a")
+        save_text(out / "sub" / "b.txt", "new b")
+        assert not (out / "a.txt").exists()  # nothing visible before the run succeeds
+    assert (out / "a.txt").read_text() == "new a" and (out / "sub" / "b.txt").read_text() == "new b"
+
+    (out / "mine.txt").write_text("the user's own file")
+    with pytest.raises(RuntimeError):
+        with staged_output(out):
+            save_text(out / "a.txt", "newer a")
+            raise RuntimeError("the analysis broke")
+    assert (out / "a.txt").read_text() == "new a"  # the previous set, whole
+    assert (out / "mine.txt").read_text() == "the user's own file"
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "mine.txt", "sub"]  # no staging folder left
+
+    fresh = tmp_path / "never" / "made"
+    with pytest.raises(RuntimeError):
+        with staged_output(fresh):
+            raise RuntimeError("failed at once")
+    assert not (tmp_path / "never").exists()
+
+
+def test_staging_leaves_an_excluded_cache_in_place(tmp_path):
+    out = tmp_path / "report"
+    with pytest.raises(KeyboardInterrupt):
+        with staged_output(out, exclude=("videos",)):
+            save_text(out / "videos" / "one" / "cache.json", "{}")
+            save_text(out / "table.csv", "half a report")
+            raise KeyboardInterrupt
+    assert (out / "videos" / "one" / "cache.json").exists()
+    assert not (out / "table.csv").exists()
+
+
+def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
+    """SIGTERM is handled like Ctrl-C: exit 143, the earlier run's files as they were."""
+    out = tmp_path / "out"
+    video = SAMPLES / "hdpe_forward.mp4"
+    command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
+               "analyze", str(video), "--out", str(out), "--no-progress"]
+    assert main(["analyze", str(video), "--out", str(out), "--no-progress", "--end", "2"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, cwd=tmp_path,
+                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    time.sleep(4.0)  # past start-up, inside the tracking
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 143, err.decode()
+    assert b"Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
