@@ -166,3 +166,19 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     assert process.returncode == 143, err.decode()
     assert b"Traceback" not in err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("delay_s", [0.8, 2.5])
+def test_ctrl_c_while_the_report_pool_starts(tmp_path, delay_s):
+    """Ctrl-C in the pool's start-up (the fork server still importing) or while it runs:
+    exit 130, one line, no traceback from any process."""
+    command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
+               "report", str(SAMPLES / "manifest.csv"), "--out", str(tmp_path / "r"), "--jobs", "2", "--no-cache", "--quiet"]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    time.sleep(delay_s)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err.decode()
+    assert b"Traceback" not in err and err.decode().strip().endswith("not published")
+    assert not (tmp_path / "r" / "report.html").exists()

@@ -13,6 +13,10 @@ import base64
 import json
 import os
 import re
+import signal
+import subprocess
+import sys
+import time
 import warnings
 from pathlib import Path
 from types import SimpleNamespace
@@ -67,6 +71,10 @@ def fake_analysis(experiment, config):
         raise VideoError(spec["fail"])
     if spec.get("crash"):
         os._exit(3)
+    if spec.get("segfault"):
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if spec.get("exit"):
+        sys.exit(0)
     if "warn" in spec:
         warnings.warn(spec["warn"])
     strides, trajectory = simulated_experiment(spec)
@@ -466,6 +474,69 @@ def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
     assert list(pooled.failures["name"]) == ["crash"]
     assert "worker process died" in pooled.failures.loc[0, "error"]
     assert list(pooled.experiments["status"][:4]) == ["analysed"] * 4
+
+
+def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set, tmp_path):
+    """A worker killed by SIGSEGV while others are still queued (the pool breaks under
+    submit), and an analysis that calls sys.exit(0), fail their own rows only."""
+    for i in range(3):
+        write_video(sim_set.parent, f"segv{i}.mp4", segfault=True)
+    write_video(sim_set.parent, "quits.mp4", exit=True)
+    rows = "".join(f"segv{i}.mp4,Foam,forward,2000,\n" for i in range(3)) + "quits.mp4,Foam,forward,2000,\n"
+    sim_set.write_text(sim_set.read_text() + rows)
+    for jobs in (1, 2):
+        if jobs == 1:  # a segfault in this process would end the test run: sys.exit only
+            manifest = sim_set.parent / "quits.csv"
+            manifest.write_text(sim_set.read_text().replace("".join(f"segv{i}.mp4,Foam,forward,2000,\n" for i in range(3)), ""))
+        else:
+            manifest = sim_set
+        report = run_report(manifest, tmp_path / f"out{jobs}", jobs=jobs, analyze=fake_analysis, **FAST)
+        failed = dict(zip(report.failures["name"], report.failures["error"]))
+        assert "sys.exit(0)" in failed.pop("quits")
+        assert set(failed) == ({f"segv{i}" for i in range(3)} if jobs == 2 else set())
+        assert all("worker process died" in error for error in failed.values())
+        assert (report.experiments["status"] == "analysed").sum() == 4
+        assert (tmp_path / f"out{jobs}" / "report.html").is_file()
+
+
+def test_workers_die_with_a_killed_report(tmp_path):
+    """SIGKILL of the report process takes its workers with it (they would otherwise
+    run on for minutes, holding the caller's pipe)."""
+    (tmp_path / "slow_analysis.py").write_text(
+        "import os, time\n"
+        "def analyse(experiment, config):\n"
+        "    open(os.path.join(os.path.dirname(experiment.video), f'pid{os.getpid()}'), 'w').close()\n"
+        "    time.sleep(120)\n"
+    )
+    data = tmp_path / "data"
+    data.mkdir()
+    for i in range(2):
+        (data / f"v{i}.mp4").write_text("x")
+    (data / "manifest.csv").write_text("video,surface,px_per_m\nv0.mp4,HDPE,2000\nv1.mp4,HDPE,2000\n")
+    script = ("import sys; from wormtrack.report import run_report; import slow_analysis; "
+              "run_report(sys.argv[1], sys.argv[2], jobs=2, analyze=slow_analysis.analyse, progress=False)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[1])])}
+    parent = subprocess.Popen([sys.executable, "-c", script, str(data / "manifest.csv"), str(tmp_path / "out")], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while len(list(data.glob("pid*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    workers = [int(p.name[3:]) for p in data.glob("pid*")]
+    assert len(workers) == 2
+    parent.kill()
+    parent.wait()
+
+    def alive(pid: int) -> bool:  # a zombie (dead, not yet reaped by whoever adopted it) is dead
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+        except OSError:
+            return False
+        return "State:\tZ" not in status
+
+    deadline = time.monotonic() + 15
+    while any(alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(pid) for pid in workers)
 
 
 @pytest.fixture

@@ -24,6 +24,8 @@ import inspect
 import json
 import math
 import os
+import signal
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -224,7 +226,10 @@ def run_experiment(experiment: Experiment, config: Any = None, analyze: AnalyzeF
         warnings.simplefilter("always")
         try:
             strides, trajectory, summary = _unpack(analyze(experiment, config))
-        except Exception as error:  # noqa: BLE001 - isolating failures is the point
+        except (Exception, SystemExit) as error:  # noqa: BLE001 - isolating failures is the point
+            if isinstance(error, SystemExit):
+                # An analysis function that calls sys.exit() must not end the whole report.
+                error = RuntimeError(f"the analysis called sys.exit({error.code!r})")
             return ExperimentResult(experiment.name, error=_describe(error),
                                     warnings=tuple(dict.fromkeys(str(w.message) for w in caught)),
                                     elapsed_s=time.perf_counter() - start)
@@ -392,7 +397,56 @@ def _pool_context():
         return multiprocessing.get_context()  # spawn (Windows, macOS default)
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["wormtrack.report.batch"])
+    # The fork server and the workers it forks inherit an ignored SIGINT: Ctrl-C is
+    # the parent's to handle (it stops the pool), instead of a traceback from every
+    # process of the group, the fork server's own while it is importing.
+    from multiprocessing import forkserver
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _in_main_thread() else None
+    try:
+        forkserver.ensure_running()
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return context
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Pool initializer: a worker ends when the report process that started it dies.
+
+    Without it, a report killed with SIGKILL leaves its workers running for minutes,
+    holding the caller's terminal or pipe. A worker's parent is the fork server, which
+    itself lives as long as any worker does, so the kernel's parent-death signal
+    cannot tell; a watcher thread looks for the report process instead.
+    """
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os.kill(os.getpid(), signal.SIGKILL)
+            except PermissionError:  # pragma: no cover - the pid was reused by another user's process
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="wormtrack-parent-watch", daemon=True).start()
+
+
+def _new_pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_die_with_parent,
+                               initargs=(os.getpid(),))
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop at once: queued tasks cancelled, running workers killed (an interrupted report)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in list(getattr(pool, "_processes", {}).values()):  # no public API before Python 3.14
+        process.kill()
 
 
 def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
@@ -405,15 +459,19 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
     pending = list(tasks)[::-1]
     while pending:
         suspects: list[_Task] = []
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=_pool_context()) as pool:
+        pool = _new_pool(min(jobs, len(pending)))
+        try:
             running: dict = {}
             while pending or running:
                 while pending and len(running) < jobs and not suspects:
                     task = pending.pop()
-                    running[pool.submit(_run_task, task)] = task
-                if not running:
+                    try:
+                        running[pool.submit(_run_task, task)] = task
+                    except BrokenProcessPool:  # a worker died since the last wait
+                        suspects.append(task)
+                if not running and not suspects:
                     break
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                done, _ = wait(running, return_when=FIRST_COMPLETED) if running else (set(), set())
                 for future in done:
                     task = running.pop(future)
                     try:
@@ -426,14 +484,22 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
                     suspects.extend(running.values())
                     running.clear()
                     break
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
         for task in suspects:
-            with ProcessPoolExecutor(max_workers=1, mp_context=_pool_context()) as alone:
-                try:
-                    yield alone.submit(_run_task, task).result()
-                except BrokenProcessPool:
-                    yield _failure(task, _DIED)
-                except Exception as error:  # noqa: BLE001
-                    yield _failure(task, _describe(error))
+            alone = _new_pool(1)
+            try:
+                yield alone.submit(_run_task, task).result()
+            except BrokenProcessPool:
+                yield _failure(task, _DIED)
+            except Exception as error:  # noqa: BLE001
+                yield _failure(task, _describe(error))
+            except BaseException:
+                _stop_pool(alone)
+                raise
+            alone.shutdown(wait=True)
 
 
 def _connect(scheduler: Any):
