@@ -556,3 +556,42 @@ def test_cli_pressures_without_references_warns(tmp_path, capsys):
     with pytest.warns(UserWarning, match="no reference pressures logged; plotting measured pressures only"):
         export_pressures(path, tmp_path / "o2", topics=topics)
     assert list(pd.read_csv(tmp_path / "o" / "pressures.csv").columns) == ["t_s", "front_kpa", "central_kpa", "back_kpa", "t_ns"]
+
+
+def test_damage_that_leaves_nothing_is_an_error_and_a_lost_chunk_stays_a_gap(tmp_path):
+    """Flipped bytes that destroy every message: an error, not an empty table. A chunk
+    lost in the middle: a gap of NaN in the table, not a line interpolated across."""
+    t = np.arange(0, 20, 0.01)
+    pressures = pd.DataFrame({"t_s": t, "front_kpa": 10 + np.sin(t), "central_kpa": 20 + np.cos(t), "back_kpa": 5 + 0 * t})
+    path = save_pressure_log(tmp_path / "log.mcap", pressures, chunk_bytes=16 * 1024)
+    data = bytearray(path.read_bytes())
+    wrecked = bytearray(data)
+    for i in np.random.default_rng(1).integers(8, len(wrecked) - 8, 500):
+        wrecked[i] ^= 0xFF
+    (tmp_path / "wrecked.mcap").write_bytes(wrecked)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the damage warning, when some topic survives
+        with pytest.raises(InputError, match="damaged"):
+            load_pressure_log(tmp_path / "wrecked.mcap")
+
+    # Damage one chunk in the middle: its CRC fails and it is skipped.
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:
+        chunks = sorted(make_reader(handle).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    middle = chunks[len(chunks) // 2]
+    hurt = bytearray(data)
+    spot = middle.chunk_start_offset + middle.chunk_length - 64
+    hurt[spot] ^= 0xFF
+    (tmp_path / "hurt.mcap").write_bytes(hurt)
+    with pytest.warns(UserWarning) as caught:
+        log = load_pressure_log(tmp_path / "hurt.mcap")
+    assert any("left empty, not interpolated" in str(w.message) for w in caught)
+    (start, end), = log.attrs["gaps_s"]
+    lost_s = (middle.message_end_time - middle.message_start_time) / 1e9
+    assert end - start == pytest.approx(lost_s + 0.02, abs=0.021)
+    inside = log[(log.t_s > start) & (log.t_s < end)]
+    assert len(inside) == 1 and inside[["front_kpa", "central_kpa", "back_kpa"]].isna().all(axis=None)
+    # Each actuator's own samples end and resume within a sample step of the gap's edges.
+    outside = log[(log.t_s < start - 0.015) | (log.t_s > end + 0.015)]
+    assert outside[["front_kpa", "central_kpa", "back_kpa"]].notna().all(axis=None)

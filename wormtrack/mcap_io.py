@@ -652,6 +652,9 @@ def _scan(source: Path, wanted: Mapping[str, _Wanted], *, optional: Sequence[str
     missing = [topic for topic in wanted if topic not in result.channels and topic not in optional]
     if missing:
         have = ", ".join(result.channels) or "none"
+        if result.damage:
+            raise InputError(f"{source}: no readable topic {', '.join(missing)}: damaged or truncated recording "
+                             f"({'; '.join(result.damage)}; readable topics: {have})")
         raise InputError(f"{source}: no topic {', '.join(missing)} in the recording (its topics: {have})")
     if result.damage:
         got = sum(len(w.series.values) for w in wanted.values())
@@ -771,8 +774,26 @@ def _to_kpa_scale(field_path: str | None, units: str) -> float:
     return 1.0
 
 
+def _gaps(t_ns: np.ndarray) -> list[tuple[int, int]]:
+    """Spans (last sample before, first sample after) with no samples where the series
+    had them regularly: longer than ``_GAP_STEPS`` median steps and ``_GAP_MIN_S``.
+
+    A chunk lost to damage, or a recorder that stalled, leaves such a hole; across it
+    nothing was measured, so nothing is interpolated.
+    """
+    if len(t_ns) < 3:
+        return []
+    steps = np.diff(t_ns.astype(np.int64))
+    limit = max(_GAP_STEPS * float(np.median(steps)), _GAP_MIN_S * 1e9)
+    return [(int(t_ns[i]), int(t_ns[i + 1])) for i in np.flatnonzero(steps > limit)]
+
+
+_GAP_STEPS = 5
+_GAP_MIN_S = 0.25
+
+
 def _align(t_union: np.ndarray, t: np.ndarray, v: np.ndarray, how: str) -> np.ndarray:
-    """Values of one series on the union time grid."""
+    """Values of one series on the union time grid; NaN inside its gaps (:func:`_gaps`)."""
     out = np.full(len(t_union), np.nan)
     if len(t) == 0:
         return out
@@ -789,6 +810,8 @@ def _align(t_union: np.ndarray, t: np.ndarray, v: np.ndarray, how: str) -> np.nd
         valid = index >= 0
         out[valid] = v[index[valid]]
     out[own] = v  # the recorded samples themselves, exactly
+    for start, end in _gaps(t):
+        out[(t_union > start) & (t_union < end)] = np.nan
     return out
 
 
@@ -847,12 +870,14 @@ def load_pressure_log(
     ------
     InputError
         Missing topic (naming it and listing the file's topics), bad mapping, missing or
-        non-numeric field, not an MCAP file, bad CSV.
+        non-numeric field, not an MCAP file, bad CSV, no pressure sample at all (an
+        empty log, or one whose messages were all lost).
 
     Warns
     -----
     UserWarning
-        Damaged or truncated file (how many messages were recovered); no samples.
+        Damaged or truncated file (how many messages were recovered); a span with no
+        samples (left as NaN rows, listed in ``attrs["gaps_s"]``).
 
     Examples
     --------
@@ -885,6 +910,19 @@ def load_pressure_log(
         t_ns, values = _series_frame(target, time_source)
         series[name] = (t_ns, values * _to_kpa_scale(target.resolved_field, units))
     t_union = np.unique(np.concatenate([t for t, _ in series.values()])) if series else np.zeros(0, np.int64)
+    if not len(t_union):
+        damaged = " (the recording is damaged: see the warning)" if result.damage else ""
+        raise InputError(f"{source}: no pressure samples on the topics {', '.join(mapping[n] for n in ACTUATORS)}{damaged}")
+    # A hole in every series at once (a lost chunk) gets one empty row in its middle,
+    # so that plots and resampling break there instead of drawing across it.
+    holes = _gaps(t_union)
+    if holes:
+        t_union = np.union1d(t_union, [(start + end) // 2 for start, end in holes])
+        warnings.warn(
+            f"{source}: no samples for {', '.join(f'{(end - start) / 1e9:.2f} s' for start, end in holes)} "
+            f"(at t = {', '.join(f'{(start - t_union[0]) / 1e9:.2f} s' for start, _ in holes)}): left empty, not interpolated",
+            stacklevel=2,
+        )
     columns: dict[str, Any] = {}
     t0 = t_union[0] if len(t_union) else 0
     columns["t_s"] = (t_union - t0) / 1e9
@@ -901,8 +939,7 @@ def load_pressure_log(
             "time_source": time_source,
         }
     )
-    if frame.empty:
-        warnings.warn(f"{source}: the pressure topics hold no messages", stacklevel=2)
+    frame.attrs["gaps_s"] = [((start - t_union[0]) / 1e9, (end - t_union[0]) / 1e9) for start, end in holes]
     return frame
 
 
@@ -924,7 +961,7 @@ def _load_pressure_csv(source: Path) -> pd.DataFrame:
     frame = frame.reset_index(drop=True)
     frame.attrs.update({"source": str(source), "topics": {}, "time_source": "csv"})
     if frame.empty:
-        warnings.warn(f"{source}: the pressure table has no rows", stacklevel=3)
+        raise InputError(f"{source}: the pressure table has no rows")
     return frame
 
 
