@@ -575,8 +575,6 @@ def test_damage_that_leaves_nothing_is_an_error_and_a_lost_chunk_stays_a_gap(tmp
             load_pressure_log(tmp_path / "wrecked.mcap")
 
     # Damage one chunk in the middle: its CRC fails and it is skipped.
-    from mcap.reader import make_reader
-
     with open(path, "rb") as handle:
         chunks = sorted(make_reader(handle).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     middle = chunks[len(chunks) // 2]
@@ -595,3 +593,19 @@ def test_damage_that_leaves_nothing_is_an_error_and_a_lost_chunk_stays_a_gap(tmp
     # Each actuator's own samples end and resume within a sample step of the gap's edges.
     outside = log[(log.t_s < start - 0.015) | (log.t_s > end + 0.015)]
     assert outside[["front_kpa", "central_kpa", "back_kpa"]].notna().all(axis=None)
+
+
+def test_named_topics_need_only_those_actuators(tmp_path):
+    """A rig that logs (or a user who asks for) only the front anchor gets that one."""
+    t = np.arange(0, 2, 0.01)
+    pressures = pd.DataFrame({"t_s": t, "front_kpa": 10 + t, "central_kpa": 20 + t, "back_kpa": 5 + t})
+    path = save_pressure_log(tmp_path / "log.mcap", pressures, topics={"front": "/rig/front", "central": "/rig/c", "back": "/rig/b"})
+    log = load_pressure_log(path, topics={"front": "/rig/front"})
+    assert [c for c in log.columns if c.endswith("_kpa")] == ["front_kpa"]
+    np.testing.assert_allclose(log["front_kpa"], 10 + t)
+    figure = plot_pressures(log)
+    assert len(figure.axes) == 1
+    with pytest.raises(InputError, match="no topic /nope"):
+        load_pressure_log(path, topics={"back": "/rig/b", "front": "/nope"})
+    with pytest.raises(InputError, match="no topic /wormtrack/pressure/front"):
+        load_pressure_log(path)  # the defaults: all three measured topics are expected

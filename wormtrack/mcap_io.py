@@ -901,7 +901,9 @@ def load_pressure_log(
     for name in ACTUATORS + REFERENCES:
         # a mapping may name one topic twice; it is read once
         wanted.setdefault(mapping[name], _Wanted(field=field, header_time=time_source == "header"))
-    optional = [mapping[name] for name in REFERENCES if name not in explicit]
+    # With topics named, the actuators left out are not expected (a rig that logs only
+    # the front anchor); with the defaults, all three measured topics must be there.
+    optional = [mapping[name] for name in (REFERENCES if not explicit else ACTUATORS + REFERENCES) if name not in explicit]
     result = _scan(source, wanted, optional=optional)
     names = [name for name in ACTUATORS + REFERENCES if mapping[name] in result.channels]
     series = {}
@@ -1293,8 +1295,9 @@ def plot_pressures(pressures: pd.DataFrame, ax=None):
     ----------
     pressures : DataFrame
         As :func:`load_pressure_log` returns (``t_s`` and ``*_kpa`` columns).
-    ax : sequence of three matplotlib Axes, optional
-        Panels for front, central and back; new ones sharing the time axis by default.
+    ax : sequence of matplotlib Axes, optional
+        One panel per actuator in the table (front, central, back, those present); new
+        ones sharing the time axis by default.
 
     Returns
     -------
@@ -1302,17 +1305,19 @@ def plot_pressures(pressures: pd.DataFrame, ax=None):
     """
     import matplotlib.pyplot as plt
 
-    required = ["t_s", *_pressure_columns(ACTUATORS)]
-    missing = [c for c in required if c not in getattr(pressures, "columns", [])]
-    check_all([f"missing column(s) {', '.join(missing)}" if missing else None], context="plot_pressures")
+    columns = list(getattr(pressures, "columns", []))
+    names = [name for name in ACTUATORS if f"{name}_kpa" in columns]
+    check_all([None if "t_s" in columns else "missing column t_s",
+               None if names else f"no pressure column ({', '.join(_pressure_columns(ACTUATORS))})"], context="plot_pressures")
     if ax is None:
-        figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.0))
+        figure, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7.0, 2.0 * len(names)), squeeze=False)
+        axes = list(axes[:, 0])
     else:
         axes = list(ax)
-        check_all([None if len(axes) == 3 else "ax must hold three Axes (front, central, back)"], context="plot_pressures")
+        check_all([None if len(axes) == len(names) else f"ax must hold {len(names)} Axes ({', '.join(names)})"], context="plot_pressures")
         figure = axes[0].figure
     t = pressures["t_s"].to_numpy(float)
-    for axis, name in zip(axes, ACTUATORS):
+    for axis, name in zip(axes, names):
         reference = f"{name}_ref_kpa"
         if reference in pressures.columns:
             # set-points are steps: draw them as steps rather than ramps between samples
