@@ -480,7 +480,7 @@ def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set
     """A worker killed by SIGSEGV while others are still queued (the pool breaks under
     submit), and an analysis that calls sys.exit(0), fail their own rows only."""
     for i in range(3):
-        write_video(sim_set.parent, f"segv{i}.mp4", segfault=True)
+        write_video(sim_set.parent, f"segv{i}.mp4", segfault=True, copy=i)
     write_video(sim_set.parent, "quits.mp4", exit=True)
     rows = "".join(f"segv{i}.mp4,Foam,forward,2000,\n" for i in range(3)) + "quits.mp4,Foam,forward,2000,\n"
     sim_set.write_text(sim_set.read_text() + rows)
@@ -499,6 +499,33 @@ def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set
         assert (tmp_path / f"out{jobs}" / "report.html").is_file()
 
 
+def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_path):
+    out = tmp_path / "out"
+    first = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    again = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    assert (again.experiments["status"] == "cached").all()
+    pd.testing.assert_frame_equal(first.table, again.table, check_exact=True)  # to the last digit
+
+    # Strides edited by hand are not the analysis's: that video is analysed again.
+    edited = out / "videos" / "hdpe_fwd_1" / "strides.csv"
+    table = pd.read_csv(edited)
+    table.loc[0, "length_m"] *= 2
+    table.to_csv(edited, index=False)
+    third = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    status = dict(zip(third.experiments["name"], third.experiments["status"]))
+    assert status["hdpe_fwd_1"] == "analysed" and status["hdpe_bwd"] == "cached"
+    pd.testing.assert_frame_equal(first.table, third.table, check_exact=True)
+
+    # The same video listed twice (here under another name) is counted once.
+    copy = sim_set.parent / "copy_of_fwd_1.mp4"
+    copy.write_bytes((sim_set.parent / "hdpe_fwd_1.mp4").read_bytes())
+    sim_set.write_text(sim_set.read_text() + "copy_of_fwd_1.mp4,HDPE,forward,2000,\n")
+    doubled = run_report(sim_set, tmp_path / "out2", jobs=1, analyze=fake_analysis, **FAST)
+    failed = dict(zip(doubled.failures["name"], doubled.failures["error"]))
+    assert "listed twice" in failed["copy_of_fwd_1"]
+    pd.testing.assert_frame_equal(first.table, doubled.table, check_exact=True)
+
+
 def test_workers_die_with_a_killed_report(tmp_path):
     """SIGKILL of the report process takes its workers with it (they would otherwise
     run on for minutes, holding the caller's pipe)."""
@@ -511,20 +538,22 @@ def test_workers_die_with_a_killed_report(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
     for i in range(2):
-        (data / f"v{i}.mp4").write_text("x")
+        (data / f"v{i}.mp4").write_text(f"video {i}")
     (data / "manifest.csv").write_text("video,surface,px_per_m\nv0.mp4,HDPE,2000\nv1.mp4,HDPE,2000\n")
     script = ("import sys; from wormtrack.report import run_report; import slow_analysis; "
               "run_report(sys.argv[1], sys.argv[2], jobs=2, analyze=slow_analysis.analyse, progress=False)")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[1])])}
     parent = subprocess.Popen([sys.executable, "-c", script, str(data / "manifest.csv"), str(tmp_path / "out")], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while len(list(data.glob("pid*"))) < 2 and time.monotonic() < deadline:
-        time.sleep(0.2)
-    workers = [int(p.name[3:]) for p in data.glob("pid*")]
-    assert len(workers) == 2
-    parent.kill()
-    parent.wait()
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(data.glob("pid*"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        workers = [int(p.name[3:]) for p in data.glob("pid*")]
+        assert len(workers) == 2
+    finally:
+        parent.kill()
+        parent.wait()
 
     def alive(pid: int) -> bool:  # a zombie (dead, not yet reaped by whoever adopted it) is dead
         try:

@@ -38,7 +38,7 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError, WormtrackError
-from wormtrack.outputs import provenance, save_csv, save_json, to_jsonable
+from wormtrack.outputs import file_sha256, provenance, save_csv, save_json, to_jsonable
 from wormtrack.strides import STRIDE_COLUMNS
 
 __all__ = [
@@ -318,6 +318,12 @@ def load_cached(folder: str | os.PathLike, key: str, name: str) -> ExperimentRes
         record = json.loads((folder / CACHE_FILE).read_text(encoding="utf-8"))
         if record.get("key") != key:
             return None
+        # Outputs edited (or damaged) since they were written are not the analysis's: re-run it.
+        for file_name, digest in record.get("outputs", {}).items():
+            if file_sha256(folder / file_name) != digest:
+                return None
+        if "outputs" not in record:
+            return None  # written before outputs were hashed
         strides = _read_strides(folder / "strides.csv")
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         trajectory = pd.read_csv(folder / "trajectory.csv") if (folder / "trajectory.csv").is_file() else None
@@ -350,7 +356,9 @@ def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str
     else:
         (folder / "trajectory.csv").unlink(missing_ok=True)
     save_json(folder / "summary.json", {**result.summary, "provenance": record})
-    save_json(folder / CACHE_FILE, {"key": key, "inputs": dict(inputs), "elapsed_s": result.elapsed_s,
+    outputs = {name: file_sha256(folder / name) for name in ("strides.csv", "trajectory.csv", "summary.json")
+               if (folder / name).is_file()}
+    save_json(folder / CACHE_FILE, {"key": key, "inputs": dict(inputs), "outputs": outputs, "elapsed_s": result.elapsed_s,
                                     "warnings": list(result.warnings)})
 
 

@@ -8,7 +8,7 @@ import os
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -260,6 +260,13 @@ def run_report(
                 errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
                 bar.update()
                 continue
+            twin = next((other for other, seen in hashes.items() if other != name and seen["video"] == hashes[name]["video"]), None)
+            if twin is not None:
+                # The same footage twice would count its strides twice in every statistic.
+                errors[name] = f"the same video as {twin} (listed twice in the manifest); not counted again"
+                del experiments[name], hashes[name]
+                bar.update()
+                continue
             keys[name] = cache_key(hashes[name], experiment, config, analyze, code=code)
             hit = load_cached(out_dir / "videos" / name, keys[name], name) if cache else None
             if hit is not None:
@@ -271,8 +278,13 @@ def run_report(
             name = result.name
             results[name] = result
             if result.ok:
-                save_result(out_dir / "videos" / name, result, key=keys[name], experiment=experiments[name],
-                            inputs=hashes[name], config=config)
+                folder = out_dir / "videos" / name
+                save_result(folder, result, key=keys[name], experiment=experiments[name], inputs=hashes[name], config=config)
+                # The statistics use the tables as saved (9 significant digits), so that a
+                # re-run from the cache gives the same report to the last digit.
+                saved = load_cached(folder, keys[name], name)
+                if saved is not None:
+                    results[name] = replace(saved, cached=False, elapsed_s=result.elapsed_s)
             bar.update()
     finally:
         bar.close()
