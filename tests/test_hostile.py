@@ -48,6 +48,7 @@ def _one_line_error(capsys, code: int, expected: str) -> None:
         (["simulate", "gait", "--duration-s", "1e7"], "more than 2e+07"),
         (["simulate", "gait", "--duration-s", "inf"], "--duration-s must be finite"),
         (["simulate", "phase-sweep", "--n-phases", "0"], "--n-phases must be at least 1"),
+        (["simulate", "gait", "--catch-sign-change", "maybe"], "expected true or false"),
         (["incline", "kinetic", "--force-n", "1e308", "--mass-kg", "1e-308", "--mu-s", "1"], "no finite mu_k"),
     ],
 )
@@ -182,3 +183,18 @@ def test_ctrl_c_while_the_report_pool_starts(tmp_path, delay_s):
     assert process.returncode == 130, err.decode()
     assert b"Traceback" not in err and err.decode().strip().endswith("not published")
     assert not (tmp_path / "r" / "report.html").exists()
+
+
+def test_model_flags_say_what_they_set_and_json_says_how_it_was_made(capsys):
+    import json
+
+    from wormtrack.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "gait", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--vs VS Half-width of the stick band of eq. (5), m/s" in text
+    assert "--sa SA Actuator cross-section of eq. (1), m^2" in text
+    assert main(["controllability", "--json", "--k", "250"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["provenance"]["settings"]["params"]["k"] == 250.0 and record["rank_with_friction"] == 4

@@ -8,22 +8,7 @@ integrator the paper says it used). The loop is compiled with numba; one 60 s ru
 at 1 kHz takes a few milliseconds, and :func:`simulate_batch` runs many parameter
 sets in parallel.
 
-Options for the points MODEL.md leaves open (all keyword arguments):
-
-``stick``
-    ``"clamp"``: a block that sticks keeps its position and has zero velocity;
-    ``"drift"``: the friction force cancels the net force but the block keeps the
-    small speed it had inside the ±vs band.
-``breakaway``
-    Sign of the kinetic force when a block inside the band breaks away:
-    ``"oppose_force"`` (against the applied force, eq. 5 as printed) or
-    ``"oppose_velocity"``.
-``catch_sign_change``
-    Zero a sliding block's velocity when it changes sign within one step. At
-    Ts = 1 ms one step of high friction changes a speed by more than the band, so
-    without this a block jumps over the band and sticks only by chance.
-``scheme``
-    ``"zoh"`` or ``"rk4"``.
+The points the paper leaves open are options: see :class:`SimOptions`.
 
 References
 ----------
@@ -71,7 +56,24 @@ _N_PARAMS = 18
 
 @dataclass(frozen=True)
 class SimOptions:
-    """Numerical options of the simulator; see the module docstring."""
+    """Numerical options of the simulator: the points the paper leaves open.
+
+    Parameters
+    ----------
+    scheme : {"zoh", "rk4"}
+        Exact zero-order-hold map, or fixed-step RK4 whose stages re-evaluate the friction block.
+    stick : {"clamp", "drift"}
+        A block that sticks keeps its position with zero velocity (``"clamp"``), or the
+        friction cancels the net force but it keeps the small speed it had inside the
+        ±vs band (``"drift"``).
+    breakaway : {"oppose_force", "oppose_velocity"}
+        Sign of the kinetic force when a block inside the band breaks away: against the
+        applied force (eq. 5 as printed) or against the velocity.
+    catch_sign_change : bool
+        Zero a sliding block's velocity when it changes sign within one step. At
+        Ts = 1 ms one step of high friction changes a speed by more than the band, so
+        without this a block jumps over the band and sticks only by chance.
+    """
 
     scheme: Scheme = "zoh"
     stick: Stick = "clamp"

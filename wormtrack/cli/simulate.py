@@ -12,6 +12,7 @@ import dataclasses
 import inspect
 import json
 import math
+import re
 import sys
 import tomllib
 import typing
@@ -21,7 +22,7 @@ from wormtrack import gait as gait_module
 from wormtrack.cli._common import finite_number, positive_int
 from wormtrack.errors import InputError
 from wormtrack.model import RobotParams, controllability
-from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+from wormtrack.outputs import provenance, save_csv, save_figure, save_json, to_jsonable
 
 SECTIONS = ("params", "options", "feedforward", "gait")
 
@@ -52,6 +53,35 @@ def _section_fields() -> dict[str, dict[str, tuple[type, object]]]:
     }
 
 
+def _field_help(source) -> dict[str, str]:
+    """Each parameter's description (first sentence, units included) from ``source``'s
+    numpydoc Parameters section, so that every flag says what it sets and in what unit."""
+    doc = inspect.getdoc(source) or ""
+    lines = doc.split("Parameters\n----------\n", 1)[-1].split("\n\n    ")[0].splitlines() if "Parameters" in doc else []
+    helps: dict[str, str] = {}
+    names: list[str] = []
+    for line in lines:
+        if line and not line.startswith(" ") and " : " in line:
+            names = [n.strip() for n in line.split(" : ")[0].split(",")]
+            for name in names:
+                helps[name] = ""
+        elif line.strip() and names:
+            if line.strip() in ("Returns", "Raises", "Notes", "Examples"):
+                break
+            for name in names:
+                helps[name] = f"{helps[name]} {line.strip()}".strip()
+    return {name: re.split(r"\.\s+(?=[A-Z])", text)[0].rstrip(".") for name, text in helps.items()}
+
+
+def _parse_bool(text: str) -> bool:
+    key = text.strip().lower()
+    if key in ("1", "true", "yes", "on"):
+        return True
+    if key in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false (yes/no, on/off, 1/0), not {text!r}")
+
+
 def _scalar_type(hint):
     """The converter argparse should use for a field annotated ``hint``."""
     origin = typing.get_origin(hint)
@@ -61,7 +91,7 @@ def _scalar_type(hint):
     if origin in (typing.Union, getattr(__import__("types"), "UnionType")) and args:
         return _scalar_type(args[0])
     if hint is bool:
-        return (lambda s: s.lower() in ("1", "true", "yes", "on")), None
+        return _parse_bool, None
     if origin is tuple:
         return (lambda s: tuple(float(v) for v in s.split(","))), None
     if hint in (int, float, str):
@@ -71,14 +101,21 @@ def _scalar_type(hint):
 
 def _add_model_flags(parser: argparse.ArgumentParser, sections: tuple[str, ...]) -> None:
     parser.add_argument("--config", type=Path, help="TOML file with [params], [options], [feedforward], [gait] tables")
+    from wormtrack.simulate import SimOptions
+
     fields = _section_fields()
+    described = {"params": RobotParams, "options": SimOptions, "feedforward": gait_module.feedforward_inputs,
+                 "gait": gait_module.Table1Gait}
     for section in sections:
         group = parser.add_argument_group(section)
+        helps = _field_help(described[section])
         for name, (hint, default) in fields[section].items():
             convert, choices = _scalar_type(hint)
+            what = helps.get(name, "")
             group.add_argument(
                 f"--{name.replace('_', '-')}", dest=f"{section}.{name}", type=convert, choices=choices, default=None,
-                help=f"default {default!r}",
+                metavar=None if choices else "true|false" if convert is _parse_bool else name.upper(),
+                help=f"{what} (default {default!r})" if what else f"default {default!r}",
             )
 
 
@@ -243,10 +280,11 @@ def _run_gait(args: argparse.Namespace) -> int:
 
 
 def _run_controllability(args: argparse.Namespace) -> int:
-    params, _, _ = _build(args, ("params",))
+    params, _, settings = _build(args, ("params",))
     result = controllability(params).to_dict()
     if args.json:
-        json.dump(result, sys.stdout, indent=2)
+        record = {**result, "provenance": provenance(settings={"command": "controllability", "params": dataclasses.asdict(params)})}
+        json.dump(to_jsonable(record), sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         print(f"rank [B0 AB0 A²B0 A³B0] = {result['rank_frictionless']} (actuator alone)")

@@ -117,7 +117,7 @@ def _run(args) -> int:
         experiment = simulate_tilt(rate_deg_s=args.rate_deg_s, hold_s=args.hold_s, slide_m=args.slide_m, **common)
     else:
         experiment = simulate_slide(incline_deg=args.incline_deg, hold_s=args.hold_s, slide_m=args.slide_m, **common)
-    out = render_experiment(args.out, experiment, camera, render, progress=not args.no_progress)
+    out = render_experiment(args.out, experiment, camera, render, progress=not args.no_progress and sys.stderr.isatty())
     print(f"wrote {out.video} ({out.n_frames} frames, {out.render_ms_per_frame:.1f} ms/frame to render) "
           f"and {out.sidecar.name}, {out.truth.name}, {out.strides.name}, {out.pressures_csv.name}")
     return 0
@@ -126,6 +126,6 @@ def _run(args) -> int:
 def _samples(args) -> int:
     from wormtrack.synth import make_samples
 
-    manifest = make_samples(args.out, only=args.only, progress=not args.no_progress, seed=args.seed)
+    manifest = make_samples(args.out, only=args.only, progress=not args.no_progress and sys.stderr.isatty(), seed=args.seed)
     print(f"wrote {len(manifest)} videos and manifest.csv to {args.out}")
     return 0
