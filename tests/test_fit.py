@@ -138,7 +138,12 @@ def test_anchor_that_never_slips_leaves_mu_s_high_unidentified(rng):
     truth = {**TRUTH, "mu_s_high": 15.0}
     video, inputs = _experiment(12.0, rng, truth=truth)
     start = {"k": 230.0, "c": 1.6, "mu_s_high": 12.0, "mu_s_low": 0.14}
-    result = fit_model(video, inputs, initial=start, bounds={"mu_s_high": (0.05, 50.0)}, options=QUICK)
+    stages = []
+    result = fit_model(video, inputs, initial=start, bounds={"mu_s_high": (0.05, 50.0)}, options=QUICK,
+                       progress=lambda *stage: stages.append(stage))
+    # Progress is reported once per stage, in order, with growing times and simulation counts.
+    assert [s[0] for s in stages][:3] == ["setup", "global", "local"] and stages[-1][0] == "surface"
+    assert all(a[1] <= b[1] and a[2] <= b[2] for a, b in zip(stages, stages[1:]))
     low, high = result.ci95["mu_s_high"]
     assert not result.identifiable["mu_s_high"]
     assert any(word in result.not_identifiable_because["mu_s_high"] for word in ("bound", "wider", "flat"))

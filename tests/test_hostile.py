@@ -198,3 +198,13 @@ def test_model_flags_say_what_they_set_and_json_says_how_it_was_made(capsys):
     assert main(["controllability", "--json", "--k", "250"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert record["provenance"]["settings"]["params"]["k"] == 250.0 and record["rank_with_friction"] == 4
+
+
+def test_angle_log_with_text_is_refused(tmp_path):
+    from wormtrack.errors import InputError
+    from wormtrack.incline import load_angle_log
+
+    log = tmp_path / "angle.csv"
+    log.write_text("t_s,angle_deg\n0,0\n1,1.5\n2,n/a\n3,4.5\n")
+    with pytest.raises(InputError, match=r"1 row\(s\) with a value that is not a number \(line 4\)"):
+        load_angle_log(log)

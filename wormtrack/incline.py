@@ -642,7 +642,14 @@ def load_angle_log(path: str | os.PathLike, *, topic: str | None = None, field: 
         missing = [c for c in ("t_s", "angle_deg") if c not in table.columns]
         if missing:
             raise InputError(f"angle log {path.name} lacks column(s) {', '.join(missing)} (needs t_s,angle_deg)")
-        table = table[["t_s", "angle_deg"]].apply(pd.to_numeric, errors="coerce").dropna()
+        raw = table[["t_s", "angle_deg"]]
+        table = raw.apply(pd.to_numeric, errors="coerce")
+        bad = table.isna().any(axis=1) & raw.notna().all(axis=1)
+        if bad.any():
+            # A value that is not a number is a broken log, not a gap to skip quietly.
+            rows = ", ".join(str(i + 2) for i in np.flatnonzero(bad.to_numpy())[:5])
+            raise InputError(f"angle log {path.name}: {int(bad.sum())} row(s) with a value that is not a number (line {rows})")
+        table = table.dropna()
     else:
         from wormtrack.mcap_io import read_channel
 

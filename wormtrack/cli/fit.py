@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import sys
 from pathlib import Path
 
 from wormtrack.errors import InputError, check_all
@@ -107,7 +108,8 @@ def _run(args: argparse.Namespace) -> int:
         front_threshold_kpa=args.front_threshold_kpa, back_threshold_kpa=args.back_threshold_kpa, sa=fixed.sa,
     )
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial or None, bounds=bounds or None,
-                       time_offset=time_offset, options=options)
+                       time_offset=time_offset, options=options,
+                       progress=None if args.quiet or not sys.stderr.isatty() else _show_stage)
     out = Path(args.out)
     settings = {
         "command": "fit", "free": list(free), "fixed": fixed.to_dict(), "initial": initial, "bounds": bounds,
@@ -147,6 +149,18 @@ def _trajectory_file(path: str) -> Path:
     return p / "trajectory.csv" if p.is_dir() else p
 
 
+_STAGE_NAMES = {
+    "setup": "set up (rests, segments, time offset)", "global": "global search", "local": "local polish",
+    "path": "walk along mu_s_low", "guard": "second-optimum guard", "polish": "joint polish",
+    "scans": "profile scans", "surface": "intervals",
+}
+
+
+def _show_stage(stage: str, elapsed_s: float, n_simulations: int) -> None:
+    print(f"fit: {_STAGE_NAMES.get(stage, stage)} done at {elapsed_s:.1f} s ({n_simulations:,} segment simulations)",
+          file=sys.stderr, flush=True)
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "fit", help="identify k, c and friction from a tracked experiment and its actuation",
@@ -178,4 +192,5 @@ def register(subparsers) -> None:
                         help="simulate without stopping a block whose speed changes sign within a step (the "
                              "simulator's default; use it for data made that way)")
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
+    parser.add_argument("--quiet", action="store_true", help="no stage lines on the terminal")
     parser.set_defaults(handler=_run, output_dir=lambda args: args.out)

@@ -9,7 +9,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -690,6 +690,7 @@ def fit_model(
     bounds: Mapping[str, Sequence[float]] | None = None,
     time_offset: float | Literal["estimate"] = "estimate",
     options: FitOptions = FitOptions(),
+    progress: Callable[[str, float, int], None] | None = None,
 ) -> FitResult:
     """Identify the model's parameters from a tracked experiment.
 
@@ -717,6 +718,10 @@ def fit_model(
         refined with the other parameters.
     options : FitOptions
         Method settings.
+    progress : callable, optional
+        Called as ``progress(stage, elapsed_s, n_simulations)`` when each stage of the
+        fit ends (``setup``, ``global``, ``local``, ``path``, ``guard``, ``polish``,
+        ``scans``, ``surface``), so that a caller can show where a long fit is.
 
     Returns
     -------
@@ -757,10 +762,10 @@ def fit_model(
     # BLAS thread costs nothing at these matrix sizes.
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial, bounds=bounds,
-                          time_offset=time_offset, options=options)
+                          time_offset=time_offset, options=options, progress=progress)
 
 
-def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset, options) -> FitResult:
+def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset, options, progress) -> FitResult:
     started = time.perf_counter()
     # ---- validation, before any work
     is_frame = isinstance(trajectory, pd.DataFrame)
@@ -897,6 +902,8 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
 
     def mark(stage: str) -> None:
         stages.append((stage, time.perf_counter() - started, int(problem.n_simulations)))
+        if progress is not None:
+            progress(*stages[-1])
 
     mark("setup")
     # ---- global stage: Latin hypercube of the physical parameters around the start, batched
