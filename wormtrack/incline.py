@@ -636,20 +636,19 @@ def load_angle_log(path: str | os.PathLike, *, topic: str | None = None, field: 
         raise InputError(f"angle log not found: {path}")
     if path.suffix.lower() == ".csv":
         try:
-            table = pd.read_csv(path)
+            # As text, so that "n/a" or an empty cell is seen (pandas would make them NaN).
+            table = pd.read_csv(path, dtype=str, keep_default_na=False)
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
             raise InputError(f"cannot read angle log {path.name}: {error}") from None
         missing = [c for c in ("t_s", "angle_deg") if c not in table.columns]
         if missing:
             raise InputError(f"angle log {path.name} lacks column(s) {', '.join(missing)} (needs t_s,angle_deg)")
-        raw = table[["t_s", "angle_deg"]]
-        table = raw.apply(pd.to_numeric, errors="coerce")
-        bad = table.isna().any(axis=1) & raw.notna().all(axis=1)
+        table = table[["t_s", "angle_deg"]].apply(lambda column: pd.to_numeric(column.str.strip(), errors="coerce"))
+        bad = table.isna().any(axis=1)
         if bad.any():
             # A value that is not a number is a broken log, not a gap to skip quietly.
             rows = ", ".join(str(i + 2) for i in np.flatnonzero(bad.to_numpy())[:5])
             raise InputError(f"angle log {path.name}: {int(bad.sum())} row(s) with a value that is not a number (line {rows})")
-        table = table.dropna()
     else:
         from wormtrack.mcap_io import read_channel
 
