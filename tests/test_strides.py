@@ -136,7 +136,9 @@ def test_gaps_are_not_filled(rng):
     in_gap = trajectory["t_s"].between(*gap)
     trajectory.loc[in_gap, ["back_x_m", "front_x_m"]] = np.nan
     holed = trajectory.copy()
-    found = segment_strides(trajectory)
+    with pytest.warns(UserWarning, match="not measured: a casing was hidden") as caught:
+        found = segment_strides(trajectory)
+    assert found.attrs["not_measured"] >= 1 and str(found.attrs["not_measured"]) in str(caught[0].message)
     pd.testing.assert_frame_equal(trajectory, holed)  # the input is never modified or filled
     assert before["t_s"].equals(trajectory["t_s"])
     # No stride may pretend to know what happened inside the long gap.
@@ -160,8 +162,10 @@ def test_unseen_rows_flagged_by_ok_columns(rng):
     hidden = trajectory["t_s"].between(9.5, 11.0)
     trajectory.loc[hidden, "front_ok"] = 0
     trajectory.loc[hidden, "front_x_m"] = 123.0  # garbage a tracker might leave; ok=0 says ignore it
-    found = segment_strides(trajectory)
+    with pytest.warns(UserWarning, match="not measured"):
+        found = segment_strides(trajectory)
     assert len(found) >= len(truth) - 2
+    assert len(found) + found.attrs["not_measured"] >= len(truth) - 1  # every stride measured or said to be missing
     assert found["length_m"].mean() == pytest.approx(truth["length_m"].mean(), rel=0.02)
 
 

@@ -523,7 +523,9 @@ def segment_strides(
     Warns
     -----
     UserWarning
-        No complete stride found (an empty table with the right columns is returned).
+        No complete stride found (an empty table with the right columns is
+        returned); strides or strokes not measured because of a data gap (their
+        count is also ``attrs["not_measured"]``).
 
     Examples
     --------
@@ -578,6 +580,7 @@ def segment_strides(
     periods = np.array([r["t_end_s"] - r["t_start_s"] for r in found if not r["final"]], dtype=float)
     median_period = float(np.nanmedian(periods)) if np.isfinite(periods).any() else float("nan")
     rows = []
+    hidden = int((major["kind"] == "").sum())  # strokes a long data gap made unreadable
     for r in found:
         if r["final"]:
             end = r["t_start_s"] + median_period
@@ -586,6 +589,7 @@ def segment_strides(
             r["t_end_s"] = end
         values = [r["t_start_s"], r["t_end_s"], r["cm0"], r["cm2"], r["rear_slip"], r["lead_slip"]]
         if not np.all(np.isfinite(values)):
+            hidden += 1
             continue
         period = r["t_end_s"] - r["t_start_s"]
         length = r["direction"] * (r["cm2"] - r["cm0"])
@@ -608,7 +612,15 @@ def segment_strides(
         table.insert(0, "stride", np.arange(len(table), dtype="int64"))
         table["direction"] = table["direction"].astype("int64")
         table = table[list(STRIDE_COLUMNS)]
-    table.attrs.update(noise_m=events.attrs.get("noise_m"), threshold_m=events.attrs.get("threshold_m"))
+    if rows and hidden:
+        # Otherwise a clip whose casing was hidden for a while reads as one with fewer strides.
+        warnings.warn(
+            f"{hidden} stride(s) or stroke(s) not measured: a casing was hidden (a data gap) at their start, end "
+            f"or rest levels; {len(rows)} stride(s) measured",
+            stacklevel=2,
+        )
+    table.attrs.update(noise_m=events.attrs.get("noise_m"), threshold_m=events.attrs.get("threshold_m"),
+                       not_measured=hidden)
     return table
 
 
