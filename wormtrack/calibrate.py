@@ -4,7 +4,8 @@ A :class:`Calibration` is a plane homography from image pixels to metres on the 
 the robot (or cart, or block) moves on. It can come from
 
 - a known scale (:meth:`Calibration.from_scale`), optionally with non-square pixels;
-- an ArUco marker (``DICT_4X4_50``) of known side lying on the surface
+- an ArUco or AprilTag marker (default ``DICT_4X4_50``; any dictionary of
+  :func:`wormtrack.fiducials.resolve_dictionary`) of known side lying on the surface
   (:meth:`Calibration.from_marker`): corners detected to sub-pixel precision in several
   frames and averaged, then the homography of the surface plane (which also corrects a
   camera that does not look straight down);
@@ -140,8 +141,9 @@ class Calibration:
         marker_id: int | None = None,
         n_frames: int = 10,
         model: Literal["homography", "affine"] = "homography",
+        dictionary: str = ARUCO_DICTIONARY,
     ) -> Calibration:
-        """Calibrate from an ArUco ``DICT_4X4_50`` marker of side ``side_m`` on the surface.
+        """Calibrate from a fiducial marker of side ``side_m`` on the surface.
 
         Parameters
         ----------
@@ -157,6 +159,9 @@ class Calibration:
             ``"homography"`` rectifies a tilted camera; ``"affine"`` (no perspective)
             extrapolates more stably far from a small marker when the camera looks
             straight at the surface.
+        dictionary : str
+            The marker's dictionary (default ArUco ``DICT_4X4_50``), any name
+            :func:`wormtrack.fiducials.resolve_dictionary` accepts (``36h11``, ...).
 
         Raises
         ------
@@ -171,6 +176,9 @@ class Calibration:
             ],
             context="marker calibration",
         )
+        from wormtrack.fiducials import display_name, resolve_dictionary
+
+        dictionary = resolve_dictionary(dictionary)
         name = "the images"
         if isinstance(source, (str, os.PathLike)):
             from wormtrack.video import read_frames
@@ -179,17 +187,17 @@ class Calibration:
             images = read_frames(source, n_frames)
         else:
             images = list(source)[:n_frames]
-        per_frame = [detect_markers(image) for image in images]
+        per_frame = [detect_markers(image, dictionary) for image in images]
         seen = Counter(i for found in per_frame for i in found)
         if not seen:
             raise InputError(
-                f"no ArUco {ARUCO_DICTIONARY} marker found in the first {len(images)} frames of {os.path.basename(name)}; "
+                f"no {display_name(dictionary)} marker found in the first {len(images)} frames of {os.path.basename(name)}; "
                 "give the scale instead (--px-per-m) or make the marker larger/sharper in view"
             )
         if marker_id is None:
             marker_id = seen.most_common(1)[0][0]
         elif marker_id not in seen:
-            raise InputError(f"ArUco marker {marker_id} not found (seen: {sorted(seen)})")
+            raise InputError(f"{display_name(dictionary)} marker {marker_id} not found (seen: {sorted(seen)})")
         stack = np.array([found[marker_id] for found in per_frame if marker_id in found])  # (k, 4, 2)
         corners = np.median(stack, axis=0)
         spread = float(np.sqrt(((stack - corners) ** 2).sum(axis=2).mean())) if len(stack) > 1 else float("nan")
@@ -204,7 +212,7 @@ class Calibration:
         area_px = 0.5 * abs(np.dot(corners[:, 0], np.roll(corners[:, 1], 1)) - np.dot(corners[:, 1], np.roll(corners[:, 0], 1)))
         px_per_m = math.sqrt(area_px) / side_m
         details = {
-            "dictionary": ARUCO_DICTIONARY,
+            "dictionary": dictionary,
             "marker_id": int(marker_id),
             "side_m": float(side_m),
             "frames_used": int(len(stack)),
@@ -343,11 +351,19 @@ def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.stack([(h[0, 0] * x + h[0, 1] * y + h[0, 2]) / w, (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / w], axis=-1)
 
 
-_DETECTOR = None
+_DETECTORS: dict[str, Any] = {}
 
 
-def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
-    """ArUco ``DICT_4X4_50`` markers in a BGR (or grey) image, corners refined to sub-pixel.
+def detect_markers(image: np.ndarray, dictionary: str = ARUCO_DICTIONARY) -> dict[int, np.ndarray]:
+    """Fiducial markers in a BGR (or grey) image, corners refined to sub-pixel.
+
+    Parameters
+    ----------
+    image : ndarray
+        BGR or grey image.
+    dictionary : str
+        Marker dictionary (default ArUco ``DICT_4X4_50``), any name
+        :func:`wormtrack.fiducials.resolve_dictionary` accepts.
 
     Returns
     -------
@@ -355,27 +371,30 @@ def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
         ``{marker_id: (4, 2) array}`` of corners in image pixels, in the marker's order:
         top-left, top-right, bottom-right, bottom-left (as printed).
     """
-    global _DETECTOR
-    if _DETECTOR is None:
-        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, ARUCO_DICTIONARY))
+    from wormtrack.fiducials import get_dictionary, resolve_dictionary
+
+    canonical = resolve_dictionary(dictionary)
+    detector = _DETECTORS.get(canonical)
+    if detector is None:
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = 5
         params.cornerRefinementMaxIterations = 50
         params.cornerRefinementMinAccuracy = 0.01
-        _DETECTOR = cv2.aruco.ArucoDetector(dictionary, params)
+        detector = _DETECTORS[canonical] = cv2.aruco.ArucoDetector(get_dictionary(canonical), params)
+    n_cells = int(detector.getDictionary().markerSize) + 2
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    corners, ids, _ = _DETECTOR.detectMarkers(grey)
+    corners, ids, _ = detector.detectMarkers(grey)
     if ids is None:
         return {}
     found = {}
     for i, c in zip(ids.ravel(), corners):
         c = np.asarray(c, float).reshape(4, 2)
-        found[int(i)] = _refine_corners(grey, c)
+        found[int(i)] = _refine_corners(grey, c, n_cells)
     return found
 
 
-def _refine_corners(grey: np.ndarray, corners: np.ndarray) -> np.ndarray:
+def _refine_corners(grey: np.ndarray, corners: np.ndarray, n_cells: int = 6) -> np.ndarray:
     """Corners as intersections of straight lines fitted to the marker's outer edges.
 
     ``cornerSubPix`` pulls the corner of a lone dark square inwards by 0.1-0.4 px
@@ -388,8 +407,8 @@ def _refine_corners(grey: np.ndarray, corners: np.ndarray) -> np.ndarray:
     n_sides = 4
     lines = []
     side_px = float(np.mean([np.hypot(*(corners[(k + 1) % 4] - corners[k])) for k in range(4)]))
-    # The black border is one bit (1/6 of the side) wide; stay inside it.
-    reach = float(np.clip(0.3 * side_px / 6, 1.5, 4.0))
+    # The black border is one cell (1/n_cells of the side) wide; stay inside it.
+    reach = float(np.clip(0.3 * side_px / n_cells, 1.5, 4.0))
     offsets = np.arange(-math.ceil(reach) - 1, math.ceil(reach) + 2, dtype=np.float32)
     centre = corners.mean(axis=0)
     for k in range(n_sides):
@@ -716,10 +735,12 @@ def resolve_calibration(
     marker_side_m: float | None = None,
     pixel_aspect: float | None = None,
     required: bool = False,
+    marker_dictionary: str | None = None,
 ) -> Calibration | None:
     """The calibration a command line asks for: a scale, a marker, or none.
 
-    ``pixel_aspect`` defaults to the video's declared sample aspect ratio.
+    ``pixel_aspect`` defaults to the video's declared sample aspect ratio;
+    ``marker_dictionary`` (default ``DICT_4X4_50``) is the marker's dictionary.
 
     Raises
     ------
@@ -740,11 +761,11 @@ def resolve_calibration(
     if marker_side_m is not None:
         if video is None:
             raise InputError("a marker calibration needs the video")
-        return Calibration.from_marker(video, marker_side_m)
+        return Calibration.from_marker(video, marker_side_m, dictionary=marker_dictionary or ARUCO_DICTIONARY)
     if required:
         name = os.path.basename(os.fspath(video)) if video is not None else "the video"
         raise InputError(
-            f"no scale for {name}: give --px-per-m, or --marker-mm with an ArUco {ARUCO_DICTIONARY} marker in view, "
+            f"no scale for {name}: give --px-per-m, or --marker-mm with a marker in view (--marker-dict, default {ARUCO_DICTIONARY}), "
             "or a known object length"
         )
     return None

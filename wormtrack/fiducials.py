@@ -61,7 +61,9 @@ __all__ = [
     "dictionary_names",
     "resolve_dictionary",
     "short_name",
+    "display_name",
     "dictionary_size",
+    "get_dictionary",
     "parse_tag_spec",
     "tag_centre",
     "detect_tags",
@@ -157,9 +159,20 @@ def short_name(name: str) -> str:
     return canonical.removeprefix("DICT_").removeprefix("APRILTAG_")
 
 
+def display_name(name: str) -> str:
+    """The family and name for messages: ``"AprilTag 36h11"``, ``"ArUco DICT_4X4_50"``."""
+    canonical = resolve_dictionary(name)
+    return f"AprilTag {short_name(canonical)}" if "APRILTAG" in canonical else f"ArUco {canonical}"
+
+
 @functools.cache
 def _dictionary(canonical: str) -> cv2.aruco.Dictionary:
     return cv2.aruco.getPredefinedDictionary(_name_table()[0][canonical])
+
+
+def get_dictionary(name: str) -> cv2.aruco.Dictionary:
+    """OpenCV's predefined dictionary of that name (any name :func:`resolve_dictionary` accepts)."""
+    return _dictionary(resolve_dictionary(name))
 
 
 def dictionary_size(name: str) -> int:
@@ -518,6 +531,7 @@ class _TagTracker:
         self.config = config
         self.last: dict[int, tuple[int, np.ndarray, float]] = {}  # id -> (frame, centre, side_px)
         self.redetected: Counter = Counter()
+        self.all_seen: set[int] = set()  # every id of the dictionary detected, asked for or not
 
     def step(self, grey: np.ndarray, frame: int) -> dict[int, TagDetection]:
         c = self.config
@@ -528,6 +542,7 @@ class _TagTracker:
             view, origin = grey[y : y + h, x : x + w], (x, y)
         raw = [(i, k + origin) for i, k in _raw_detections(view, c.dictionary, c.refinement)]
         counts = Counter(i for i, _ in raw)
+        self.all_seen.update(counts)
         chosen = {i: (k, False) for i, k in raw if counts[i] == 1 and (c.ids is None or i in c.ids)}
         if c.redetect:
             for tag_id, (seen_at, centre, side) in self.last.items():
@@ -640,10 +655,11 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
 
     seen = sorted({i for _, _, found in per_frame for i in found})
     short = short_name(config.dictionary)
-    if not seen:
+    if not tracker.all_seen:
         raise InputError(_nothing_found_message(config, info.path.name, first_images))
     if config.ids is not None:
         missing = [i for i in config.ids if i not in seen]
+        seen = sorted(tracker.all_seen)
         if missing:
             ids = ", ".join(map(str, missing))
             raise InputError(f"tag {short} id{'s' if len(missing) > 1 else ''} {ids} not seen in {info.path.name} (seen: {','.join(map(str, seen))})")

@@ -35,7 +35,7 @@ import os
 import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numba
@@ -45,6 +45,9 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.video import Frame, LazyImage, VideoInfo, iter_frames, probe_video
+
+if TYPE_CHECKING:
+    from wormtrack.fiducials import TagTrackConfig
 
 __all__ = [
     "ColorModel",
@@ -1083,7 +1086,7 @@ def _show_progress(progress: bool | None, info: VideoInfo) -> bool:
 
 def track_targets(
     path: str | os.PathLike,
-    config: TrackConfig = TrackConfig(),
+    config: TrackConfig | TagTrackConfig = TrackConfig(),
     *,
     progress: bool | None = None,
 ) -> pd.DataFrame:
@@ -1093,8 +1096,10 @@ def track_targets(
     ----------
     path : str or PathLike
         The video.
-    config : TrackConfig
-        What to track and how.
+    config : TrackConfig or TagTrackConfig
+        What to track and how. A :class:`wormtrack.fiducials.TagTrackConfig` follows
+        fiducial tags instead, one target per tag id: see
+        :func:`wormtrack.fiducials.track_tags` for its table.
     progress : bool, optional
         Show a progress bar (tqdm, on stderr). Default: only when stderr is a terminal
         and the video is longer than 5 s.
@@ -1127,6 +1132,10 @@ def track_targets(
     >>> tracks = track_targets("two-carts.mp4", TrackConfig(n_targets=2, color="yellow"))  # doctest: +SKIP
     >>> tracks.groupby("target").ok.mean()
     """
+    from wormtrack.fiducials import TagTrackConfig, track_tags
+
+    if isinstance(config, TagTrackConfig):
+        return track_tags(path, config, progress=progress)
     info = probe_video(path)
     config.check_video(info)
     # Large frames stay in their planes and only the windows searched are converted to

@@ -1,4 +1,4 @@
-"""``wormtrack track VIDEO``: follow coloured targets, write ``tracks.csv`` and ``tracks.json``."""
+"""``wormtrack track VIDEO``: follow coloured targets or fiducial tags, write ``tracks.csv`` and ``tracks.json``."""
 
 from __future__ import annotations
 
@@ -11,33 +11,43 @@ import numpy as np
 from wormtrack.calibrate import resolve_calibration
 from wormtrack.cli._common import finite_number
 from wormtrack.errors import InputError
+from wormtrack.fiducials import DEFAULT_DICTIONARY, TagTrackConfig, display_name, parse_tag_spec, resolve_dictionary
 from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.track import TrackConfig, track_targets
 
 CSV_COLUMNS = ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok"]
+#: Tag targets add the template fit's correlation (see wormtrack.fiducials.TagDetection).
+TAG_CSV_COLUMNS = [*CSV_COLUMNS, "score"]
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "track",
-        help="track coloured targets in a video (tracks.csv)",
+        help="track coloured targets or fiducial tags in a video (tracks.csv)",
         description=(
-            "Find N targets of one colour in every frame, keep their identities, and write "
-            "DIR/tracks.csv (frame,t_s,target,x_px,y_px,x_m,y_m,area_px,ok) and DIR/tracks.json."
+            "Find N targets of one colour (or ArUco/AprilTag tags, one target per id) in every frame, keep "
+            "their identities, and write DIR/tracks.csv (frame,t_s,target,x_px,y_px,x_m,y_m,area_px,ok; "
+            "tags add score and target is the tag id) and DIR/tracks.json."
         ),
     )
     parser.add_argument("video", type=Path, help="video file")
-    parser.add_argument("--targets", type=int, default=1, metavar="N", help="number of targets (default 1)")
+    parser.add_argument(
+        "--targets",
+        default="1",
+        metavar="N|tag:DICT[:IDS]",
+        help="number of coloured targets (default 1), or fiducial tags: tag:36h11 (every id seen) or "
+        "tag:36h11:0,2,3 (those ids); any ArUco/AprilTag dictionary",
+    )
     parser.add_argument(
         "--color",
-        default="yellow",
         metavar="SPEC",
         help="yellow, green, red, blue, auto (learnt from the video), auto:<name>, or H1,S1,V1:H2,S2,V2 "
         "(OpenCV HSV, H 0-179). Default yellow",
     )
     scale = parser.add_mutually_exclusive_group()
     scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale: pixels per metre (along image y)")
-    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
+    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of a marker in view (see --marker-dict), mm")
+    parser.add_argument("--marker-dict", metavar="NAME", help=f"dictionary of the --marker-mm marker (default {DEFAULT_DICTIONARY}; e.g. 36h11)")
     parser.add_argument(
         "--pixel-aspect",
         type=finite_number("--pixel-aspect"),
@@ -53,22 +63,44 @@ def register(subparsers) -> None:
     parser.set_defaults(handler=run, output_dir=lambda args: args.out)
 
 
-def run(args: argparse.Namespace) -> int:
-    config = TrackConfig(
-        n_targets=args.targets,
-        color=args.color,
+def _config(args: argparse.Namespace) -> TrackConfig | TagTrackConfig:
+    spec = str(args.targets).strip()
+    if spec.lower().startswith("tag"):
+        if args.color is not None:
+            raise InputError("--color is for coloured targets, not tags (--targets tag:...)")
+        dictionary, ids = parse_tag_spec(spec)
+        return TagTrackConfig(dictionary, ids=ids, roi=args.roi, start_s=args.start, end_s=args.end, fps=args.fps)
+    try:
+        n_targets = int(spec)
+    except ValueError:
+        raise InputError(f"--targets must be a number of targets or tag:DICTIONARY[:IDS], not {spec!r}") from None
+    return TrackConfig(
+        n_targets=n_targets,
+        color=args.color if args.color is not None else "yellow",
         roi=args.roi,
         start_s=args.start,
         end_s=args.end,
         fps=args.fps,
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    config = _config(args)
+    tags = isinstance(config, TagTrackConfig)
     if args.pixel_aspect is not None and args.pixel_aspect <= 0:
         raise InputError(f"--pixel-aspect must be positive, not {args.pixel_aspect}")
+    if args.marker_dict is not None:
+        marker_dict = resolve_dictionary(args.marker_dict)
+        if args.marker_mm is None:
+            raise InputError("--marker-dict names the dictionary of the --marker-mm marker: give --marker-mm too")
+    else:
+        marker_dict = None
     calibration = resolve_calibration(
         args.video,
         px_per_m=args.px_per_m,
         marker_side_m=args.marker_mm / 1000 if args.marker_mm is not None else None,
         pixel_aspect=args.pixel_aspect,
+        marker_dictionary=marker_dict,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -81,12 +113,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         x_m = y_m = np.full(len(table), np.nan)
     table["x_m"], table["y_m"] = x_m, y_m
-    table = table[CSV_COLUMNS]
+    columns = TAG_CSV_COLUMNS if tags else CSV_COLUMNS
+    table = table[columns]
 
     out = args.out
     save_csv(out / "tracks.csv", table)
     info = tracks.attrs["video"]
-    color = tracks.attrs["color"]
     per_target = []
     for target, rows in table.groupby("target"):
         seen = rows[rows.ok == 1]
@@ -100,15 +132,19 @@ def run(args: argparse.Namespace) -> int:
                 "mean_area_px": float(seen.area_px.mean()) if len(seen) else None,
             }
         )
+    if tags:
+        for entry in per_target:
+            entry["redetected_frames"] = tracks.attrs["redetected"][entry["target"]]
     settings = {
-        "targets": args.targets,
-        "color": args.color,
+        "targets": config.label if tags else config.n_targets,
+        "color": None if tags else (args.color if args.color is not None else "yellow"),
         "roi": config.roi,
         "start_s": args.start,
         "end_s": args.end,
         "fps": args.fps,
         "px_per_m": args.px_per_m,
         "marker_mm": args.marker_mm,
+        "marker_dict": marker_dict,
         "pixel_aspect": args.pixel_aspect,
     }
     summary = {
@@ -117,10 +153,14 @@ def run(args: argparse.Namespace) -> int:
         "frames_tracked": int(tracks.attrs["n_frames"]),
         "complete": not notes,
         "warnings": notes,
-        "color_used": {"name": color.name, "hsv": color.spec},
+        **(
+            {"tags": {"dictionary": config.dictionary, "name": display_name(config.dictionary), "ids": list(tracks.attrs["ids"])}}
+            if tags
+            else {"color_used": {"name": tracks.attrs["color"].name, "hsv": tracks.attrs["color"].spec}}
+        ),
         "calibration": calibration.to_dict() if calibration is not None else None,
         "targets": per_target,
-        "columns": CSV_COLUMNS,
+        "columns": columns,
     }
     save_json(out / "tracks.json", summary)
     for note in notes:
