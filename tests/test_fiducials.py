@@ -7,6 +7,7 @@ GeckoBot clip, from OpenCV's own ``ArucoDetector`` run frame by frame.
 
 from __future__ import annotations
 
+import json
 import re
 
 import cv2
@@ -278,3 +279,49 @@ def test_cli_tag_errors_are_one_line(realdata, tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and err.startswith("wormtrack: error: "), err
     assert re.search(message, err), err
+
+
+# ---------------------------------------------------------------------------------
+# The scale's dictionary in the other commands and the sidecar
+
+
+def test_tag_scale_through_the_track_cli(tmp_path, rng, capsys):
+    # A 40 px AprilTag 36h11 (id 3) lying still is the scale: 40 mm side -> 1000 px/m; tag 1 moves 1.5 px a frame.
+    still = _square_to_image((50.0, 60.0), 40.0, 0.0)
+    frames = [_render([("36h11", 3, still), ("36h11", 1, _square_to_image((110.0 + 1.5 * i, 60.0), 24.0, 0.3))], size=(200, 120), rng=rng)
+              for i in range(8)]
+    video = write_video(tmp_path / "scale.mp4", frames, fps=25.0, crf=4)
+    code = main(["track", str(video), "--targets", "tag:36h11:1", "--marker-mm", "40", "--marker-dict", "APRILTAG_36H11",
+                 "--out", str(tmp_path / "out"), "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((tmp_path / "out" / "tracks.json").read_text())
+    assert summary["calibration"]["details"]["dictionary"] == "DICT_APRILTAG_36h11" and summary["calibration"]["details"]["marker_id"] == 3
+    assert summary["provenance"]["settings"]["marker_dict"] == "DICT_APRILTAG_36h11" and summary["tags"]["ids"] == [1]
+    table = pd.read_csv(tmp_path / "out" / "tracks.csv")
+    assert table.ok.all() and np.allclose(np.diff(table.x_m), 1.5e-3, atol=2e-5)
+
+
+def test_sidecar_marker_may_name_its_dictionary(tmp_path):
+    from wormtrack.analyze import AnalysisConfig, load_sidecar
+
+    video = tmp_path / "run.mp4"
+    (tmp_path / "run.json").write_text('{"marker": {"side_mm": 30, "id": 500, "dictionary": "tag36h11"}}')
+    assert load_sidecar(video)["marker"] == {"side_mm": 30.0, "id": 500, "dictionary": "DICT_APRILTAG_36h11"}
+    (tmp_path / "run.json").write_text('{"marker": {"side_mm": 30, "id": 7}}')
+    assert load_sidecar(video)["marker"]["dictionary"] == "DICT_4X4_50"
+    for text, message in [
+        ('{"marker": {"side_mm": 30, "id": 60}}', r"marker.id must be an integer 0-49 \(4X4_50\)"),
+        ('{"marker": {"side_mm": 30, "dictionary": "9x9_50"}}', "marker.dictionary: unknown tag dictionary '9x9_50'"),
+    ]:
+        (tmp_path / "run.json").write_text(text)
+        with pytest.raises(InputError, match=message):
+            load_sidecar(video)
+    assert AnalysisConfig(marker_mm=30.0, marker_dict="36H11").marker_dict == "DICT_APRILTAG_36h11"
+    with pytest.raises(InputError, match="marker_dict needs marker_mm"):
+        AnalysisConfig(marker_dict="36h11")
+
+
+def test_analyze_cli_rejects_a_bad_marker_dictionary(realdata, tmp_path, capsys):
+    code = main(["analyze", str(realdata / GECKOBOT), "--marker-mm", "30", "--marker-dict", "36h12", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("wormtrack: error: ") and "unknown tag dictionary '36h12'" in err and err.count("\n") == 1

@@ -60,6 +60,7 @@ import pandas as pd
 
 from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_axis, fit_line_perspective
 from wormtrack.errors import InputError, check_all
+from wormtrack.fiducials import DEFAULT_DICTIONARY, dictionary_size, resolve_dictionary, short_name
 from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, empty_stride_table, segment_strides, summarize_strides
 from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
 from wormtrack.video import VideoInfo, iter_frames, probe_video, read_frames
@@ -92,8 +93,11 @@ class AnalysisConfig:
     ----------
     px_per_m, marker_mm, casing_length_mm : float, optional
         The scale, at most one of: pixels per metre on the surface plane; the side of
-        an ArUco ``DICT_4X4_50`` marker lying in that plane, mm; or the length of one
-        yellow casing along the travel axis, mm.
+        a fiducial marker lying in that plane, mm; or the length of one yellow casing
+        along the travel axis, mm.
+    marker_dict : str, optional
+        Dictionary of the ``marker_mm`` marker (default ArUco ``DICT_4X4_50``; any name
+        :func:`wormtrack.fiducials.resolve_dictionary` accepts, e.g. ``"36h11"``).
     front_side : {"right", "left"}, optional
         Image side the robot's front casing is on (default right).
     surface : str, optional
@@ -148,6 +152,7 @@ class AnalysisConfig:
 
     px_per_m: float | None = None
     marker_mm: float | None = None
+    marker_dict: str | None = None
     casing_length_mm: float | None = None
     front_side: Literal["right", "left"] | None = None
     surface: str | None = None
@@ -195,8 +200,11 @@ class AnalysisConfig:
             None if incline_ok else f"incline_deg must be a number in (-60, 60) or 'auto', not {incline!r}",
             None if 0 < self.max_length_change < 1 else "max_length_change must lie in (0, 1)",
             None if self.perspective in ("auto", "on", "off") else f"perspective must be 'auto', 'on' or 'off', not {self.perspective!r}",
+            None if self.marker_dict is None or self.marker_mm is not None else "marker_dict needs marker_mm (the marker's side)",
         ]
         check_all(problems, context="analysis settings")
+        if self.marker_dict is not None:
+            object.__setattr__(self, "marker_dict", resolve_dictionary(self.marker_dict))
         if self.color is not None:
             ColorModel.parse(self.color)
 
@@ -295,11 +303,17 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
                 problems.append(f"marker must be an object with side_mm, not {value!r}")
                 continue
             side = number("marker.side_mm", value.get("side_mm"), positive=True)
+            try:
+                dictionary = resolve_dictionary(value.get("dictionary", DEFAULT_DICTIONARY))
+            except InputError as error:
+                problems.append(f"marker.dictionary: {error}")
+                dictionary = DEFAULT_DICTIONARY
+            size = dictionary_size(dictionary)
             marker_id = value.get("id")
-            if marker_id is not None and (isinstance(marker_id, bool) or not isinstance(marker_id, int) or not 0 <= marker_id < 50):
-                problems.append(f"marker.id must be an integer 0-49 (DICT_4X4_50), not {marker_id!r}")
+            if marker_id is not None and (isinstance(marker_id, bool) or not isinstance(marker_id, int) or not 0 <= marker_id < size):
+                problems.append(f"marker.id must be an integer 0-{size - 1} ({short_name(dictionary)}), not {marker_id!r}")
                 marker_id = None
-            out[key] = {"side_mm": side, "id": marker_id}
+            out[key] = {"side_mm": side, "id": marker_id, "dictionary": dictionary}
     check_all(problems, context=f"sidecar {path.name}")
     out["_path"] = str(path)
     return out
@@ -460,7 +474,7 @@ def _calibrate(
     if config.px_per_m is not None:
         return Calibration.from_scale(config.px_per_m, pixel_aspect=aspect), "given scale"
     if config.marker_mm is not None:
-        return Calibration.from_marker(path, config.marker_mm / 1000.0), "given marker"
+        return Calibration.from_marker(path, config.marker_mm / 1000.0, dictionary=config.marker_dict or DEFAULT_DICTIONARY), "given marker"
     if config.casing_length_mm is not None:
         return _from_casings(lengths_px, config.casing_length_mm, axis, aspect, path), "given casing length"
     # A sidecar's scale wins over its marker: a homography from a marker a few tens of
@@ -471,7 +485,10 @@ def _calibrate(
     marker = sidecar_scale.get("marker")
     if marker and marker.get("side_mm"):
         try:
-            return Calibration.from_marker(path, marker["side_mm"] / 1000.0, marker_id=marker.get("id")), "sidecar marker"
+            return (
+                Calibration.from_marker(path, marker["side_mm"] / 1000.0, marker_id=marker.get("id"), dictionary=marker["dictionary"]),
+                "sidecar marker",
+            )
         except InputError as error:
             if "casing_length_mm" not in sidecar_scale:
                 raise
@@ -479,7 +496,7 @@ def _calibrate(
     if "casing_length_mm" in sidecar_scale:
         return _from_casings(lengths_px, sidecar_scale["casing_length_mm"], axis, aspect, path), "sidecar casing length"
     raise InputError(
-        f"no scale for {path.name}: give --px-per-m, --marker-mm (an ArUco DICT_4X4_50 marker in view) "
+        f"no scale for {path.name}: give --px-per-m, --marker-mm (a marker in view; --marker-dict, default {DEFAULT_DICTIONARY}) "
         "or --casing-length-mm, or put px_per_m / marker / casing_length_mm in its sidecar JSON"
     )
 

@@ -29,8 +29,9 @@ def register(subparsers) -> None:
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
     scale = parser.add_mutually_exclusive_group()
     scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale on the surface plane, pixels per metre")
-    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of an ArUco DICT_4X4_50 marker in view, mm")
+    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of a marker in view (see --marker-dict), mm")
     scale.add_argument("--casing-length-mm", type=finite_number("--casing-length-mm"), metavar="F", help="length of one casing along the travel axis, mm")
+    parser.add_argument("--marker-dict", metavar="NAME", help="dictionary of the --marker-mm marker (default DICT_4X4_50; e.g. 36h11)")
     parser.add_argument("--front", choices=("right", "left"), help="image side of the front casing (default right)")
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
@@ -58,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     config = AnalysisConfig(
         px_per_m=args.px_per_m,
         marker_mm=args.marker_mm,
+        marker_dict=args.marker_dict,
         casing_length_mm=args.casing_length_mm,
         front_side=args.front,
         surface=args.surface,
