@@ -325,3 +325,22 @@ def test_analyze_cli_rejects_a_bad_marker_dictionary(realdata, tmp_path, capsys)
     code = main(["analyze", str(realdata / GECKOBOT), "--marker-mm", "30", "--marker-dict", "36h12", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("wormtrack: error: ") and "unknown tag dictionary '36h12'" in err and err.count("\n") == 1
+
+
+def test_manifest_marker_dict_column_reaches_the_analysis(tmp_path, monkeypatch):
+    import wormtrack.analyze as analyze
+    from wormtrack.report.batch import Experiment, analyze_experiment
+    from wormtrack.report.manifest import load_manifest
+
+    (tmp_path / "a.mp4").write_bytes(b"")
+    (tmp_path / "b.mp4").write_bytes(b"")
+    (tmp_path / "m.csv").write_text("video,surface,marker_mm,marker_dict\na.mp4,HDPE,30,apriltag_36h11\nb.mp4,HDPE,30,36h12\n")
+    table = load_manifest(tmp_path / "m.csv")
+    assert table.marker_dict[0] == "DICT_APRILTAG_36h11" and table.error[0] is None
+    assert "unknown tag dictionary '36h12'" in table.error[1]
+    seen = []
+    monkeypatch.setattr(analyze, "analyze_video", lambda video, config: seen.append(config) or "analysis")
+    experiment = Experiment.from_row(table.iloc[0])
+    assert analyze_experiment(experiment) == "analysis"
+    assert (seen[0].marker_mm, seen[0].marker_dict) == (30.0, "DICT_APRILTAG_36h11")
+    assert experiment.analysis_settings()["marker_dict"] == "DICT_APRILTAG_36h11"

@@ -86,6 +86,7 @@ class Experiment:
     fps: float | None = None
     casing_length_mm: float | None = None
     notes: str = ""
+    marker_dict: str | None = None
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "Experiment":
@@ -114,7 +115,7 @@ class Experiment:
         analysis finds each stride's direction itself), so renaming a surface does
         not re-analyse its videos.
         """
-        keys = ("px_per_m", "marker_mm", "casing_length_mm", "front_side", "fps", "incline_deg")
+        keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg")
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
 
@@ -154,11 +155,15 @@ def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
     base = AnalysisConfig() if config is None else config
     names = {f.name for f in dataclasses.fields(base)}
     settings = experiment.analysis_settings()
-    common = {k: v for k, v in settings.items() if k in names and k not in _SCALES}
+    common = {k: v for k, v in settings.items() if k in names and k not in _SCALES and k != "marker_dict"}
     if "progress" in names and getattr(base, "progress", None) is None:
         common["progress"] = False
     scales = [k for k in ("marker_mm", "px_per_m", "casing_length_mm") if k in settings and k in names]
     attempts = [{**{k: None for k in _SCALES if k in names}, k: settings[k]} for k in scales] or [{}]
+    if "marker_dict" in names:
+        # The marker's dictionary goes with the marker attempt only (alone it means nothing).
+        for scale in (a for a in attempts if a):
+            scale["marker_dict"] = settings.get("marker_dict") if "marker_mm" in scale and scale["marker_mm"] is not None else None
     first_error: InputError | None = None
     for i, scale in enumerate(attempts):
         try:

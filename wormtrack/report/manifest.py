@@ -7,7 +7,8 @@ a video (same stem, as the renderer of :mod:`wormtrack.synth` writes and
 ``wormtrack analyze`` reads) fills the surface, direction, incline, front side and
 frame rate a row leaves empty; the row wins where both give a value. A scale
 (``px_per_m``, ``marker_mm`` or the extra column ``casing_length_mm``) given in the row
-overrides the sidecar's; without one, the analysis takes the scale from the sidecar
+overrides the sidecar's (the extra column ``marker_dict`` names the marker's
+dictionary, default ArUco ``DICT_4X4_50``); without one, the analysis takes the scale from the sidecar
 itself. A row may give several scales: the marker is tried first (its homography
 also undoes perspective), then px_per_m, then the casing length.
 
@@ -42,7 +43,7 @@ MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "p
 """Columns of a manifest; only ``video`` and ``surface`` are required."""
 
 # Optional columns beyond the documented ones: analysis settings a lab may need per video.
-EXTRA_COLUMNS = ("fps", "casing_length_mm")
+EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict")
 
 SIDECAR_FILLS = ("surface", "direction", "incline_deg", "front_side", "fps")
 """Fields a sidecar ``VIDEO.json`` fills when the row leaves them empty."""
@@ -148,13 +149,19 @@ def _read_sidecar(video: Path) -> dict[str, Any]:
     return found
 
 
+def _marker_dict(value: Any) -> str | None:
+    from wormtrack.fiducials import resolve_dictionary
+
+    return None if _blank(value) else resolve_dictionary(str(value))
+
+
 def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
     """One validated experiment; problems go to ``error`` instead of raising."""
     problems: list[str] = []
     row: dict[str, Any] = {
         "video": None, "surface": None, "direction": 0, "incline_deg": math.nan, "repeat": None,
         "px_per_m": math.nan, "marker_mm": math.nan, "front_side": None, "notes": "",
-        "fps": math.nan, "casing_length_mm": math.nan,
+        "fps": math.nan, "casing_length_mm": math.nan, "marker_dict": None,
     }
     video_text = raw.get("video")
     video: Path | None = None
@@ -188,6 +195,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         "front_side": _front_side,
         "fps": lambda v: _float("fps", v, positive=True),
         "casing_length_mm": lambda v: _float("casing_length_mm", v, positive=True),
+        "marker_dict": _marker_dict,
     }
     row["skip"] = None
     direction_text = value("direction")
@@ -288,7 +296,8 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
         position in the file), ``name`` (unique folder name for the per-video
         outputs), ``video`` (absolute path), ``surface``, ``direction`` (+1, -1 or
         0 = auto), ``incline_deg``, ``repeat``, ``px_per_m``, ``marker_mm``,
-        ``front_side``, ``notes``, ``fps``, ``casing_length_mm`` (NaN or None where
+        ``front_side``, ``notes``, ``fps``, ``casing_length_mm``, ``marker_dict``
+        (canonical dictionary name of the marker, :func:`wormtrack.fiducials.resolve_dictionary`; NaN or None where
         unknown) and ``error``: None for a usable row, else why it cannot be used
         (missing video, bad value, unreadable sidecar); ``skip``: None, or why
         the row is not a crawl to analyse (direction ``none``). Columns the
@@ -337,6 +346,6 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
     for column in ("incline_deg", "px_per_m", "marker_mm", "fps", "casing_length_mm"):
         frame[column] = frame[column].astype("float64")
     # Text columns keep None (not NaN) for "unknown", so that tests like `if row["surface"]` work.
-    for column in ("video", "surface", "front_side", "error", "skip"):
+    for column in ("video", "surface", "front_side", "error", "skip", "marker_dict"):
         frame[column] = pd.Series([r[column] for r in resolved], index=frame.index, dtype=object)
     return frame
