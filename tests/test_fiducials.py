@@ -344,3 +344,15 @@ def test_manifest_marker_dict_column_reaches_the_analysis(tmp_path, monkeypatch)
     assert analyze_experiment(experiment) == "analysis"
     assert (seen[0].marker_mm, seen[0].marker_dict) == (30.0, "DICT_APRILTAG_36h11")
     assert experiment.analysis_settings()["marker_dict"] == "DICT_APRILTAG_36h11"
+
+
+def test_truncated_video_gives_the_frames_read_with_a_warning(tmp_path, rng):
+    frames = [_render([("4x4_50", 2, _square_to_image((60.0 + i, 60.0), 30.0, 0.2))], size=(240, 120), noise=12.0, rng=rng)
+              for i in range(40)]
+    full = write_video(tmp_path / "full.mp4", frames, fps=25.0)  # faststart: the index survives the cut
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
+    with pytest.warns(UserWarning, match="cut.mp4: the video broke off after"):
+        tracks = track_tags(cut, TagTrackConfig("4x4_50"), progress=False)
+    assert 5 < len(tracks) < 40 and tracks.ok.all() and tracks.attrs["n_frames"] == len(tracks)
+    assert np.allclose(np.diff(tracks.x_px), 1.0, atol=0.05)

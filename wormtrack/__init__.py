@@ -8,6 +8,7 @@ outputs    atomic writes, provenance metadata
 video      probe_video, iter_frames (decoding in its own thread), write_video (H.264)
 calibrate  Calibration (scale, ArUco marker, known length, line perspective), travel axis
 track      ColorModel, TrackConfig, track_targets: colour targets with sub-pixel edges
+fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
 strides    segment_strides: strides from the casings' stick/slip; stride_table_from_schedule
 analyze    analyze_video: casings -> calibrated trajectories, strides, summary
 report     load_manifest, run_report: many experiments -> surface table (process pool or Dask)
@@ -41,6 +42,7 @@ _EXPORTS = {
     "video": ("VideoInfo", "probe_video", "iter_frames", "read_frames", "write_video"),
     "calibrate": ("Calibration", "estimate_travel_axis", "fit_line_perspective"),
     "track": ("ColorModel", "TrackConfig", "track_targets"),
+    "fiducials": ("TagTrackConfig", "track_tags", "detect_tags", "resolve_dictionary"),
     "strides": ("STRIDE_COLUMNS", "segment_strides", "stride_table_from_schedule", "summarize_strides"),
     "analyze": ("AnalysisConfig", "Analysis", "analyze_video", "save_analysis"),
     "report": ("load_manifest", "run_report", "Report"),
