@@ -108,7 +108,9 @@ def test_dictionary_names_are_read_leniently(name, canonical):
 
 def test_every_opencv_dictionary_is_accepted_and_unknown_names_list_them():
     names = dictionary_names()
-    assert len(names) == 22  # 16 ArUco sizes, the original ArUco, ArUco MIP 36h12, 4 AprilTag families
+    families = {"DICT_ARUCO_ORIGINAL", "DICT_ARUCO_MIP_36h12", *(f"DICT_APRILTAG_{f}" for f in ("16h5", "25h9", "36h10", "36h11"))}
+    sizes = {f"DICT_{n}X{n}_{k}" for n in (4, 5, 6, 7) for k in (50, 100, 250, 1000)}
+    assert families | sizes <= set(names) and len(names) == len(set(names))
     for name in names:
         assert resolve_dictionary(name) == name
         aruco = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
