@@ -358,3 +358,14 @@ def test_truncated_video_gives_the_frames_read_with_a_warning(tmp_path, rng):
         tracks = track_tags(cut, TagTrackConfig("4x4_50"), progress=False)
     assert 5 < len(tracks) < 40 and tracks.ok.all() and tracks.attrs["n_frames"] == len(tracks)
     assert np.allclose(np.diff(tracks.x_px), 1.0, atol=0.05)
+
+
+def test_a_hidden_tag_is_not_held_or_interpolated(tmp_path, rng):
+    hidden = range(4, 8)
+    frames = [_render([] if i in hidden else [("25h9", 4, _square_to_image((60.0 + 2 * i, 50.0), 26.0, 0.1))], size=(160, 100), rng=rng)
+              for i in range(12)]
+    tracks = track_tags(write_video(tmp_path / "hide.mp4", frames, fps=25.0, crf=4), TagTrackConfig("25h9"), progress=False)
+    gone = tracks.frame.isin(hidden)
+    assert tracks.target.unique().tolist() == [4] and tracks.ok[~gone].all() and not tracks.ok[gone].any()
+    assert tracks.loc[gone, ["x_px", "y_px", "score", *CORNER_COLUMNS]].isna().all().all()
+    assert sum(tracks.attrs["redetected"].values()) == 0
