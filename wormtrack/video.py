@@ -32,10 +32,14 @@ Frames are BGR ``uint8`` arrays (OpenCV's order), image x to the right, y down.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import glob
 import itertools
 import math
 import os
 import queue
+import re
 import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -49,7 +53,7 @@ import numpy as np
 
 from wormtrack.errors import InputError, VideoError, check_all
 
-__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames"]
+__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source"]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -80,8 +84,21 @@ class VideoInfo:
         which handles variable frame rates).
     sample_aspect : float
         Width of one pixel divided by its height as the container states it (1.0 when it
-        says nothing). A video can still have non-square pixels the container does not
-        declare: pass ``pixel_aspect`` to the calibration then.
+        says nothing), in the upright frame. A video can still have non-square pixels the
+        container does not declare: pass ``pixel_aspect`` to the calibration then.
+    rotation_deg : int
+        Counter-clockwise rotation (0, 90, 180 or 270 degrees) that the file's display
+        matrix asks for and every reader applies: phones store portrait video landscape.
+        ``width`` and ``height`` are those of the upright frames.
+    mirrored : bool
+        Whether the display matrix also mirrors the frames (applied too).
+    timing : str
+        Where the frames' times come from: ``"timestamps"`` (the container's),
+        ``"repaired timestamps"`` (some repeated or missing: interpolated),
+        ``"frame index / fps"`` (stamps unusable), ``"header rate"`` / ``"guessed rate"``
+        (no stamps: the codec header's rate, or FFmpeg's guess), ``"fps required"`` (an
+        image sequence: give ``fps``). Stamps merely out of order are found (and
+        re-sorted) while decoding.
     """
 
     path: Path
@@ -93,9 +110,12 @@ class VideoInfo:
     codec: str
     has_timestamps: bool
     sample_aspect: float = 1.0
+    rotation_deg: int = 0
+    mirrored: bool = False
+    timing: str = "timestamps"
 
     def to_dict(self) -> dict:
-        """The metadata outputs record: path, fps, size, frame count, duration, codec, pixel aspect."""
+        """The metadata outputs record: path, fps, size, frame count, duration, codec, pixel aspect, rotation, timing."""
         return {
             "path": str(self.path),
             "fps": self.fps,
@@ -105,6 +125,9 @@ class VideoInfo:
             "duration_s": self.duration_s,
             "codec": self.codec,
             "sample_aspect": self.sample_aspect,
+            "rotation_deg": self.rotation_deg,
+            "mirrored": self.mirrored,
+            "timing": self.timing,
         }
 
 
@@ -190,11 +213,34 @@ class LazyImage:
 
 
 @dataclass(frozen=True)
+class _Timing:
+    """The time of each frame in the order the decoder gives them, from the packets' stamps."""
+
+    times_s: np.ndarray | None  # repaired: strictly increasing; None without stamps
+    stamps_s: np.ndarray | None  # the stamps sorted, before repair: what a clean decode gives
+    n_missing: int = 0
+    n_repeated: int = 0
+    rule: str = "timestamps"  # "timestamps", "interpolated", "index", "none"
+
+
+@dataclass(frozen=True)
 class _Probe:
     info: VideoInfo
     n_frames_exact: bool
     time_base: Fraction | None
     start_pts: int | None
+    timing: _Timing = _Timing(None, None, rule="none")
+    # Stored pixel (x, y) -> upright (a*x + c*y, b*x + d*y): the display matrix's 2x2 part.
+    orientation: tuple[int, int, int, int] | None = None
+    images: tuple[Path, ...] = ()  # an image sequence's files, in frame order
+    rate_note: str | None = None  # a frame rate that is not in the file's timestamps
+
+
+# Above this share of frames without a usable stamp the stamps say nothing: index / fps.
+_MAX_BAD_STAMPS = 0.5
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+# Container formats of animations: their frames' durations give the times.
+_ANIMATION_FORMATS = ("gif", "apng")
 
 
 def _open_container(path: Path):
@@ -210,7 +256,8 @@ def _open_container(path: Path):
         container = av.open(str(path))
     except av.error.FFmpegError as error:
         raise VideoError(f"not a video file, or truncated (FFmpeg: {error.strerror}): {path}") from None
-    if container.format.name in _IMAGE_FORMATS or container.format.name.endswith("_pipe"):
+    name = container.format.name
+    if name not in _ANIMATION_FORMATS and (name in _IMAGE_FORMATS or name.endswith("_pipe")):
         container.close()
         raise VideoError(f"not a video file (a still image): {path}")
     if not container.streams.video:
@@ -219,60 +266,297 @@ def _open_container(path: Path):
     return container
 
 
+def _natural_key(path: Path) -> list:
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+
+
+def _image_sequence(path: Path) -> tuple[Path, ...] | None:
+    """The files of a folder or glob of numbered images, in natural order; None for a file."""
+    text = str(path)
+    if not path.exists() and any(c in text for c in "*?["):
+        matches = [Path(p) for p in glob.glob(text) if Path(p).is_file()]
+        if not matches:
+            raise VideoError(f"no files match {text}")
+        bad = sorted({p.suffix for p in matches if p.suffix.lower() not in _IMAGE_SUFFIXES})
+        if bad:
+            raise VideoError(f"{text} matches files that are not images ({', '.join(bad)}): narrow the pattern, e.g. img_*.png")
+        return tuple(sorted(matches, key=_natural_key))
+    if path.is_dir():
+        files = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
+        if not files:
+            raise VideoError(f"not a video file (a directory without images): {path}")
+        return tuple(sorted(files, key=_natural_key))
+    return None
+
+
+def is_video_source(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names something :func:`probe_video` may open.
+
+    A file, a folder (of images) or a glob pattern that matches files. It says nothing of
+    the content: opening it can still fail with a :class:`VideoError`.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    """
+    path = Path(path)
+    if path.is_file() or path.is_dir():
+        return True
+    return any(c in str(path) for c in "*?[") and any(Path(p).is_file() for p in glob.glob(str(path)))
+
+
+def _probe_images(path: Path, files: tuple[Path, ...]) -> _Probe:
+    first = _read_image(files[0])
+    height, width = first.shape[:2]
+    info = VideoInfo(
+        path=path, fps=float("nan"), width=int(width), height=int(height), n_frames=len(files),
+        duration_s=float("nan"), codec=files[0].suffix.lower().lstrip("."), has_timestamps=False,
+        timing="fps required",
+    )
+    return _Probe(info, True, None, None, images=files)
+
+
+def _read_image(path: Path, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise VideoError(f"unreadable image {path.name} in the image sequence {path.parent}")
+    if shape is not None and image.shape != shape:
+        raise VideoError(
+            f"{path.name} is {image.shape[1]}x{image.shape[0]}, the sequence's first image {shape[1]}x{shape[0]}: "
+            "every frame of an image sequence must have the same size"
+        )
+    return image
+
+
+def _orientation(frame) -> tuple[int, int, int, int] | None:
+    """The display matrix of a decoded PyAV frame as ``(a, b, c, d)`` in {-1, 0, 1}; None for upright."""
+    from av.sidedata.sidedata import Type
+
+    try:
+        data = frame.side_data.get(Type.DISPLAYMATRIX)
+    except (AttributeError, KeyError, ValueError):
+        return None
+    if data is None:
+        return None
+    m = np.frombuffer(bytes(data), np.int32)[:5].astype(float) / 65536.0
+    a, b, c, d = (int(round(v)) for v in (m[0], m[1], m[3], m[4]))
+    if (a, b, c, d) == (1, 0, 0, 1):
+        return None
+    if sorted(map(abs, (a, b, c, d))) != [0, 0, 1, 1] or (a == 0) != (d == 0):
+        return None  # not a multiple of 90 degrees: left as stored (no camera writes one)
+    return (a, b, c, d)
+
+
+def _rotation_deg(orientation: tuple[int, int, int, int] | None) -> tuple[int, bool]:
+    """Counter-clockwise rotation (degrees) and mirroring that ``orientation`` applies."""
+    if orientation is None:
+        return 0, False
+    a, b, c, d = orientation
+    mirrored = a * d - b * c < 0
+    # Undo the mirror (a flip of x), then read the rotation of the image's x axis.
+    if mirrored:
+        a, b = -a, -b
+    return int(round(math.degrees(math.atan2(-b, a)))) % 360, mirrored
+
+
+def _upright(image: np.ndarray, orientation: tuple[int, int, int, int] | None) -> np.ndarray:
+    """The stored image turned as its display matrix says (upright pixel (x', y') = M (x, y))."""
+    if orientation is None:
+        return image
+    a, b, c, d = orientation
+    if a != 0:  # x' = a x, y' = d y
+        out = image[:: d, :: a]
+    else:  # x' = c y, y' = b x: rows of the result run along the stored x
+        out = image.swapaxes(0, 1)[:: b, :: c]
+    return np.ascontiguousarray(out)
+
+
+def _repair_stamps(ticks: list[int | None], time_base: Fraction, start: int, fps: float) -> _Timing:
+    """Monotone frame times from the packets' stamps (in decoding order, None where missing).
+
+    The decoder gives frames in presentation order, so the k-th frame's time is the k-th
+    smallest stamp; a frame whose stamp repeats an earlier one or is missing gets a time
+    between its neighbours'; with most stamps unusable, ``index / fps``.
+    """
+    n = len(ticks)
+    present = np.array([t is not None for t in ticks], bool)
+    if not present.any():
+        return _Timing(None, None, rule="none")
+    # (ticks * num) / den: one correctly rounded division, as float((pts - start) * time_base).
+    seconds = np.array([(t - start) * time_base.numerator if t is not None else 0 for t in ticks], float) / time_base.denominator
+    index = np.arange(n, dtype=float)
+    n_missing = int(n - present.sum())
+    if n_missing:
+        # Where a stamp is missing, decoding order is the best guess of presentation order.
+        seconds = _interpolate(index, seconds, present, fps)
+    stamps = np.sort(seconds)
+    distinct = np.concatenate([[True], np.diff(stamps) > 0])
+    n_repeated = int(n - distinct.sum())
+    if n_missing + n_repeated > _MAX_BAD_STAMPS * n or distinct.sum() < 2:
+        step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
+        return _Timing(index * step, stamps, n_missing, n_repeated, rule="index")
+    times = _interpolate(index, stamps, distinct, fps) if n_repeated else stamps
+    return _Timing(times, stamps, n_missing, n_repeated, rule="interpolated" if n_missing + n_repeated else "timestamps")
+
+
+def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: float) -> np.ndarray:
+    """``values`` with the entries not ``good`` linear in ``index`` between the good ones.
+
+    Past the last good entry (or before the first) the step is the good entries' median
+    step per frame (``1 / fps`` with fewer than two), so the result stays increasing.
+    """
+    out = values.copy()
+    xs, ys = index[good], values[good]
+    if len(xs) >= 2:
+        step = float(np.median(np.diff(ys) / np.diff(xs)))
+    else:
+        step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
+    step = step if step > 0 else 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
+    bad = ~good
+    out[bad] = np.interp(index[bad], xs, ys)
+    out[bad & (index > xs[-1])] = ys[-1] + (index[bad & (index > xs[-1])] - xs[-1]) * step
+    out[bad & (index < xs[0])] = ys[0] - (xs[0] - index[bad & (index < xs[0])]) * step
+    return out
+
+
 def _probe(path: str | os.PathLike) -> _Probe:
     path = Path(path)
+    try:
+        stat = path.stat()
+        key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    except OSError:
+        key = None
+    if key is not None and not path.is_dir():
+        return _probe_cached(path, key)
+    return _probe_uncached(path)
+
+
+@functools.lru_cache(maxsize=32)
+def _probe_cached_by_key(key: tuple) -> _Probe:
+    return _probe_uncached(Path(key[0]))
+
+
+def _probe_cached(path: Path, key: tuple) -> _Probe:
+    probe = _probe_cached_by_key(key)
+    # The cache holds the resolved path: hand back the path as the caller named it.
+    return probe if probe.info.path == path else dataclasses.replace(probe, info=dataclasses.replace(probe.info, path=path))
+
+
+def _probe_uncached(path: Path) -> _Probe:
+    images = _image_sequence(path)
+    if images is not None:
+        return _probe_images(path, images)
     container = _open_container(path)
     try:
         stream = container.streams.video[0]
         ctx = stream.codec_context
-        rate = stream.average_rate or stream.guessed_rate or stream.base_rate
-        fps = float(rate) if rate else float("nan")
         time_base = stream.time_base
         start_pts = stream.start_time
+        # One pass over the packets (no decoding; ≈1 % of decoding a 720p H.264 clip):
+        # the exact frame count and every stamp, to give increasing times to files
+        # whose stamps are out of order, repeated or missing.
+        ticks: list[int | None] = []
+        try:
+            for packet in container.demux(stream):
+                if packet.size and not packet.is_discard:
+                    ticks.append(packet.pts)
+        except Exception:  # noqa: BLE001 - a broken tail: keep the packets so far
+            pass
+        n_frames = int(stream.frames or 0)
+        exact = n_frames > 0
+        if not exact:
+            n_frames, exact = len(ticks), len(ticks) > 0
+        if n_frames == 0:
+            raise VideoError(f"no video frames in {path}")
+        if container.format.name in _ANIMATION_FORMATS and n_frames == 1:
+            raise VideoError(f"not a video file (a still image): {path}")
+        has_stamps = any(t is not None for t in ticks) and time_base is not None
+        if start_pts is None and has_stamps:
+            start_pts = min(t for t in ticks if t is not None)
+        rate, rate_note, timing_name = _frame_rate(stream, container, has_stamps)
+        timing = _repair_stamps(ticks, time_base, start_pts or 0, rate) if has_stamps else _Timing(None, None, rule="none")
         duration_s = float("nan")
         if stream.duration is not None and time_base is not None:
             duration_s = float(stream.duration * time_base)
         elif container.duration is not None:
             duration_s = container.duration / 1_000_000
-        n_frames = int(stream.frames or 0)
-        exact = n_frames > 0
-        if not exact:
-            # Containers such as MKV or raw streams do not store a frame count; counting
-            # packets is cheap (no decoding) and exact for video streams.
-            n_frames = 0
-            has_pts = False
-            try:
-                for packet in container.demux(stream):
-                    if packet.size:
-                        n_frames += 1
-                        has_pts = has_pts or packet.pts is not None
-            except Exception:  # noqa: BLE001 - a broken tail: keep the count so far
-                pass
-            exact = n_frames > 0
-            if start_pts is None or not has_pts:
-                start_pts = None
-        if n_frames == 0:
-            raise VideoError(f"no video frames in {path}")
+        fps = rate
+        if timing.rule == "index":
+            duration_s = float("nan")  # the container's figure comes from the same useless stamps
+        elif timing.times_s is not None and len(timing.times_s) >= 2:
+            span = float(timing.times_s[-1] - timing.times_s[0])
+            if math.isfinite(duration_s) and duration_s > 0:
+                mean_rate = len(timing.times_s) / duration_s
+            else:
+                mean_rate = (len(timing.times_s) - 1) / span if span > 0 else float("nan")
+            # A container's nominal rate that its own stamps contradict (an animation's
+            # placeholder) gives way to the stamps' mean rate.
+            if not (math.isfinite(fps) and fps > 0) or (math.isfinite(mean_rate) and abs(fps / mean_rate - 1) > 0.02):
+                fps = mean_rate
+            if not math.isfinite(duration_s) or duration_s <= 0:
+                duration_s = span + 1.0 / fps
         if not math.isfinite(fps) or fps <= 0:
             fps = n_frames / duration_s if duration_s > 0 else float("nan")
         if not math.isfinite(duration_s) or duration_s <= 0:
             duration_s = n_frames / fps if fps > 0 else float("nan")
+        orientation = _first_frame_orientation(path)
+        rotation, mirrored = _rotation_deg(orientation)
+        width, height = int(ctx.width), int(ctx.height)
+        if orientation is not None and orientation[0] == 0:
+            width, height = height, width
         sar = stream.sample_aspect_ratio or ctx.sample_aspect_ratio
         sample_aspect = float(sar) if sar and float(sar) > 0 else 1.0
+        if orientation is not None and orientation[0] == 0:
+            sample_aspect = 1.0 / sample_aspect
+        if has_stamps:
+            timing_name = {"timestamps": "timestamps", "interpolated": "repaired timestamps", "index": "frame index / fps"}[timing.rule]
         info = VideoInfo(
             path=path,
             fps=fps,
-            width=int(ctx.width),
-            height=int(ctx.height),
+            width=width,
+            height=height,
             n_frames=n_frames,
             duration_s=duration_s,
             codec=str(ctx.name),
-            has_timestamps=start_pts is not None and time_base is not None,
+            has_timestamps=has_stamps,
             sample_aspect=sample_aspect,
+            rotation_deg=rotation,
+            mirrored=mirrored,
+            timing=timing_name,
         )
-        return _Probe(info, exact, time_base, start_pts)
+        return _Probe(info, exact, time_base, start_pts if has_stamps else None, timing, orientation, rate_note=rate_note)
     finally:
         container.close()
+
+
+def _frame_rate(stream, container, has_stamps: bool) -> tuple[float, str | None, str]:
+    """The nominal rate, a note when it is not backed by timestamps, and the timing's name."""
+    name = container.format.name
+    if has_stamps:
+        rate = stream.average_rate or stream.guessed_rate or stream.base_rate
+        return (float(rate) if rate else float("nan")), None, "timestamps"
+    # No stamps (a raw elementary stream): the rate the codec's headers state, else
+    # FFmpeg's default guess (25 frames/s), which is nobody's measurement.
+    header = stream.codec_context.framerate
+    if header and float(header) > 0:
+        return float(header), f"frame rate {float(header):g} fps taken from the {stream.codec_context.name.upper()} stream header (no timestamps in the file); give --fps if the camera ran at another rate", "header rate"
+    rate = stream.average_rate or stream.guessed_rate or stream.base_rate or 25
+    return float(rate), f"frame rate guessed as {float(rate):g} fps (no timestamps in the file); give --fps", "guessed rate"
+
+
+def _first_frame_orientation(path: Path) -> tuple[int, int, int, int] | None:
+    """The display matrix the decoder attaches to the first frame (a phone's rotation)."""
+    import av
+
+    container = av.open(str(path))
+    try:
+        for frame in container.decode(container.streams.video[0]):
+            return _orientation(frame)
+    except av.error.FFmpegError:
+        return None
+    finally:
+        container.close()
+    return None
 
 
 def probe_video(path: str | os.PathLike) -> VideoInfo:
@@ -306,10 +590,12 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
 
 
 class _End(NamedTuple):
-    """Sent by the decoding thread when it stops; ``error`` set if the stream broke."""
+    """Sent by the decoding thread when it stops; ``error`` set if the stream broke,
+    ``repaired`` the warning about repaired timestamps (None when none was)."""
 
     error: str | None
     n_decoded: int
+    repaired: str | None = None
 
 
 def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
@@ -323,6 +609,7 @@ def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> It
         stream.thread_type = "AUTO"
         tb = probe.time_base
         start = probe.start_pts or 0
+        orientation = probe.orientation
         index = 0
         broke: str | None = None
 
@@ -349,7 +636,13 @@ def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> It
                 t = float((pts - start) * tb)
             # One swscale thread: the decoding thread already runs beside the caller's,
             # and FFmpeg's own pool only adds hand-offs on a busy 2-core machine.
-            if lazy:
+            if orientation is not None:
+                # A turned frame is converted whole: its planes are not the upright image's.
+                if lazy:
+                    yield index, t, (lambda f=frame: LazyImage(bgr=_upright(f.to_ndarray(format="bgr24", threads=1), orientation)))
+                else:
+                    yield index, t, (lambda f=frame: _upright(f.to_ndarray(format="bgr24", threads=1), orientation))
+            elif lazy:
                 yield index, t, (lambda f=frame: LazyImage(f) if LazyImage.accepts(f) else LazyImage(bgr=f.to_ndarray(format="bgr24", threads=1)))
             else:
                 yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
@@ -365,19 +658,40 @@ def _decode_opencv(probe: _Probe, stop: threading.Event, lazy: bool = False) -> 
     capture = cv2.VideoCapture(str(probe.info.path))
     if not capture.isOpened():
         raise VideoError(f"OpenCV cannot open the video: {probe.info.path}")
+    # OpenCV turns frames by the rotation alone; PyAV by none. Turning them here, by the
+    # whole display matrix, gives both decoders the same upright frames.
+    capture.set(cv2.CAP_PROP_ORIENTATION_AUTO, 0)
+    orientation = probe.orientation
     try:
         index = 0
         while not stop.is_set():
             if not capture.grab():
                 return
             t = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0 if probe.info.has_timestamps else None
-            if lazy:
+            if orientation is not None:
+                if lazy:
+                    yield index, t, (lambda: LazyImage(bgr=_upright(capture.retrieve()[1], orientation)))
+                else:
+                    yield index, t, (lambda: _upright(capture.retrieve()[1], orientation))
+            elif lazy:
                 yield index, t, (lambda: LazyImage(bgr=capture.retrieve()[1]))
             else:
                 yield index, t, (lambda: capture.retrieve()[1])
             index += 1
     finally:
         capture.release()
+
+
+def _decode_images(probe: _Probe, stop: threading.Event, lazy: bool = False) -> Iterator[tuple[int, float | None, Callable[[], np.ndarray]]]:
+    """The files of an image sequence, read (in the decoding thread) only when converted."""
+    shape = (probe.info.height, probe.info.width, 3)
+    for index, path in enumerate(probe.images):
+        if stop.is_set():
+            return
+        if lazy:
+            yield index, None, (lambda p=path: LazyImage(bgr=_read_image(p, shape)))
+        else:
+            yield index, None, (lambda p=path: _read_image(p, shape))
 
 
 class _StreamBroke(Exception):
@@ -458,40 +772,95 @@ def iter_frames(
         context="iter_frames",
     )
     probe = _probe(path)
+    if probe.images and fps is None:
+        raise InputError(
+            f"{probe.info.path.name}: a sequence of {probe.info.n_frames} images has no frame rate: give fps (--fps)"
+        )
+    if fps is None:
+        _warn_time_base_at_start(probe)
     return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy)
 
 
-def _frame_time(index: int, t_container: float | None, info: VideoInfo, fps: float | None) -> float:
-    if fps is not None:
-        return index / fps
-    if t_container is not None:
-        return t_container
-    return index / info.fps
+def _warn_timing(message: str) -> None:
+    # One place in the code: a command that reads the same file twice shows it once.
+    warnings.warn(message, UserWarning, stacklevel=1)
+
+
+def _warn_time_base_at_start(probe: _Probe) -> None:
+    """Say so when the times will not come from the file's own stamps (one warning)."""
+    info, timing = probe.info, probe.timing
+    if probe.rate_note is not None:
+        _warn_timing(f"{info.path.name}: {probe.rate_note}")
+    elif timing.rule == "index":
+        _warn_timing(
+            f"{info.path.name}: container timestamps unusable ({timing.n_repeated} of {info.n_frames} frames repeat "
+            f"another's stamp, {timing.n_missing} have none): frames kept in decoding order, times = frame index / "
+            f"{info.fps:g} fps (the container's rate); give --fps to set the rate"
+        )
+
+
+def _repair_note(probe: _Probe, n_reordered: int, n_read: int) -> str | None:
+    """The warning for stamps repaired while decoding (None if none was)."""
+    timing = probe.timing
+    if timing.rule not in ("timestamps", "interpolated") or not (n_reordered or timing.n_missing or timing.n_repeated):
+        return None
+    done = []
+    if n_reordered:
+        done.append(f"{n_reordered} frames out of order in the decoder's output got the stamps re-sorted into increasing order")
+    fixed = [f"{timing.n_repeated} repeated" if timing.n_repeated else "", f"{timing.n_missing} missing" if timing.n_missing else ""]
+    fixed = " and ".join(x for x in fixed if x)
+    if fixed:
+        done.append(f"{fixed} stamps were replaced by times interpolated between their neighbours'")
+    return (
+        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; {n_read} frames read): "
+        "frames kept in decoding order with strictly increasing times; give --fps to use frame index / fps instead"
+    )
 
 
 def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[Frame | _End]:
     """Decode and select frames; ends with an :class:`_End` record."""
-    decode = _decode_pyav if backend == "pyav" else _decode_opencv
+    if probe.images:
+        decode = _decode_images
+    else:
+        decode = _decode_pyav if backend == "pyav" else _decode_opencv
     info = probe.info
+    times, stamps = probe.timing.times_s, probe.timing.stamps_s
+    n_table = len(times) if times is not None else 0
+    step = 1.0 / info.fps if math.isfinite(info.fps) and info.fps > 0 else 1.0
     read = 0
+    reordered = 0
+
+    def end(error: str | None) -> _End:
+        return _End(error, read, None if fps is not None else _repair_note(probe, reordered, read))
+
     try:
         for index, t_container, to_bgr in decode(probe, stop, lazy):
             read += 1
-            t_s = _frame_time(index, t_container, info, fps)
+            if fps is not None:
+                t_s = index / fps
+            elif index < n_table:
+                # The repaired table: on a clean file it is each frame's own stamp.
+                t_s = float(times[index])
+                if t_container is not None and abs(t_container - stamps[index]) > 1e-6:
+                    reordered += 1
+            elif n_table:
+                t_s = float(times[-1]) + (index - n_table + 1) * step
+            else:
+                t_s = index * step
             # Skipped frames are decoded but never converted to BGR (the costly part).
             if start_s is not None and t_s < start_s - 1e-9:
                 continue
             if end_s is not None and t_s > end_s + 1e-9:
-                yield _End(None, read)
+                yield end(None)
                 return
             yield Frame(index, t_s, to_bgr())
     except _StreamBroke as broke:
-        yield _End(f"{broke}", read)
+        yield end(f"{broke}")
         return
     if probe.n_frames_exact and read < info.n_frames and not stop.is_set():
-        yield _End(f"the container announces {info.n_frames} frames", read)
+        yield end(f"the container announces {info.n_frames} frames")
         return
-    yield _End(None, read)
+    yield end(None)
 
 
 def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False) -> Iterator[Frame]:
@@ -504,8 +873,10 @@ def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=Fal
     try:
         for item in source:
             if isinstance(item, _End):
+                # Warn from the consumer's thread: warning filters are per-thread state.
+                if item.repaired is not None:
+                    _warn_timing(item.repaired)
                 if item.error is not None:
-                    # Warn from the consumer's thread: warning filters are per-thread state.
                     warnings.warn(
                         f"{probe.info.path.name}: the video broke off after {item.n_decoded} frames "
                         f"({n_read} frames read in the selected span; {item.error}); "
@@ -592,7 +963,7 @@ def read_frames(
     """
     if n < 1:
         raise InputError(f"read_frames needs n >= 1, not {n}")
-    frames = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend=backend)
+    frames = iter_frames(path, start_s=start_s, end_s=end_s, fps=_rate_for_images(path, fps, start_s, end_s), backend=backend)
     try:
         return [frame.image for frame in itertools.islice(frames, n)]
     finally:
@@ -606,10 +977,17 @@ def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "o
     """
     if index < 0:
         raise InputError(f"frame index must be >= 0, not {index}")
-    for frame in iter_frames(path, backend=backend, threaded=False):
+    for frame in iter_frames(path, backend=backend, threaded=False, fps=_rate_for_images(path, None, None, None)):
         if frame.index == index:
             return frame.image
     raise InputError(f"{Path(path).name} has no frame {index}")
+
+
+def _rate_for_images(path, fps: float | None, start_s: float | None, end_s: float | None) -> float | None:
+    """``fps``, or 1 for an image sequence read without a time span (its times are not returned)."""
+    if fps is None and start_s is None and end_s is None and _probe(path).images:
+        return 1.0
+    return fps
 
 
 # ---------------------------------------------------------------------------------
