@@ -300,3 +300,334 @@ def test_lazy_images_fall_back_to_bgr(tmp_path):
     for backend in ("pyav", "opencv"):
         lazy = [f.image for f in iter_frames(path, backend=backend, lazy=True)]
         np.testing.assert_array_equal(lazy[0].bgr((1, 2, 5, 7)), eager[0][2:9, 1:6])
+
+
+# ---------------------------------------------------------------------------------
+# Time bases real files have: broken stamps, animations, image sequences, raw streams
+
+
+def _remux(source, path, edit, *, format=None):
+    """Copy ``source``'s H.264 packets into ``path`` with packet k's (pts, dts) = edit(k, pts, dts)."""
+    inp = av.open(str(source))
+    out = av.open(str(path), "w", format=format)
+    stream = out.add_stream_from_template(inp.streams.video[0])
+    k = 0
+    for packet in inp.demux(inp.streams.video[0]):
+        if not packet.size:
+            continue
+        packet.pts, packet.dts = edit(k, packet.pts, packet.dts)
+        packet.stream = stream
+        out.mux(packet)
+        k += 1
+    out.close()
+    inp.close()
+    return path
+
+
+@pytest.fixture
+def plain_25fps(tmp_path):
+    """30 frames at 25 frames/s, no B-frames: decoding order is presentation order (truth: t = i / 25)."""
+    return write_video(tmp_path / "plain.mp4", _grey_frames(30), fps=25, options={"x264-params": "bframes=0"})
+
+
+def _times_and_warnings(path, **kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        frames = list(iter_frames(path, **kwargs))
+    return frames, [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+
+
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_permuted_stamps_are_re_sorted(tmp_path, plain_25fps, backend):
+    # The stamps of frames 3<->4, 10<->12 and 20<->21 swapped: a permutation of the 40 ms grid.
+    order = list(range(30))
+    for a, b in ((3, 4), (10, 12), (20, 21)):
+        order[a], order[b] = order[b], order[a]
+    path = _remux(plain_25fps, tmp_path / "permuted.mp4", lambda k, pts, dts: (order[k] * 512, (k - 2) * 512))
+    frames, said = _times_and_warnings(path, backend=backend)
+    assert _which_frames(frames) == list(range(30))  # decoding order kept
+    np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-9)  # the truth
+    assert len(said) == 1 and "6 frames out of order" in said[0] and "re-sorted" in said[0] and "--fps" in said[0]
+
+
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_repeated_stamps_are_interpolated(tmp_path, plain_25fps, backend):
+    # Frames 5 and 17 carry their predecessor's stamp (Matroska keeps any stamp it is given).
+    path = _remux(plain_25fps, tmp_path / "repeated.mkv", lambda k, pts, dts: (((k - 1) if k in (5, 17) else k) * 512,) * 2)
+    assert probe_video(path).timing == "repaired timestamps"
+    frames, said = _times_and_warnings(path, backend=backend)
+    assert _which_frames(frames) == list(range(30))
+    np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-9)
+    assert len(said) == 1 and "2 repeated stamps" in said[0] and "interpolated" in said[0]
+
+
+def _strip_pes_stamps(ts_path, frames):
+    """Blank the PTS/DTS of the PES headers that start the given frames of an MPEG-TS file."""
+    data = bytearray(ts_path.read_bytes())
+    k = 0
+    for offset in range(0, len(data), 188):
+        packet = data[offset : offset + 188]
+        pid = ((packet[1] & 0x1F) << 8) | packet[2]
+        if packet[0] != 0x47 or not packet[1] & 0x40 or pid in (0, 0x1000):
+            continue
+        p = 4 + (1 + packet[4] if packet[3] & 0x20 else 0)
+        if packet[p : p + 3] != b"\x00\x00\x01" or packet[p + 3] < 0xE0:
+            continue
+        if k in frames:
+            data[offset + p + 7] &= 0x3F  # PTS_DTS_flags = 00; the stamp bytes become stuffing
+            data[offset + p + 9 : offset + p + 9 + packet[p + 8]] = b"\xff" * packet[p + 8]
+        k += 1
+    ts_path.write_bytes(bytes(data))
+    return ts_path
+
+
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_missing_stamps_are_interpolated(tmp_path, plain_25fps, backend):
+    path = _strip_pes_stamps(_remux(plain_25fps, tmp_path / "missing.ts", lambda k, pts, dts: (pts, dts)), {6, 13})
+    container = av.open(str(path))
+    assert [p.pts for p in container.demux() if p.size].count(None) == 2  # really missing for FFmpeg
+    container.close()
+    frames, said = _times_and_warnings(path, backend=backend)
+    assert _which_frames(frames) == list(range(30))
+    np.testing.assert_allclose(np.array([f.t_s for f in frames]) - frames[0].t_s, np.arange(30) / 25, atol=1e-9)
+    assert len(said) == 1 and "2 missing stamps" in said[0]
+
+
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_useless_stamps_give_index_over_fps(tmp_path, plain_25fps, backend):
+    path = _remux(plain_25fps, tmp_path / "zero.mkv", lambda k, pts, dts: (0, 0))  # every frame stamped 0
+    info = probe_video(path)
+    assert info.timing == "frame index / fps" and info.fps == 25 and info.duration_s == pytest.approx(30 / 25)
+    frames, said = _times_and_warnings(path, backend=backend)
+    assert _which_frames(frames) == list(range(30))
+    np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-12)
+    assert len(said) == 1 and "unusable" in said[0] and "frame index / 25 fps" in said[0] and "--fps" in said[0]
+
+
+def test_fps_overrides_broken_stamps_without_a_warning(tmp_path, plain_25fps):
+    path = _remux(plain_25fps, tmp_path / "zero.mkv", lambda k, pts, dts: (0, 0))
+    frames, said = _times_and_warnings(path, fps=50)
+    np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 50)
+    assert said == []
+
+
+GECKO = "geckobot/geckobot_vdi2018_lauf2_incl00.mp4"
+
+
+def test_real_clip_with_out_of_order_stamps(realdata):
+    # SOURCE.md: three frames of this clip have out-of-order container timestamps.
+    path = realdata / GECKO
+    container = av.open(str(path))
+    container.streams.video[0].thread_type = "AUTO"
+    stamps = np.array([f.pts for f in container.decode(video=0)], float) / 90000
+    container.close()
+    assert (np.diff(stamps) <= 0).sum() == 3
+    # The whole clip once; OpenCV over the broken stretch (frames 59-70, 2.3-2.8 s).
+    for backend, end_s in (("pyav", None), ("opencv", 4.0)):
+        frames, said = _times_and_warnings(path, backend=backend, end_s=end_s)
+        t = np.array([f.t_s for f in frames])
+        assert len(t) == (1188 if end_s is None else (stamps <= end_s).sum()) and np.all(np.diff(t) > 0)
+        assert len(said) == 1 and "repaired" in said[0] and "--fps" in said[0]
+        # Away from the broken stretch the times are the container's own.
+        np.testing.assert_array_equal(t[:59], stamps[:59])
+        np.testing.assert_array_equal(t[71:], stamps[71 : len(t)])
+    assert t[-1] == 4.0
+
+
+def _exact_pattern(i: int) -> np.ndarray:
+    """_pattern in black and white, which every format stores exactly."""
+    return np.where(_pattern(i) > 128, 255, 0).astype(np.uint8)
+
+
+def _write_animation(path, frames, durations_cs, fmt):
+    """An animated GIF or APNG whose frame i lasts durations_cs[i] hundredths of a second."""
+    container = av.open(str(path), "w", format=fmt)
+    stream = container.add_stream(fmt, rate=100)
+    stream.width, stream.height = W, H
+    stream.pix_fmt = "pal8" if fmt == "gif" else "rgb24"
+    # GIF: a two-colour palette (ARGB) so that black and white are stored exactly.
+    palette = np.zeros((256, 4), np.uint8)
+    palette[:, 0], palette[1, 1:] = 255, 255
+    stream.time_base = Fraction(1, 100)
+    starts = np.concatenate([[0], np.cumsum(durations_cs)[:-1]]).astype(int)
+    lasting = dict(zip(starts.tolist(), durations_cs))
+
+    def mux(packets):
+        for packet in packets:
+            packet.duration = lasting[packet.pts]  # the muxers store it as the frame's delay
+            container.mux(packet)
+
+    for image, start in zip(frames, starts):
+        if fmt == "gif":
+            frame = av.VideoFrame.from_ndarray(((image[:, :, 0] > 128).astype(np.uint8), palette), format="pal8")
+        else:
+            frame = av.VideoFrame.from_ndarray(image[:, :, ::-1].copy(), format="rgb24")
+        frame.pts, frame.time_base = int(start), Fraction(1, 100)
+        mux(stream.encode(frame))
+    mux(stream.encode(None))
+    container.close()
+    return path
+
+
+@pytest.mark.parametrize("fmt, name", [("gif", "anim.gif"), ("apng", "anim.png")])
+def test_animations_are_videos_with_their_frame_durations(tmp_path, fmt, name):
+    durations = [10, 10, 30, 10, 50, 20, 10]  # variable, centiseconds
+    images = [_exact_pattern(i) for i in range(len(durations))]
+    path = _write_animation(tmp_path / name, images, durations, fmt)
+    truth = np.concatenate([[0], np.cumsum(durations)[:-1]]) / 100
+    info = probe_video(path)
+    assert (info.n_frames, info.width, info.height, info.has_timestamps) == (7, W, H, True)
+    if fmt == "gif":  # GIF stores the last frame's duration too
+        assert info.duration_s == pytest.approx(sum(durations) / 100) and info.fps == pytest.approx(7 / 1.4)
+    # The equivalent mp4 (same frames, same presentation times).
+    mp4 = tmp_path / "same.mp4"
+    _write_with_pts(mp4, truth * 1000)
+    reference = list(iter_frames(mp4))
+    for backend in ("pyav", "opencv"):
+        frames, said = _times_and_warnings(path, backend=backend)
+        assert said == []
+        np.testing.assert_allclose([f.t_s for f in frames], truth, atol=1e-9)
+        np.testing.assert_allclose([f.t_s for f in frames], [f.t_s for f in reference], atol=1e-9)
+        assert _which_frames(frames) == _which_frames(reference) == list(range(7))
+        for frame, image in zip(frames, images):
+            np.testing.assert_array_equal(frame.image, image)  # the pixels as written
+
+
+def test_a_one_frame_gif_is_a_still_image(tmp_path):
+    path = _write_animation(tmp_path / "still.gif", [_exact_pattern(3)], [10], "gif")
+    with pytest.raises(VideoError, match="still image"):
+        probe_video(path)
+
+
+@pytest.fixture
+def image_folder(tmp_path):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(12):  # img_2 must come before img_10: natural order
+        cv2.imwrite(str(folder / f"img_{i + 1}.png"), _exact_pattern(i))
+    (folder / "notes.txt").write_text("not an image")
+    return folder
+
+
+@pytest.mark.parametrize("spec", ["frames", "frames/img_*.png"])
+def test_image_sequences_are_videos_that_need_fps(tmp_path, image_folder, spec):
+    path = tmp_path / spec
+    info = probe_video(path)
+    assert (info.n_frames, info.width, info.height, info.timing) == (12, W, H, "fps required")
+    with pytest.raises(InputError, match=r"no frame rate: give fps \(--fps\)") as error:
+        iter_frames(path)
+    assert "\n" not in str(error.value)
+    mp4 = write_video(tmp_path / "same.mp4", (_exact_pattern(i) for i in range(12)), fps=20)
+    reference = list(iter_frames(mp4))
+    for lazy in (False, True):
+        frames, said = _times_and_warnings(path, fps=20, lazy=lazy)
+        assert said == []
+        np.testing.assert_allclose([f.t_s for f in frames], [f.t_s for f in reference], atol=1e-9)
+        assert _which_frames([np.asarray(f.image) for f in frames]) == _which_frames(reference) == list(range(12))
+        for i, frame in enumerate(frames):
+            np.testing.assert_array_equal(np.asarray(frame.image), _exact_pattern(i))
+    assert _which_frames([read_frame(path, 10)]) == [10]  # a look at one frame needs no rate
+    assert _which_frames(read_frames(path, 2)) == [0, 1]
+
+
+def test_image_sequence_errors(tmp_path, image_folder):
+    from wormtrack.video import is_video_source, source_sha256
+
+    assert is_video_source(image_folder) and is_video_source(tmp_path / "frames/img_*.png")
+    assert not is_video_source(tmp_path / "frames/none_*.png")
+    with pytest.raises(VideoError, match="no files match"):
+        probe_video(tmp_path / "frames/none_*.png")
+    with pytest.raises(VideoError, match="not images"):
+        probe_video(tmp_path / "frames/*")
+    before = source_sha256(image_folder)
+    cv2.imwrite(str(image_folder / "img_13.png"), np.zeros((H // 2, W, 3), np.uint8))
+    assert source_sha256(image_folder) != before
+    with pytest.raises(VideoError, match="img_13.png is 64x24.*same size"):
+        list(iter_frames(image_folder, fps=10))
+
+
+def _write_turned(path, frames, rotation_deg=0, hflip=False):
+    container = av.open(str(path), "w")
+    stream = container.add_stream("libx264", rate=10, options={"x264-params": "threads=1"})
+    stream.width, stream.height, stream.pix_fmt = frames[0].shape[1], frames[0].shape[0], "yuv420p"
+    if rotation_deg or hflip:
+        stream.set_display_rotation(rotation_deg, hflip=hflip)
+    for i, image in enumerate(frames):
+        frame = av.VideoFrame.from_ndarray(image, format="bgr24")
+        frame.pts = i
+        container.mux(stream.encode(frame))
+    container.mux(stream.encode(None))
+    container.close()
+    return path
+
+
+@pytest.mark.parametrize(
+    "rotation, hflip, upright",
+    [
+        (90, False, lambda a: np.rot90(a, 1)),  # counter-clockwise, as FFmpeg counts
+        (-90, False, lambda a: np.rot90(a, -1)),
+        (180, False, lambda a: np.rot90(a, 2)),
+        (0, True, lambda a: a[:, ::-1]),
+    ],
+    ids=["90", "270", "180", "mirror"],
+)
+def test_display_matrix_gives_every_reader_the_same_upright_frames(tmp_path, rotation, hflip, upright):
+    rng = np.random.default_rng(1)
+    stored = [cv2.GaussianBlur(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), (5, 5), 1.5) for _ in range(4)]
+    stored[0][:8, :16] = (0, 0, 255)  # a red corner: the top left of the stored frame
+    plain = _write_turned(tmp_path / "plain.mp4", stored)
+    turned = _write_turned(tmp_path / "turned.mp4", stored, rotation, hflip)
+    info = probe_video(turned)
+    assert (info.rotation_deg, info.mirrored) == (rotation % 360, hflip)
+    assert (info.width, info.height) == ((48, 64) if rotation % 180 else (64, 48))
+    # The same H.264 stream (the matrix is container metadata): exact comparisons.
+    truth = [np.ascontiguousarray(upright(f.image)) for f in iter_frames(plain, backend="pyav")]
+    for backend, lazy in (("pyav", False), ("pyav", True), ("opencv", False)):
+        frames = [np.asarray(f.image) for f in iter_frames(turned, backend=backend, lazy=lazy)]
+        assert len(frames) == 4
+        for frame, expected in zip(frames, truth):
+            assert frame.shape == (info.height, info.width, 3)
+            np.testing.assert_array_equal(frame, expected)
+    np.testing.assert_array_equal(read_frame(turned, 0), truth[0])
+    np.testing.assert_array_equal(read_frames(turned, 1, backend="pyav")[0], truth[0])
+    # And it is FFmpeg's sense of the matrix: OpenCV's own auto-rotation agrees (it ignores mirrors).
+    if not hflip:
+        capture = cv2.VideoCapture(str(turned))
+        ok, image = capture.read()
+        capture.release()
+        assert ok and np.array_equal(image, truth[0])
+
+
+def _write_raw(path, fmt, codec, pix_fmt, n=12):
+    container = av.open(str(path), "w", format=fmt)
+    stream = container.add_stream(codec, rate=30)
+    stream.width, stream.height, stream.pix_fmt = W, H, pix_fmt
+    for i in range(n):
+        frame = av.VideoFrame.from_ndarray(_pattern(i), format="bgr24")
+        frame.pts = i
+        container.mux(stream.encode(frame))
+    container.mux(stream.encode(None))
+    container.close()
+    return path
+
+
+@pytest.mark.parametrize(
+    "name, fmt, codec, pix_fmt, rate, said",
+    [
+        # x264 writes its rate into the stream header (VUI): stated, but not a timestamp.
+        ("raw.h264", "h264", "libx264", "yuv420p", 30, "frame rate 30 fps taken from the H264 stream header"),
+        # Motion JPEG states none: FFmpeg's demuxer stamps frames at its default guess.
+        ("raw.mjpeg", "mjpeg", "mjpeg", "yuvj420p", 25, "frame rate guessed as 25 fps (no timestamps in the file); give --fps"),
+    ],
+)
+def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, pix_fmt, rate, said):
+    path = _write_raw(tmp_path / name, fmt, codec, pix_fmt)
+    info = probe_video(path)
+    assert not info.has_timestamps and info.fps == rate and info.n_frames == 12
+    for backend in ("pyav", "opencv"):
+        frames, warned = _times_and_warnings(path, backend=backend)
+        assert len(warned) == 1 and said in warned[0] and "--fps" in warned[0]
+        np.testing.assert_allclose([f.t_s for f in frames], np.arange(12) / rate)
+        assert _which_frames(frames) == list(range(12))
+    frames, warned = _times_and_warnings(path, fps=30)
+    assert warned == []

@@ -53,7 +53,7 @@ import numpy as np
 
 from wormtrack.errors import InputError, VideoError, check_all
 
-__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source"]
+__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source", "source_sha256"]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -218,6 +218,7 @@ class _Timing:
 
     times_s: np.ndarray | None  # repaired: strictly increasing; None without stamps
     stamps_s: np.ndarray | None  # the stamps sorted, before repair: what a clean decode gives
+    filled: np.ndarray | None = None  # where stamps_s holds a missing stamp's stand-in
     n_missing: int = 0
     n_repeated: int = 0
     rule: str = "timestamps"  # "timestamps", "interpolated", "index", "none"
@@ -236,6 +237,8 @@ class _Probe:
     rate_note: str | None = None  # a frame rate that is not in the file's timestamps
 
 
+# FFmpeg's AVFMT_NOTIMESTAMPS: the container format stores no timestamps.
+_AVFMT_NOTIMESTAMPS = 0x0080
 # Above this share of frames without a usable stamp the stamps say nothing: index / fps.
 _MAX_BAD_STAMPS = 0.5
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
@@ -303,6 +306,32 @@ def is_video_source(path: str | os.PathLike) -> bool:
     if path.is_file() or path.is_dir():
         return True
     return any(c in str(path) for c in "*?[") and any(Path(p).is_file() for p in glob.glob(str(path)))
+
+
+def source_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a video: of its file, or of an image sequence's files (names and contents, in frame order).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A video file, or a folder or glob of images (see :func:`probe_video`).
+
+    Raises
+    ------
+    OSError
+        A file cannot be read (:class:`VideoError` for a folder or glob without images).
+    """
+    import hashlib
+
+    from wormtrack.outputs import file_sha256
+
+    files = _image_sequence(Path(path))
+    if files is None:
+        return file_sha256(path)
+    digest = hashlib.sha256()
+    for file in files:
+        digest.update(f"{file.name}\0{file_sha256(file)}\n".encode())
+    return digest.hexdigest()
 
 
 def _probe_images(path: Path, files: tuple[Path, ...]) -> _Probe:
@@ -389,14 +418,17 @@ def _repair_stamps(ticks: list[int | None], time_base: Fraction, start: int, fps
     if n_missing:
         # Where a stamp is missing, decoding order is the best guess of presentation order.
         seconds = _interpolate(index, seconds, present, fps)
-    stamps = np.sort(seconds)
+    order = np.argsort(seconds, kind="stable")
+    stamps = seconds[order]
+    filled = ~present[order] if n_missing else None
     distinct = np.concatenate([[True], np.diff(stamps) > 0])
     n_repeated = int(n - distinct.sum())
     if n_missing + n_repeated > _MAX_BAD_STAMPS * n or distinct.sum() < 2:
         step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
-        return _Timing(index * step, stamps, n_missing, n_repeated, rule="index")
+        return _Timing(index * step, stamps, filled, n_missing, n_repeated, rule="index")
     times = _interpolate(index, stamps, distinct, fps) if n_repeated else stamps
-    return _Timing(times, stamps, n_missing, n_repeated, rule="interpolated" if n_missing + n_repeated else "timestamps")
+    rule = "interpolated" if n_missing + n_repeated else "timestamps"
+    return _Timing(times, stamps, filled, n_missing, n_repeated, rule=rule)
 
 
 def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: float) -> np.ndarray:
@@ -470,7 +502,10 @@ def _probe_uncached(path: Path) -> _Probe:
             raise VideoError(f"no video frames in {path}")
         if container.format.name in _ANIMATION_FORMATS and n_frames == 1:
             raise VideoError(f"not a video file (a still image): {path}")
-        has_stamps = any(t is not None for t in ticks) and time_base is not None
+        # Raw elementary streams (.h264, .mjpeg, ...) have no stamps; some demuxers make
+        # them up at their default rate, which is a guess, not a record.
+        raw = bool(container.format.flags & _AVFMT_NOTIMESTAMPS)
+        has_stamps = not raw and any(t is not None for t in ticks) and time_base is not None
         if start_pts is None and has_stamps:
             start_pts = min(t for t in ticks if t is not None)
         rate, rate_note, timing_name = _frame_rate(stream, container, has_stamps)
@@ -824,7 +859,7 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     else:
         decode = _decode_pyav if backend == "pyav" else _decode_opencv
     info = probe.info
-    times, stamps = probe.timing.times_s, probe.timing.stamps_s
+    times, stamps, filled = probe.timing.times_s, probe.timing.stamps_s, probe.timing.filled
     n_table = len(times) if times is not None else 0
     step = 1.0 / info.fps if math.isfinite(info.fps) and info.fps > 0 else 1.0
     read = 0
@@ -841,7 +876,8 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
             elif index < n_table:
                 # The repaired table: on a clean file it is each frame's own stamp.
                 t_s = float(times[index])
-                if t_container is not None and abs(t_container - stamps[index]) > 1e-6:
+                # (OpenCV makes up a time where the stamp is missing: not a reordering.)
+                if t_container is not None and abs(t_container - stamps[index]) > 1e-6 and (filled is None or not filled[index]):
                     reordered += 1
             elif n_table:
                 t_s = float(times[-1]) + (index - n_table + 1) * step

@@ -107,7 +107,9 @@ def _folders(out: Path, videos: list[str]) -> list[Path]:
 
 
 def _check_videos(videos: list[str]) -> None:
-    missing = [v for v in videos if not Path(v).is_file()]
+    from wormtrack.video import is_video_source
+
+    missing = [v for v in videos if not is_video_source(v)]
     if missing:
         raise InputError("video not found: " + ", ".join(missing))
 

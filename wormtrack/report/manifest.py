@@ -36,6 +36,7 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError
+from wormtrack.video import is_video_source
 
 __all__ = ["MANIFEST_COLUMNS", "load_manifest", "parse_direction"]
 
@@ -173,10 +174,10 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
             video = base / video
         video = Path(os.path.normpath(video))
         row["video"] = str(video)
-        if not video.is_file():
+        if not is_video_source(video):
             problems.append(f"video {video_text} not found (looked for {video})")
     sidecar: dict[str, Any] = {}
-    if video is not None and video.is_file():
+    if video is not None and is_video_source(video):
         try:
             sidecar = _read_sidecar(video)
         except ValueError as error:

@@ -16,6 +16,7 @@ import pandas as pd
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, save_json, save_text
+from wormtrack.video import source_sha256
 from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
@@ -254,7 +255,7 @@ def run_report(
             experiments[name] = experiment
             sidecar = Path(experiment.video).with_suffix(".json")
             try:
-                hashes[name] = {"video": file_sha256(experiment.video),
+                hashes[name] = {"video": source_sha256(experiment.video),
                                 "sidecar": file_sha256(sidecar) if sidecar.is_file() else None}
             except OSError as error:
                 errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
