@@ -631,3 +631,53 @@ def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, 
         assert _which_frames(frames) == list(range(12))
     frames, warned = _times_and_warnings(path, fps=30)
     assert warned == []
+
+
+def _block_frames(n: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """A yellow 20x12 block on grey moving 3 px a frame; its centres (x, y) are the truth."""
+    frames, centres = [], []
+    for i in range(n):
+        image = np.full((96, 160, 3), 128, np.uint8)
+        x0, y0 = 20 + 3 * i, 40
+        image[y0 : y0 + 12, x0 : x0 + 20] = (0, 255, 255)
+        frames.append(image)
+        centres.append((x0 + 9.5, y0 + 5.5))
+    return frames, np.array(centres)
+
+
+def test_commands_track_image_folders_and_gifs_like_the_mp4(tmp_path, capsys):
+    from wormtrack.cli import main
+    from wormtrack.track import TrackConfig, track_targets
+
+    frames, centres = _block_frames(16)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, image in enumerate(frames):
+        cv2.imwrite(str(folder / f"f{i}.png"), image)
+    gif = tmp_path / "clip.gif"
+    container = av.open(str(gif), "w", format="gif")
+    stream = container.add_stream("gif", rate=10)
+    stream.width, stream.height, stream.pix_fmt = 160, 96, "pal8"
+    palette = np.zeros((256, 4), np.uint8)
+    palette[:, 0] = 255
+    palette[1, 1:] = (128, 128, 128)
+    palette[2, 1:] = (255, 255, 0)  # ARGB: yellow
+    for i, image in enumerate(frames):
+        frame = av.VideoFrame.from_ndarray((np.where(image[:, :, 0] == 0, 2, 1).astype(np.uint8), palette), format="pal8")
+        frame.pts = i
+        container.mux(stream.encode(frame))
+    container.mux(stream.encode(None))
+    container.close()
+    mp4 = write_video(tmp_path / "clip.mp4", frames, fps=10)
+    config = TrackConfig(n_targets=1, color="yellow", fps=None)
+    reference = track_targets(mp4, config)
+    for source, fps in ((folder, 10.0), (gif, None)):
+        tracks = track_targets(source, TrackConfig(n_targets=1, color="yellow", fps=fps))
+        np.testing.assert_allclose(tracks["t_s"], reference["t_s"], atol=1e-9)
+        np.testing.assert_allclose(tracks[["x_px", "y_px"]].to_numpy(), centres, atol=0.05)
+    assert np.abs(reference[["x_px", "y_px"]].to_numpy() - centres).max() < 0.3
+    # Without a rate the command stops with one line.
+    assert main(["track", str(folder), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["wormtrack: error: frames: a sequence of 16 images has no frame rate: give fps (--fps)"]
+    assert main(["track", str(tmp_path / "frames/f*.png"), "--fps", "10", "--out", str(tmp_path / "out"), "--no-progress"]) == 0

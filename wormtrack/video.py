@@ -21,11 +21,30 @@ and :class:`LazyImage` converts to BGR only the windows asked for. The whole-fra
 BGR conversion is 20-60 % of ``read()``'s cost; skipping it lets a tracker that works
 in windows run *faster* than a bare ``read()`` loop (``benchmarks/bench_track.py``).
 
-Metadata (:func:`probe_video`: frame count, rate, timestamps, sample aspect ratio) and
-writing (:func:`write_video`, H.264 through PyAV's libx264, the same bytes for the same
-frames by default; OpenCV's wheel writes only MPEG-4 part 2) always use PyAV. A stream
-that ends before the container's frame count is reported with a warning by either
-decoder.
+Metadata (:func:`probe_video`: frame count, rate, timestamps, sample aspect ratio,
+rotation) and writing (:func:`write_video`, H.264 through PyAV's libx264, the same bytes
+for the same frames by default; OpenCV's wheel writes only MPEG-4 part 2) always use
+PyAV. A stream that ends before the container's frame count is reported with a warning
+by either decoder.
+
+What the two decoders share, so that every stage sees the same frames at the same times:
+
+Times
+    :func:`probe_video` reads every packet's stamp (no decoding: ≈1 % of decoding a
+    720p H.264 clip; probes are cached per file) and the k-th decoded frame gets the
+    k-th smallest stamp. On a clean file that is the frame's own stamp; stamps out of
+    order are thus re-sorted, repeated or missing ones interpolated between their
+    neighbours', and when more than half are unusable the times are ``index / fps``.
+    Frames stay in decoding order. One ``UserWarning`` says what was repaired. A raw
+    elementary stream (``.h264``) has no stamps: its rate is the codec header's or
+    FFmpeg's guess (25 fps), and a warning says so.
+Orientation
+    Phones store portrait video landscape with a display matrix. PyAV does not apply it
+    and OpenCV applies only its rotation; here both decoders turn (and mirror) frames by
+    the whole matrix, and :class:`VideoInfo` gives the upright size.
+Other sources
+    Animated GIF and APNG are videos whose frame durations give the times; a folder or
+    glob of numbered images (natural order) is a video that needs ``fps``.
 
 Frames are BGR ``uint8`` arrays (OpenCV's order), image x to the right, y down.
 """
@@ -595,11 +614,15 @@ def _first_frame_orientation(path: Path) -> tuple[int, int, int, int] | None:
 
 
 def probe_video(path: str | os.PathLike) -> VideoInfo:
-    """Read a video's metadata without decoding it.
+    """Read a video's metadata (decoding only its first frame, for the display matrix).
 
     Parameters
     ----------
     path : str or PathLike
+        A video file (anything FFmpeg reads; animated GIF and APNG included), a folder of
+        images, or a glob pattern of images such as ``"frames/img_*.png"`` (frames in
+        natural order: ``img_2`` before ``img_10``). An image sequence has no rate:
+        ``fps`` and ``duration_s`` are NaN and :func:`iter_frames` needs ``fps``.
 
     Returns
     -------
@@ -608,8 +631,9 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
     Raises
     ------
     VideoError
-        The file is missing, is not a video (or its index is truncated away), or holds
-        no frames. The message is one line naming the file.
+        The file is missing, is not a video (a still image, or its index is truncated
+        away), holds no frames, or a folder or pattern holds no images. The message is
+        one line naming the file.
 
     Examples
     --------
@@ -756,7 +780,8 @@ def iter_frames(
         Override the frame rate: ``t_s = index / fps``. Slow-motion cameras record at,
         say, 240 frames/s and store 30 frames/s; give 240 to get real time. Without it,
         each frame's timestamp is used when the container has them (variable frame
-        rates), else ``index / VideoInfo.fps``.
+        rates, repaired where they are broken), else ``index / VideoInfo.fps``.
+        Required for an image sequence.
     backend : {"opencv", "pyav"}
         Decoder (see the module docstring for why OpenCV is the default).
     threaded : bool
@@ -780,13 +805,19 @@ def iter_frames(
     UserWarning
         The video broke off before its end (a truncated or damaged file): iteration
         stops after the frames read so far, so that callers can save partial results.
+    UserWarning
+        Without ``fps``: the container's stamps were repaired (at the end of the
+        iteration, or of the ``end_s`` span: how many frames, by which rule), are
+        unusable (times are ``index / VideoInfo.fps``), or the file has none and its
+        rate is the codec header's or a guess (both when this call is made).
 
     Raises
     ------
     VideoError
-        Missing file, not a video, zero frames (raised by this call, before iterating).
+        Missing file, not a video, zero frames (raised by this call, before iterating);
+        an image of a sequence that cannot be read or differs in size (while iterating).
     InputError
-        Bad ``start_s``/``end_s``/``fps``/``backend``.
+        Bad ``start_s``/``end_s``/``fps``/``backend``; no ``fps`` for an image sequence.
 
     Examples
     --------
@@ -988,7 +1019,8 @@ def read_frames(
     """The first ``n`` frames of a video (of its ``start_s``-``end_s`` span) as BGR arrays.
 
     Fewer when the video or the span is shorter; the decoder stops as soon as it has
-    them. ``start_s``, ``end_s``, ``fps`` and ``backend`` are those of :func:`iter_frames`.
+    them. ``start_s``, ``end_s``, ``fps`` and ``backend`` are those of :func:`iter_frames`
+    (an image sequence needs ``fps`` only with a span).
 
     Raises
     ------
@@ -1010,6 +1042,16 @@ def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "o
     """Return frame ``index`` (0-based) of a video as a BGR array.
 
     Decodes from the start: meant for a look at the first frames, not for random access.
+    Works on image sequences without a frame rate.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A video, as for :func:`probe_video`.
+    index : int
+        Frame number, 0-based.
+    backend : {"opencv", "pyav"}
+        Decoder (the same upright frames either way).
     """
     if index < 0:
         raise InputError(f"frame index must be >= 0, not {index}")
