@@ -582,12 +582,20 @@ def test_display_matrix_gives_every_reader_the_same_upright_frames(tmp_path, rot
     assert (info.width, info.height) == ((48, 64) if rotation % 180 else (64, 48))
     # The same H.264 stream (the matrix is container metadata): exact comparisons.
     truth = [np.ascontiguousarray(upright(f.image)) for f in iter_frames(plain, backend="pyav")]
-    for backend, lazy in (("pyav", False), ("pyav", True), ("opencv", False)):
-        frames = [np.asarray(f.image) for f in iter_frames(turned, backend=backend, lazy=lazy)]
+    for backend in ("pyav", "opencv"):
+        frames = [f.image for f in iter_frames(turned, backend=backend)]
         assert len(frames) == 4
         for frame, expected in zip(frames, truth):
             assert frame.shape == (info.height, info.width, 3)
             np.testing.assert_array_equal(frame, expected)
+    # Lazy frames turn their 4:2:0 planes: the upright image, windows included.
+    lazy_truth = [np.ascontiguousarray(upright(f.image.bgr())) for f in iter_frames(plain, backend="pyav", lazy=True)]
+    for frame, expected in zip(iter_frames(turned, backend="pyav", lazy=True), lazy_truth):
+        image = frame.image
+        assert image.shape == (info.height, info.width, 3)
+        np.testing.assert_array_equal(image.bgr(), expected)
+        np.testing.assert_array_equal(image.bgr((3, 5, 17, 9)), expected[5:14, 3:20])
+        assert np.abs(image.bgr().astype(int) - truth[frame.index]).max() <= 4
     np.testing.assert_array_equal(read_frame(turned, 0), truth[0])
     np.testing.assert_array_equal(read_frames(turned, 1, backend="pyav")[0], truth[0])
     # And it is FFmpeg's sense of the matrix: OpenCV's own auto-rotation agrees (it ignores mirrors).

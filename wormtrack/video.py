@@ -172,7 +172,7 @@ class LazyImage:
 
     __slots__ = ("_frame", "_planes", "_bgr", "shape")
 
-    def __init__(self, frame=None, *, bgr: np.ndarray | None = None):
+    def __init__(self, frame=None, *, bgr: np.ndarray | None = None, orientation: tuple[int, int, int, int] | None = None):
         self._frame = frame
         self._bgr = bgr
         self._planes = None
@@ -183,9 +183,12 @@ class LazyImage:
             views = []
             for k, plane in enumerate(planes[:3]):
                 width = frame.width if k == 0 else frame.width // 2
-                views.append(np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :width])
+                view = np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :width]
+                # A turned frame turns its planes (half the bytes of a BGR frame, and no
+                # conversion): chroma's 2x2 blocks stay blocks since the sizes are even.
+                views.append(_upright(view, orientation) if orientation is not None else view)
             self._planes = views
-            self.shape = (frame.height, frame.width, 3)
+            self.shape = (*views[0].shape, 3)
 
     @staticmethod
     def accepts(frame) -> bool:
@@ -602,7 +605,10 @@ def _first_frame_orientation(path: Path) -> tuple[int, int, int, int] | None:
     """The display matrix the decoder attaches to the first frame (a phone's rotation)."""
     import av
 
-    container = av.open(str(path))
+    try:
+        container = av.open(str(path))
+    except av.error.FFmpegError:
+        return None
     try:
         for frame in container.decode(container.streams.video[0]):
             return _orientation(frame)
@@ -695,14 +701,11 @@ def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> It
                 t = float((pts - start) * tb)
             # One swscale thread: the decoding thread already runs beside the caller's,
             # and FFmpeg's own pool only adds hand-offs on a busy 2-core machine.
-            if orientation is not None:
-                # A turned frame is converted whole: its planes are not the upright image's.
-                if lazy:
-                    yield index, t, (lambda f=frame: LazyImage(bgr=_upright(f.to_ndarray(format="bgr24", threads=1), orientation)))
-                else:
-                    yield index, t, (lambda f=frame: _upright(f.to_ndarray(format="bgr24", threads=1), orientation))
-            elif lazy:
-                yield index, t, (lambda f=frame: LazyImage(f) if LazyImage.accepts(f) else LazyImage(bgr=f.to_ndarray(format="bgr24", threads=1)))
+            if lazy:
+                yield index, t, (lambda f=frame: LazyImage(f, orientation=orientation) if LazyImage.accepts(f)
+                                 else LazyImage(bgr=_upright(f.to_ndarray(format="bgr24", threads=1), orientation)))
+            elif orientation is not None:
+                yield index, t, (lambda f=frame: _upright(f.to_ndarray(format="bgr24", threads=1), orientation))
             else:
                 yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
             index += 1
