@@ -313,7 +313,19 @@ def provenance(*, settings: Mapping[str, Any] | None = None, inputs: Mapping[str
         record["settings"] = to_jsonable(dict(settings))
     if inputs:
         record["inputs"] = {
-            name: {"path": str(p), "sha256": file_sha256(p) if Path(p).is_file() else None}
+            name: {"path": str(p), "sha256": _input_sha256(p)}
             for name, p in inputs.items()
         }
     return record
+
+
+def _input_sha256(path: str | os.PathLike) -> str | None:
+    """A file's hash, an image sequence's (folder or glob) hash, else None."""
+    if Path(path).is_file():
+        return file_sha256(path)
+    from wormtrack.video import source_sha256
+
+    try:
+        return source_sha256(path)
+    except OSError:  # not an image sequence either (VideoError is an OSError)
+        return None
