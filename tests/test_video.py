@@ -359,6 +359,11 @@ def test_repeated_stamps_are_interpolated(tmp_path, plain_25fps, backend):
     assert _which_frames(frames) == list(range(30))
     np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-9)
     assert len(said) == 1 and "2 repeated stamps" in said[0] and "interpolated" in said[0]
+    # A span says what was repaired in it: frames 0-10 hold one of the two, frames 0-3 none.
+    frames, said = _times_and_warnings(path, backend=backend, end_s=0.4)
+    assert len(frames) == 11 and len(said) == 1 and "1 repeated stamps" in said[0] and "first 11 frames" in said[0]
+    frames, said = _times_and_warnings(path, backend=backend, end_s=0.12)
+    assert len(frames) == 4 and said == []
 
 
 def _strip_pes_stamps(ts_path, frames):
@@ -546,10 +551,11 @@ def test_image_sequence_errors(tmp_path, image_folder):
         list(iter_frames(image_folder, fps=10))
 
 
-def _write_turned(path, frames, rotation_deg=0, hflip=False):
-    container = av.open(str(path), "w")
-    stream = container.add_stream("libx264", rate=10, options={"x264-params": "threads=1"})
-    stream.width, stream.height, stream.pix_fmt = frames[0].shape[1], frames[0].shape[0], "yuv420p"
+def _encode(path, frames, *, rate=10, fmt=None, codec="libx264", pix_fmt="yuv420p", rotation_deg=0, hflip=False):
+    """Encode BGR frames with PyAV (frame i stamped i / rate), optionally with a display matrix."""
+    container = av.open(str(path), "w", format=fmt)
+    stream = container.add_stream(codec, rate=rate, options={"x264-params": "threads=1"} if codec == "libx264" else {})
+    stream.width, stream.height, stream.pix_fmt = frames[0].shape[1], frames[0].shape[0], pix_fmt
     if rotation_deg or hflip:
         stream.set_display_rotation(rotation_deg, hflip=hflip)
     for i, image in enumerate(frames):
@@ -575,8 +581,8 @@ def test_display_matrix_gives_every_reader_the_same_upright_frames(tmp_path, rot
     rng = np.random.default_rng(1)
     stored = [cv2.GaussianBlur(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), (5, 5), 1.5) for _ in range(4)]
     stored[0][:8, :16] = (0, 0, 255)  # a red corner: the top left of the stored frame
-    plain = _write_turned(tmp_path / "plain.mp4", stored)
-    turned = _write_turned(tmp_path / "turned.mp4", stored, rotation, hflip)
+    plain = _encode(tmp_path / "plain.mp4", stored)
+    turned = _encode(tmp_path / "turned.mp4", stored, rotation_deg=rotation, hflip=hflip)
     info = probe_video(turned)
     assert (info.rotation_deg, info.mirrored) == (rotation % 360, hflip)
     assert (info.width, info.height) == ((48, 64) if rotation % 180 else (64, 48))
@@ -606,19 +612,6 @@ def test_display_matrix_gives_every_reader_the_same_upright_frames(tmp_path, rot
         assert ok and np.array_equal(image, truth[0])
 
 
-def _write_raw(path, fmt, codec, pix_fmt, n=12):
-    container = av.open(str(path), "w", format=fmt)
-    stream = container.add_stream(codec, rate=30)
-    stream.width, stream.height, stream.pix_fmt = W, H, pix_fmt
-    for i in range(n):
-        frame = av.VideoFrame.from_ndarray(_pattern(i), format="bgr24")
-        frame.pts = i
-        container.mux(stream.encode(frame))
-    container.mux(stream.encode(None))
-    container.close()
-    return path
-
-
 @pytest.mark.parametrize(
     "name, fmt, codec, pix_fmt, rate, said",
     [
@@ -629,7 +622,7 @@ def _write_raw(path, fmt, codec, pix_fmt, n=12):
     ],
 )
 def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, pix_fmt, rate, said):
-    path = _write_raw(tmp_path / name, fmt, codec, pix_fmt)
+    path = _encode(tmp_path / name, [_pattern(i) for i in range(12)], rate=30, fmt=fmt, codec=codec, pix_fmt=pix_fmt)
     info = probe_video(path)
     assert not info.has_timestamps and info.fps == rate and info.n_frames == 12
     for backend in ("pyav", "opencv"):

@@ -241,6 +241,7 @@ class _Timing:
     times_s: np.ndarray | None  # repaired: strictly increasing; None without stamps
     stamps_s: np.ndarray | None  # the stamps sorted, before repair: what a clean decode gives
     filled: np.ndarray | None = None  # where stamps_s holds a missing stamp's stand-in
+    repeated: np.ndarray | None = None  # where stamps_s repeats the one before
     n_missing: int = 0
     n_repeated: int = 0
     rule: str = "timestamps"  # "timestamps", "interpolated", "index", "none"
@@ -447,10 +448,10 @@ def _repair_stamps(ticks: list[int | None], time_base: Fraction, start: int, fps
     n_repeated = int(n - distinct.sum())
     if n_missing + n_repeated > _MAX_BAD_STAMPS * n or distinct.sum() < 2:
         step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
-        return _Timing(index * step, stamps, filled, n_missing, n_repeated, rule="index")
+        return _Timing(index * step, stamps, filled, ~distinct, n_missing, n_repeated, rule="index")
     times = _interpolate(index, stamps, distinct, fps) if n_repeated else stamps
     rule = "interpolated" if n_missing + n_repeated else "timestamps"
-    return _Timing(times, stamps, filled, n_missing, n_repeated, rule=rule)
+    return _Timing(times, stamps, filled, ~distinct, n_missing, n_repeated, rule=rule)
 
 
 def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: float) -> np.ndarray:
@@ -869,20 +870,21 @@ def _warn_time_base_at_start(probe: _Probe) -> None:
 
 
 def _repair_note(probe: _Probe, n_reordered: int, n_read: int) -> str | None:
-    """The warning for stamps repaired while decoding (None if none was)."""
+    """The warning for the stamps repaired among the first ``n_read`` frames (None if none was)."""
     timing = probe.timing
-    if timing.rule not in ("timestamps", "interpolated") or not (n_reordered or timing.n_missing or timing.n_repeated):
+    if timing.rule not in ("timestamps", "interpolated"):
         return None
-    done = []
-    if n_reordered:
-        done.append(f"{n_reordered} frames out of order in the decoder's output got the stamps re-sorted into increasing order")
-    fixed = [f"{timing.n_repeated} repeated" if timing.n_repeated else "", f"{timing.n_missing} missing" if timing.n_missing else ""]
-    fixed = " and ".join(x for x in fixed if x)
-    if fixed:
-        done.append(f"{fixed} stamps were replaced by times interpolated between their neighbours'")
+    n_repeated = int(timing.repeated[:n_read].sum()) if timing.n_repeated else 0
+    n_missing = int(timing.filled[:n_read].sum()) if timing.n_missing else 0
+    if not (n_reordered or n_repeated or n_missing):
+        return None
+    done = [f"{n_reordered} frames out of order: stamps re-sorted"] if n_reordered else []
+    bad = [f"{n} {what} stamps" for n, what in ((n_repeated, "repeated"), (n_missing, "missing")) if n]
+    if bad:
+        done.append(f"{' and '.join(bad)}: interpolated between neighbours")
     return (
-        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; {n_read} frames read): "
-        "frames kept in decoding order with strictly increasing times; give --fps to use frame index / fps instead"
+        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; in the first {n_read} frames): "
+        "frames kept in decoding order, times strictly increasing; --fps overrides (times = frame index / fps)"
     )
 
 
@@ -899,30 +901,32 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     read = 0
     reordered = 0
 
-    def end(error: str | None) -> _End:
-        return _End(error, read, None if fps is not None else _repair_note(probe, reordered, read))
+    def end(error: str | None, n_used: int | None = None) -> _End:
+        n_used = read if n_used is None else n_used
+        return _End(error, read, None if fps is not None else _repair_note(probe, reordered, n_used))
 
     try:
         for index, t_container, to_bgr in decode(probe, stop, lazy):
             read += 1
+            misplaced = False
             if fps is not None:
                 t_s = index / fps
             elif index < n_table:
                 # The repaired table: on a clean file it is each frame's own stamp.
                 t_s = float(times[index])
                 # (OpenCV makes up a time where the stamp is missing: not a reordering.)
-                if t_container is not None and abs(t_container - stamps[index]) > 1e-6 and (filled is None or not filled[index]):
-                    reordered += 1
+                misplaced = t_container is not None and abs(t_container - stamps[index]) > 1e-6 and (filled is None or not filled[index])
             elif n_table:
                 t_s = float(times[-1]) + (index - n_table + 1) * step
             else:
                 t_s = index * step
+            if end_s is not None and t_s > end_s + 1e-9:
+                yield end(None, read - 1)  # this frame only told that the span had ended
+                return
+            reordered += misplaced
             # Skipped frames are decoded but never converted to BGR (the costly part).
             if start_s is not None and t_s < start_s - 1e-9:
                 continue
-            if end_s is not None and t_s > end_s + 1e-9:
-                yield end(None)
-                return
             yield Frame(index, t_s, to_bgr())
     except _StreamBroke as broke:
         yield end(f"{broke}")
