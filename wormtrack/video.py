@@ -447,11 +447,15 @@ def _repair_stamps(ticks: list[int | None], time_base: Fraction, start: int, fps
     distinct = np.concatenate([[True], np.diff(stamps) > 0])
     n_repeated = int(n - distinct.sum())
     if n_missing + n_repeated > _MAX_BAD_STAMPS * n or distinct.sum() < 2:
-        step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
-        return _Timing(index * step, stamps, filled, ~distinct, n_missing, n_repeated, rule="index")
+        return _Timing(index * _frame_step(fps), stamps, filled, ~distinct, n_missing, n_repeated, rule="index")
     times = _interpolate(index, stamps, distinct, fps) if n_repeated else stamps
     rule = "interpolated" if n_missing + n_repeated else "timestamps"
     return _Timing(times, stamps, filled, ~distinct, n_missing, n_repeated, rule=rule)
+
+
+def _frame_step(fps: float) -> float:
+    """Seconds per frame at the nominal rate (1 s when there is none)."""
+    return 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
 
 
 def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: float) -> np.ndarray:
@@ -462,11 +466,8 @@ def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: f
     """
     out = values.copy()
     xs, ys = index[good], values[good]
-    if len(xs) >= 2:
-        step = float(np.median(np.diff(ys) / np.diff(xs)))
-    else:
-        step = 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
-    step = step if step > 0 else 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
+    step = float(np.median(np.diff(ys) / np.diff(xs))) if len(xs) >= 2 else 0.0
+    step = step if step > 0 else _frame_step(fps)
     bad = ~good
     out[bad] = np.interp(index[bad], xs, ys)
     out[bad & (index > xs[-1])] = ys[-1] + (index[bad & (index > xs[-1])] - xs[-1]) * step
@@ -897,7 +898,7 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     info = probe.info
     times, stamps, filled = probe.timing.times_s, probe.timing.stamps_s, probe.timing.filled
     n_table = len(times) if times is not None else 0
-    step = 1.0 / info.fps if math.isfinite(info.fps) and info.fps > 0 else 1.0
+    step = _frame_step(info.fps)
     read = 0
     reordered = 0
 
