@@ -863,10 +863,11 @@ def _warn_time_base_at_start(probe: _Probe) -> None:
     if probe.rate_note is not None:
         _warn_timing(f"{info.path.name}: {probe.rate_note}")
     elif timing.rule == "index":
+        rate = f"{info.fps:g} fps (the container's rate)" if math.isfinite(info.fps) else "1 fps (the container states no rate)"
         _warn_timing(
             f"{info.path.name}: container timestamps unusable ({timing.n_repeated} of {info.n_frames} frames repeat "
             f"another's stamp, {timing.n_missing} have none): frames kept in decoding order, times = frame index / "
-            f"{info.fps:g} fps (the container's rate); give --fps to set the rate"
+            f"{rate}; give --fps to set the rate"
         )
 
 
