@@ -632,6 +632,10 @@ def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, 
         assert _which_frames(frames) == list(range(12))
     frames, warned = _times_and_warnings(path, fps=30)
     assert warned == []
+    # Readers that return images without times have nothing to say about them.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _which_frames(read_frames(path, 20)) == list(range(12)) and _which_frames([read_frame(path, 4)]) == [4]
 
 
 def _block_frames(n: int) -> tuple[list[np.ndarray], np.ndarray]:

@@ -829,6 +829,11 @@ def iter_frames(
     >>> for frame in iter_frames("R1.mp4", fps=240, start_s=0.5, end_s=1.0):  # doctest: +SKIP
     ...     print(frame.index, frame.t_s, frame.image.shape)
     """
+    return _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base=True)
+
+
+def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, say_time_base: bool) -> Iterator[Frame]:
+    """:func:`iter_frames`; ``say_time_base=False`` for readers that return images without times."""
     check_all(
         [
             None if backend in ("pyav", "opencv") else f"backend must be 'pyav' or 'opencv', not {backend!r}",
@@ -847,9 +852,9 @@ def iter_frames(
         raise InputError(
             f"{probe.info.path.name}: a sequence of {probe.info.n_frames} images has no frame rate: give fps (--fps)"
         )
-    if fps is None:
+    if fps is None and say_time_base:
         _warn_time_base_at_start(probe)
-    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy)
+    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base)
 
 
 def _warn_timing(message: str) -> None:
@@ -939,7 +944,7 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     yield end(None)
 
 
-def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False) -> Iterator[Frame]:
+def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False, say_time_base=True) -> Iterator[Frame]:
     stop = threading.Event()
     if threaded:
         source = _threaded(_produce(probe, start_s, end_s, fps, backend, stop, lazy), stop, queue_size)
@@ -950,7 +955,7 @@ def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=Fal
         for item in source:
             if isinstance(item, _End):
                 # Warn from the consumer's thread: warning filters are per-thread state.
-                if item.repaired is not None:
+                if item.repaired is not None and say_time_base:
                     _warn_timing(item.repaired)
                 if item.error is not None:
                     warnings.warn(
@@ -1040,7 +1045,8 @@ def read_frames(
     """
     if n < 1:
         raise InputError(f"read_frames needs n >= 1, not {n}")
-    frames = iter_frames(path, start_s=start_s, end_s=end_s, fps=_rate_for_images(path, fps, start_s, end_s), backend=backend)
+    # Images without their times: nothing to say about the time base.
+    frames = _frames(path, start_s, end_s, _rate_for_images(path, fps, start_s, end_s), backend, True, 8, False, say_time_base=False)
     try:
         return [frame.image for frame in itertools.islice(frames, n)]
     finally:
@@ -1064,7 +1070,7 @@ def read_frame(path: str | os.PathLike, index: int = 0, *, backend: Backend = "o
     """
     if index < 0:
         raise InputError(f"frame index must be >= 0, not {index}")
-    for frame in iter_frames(path, backend=backend, threaded=False, fps=_rate_for_images(path, None, None, None)):
+    for frame in _frames(path, None, None, _rate_for_images(path, None, None, None), backend, False, 8, False, say_time_base=False):
         if frame.index == index:
             return frame.image
     raise InputError(f"{Path(path).name} has no frame {index}")
