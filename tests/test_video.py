@@ -361,7 +361,7 @@ def test_repeated_stamps_are_interpolated(tmp_path, plain_25fps, backend):
     assert len(said) == 1 and "2 repeated stamps" in said[0] and "interpolated" in said[0]
     # A span says what was repaired in it: frames 0-10 hold one of the two, frames 0-3 none.
     frames, said = _times_and_warnings(path, backend=backend, end_s=0.4)
-    assert len(frames) == 11 and len(said) == 1 and "1 repeated stamps" in said[0] and "first 11 frames" in said[0]
+    assert len(frames) == 11 and len(said) == 1 and "1 repeated stamps" in said[0] and "the 11 frames read" in said[0]
     frames, said = _times_and_warnings(path, backend=backend, end_s=0.12)
     assert len(frames) == 4 and said == []
 

@@ -890,7 +890,7 @@ def _repair_note(probe: _Probe, n_reordered: int, n_read: int) -> str | None:
     if bad:
         done.append(f"{' and '.join(bad)}: interpolated between neighbours")
     return (
-        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; in the first {n_read} frames): "
+        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; in the {n_read} frames read): "
         "frames kept in decoding order, times strictly increasing; --fps overrides (times = frame index / fps)"
     )
 
