@@ -161,7 +161,10 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, cwd=tmp_path,
                                env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
-    time.sleep(4.0)  # past start-up, inside the tracking
+    started = time.monotonic()
+    while not list(out.glob(".wormtrack-staging-*")) and time.monotonic() - started < 60:
+        time.sleep(0.05)  # start-up takes seconds on a loaded machine
+    time.sleep(1.0)  # inside the tracking
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 143, err.decode()
@@ -169,14 +172,18 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-@pytest.mark.parametrize("delay_s", [0.8, 2.5])
+@pytest.mark.parametrize("delay_s", [0.0, 1.5])
 def test_ctrl_c_while_the_report_pool_starts(tmp_path, delay_s):
-    """Ctrl-C in the pool's start-up (the fork server still importing) or while it runs:
-    exit 130, one line, no traceback from any process."""
+    """Ctrl-C as soon as the pool's first process exists (the fork server still
+    importing), or while it runs: exit 130, one line, no traceback from any process."""
     command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
                "report", str(SAMPLES / "manifest.csv"), "--out", str(tmp_path / "r"), "--jobs", "2", "--no-cache", "--quiet"]
     process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
+    started = time.monotonic()
+    while process.poll() is None and not children.read_text().split() and time.monotonic() - started < 60:
+        time.sleep(0.01)
     time.sleep(delay_s)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=60)

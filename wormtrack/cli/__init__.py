@@ -70,8 +70,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        return _main(argv)
-    except KeyboardInterrupt:  # while the command modules are still being imported
+        with _terminate_as_interrupt():
+            return _main(argv)
+    except _Terminated:  # while the command modules are still being imported
+        print("wormtrack: terminated; outputs of this run were not published", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
         print("wormtrack: interrupted; outputs of this run were not published", file=sys.stderr)
         return 130
 
@@ -93,8 +97,7 @@ def _main(argv: Sequence[str] | None) -> int:
             warnings.simplefilter("ignore", category)  # libraries' notes to developers, not to users
         warnings.showwarning = _show_warning
         try:
-            with _terminate_as_interrupt():
-                return _run_handler(args)
+            return _run_handler(args)
         except WormtrackError as error:
             message = " ".join(str(error).split())
             print(f"wormtrack: error: {message}", file=sys.stderr)

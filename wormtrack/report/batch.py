@@ -18,6 +18,7 @@ invalidates it. Failures are not cached: they are retried on the next run.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import inspect
@@ -410,22 +411,18 @@ def _pool_context():
         return multiprocessing.get_context()  # spawn (Windows, macOS default)
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["wormtrack.report.batch"])
-    # The fork server and the workers it forks inherit an ignored SIGINT: Ctrl-C is
-    # the parent's to handle (it stops the pool), instead of a traceback from every
-    # process of the group, the fork server's own while it is importing.
+    # The fork server and the workers it forks inherit a blocked SIGINT: Ctrl-C is the
+    # parent's to handle (it stops the pool), instead of a traceback from every process
+    # of the group, the fork server's own while it is importing. Blocked, not ignored:
+    # a Ctrl-C during the start-up reaches this process as soon as it is unblocked.
     from multiprocessing import forkserver
 
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _in_main_thread() else None
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         forkserver.ensure_running()
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     return context
-
-
-def _in_main_thread() -> bool:
-    return threading.current_thread() is threading.main_thread()
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -451,14 +448,42 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _new_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_die_with_parent,
-                               initargs=(os.getpid(),))
+    with _signals_deferred():
+        return ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_die_with_parent,
+                                   initargs=(os.getpid(),))
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT/SIGTERM while worker processes are being started, then act on them.
+
+    An interrupt between a worker's start and its registration in the pool would
+    leave a process the pool cannot stop, which then fails to unpickle its start-up
+    state once this process is gone (a traceback from nowhere).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)
+            elif handler != signal.SIG_IGN:
+                raise KeyboardInterrupt
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Stop at once: queued tasks cancelled, running workers killed (an interrupted report)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
     pool.shutdown(wait=False, cancel_futures=True)
-    for process in list(getattr(pool, "_processes", {}).values()):  # no public API before Python 3.14
+    for process in processes:
         process.kill()
 
 
@@ -479,7 +504,8 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
                 while pending and len(running) < jobs and not suspects:
                     task = pending.pop()
                     try:
-                        running[pool.submit(_run_task, task)] = task
+                        with _signals_deferred():  # submit starts the workers
+                            running[pool.submit(_run_task, task)] = task
                     except BrokenProcessPool:  # a worker died since the last wait
                         suspects.append(task)
                 if not running and not suspects:
@@ -504,7 +530,9 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
         for task in suspects:
             alone = _new_pool(1)
             try:
-                yield alone.submit(_run_task, task).result()
+                with _signals_deferred():
+                    future = alone.submit(_run_task, task)
+                yield future.result()
             except BrokenProcessPool:
                 yield _failure(task, _DIED)
             except Exception as error:  # noqa: BLE001
