@@ -89,10 +89,25 @@ def paper_key(surface: str) -> str:
 
 
 def group_label(surface: str, incline_deg: float | None) -> str:
-    """The table's surface label: the surface, and its incline when the board is not level."""
-    if incline_deg is None or not math.isfinite(incline_deg) or incline_deg == 0:
+    """The table's surface label: the surface, and its incline to 0.1° when the board is not level.
+
+    Parameters
+    ----------
+    surface : str
+        The manifest's surface name.
+    incline_deg : float or None
+        The board's incline in degrees; None, NaN or one that rounds to 0.0° is level.
+
+    Returns
+    -------
+    str
+        ``'HDPE'``, ``'HDPE @ 7.5°'``, ``'hdpe @ 10.4°'`` (from 10.4069): an inclinometer
+        reads to about 0.1°, so boards within it share a label and a row.
+    """
+    rounded = round(float(incline_deg), 1) if incline_deg is not None and math.isfinite(incline_deg) else 0.0
+    if rounded == 0:
         return str(surface)
-    return f"{surface} @ {incline_deg:g}°"
+    return f"{surface} @ {rounded:.1f}°"
 
 
 def welch_test(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:

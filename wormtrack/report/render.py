@@ -13,26 +13,94 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-__all__ = ["markdown_table", "render_html"]
+from wormtrack.report.figures import display_minus, group_colors
+
+__all__ = ["markdown_table", "render_html", "format_mean_spread", "spread_decimals"]
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _fmt(value: Any, scale: float = 1.0, digits: int = 2) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+    if not _finite(value):
         return "–"
-    return f"{float(value) * scale:.{digits}f}"
+    return display_minus(f"{float(value) * scale:.{digits}f}")
 
 
-def _pm(mean: Any, std: Any, scale: float, digits: int) -> str:
-    text = _fmt(mean, scale, digits)
-    if std is not None and isinstance(std, float) and math.isfinite(std):
-        text += f" ± {std * scale:.{digits}f}"
-    return text
+def spread_decimals(spread: float) -> int:
+    """Decimal places that show ``spread`` to two significant digits (negative: round to tens, hundreds...).
+
+    Parameters
+    ----------
+    spread : float
+        A positive, finite standard deviation or half-width.
+
+    Returns
+    -------
+    int
+    """
+    decimals = 1 - math.floor(math.log10(abs(spread)))
+    # 0.0996 rounds to 0.10: count the digits of the rounded value, not of the raw one.
+    return 1 - math.floor(math.log10(abs(round(spread, decimals))))
+
+
+def format_mean_spread(mean: Any, spread: Any, *, scale: float = 1.0, digits: int = 2) -> str:
+    """``mean ± spread`` with the spread to two significant digits and the mean to the same decimal place.
+
+    Parameters
+    ----------
+    mean, spread : float or None
+        The values in their stored unit; a missing or non-finite spread (one stride)
+        prints the mean alone with ``digits`` decimals, a zero spread prints ``± 0``.
+    scale : float
+        Factor to the displayed unit (1e3 for m -> mm).
+    digits : int
+        Decimals of a mean shown without a usable spread.
+
+    Returns
+    -------
+    str
+        Negative numbers carry U+2212, the page's minus sign; a missing mean is "–".
+
+    Examples
+    --------
+    >>> format_mean_spread(0.002, 0.0004)
+    '0.0020 ± 0.00040'
+    >>> format_mean_spread(-12.3456, 0.04)
+    '−12.346 ± 0.040'
+    """
+    if not _finite(mean):
+        return "–"
+    if not _finite(spread):
+        return _fmt(mean, scale, digits)
+    spread = abs(float(spread) * scale)
+    if spread == 0:
+        return _fmt(mean, scale, digits) + " ± 0"
+    decimals = spread_decimals(spread)
+    return display_minus(f"{_rounded(float(mean) * scale, decimals)} ± {_rounded(spread, decimals)}")
+
+
+def _rounded(value: float, decimals: int) -> str:
+    if decimals >= 0:
+        return f"{value:.{decimals}f}"
+    return f"{round(value, decimals):.0f}"
+
+
+def _interval(centre: Any, low: Any, high: Any, scale: float) -> tuple[str, str]:
+    """``centre`` and ``[low, high]`` to the decimals that show the half-width to two significant digits."""
+    if not (_finite(low) and _finite(high)) or high == low:
+        return _fmt(centre, scale, 2), f"[{_fmt(low, scale, 2)}, {_fmt(high, scale, 2)}]"
+    decimals = spread_decimals((high - low) / 2 * scale)
+    text = [display_minus(_rounded(float(v) * scale, decimals)) if _finite(v) else "–" for v in (centre, low, high)]
+    return text[0], f"[{text[1]}, {text[2]}]"
 
 
 def _p_value(p: Any) -> str:
-    if p is None or not math.isfinite(float(p)):
+    if not _finite(p):
         return "–"
     return "<0.001" if p < 1e-3 else f"{p:.3f}"
 
@@ -44,14 +112,15 @@ def _display_rows(table: pd.DataFrame, with_paper: bool) -> tuple[list[str], lis
         header += ["Paper period (s)", "Paper length (mm)", "Paper speed (mm/s)"]
     rows = []
     for r in table.to_dict("records"):
-        is_ref = r.get("speed_diff_m_s") == 0.0 and not (isinstance(r.get("welch_p"), float) and math.isfinite(r["welch_p"]))
-        ci = "reference" if is_ref else (
-            f"[{_fmt(r['speed_diff_ci_low_m_s'], 1e3, 2)}, {_fmt(r['speed_diff_ci_high_m_s'], 1e3, 2)}]")
+        is_ref = r.get("speed_diff_m_s") == 0.0 and not _finite(r.get("welch_p"))
+        diff, ci = _interval(r["speed_diff_m_s"], r["speed_diff_ci_low_m_s"], r["speed_diff_ci_high_m_s"], 1e3)
         row = [
-            str(r["surface"]), "forward (+1)" if r["direction"] > 0 else "backward (−1)", str(int(r["videos"])),
-            str(int(r["strides"])), _pm(r["period_s_mean"], r["period_s_std"], 1.0, 2),
-            _pm(r["length_m_mean"], r["length_m_std"], 1e3, 1), _pm(r["speed_m_s_mean"], r["speed_m_s_std"], 1e3, 2),
-            _fmt(r["slip_m_mean"], 1e3, 2), _fmt(r["speed_diff_m_s"], 1e3, 2), ci, _p_value(r["welch_p"]),
+            display_minus(r["surface"]), "forward (+1)" if r["direction"] > 0 else "backward (−1)", str(int(r["videos"])),
+            str(int(r["strides"])), format_mean_spread(r["period_s_mean"], r["period_s_std"], digits=2),
+            format_mean_spread(r["length_m_mean"], r["length_m_std"], scale=1e3, digits=1),
+            format_mean_spread(r["speed_m_s_mean"], r["speed_m_s_std"], scale=1e3, digits=2),
+            _fmt(r["slip_m_mean"], 1e3, 2), _fmt(0.0, 1, 2) if is_ref else diff, "reference" if is_ref else ci,
+            _p_value(r["welch_p"]),
         ]
         if with_paper:
             row += [_fmt(r.get("paper_period_s"), 1, 1), _fmt(r.get("paper_length_m"), 1e3, 0),
@@ -78,32 +147,45 @@ def markdown_table(table: pd.DataFrame, *, with_paper: bool = False, failures: S
     return "\n".join(lines + notes) + "\n"
 
 
+# Readable from 900 to 1920 px: the text column stops at 1200 px, wide tables scroll inside
+# their own box (never the page) and figures shrink to the column.
 _STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 1200px;
-       color: #222; padding: 0 1em; }
+       color: #222; padding: 0 16px; line-height: 1.4; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 1.8em; border-bottom: 1px solid #ddd; }
-table { border-collapse: collapse; font-size: 0.88em; margin: 0.6em 0; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: right; }
+p { max-width: 80em; overflow-wrap: anywhere; }
+.table-scroll { overflow-x: auto; max-width: 100%; margin: 0.6em 0; }
+table { border-collapse: collapse; font-size: 0.88em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: right; white-space: nowrap; }
 th { background: #f1f1f1; } td.l, th.l { text-align: left; }
+td.wrap { white-space: normal; min-width: 14em; max-width: 40em; overflow-wrap: anywhere; }
 tr.failed td { background: #fdecea; } .muted { color: #666; font-size: 0.9em; }
-img { max-width: 100%; height: auto; } code { font-size: 0.92em; }
+.swatch { display: inline-block; width: 0.9em; height: 0.9em; margin-right: 0.4em; vertical-align: -0.1em;
+          border: 1px solid rgba(0, 0, 0, 0.35); }
+figure { margin: 0.8em 0; } figcaption { color: #666; font-size: 0.9em; margin-top: 0.3em; }
+img { max-width: 100%; height: auto; display: block; } code { font-size: 0.92em; }
 """
 
 
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], *, left: int = 1,
-                row_classes: Sequence[str] | None = None) -> str:
-    def cells(tag: str, values: Sequence[str]) -> str:
+                row_classes: Sequence[str] | None = None, swatches: Sequence[str | None] | None = None,
+                wrap: Sequence[int] = ()) -> str:
+    """A table in its own horizontal scroll box; ``swatches`` colour the first cell's square, ``wrap`` columns wrap."""
+    def cells(tag: str, values: Sequence[str], swatch: str | None = None) -> str:
         out = []
         for i, value in enumerate(values):
-            attr = ' class="l"' if i < left else ""
-            out.append(f"<{tag}{attr}>{html.escape(str(value))}</{tag}>")
+            classes = " ".join(c for c in ("l" if i < left else "", "wrap" if tag == "td" and i in wrap else "") if c)
+            attr = f' class="{classes}"' if classes else ""
+            square = f'<span class="swatch" style="background:{html.escape(swatch)}"></span>' if swatch and i == 0 else ""
+            out.append(f"<{tag}{attr}>{square}{html.escape(str(value))}</{tag}>")
         return "".join(out)
 
     body = []
     for i, row in enumerate(rows):
         attr = f' class="{row_classes[i]}"' if row_classes and row_classes[i] else ""
-        body.append(f"<tr{attr}>{cells('td', row)}</tr>")
-    return f"<table><thead><tr>{cells('th', header)}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+        body.append(f"<tr{attr}>{cells('td', row, swatches[i] if swatches else None)}</tr>")
+    return (f'<div class="table-scroll"><table><thead><tr>{cells("th", header)}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table></div>")
 
 
 def _image(png: bytes, alt: str) -> str:
@@ -118,28 +200,45 @@ def render_html(
     figures: Mapping[str, tuple[str, bytes]],
     with_paper: bool,
     meta: Mapping[str, Any],
+    colors: Mapping[tuple[str, int], str] | None = None,
 ) -> str:
     """The self-contained report page.
 
     Parameters
     ----------
+    title : str
+        Heading and window title.
     table : DataFrame
         The surface table (with the paper columns when ``with_paper``).
     experiments : DataFrame
         One row per manifest row: ``name, surface, status, strides, elapsed_s, error, warnings``.
     figures : mapping
         Section heading -> (caption, PNG bytes), in display order.
+    with_paper : bool
+        Add the comparison with the paper's table 2 (``table`` has its columns).
     meta : mapping
         Provenance shown at the top: manifest, created, version, counts, settings.
+    colors : mapping, optional
+        ``(surface, direction) -> colour`` of the figures
+        (:func:`~wormtrack.report.figures.group_colors`): each table row gets its
+        group's swatch. Default: made from ``table``.
+
+    Returns
+    -------
+    str
+        The HTML page.
     """
     header, rows = _display_rows(table, with_paper)
+    colors = group_colors(table) if colors is None else colors
+    swatches = [colors.get((str(s), 1 if d > 0 else -1)) for s, d in zip(table["surface"], table["direction"])]
     parts = [
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         "<p class=\"muted\">" + " · ".join(html.escape(f"{k}: {v}") for k, v in meta.items()) + "</p>",
         "<h2>Surfaces</h2>",
-        _html_table(header, rows, left=2) if rows else "<p>No strides were measured.</p>",
+        _html_table(header, rows, left=2, swatches=swatches) if rows else "<p>No strides were measured.</p>",
         "<p class=\"muted\">Means ± sample standard deviations over all strides of a surface and direction. "
         "Slip: mean motion of the anchor that should hold. Δ speed: difference of mean stride speed against the "
         "reference row, with a two-stage bootstrap 95 % confidence interval (videos, then strides within videos) "
@@ -147,38 +246,38 @@ def render_html(
     ]
     if with_paper:
         paper_rows = [
-            [str(r["surface"]), "forward" if r["direction"] > 0 else "backward",
+            [display_minus(r["surface"]), "forward" if r["direction"] > 0 else "backward",
              _fmt(r["period_s_mean"], 1, 2), _fmt(r.get("paper_period_s"), 1, 1),
              _fmt(r["length_m_mean"], 1e3, 1), _fmt(r.get("paper_length_m"), 1e3, 0),
              _fmt(r["speed_m_s_mean"], 1e3, 2), _fmt(r.get("paper_speed_m_s"), 1e3, 1),
-             _fmt(r["speed_m_s_mean"] / r["paper_speed_m_s"], 1, 2)
-             if isinstance(r.get("paper_speed_m_s"), float) and math.isfinite(r["paper_speed_m_s"]) else "–"]
+             _fmt(r["speed_m_s_mean"] / r["paper_speed_m_s"], 1, 2) if _finite(r.get("paper_speed_m_s")) else "–"]
             for r in table.to_dict("records")
         ]
         parts += [
             "<h2>Against the paper's table 2</h2>",
             _html_table(["Surface", "Direction", "Period (s)", "paper", "Length (mm)", "paper", "Speed (mm/s)", "paper",
-                         "speed ratio"], paper_rows, left=2) if paper_rows else "<p>No rows to compare.</p>",
+                         "speed ratio"], paper_rows, left=2, swatches=swatches) if paper_rows else "<p>No rows to compare.</p>",
             "<p class=\"muted\">Ge et al. (2019), table 2, horizontal surfaces; the paper gives a direction only for "
             "HDPE, its other surfaces are compared with forward runs.</p>",
         ]
     for heading, (caption, png) in figures.items():
-        parts += [f"<h2>{html.escape(heading)}</h2>", _image(png, caption), f"<p class=\"muted\">{html.escape(caption)}</p>"]
+        parts += [f"<h2>{html.escape(heading)}</h2>",
+                  f"<figure>{_image(png, caption)}<figcaption>{html.escape(caption)}</figcaption></figure>"]
     failed = experiments[experiments["status"] == "failed"]
     parts.append(f"<h2>Failed videos ({len(failed)})</h2>")
     if len(failed):
         parts.append(_html_table(["Video", "Surface", "Error"],
-                                 [[r["name"], r["surface"] or "", r["error"]] for r in failed.to_dict("records")],
-                                 left=3, row_classes=["failed"] * len(failed)))
+                                 [[r["name"], display_minus(r["surface"] or ""), r["error"]] for r in failed.to_dict("records")],
+                                 left=3, wrap=(2,), row_classes=["failed"] * len(failed)))
     else:
         parts.append("<p>None: every video was analysed.</p>")
     video_rows = [
-        [r["name"], r["surface"] or "", r["status"], "" if r["strides"] is None or pd.isna(r["strides"]) else str(int(r["strides"])),
+        [r["name"], display_minus(r["surface"] or ""), r["status"], "" if r["strides"] is None or pd.isna(r["strides"]) else str(int(r["strides"])),
          _fmt(r["elapsed_s"], 1, 1), "; ".join([*([r["note"]] if r.get("note") else []), *(r["warnings"] or [])])]
         for r in experiments.to_dict("records")
     ]
     parts += ["<h2>Videos</h2>",
-              _html_table(["Video", "Surface", "Status", "Strides", "Analysis (s)", "Notes and warnings"], video_rows, left=3,
+              _html_table(["Video", "Surface", "Status", "Strides", "Analysis (s)", "Notes and warnings"], video_rows, left=3, wrap=(5,),
                           row_classes=["failed" if r[2] == "failed" else "" for r in video_rows]),
               "</body></html>"]
     return "\n".join(parts) + "\n"

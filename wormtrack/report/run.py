@@ -15,13 +15,15 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, save_json, save_text
+from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, save_figure, save_json, save_text
 from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
     code_fingerprint, default_jobs, display_path, execute, load_cached, save_result,
 )
-from wormtrack.report.figures import plot_speed_vs_length, plot_surface_bars, plot_trajectory_grid, row_label
+from wormtrack.report.figures import (
+    FIGURE_DPI, group_colors, plot_speed_vs_length, plot_surface_bars, plot_trajectory_grid, row_label,
+)
 from wormtrack.report.manifest import load_manifest
 from wormtrack.report.render import markdown_table, render_html
 from wormtrack.strides import STRIDE_COLUMNS
@@ -95,7 +97,7 @@ def _save_figures(out_dir: Path, name: str, figure, formats: tuple[str, ...]) ->
     buffer = io.BytesIO()
     try:
         # The figures lay themselves out (tight_layout): no bbox_inches="tight", which draws twice.
-        figure.savefig(buffer, format="png", dpi=110)
+        figure.savefig(buffer, format="png", dpi=FIGURE_DPI)
         png = buffer.getvalue()
         for fmt in formats:
             path = out_dir / "figures" / f"{name}.{fmt}"
@@ -106,6 +108,22 @@ def _save_figures(out_dir: Path, name: str, figure, formats: tuple[str, ...]) ->
     finally:
         plt.close(figure)
     return png
+
+
+def _write_trajectory_figure(folder: Path, name: str, trajectory: pd.DataFrame, strides: pd.DataFrame | None, *,
+                             cached: bool) -> Path:
+    """``folder/trajectory.png``, the figure-11 view ``wormtrack analyze`` writes; kept when still current.
+
+    A cached video's figure is drawn again only when it is missing or older than the
+    tables it shows (the cache has already checked that those are the saved ones).
+    """
+    from wormtrack.analyze import plot_trajectory
+
+    path = folder / "trajectory.png"
+    sources = [folder / f for f in ("trajectory.csv", "strides.csv") if (folder / f).is_file()]
+    if cached and path.is_file() and all(path.stat().st_mtime_ns >= s.stat().st_mtime_ns for s in sources):
+        return path
+    return save_figure(path, plot_trajectory(trajectory, strides, title=name))
 
 
 def _scheduler_label(scheduler: Any) -> str | None:
@@ -357,20 +375,30 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
 
     ok_names = [n for n in experiments["name"] if n in results and results[n].ok]
     trajectories = {n: results[n].trajectory for n in ok_names if results[n].trajectory is not None}
+    status_of = dict(zip(experiments["name"], experiments["status"]))
+    for name, trajectory in trajectories.items():
+        files[f"videos/{name}/trajectory.png"] = _write_trajectory_figure(
+            out_dir / "videos" / name, name, trajectory, results[name].strides, cached=status_of[name] == "cached")
     surface_of = dict(zip(experiments["name"], experiments["surface"]))
+    direction_of = dict(zip(experiments["name"], experiments["direction"]))
     titles = {n: f"{n} ({surface_of[n]})" for n in trajectories}
+    # One colour per surface and direction, made once: every figure and table swatch uses it.
+    colors = group_colors(table)
+    groups = {n: (surface_of[n], int(direction_of[n])) for n in trajectories if (surface_of[n], direction_of[n]) in colors}
     figures = {
         "Stride period, length and speed per surface": (
             "Means ± one standard deviation over strides" + ("; black diamonds: the paper's table 2." if with_paper else "."),
-            _save_figures(out_dir, "surfaces", plot_surface_bars(table), figure_formats),
+            _save_figures(out_dir, "surfaces", plot_surface_bars(table, colors=colors), figure_formats),
         ),
         "Speed against stride length": (
-            "Every stride; circles forward, triangles backward.",
-            _save_figures(out_dir, "speed_vs_length", plot_speed_vs_length(strides), figure_formats),
+            "Every stride, in its surface and direction's colour; circles forward, triangles backward.",
+            _save_figures(out_dir, "speed_vs_length", plot_speed_vs_length(strides, colors=colors), figure_formats),
         ),
         "Trajectories": (
-            "Back (blue) and front (red) casings and the centre of mass (magenta) of every analysed video.",
-            _save_figures(out_dir, "trajectories", plot_trajectory_grid(trajectories, titles=titles), figure_formats),
+            "Back (blue) and front (red) casings and the centre of mass (magenta) of every analysed video; a panel's "
+            "top edge has its surface and direction's colour (none for a video that changes direction).",
+            _save_figures(out_dir, "trajectories",
+                          plot_trajectory_grid(trajectories, titles=titles, groups=groups, colors=colors), figure_formats),
         ),
     }
     for stem in ("surfaces", "speed_vs_length", "trajectories"):
@@ -390,7 +418,7 @@ def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame,
         "reference": row_label(*settings["reference"]) if settings["reference"] else "none",
     }
     page = render_html(title=title or f"wormtrack report: {out_dir.resolve().name}", table=table,
-                       experiments=experiments, figures=figures, with_paper=with_paper, meta=meta)
+                       experiments=experiments, figures=figures, with_paper=with_paper, meta=meta, colors=colors)
     files["report.html"] = save_text(out_dir / "report.html", page)
     files["report.json"] = out_dir / "report.json"
     save_json(files["report.json"], {
