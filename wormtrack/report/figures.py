@@ -18,7 +18,7 @@ from matplotlib.colors import to_hex
 from wormtrack.errors import InputError
 
 __all__ = ["plot_surface_bars", "plot_trajectory_grid", "plot_speed_vs_length", "row_label", "group_colors",
-           "display_minus", "FIGURE_DPI", "FIGURE_WIDTH_IN"]
+           "display_minus", "FIGURE_DPI", "FIGURE_WIDTH_IN", "GRID_WIDTH_IN"]
 
 FIGURE_DPI = 110
 """Resolution of the PNG figures the page embeds (pixels per inch)."""
@@ -29,11 +29,12 @@ FIGURE_DPI = 110
 _SURFACE_PAIRS = tuple(
     (to_hex(plt.get_cmap("tab20")(2 * i)), to_hex(plt.get_cmap("tab20")(2 * i + 1))) for i in (1, 2, 4, 5, 7, 8, 9)
 ) + tuple((to_hex(plt.get_cmap("tab20b")(4 * i)), to_hex(plt.get_cmap("tab20b")(4 * i + 2))) for i in range(5))
-# Text at least this large (points) in figures at most FIGURE_WIDTH_IN wide stays >= 10 px
-# tall where a 900 px window shows the figure shrunk to the page's width.
-_FONT_PT = 9
+_FONT_PT = 10
 FIGURE_WIDTH_IN = 10.0
-"""Widest figure of the report (inches); at :data:`FIGURE_DPI` it fits a 1200 px page unshrunk."""
+"""Widest figure of the report (inches); at :data:`FIGURE_DPI` it fits the page's 1168 px column unshrunk."""
+GRID_WIDTH_IN = 7.8
+"""Width of the trajectory grid (inches): at :data:`FIGURE_DPI` it fits the 868 px column of a
+900 px window unshrunk, so its 10 pt labels stay 11 px tall (capitals) at every width."""
 _QUANTITIES = (
     ("period_s", "stride period (s)", 1.0, "paper_period_s"),
     ("length_m", "stride length (mm)", 1e3, "paper_length_m"),
@@ -151,7 +152,7 @@ def plot_surface_bars(table: pd.DataFrame, *, colors: Mapping[tuple[str, int], s
 
 def plot_trajectory_grid(trajectories: Mapping[str, pd.DataFrame], *, titles: Mapping[str, str] | None = None,
                          groups: Mapping[str, tuple[str, int]] | None = None,
-                         colors: Mapping[tuple[str, int], str] | None = None, columns: int = 3):
+                         colors: Mapping[tuple[str, int], str] | None = None, columns: int = 2):
     """Small multiples: back, front and centre-of-mass positions (mm) against time, one panel per video.
 
     Parameters
@@ -185,7 +186,7 @@ def plot_trajectory_grid(trajectories: Mapping[str, pd.DataFrame], *, titles: Ma
     colors = _colors_for(colors, list(grouped.values()))
     columns = max(1, min(columns, len(names)))
     rows = math.ceil(len(names) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(FIGURE_WIDTH_IN * columns / 3, 2.5 * rows + 0.9), squeeze=False)
+    fig, axes = plt.subplots(rows, columns, figsize=(GRID_WIDTH_IN * columns / 2, 2.6 * rows + 0.9), squeeze=False)
     for a, name in zip(axes.flat, names):
         frame = trajectories[name]
         t = frame["t_s"].to_numpy(dtype=float)
@@ -208,7 +209,7 @@ def plot_trajectory_grid(trajectories: Mapping[str, pd.DataFrame], *, titles: Ma
     fig.supxlabel("time (s)", fontsize=_FONT_PT + 1)
     fig.supylabel("displacement (mm)", fontsize=_FONT_PT + 1)
     # Fixed margins: tight_layout would draw the whole grid once more just to measure it.
-    fig.subplots_adjust(left=0.08, right=0.99, bottom=0.55 / height_in, top=1 - 0.65 / height_in, wspace=0.3, hspace=0.55)
+    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.55 / height_in, top=1 - 0.65 / height_in, wspace=0.25, hspace=0.6)
     return fig
 
 

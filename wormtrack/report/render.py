@@ -157,7 +157,7 @@ p { max-width: 80em; overflow-wrap: anywhere; }
 .table-scroll { overflow-x: auto; max-width: 100%; margin: 0.6em 0; }
 table { border-collapse: collapse; font-size: 0.88em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: right; white-space: nowrap; }
-th { background: #f1f1f1; } td.l, th.l { text-align: left; }
+th { background: #f1f1f1; white-space: normal; min-width: 3em; } td.l, th.l { text-align: left; }
 td.wrap { white-space: normal; min-width: 14em; max-width: 40em; overflow-wrap: anywhere; }
 tr.failed td { background: #fdecea; } .muted { color: #666; font-size: 0.9em; }
 .swatch { display: inline-block; width: 0.9em; height: 0.9em; margin-right: 0.4em; vertical-align: -0.1em;
@@ -174,7 +174,7 @@ def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], *, left: i
     def cells(tag: str, values: Sequence[str], swatch: str | None = None) -> str:
         out = []
         for i, value in enumerate(values):
-            classes = " ".join(c for c in ("l" if i < left else "", "wrap" if tag == "td" and i in wrap else "") if c)
+            classes = " ".join(c for c in ("l" if i < left or i in wrap else "", "wrap" if tag == "td" and i in wrap else "") if c)
             attr = f' class="{classes}"' if classes else ""
             square = f'<span class="swatch" style="background:{html.escape(swatch)}"></span>' if swatch and i == 0 else ""
             out.append(f"<{tag}{attr}>{square}{html.escape(str(value))}</{tag}>")
@@ -228,7 +228,8 @@ def render_html(
     str
         The HTML page.
     """
-    header, rows = _display_rows(table, with_paper)
+    # The paper's values have their own table on the page (table.md keeps them beside the rest).
+    header, rows = _display_rows(table, False)
     colors = group_colors(table) if colors is None else colors
     swatches = [colors.get((str(s), 1 if d > 0 else -1)) for s, d in zip(table["surface"], table["direction"])]
     parts = [
