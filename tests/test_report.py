@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import re
 import signal
@@ -35,6 +36,8 @@ from wormtrack.report import (
     PAPER_TABLE2, TABLE_COLUMNS, bootstrap_mean_difference, load_manifest, run_report, surface_table, welch_test,
     with_paper_values,
 )
+from wormtrack.report.aggregate import group_label
+from wormtrack.report.render import format_mean_spread
 from wormtrack.simulate import simulate
 from wormtrack.strides import STRIDE_COLUMNS, stride_table_from_schedule
 
@@ -762,3 +765,205 @@ def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
     assert report.table.loc[1, "welch_p"] < 0.01
     trajectory = pd.read_csv(tmp_path / "report" / "videos" / "hdpe_clip" / "trajectory.csv")
     assert list(trajectory.columns[:7]) == ["frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok"]
+
+
+# --------------------------------------------------------------------------- report page presentation
+
+MINUS = "\u2212"
+
+
+@pytest.mark.parametrize("mean, spread, scale, digits, text", [
+    (0.002, 0.0004, 1.0, 2, "0.00200 ± 0.00040"),  # printed "± 0.00" before
+    (12.3456, 0.04, 1.0, 2, "12.346 ± 0.040"),
+    (-12.3456, 0.04, 1.0, 2, f"{MINUS}12.346 ± 0.040"),
+    (-0.0004, 0.0002, 1e3, 2, f"{MINUS}0.40 ± 0.20"),  # metres shown in mm
+    (1.23456, 0.0996, 1.0, 2, "1.23 ± 0.10"),  # 0.0996 rounds up to 0.10: two digits, not 0.100
+    (1234.5, 456.0, 1.0, 2, "1230 ± 460"),
+    (-0.0004, 0.3, 1.0, 2, f"{MINUS}0.00 ± 0.30"),
+    (3.0, float("nan"), 1.0, 2, "3.00"),  # one stride: no spread
+    (3.0, 0.0, 1.0, 1, "3.0 ± 0"),
+    (float("nan"), 0.1, 1.0, 2, "–"),
+])
+def test_mean_and_spread_are_printed_to_the_spread_s_two_significant_digits(mean, spread, scale, digits, text):
+    assert format_mean_spread(mean, spread, scale=scale, digits=digits) == text
+
+
+def test_printed_spreads_keep_two_significant_digits_and_round_correctly(rng):
+    for _ in range(300):
+        spread = float(10 ** rng.uniform(-6, 4))
+        mean = float(rng.normal(0, 10 ** rng.uniform(-5, 5)))
+        shown_mean, shown_spread = format_mean_spread(mean, spread).replace(MINUS, "-").split(" ± ")
+        assert float(shown_spread) == float(f"{spread:.2g}"), (spread, shown_spread)  # Python's 2 significant digits
+        decimals = len(shown_spread.partition(".")[2])
+        assert len(shown_mean.partition(".")[2]) == decimals
+        last_place = 10.0 ** -decimals if decimals else 10.0 ** max(0, math.floor(math.log10(spread)) - 1)
+        assert abs(float(shown_mean) - mean) <= 0.5 * last_place * (1 + 1e-9), (mean, spread, shown_mean)
+
+
+@pytest.mark.parametrize("incline, label", [
+    (10.4069121, "hdpe @ 10.4°"), (7.5, "hdpe @ 7.5°"), (7.46, "hdpe @ 7.5°"), (10.0, "hdpe @ 10.0°"),
+    (-3.26, "hdpe @ -3.3°"), (0.04, "hdpe"), (0.0, "hdpe"), (None, "hdpe"), (float("nan"), "hdpe"),
+])
+def test_incline_labels_are_rounded_to_a_tenth_of_a_degree(incline, label):
+    assert group_label("hdpe", incline) == label
+
+
+@pytest.fixture(scope="module")
+def page_report(tmp_path_factory):
+    """A report of five simulated videos (one on a 10.4069° board), and the figures run_report drew."""
+    import wormtrack.report.run as run_module
+
+    data = tmp_path_factory.mktemp("page")
+    write_video(data, "hdpe_fwd.mp4", direction="forward", duration_s=9.0)
+    write_video(data, "hdpe_bwd.mp4", direction="backward", duration_s=9.0)
+    write_video(data, "wood_fwd.mp4", direction="forward", duration_s=9.0, mu_s_high=0.5)
+    write_video(data, "slope_fwd.mp4", direction="forward", duration_s=9.0, mu_s_high=0.8)
+    write_video(data, "both.mp4", direction="forward", duration_s=12.0, reverse_every_strides=2)
+    manifest = data / "manifest.csv"
+    manifest.write_text("video,surface,direction,incline_deg,px_per_m\nhdpe_fwd.mp4,HDPE,forward,,2000\n"
+                        "hdpe_bwd.mp4,HDPE,backward,,2000\nwood_fwd.mp4,Wood,forward,,2000\n"
+                        "slope_fwd.mp4,HDPE,forward,10.4069121,2000\nboth.mp4,HDPE,bidirectional,,2000\n", encoding="utf-8")
+    drawn = {}
+
+    def keep(name, function):
+        def draw(*args, **kwargs):
+            drawn[name] = (function(*args, **kwargs), kwargs.get("colors"))
+            return drawn[name][0]
+        return draw
+
+    with pytest.MonkeyPatch.context() as patch:
+        for name in ("plot_surface_bars", "plot_speed_vs_length", "plot_trajectory_grid"):
+            patch.setattr(run_module, name, keep(name, getattr(run_module, name)))
+        report = run_report(manifest, data / "report", jobs=1, analyze=fake_analysis, with_paper=True, **FAST)
+    return SimpleNamespace(report=report, out=data / "report", drawn=drawn, page=(data / "report" / "report.html").read_text())
+
+
+def test_page_numbers_use_one_minus_sign_and_rounded_incline_labels(page_report):
+    page, markdown = page_report.page, (page_report.out / "table.md").read_text()
+    table = page_report.report.table
+    assert (table["speed_diff_m_s"] < 0).any(), "the set should give negative differences to print"
+    cells = re.findall(r"<td[^>]*>(?:<span[^>]*></span>)?([^<]*)</td>", page)
+    assert any(MINUS in c for c in cells)
+    assert not [c for c in cells if re.search(r"(?<![\w.])-\.?\d", c)], "a hyphen-minus is printed as a minus sign"
+    assert not re.search(r"\| -\d|\[-\d|, -\d", markdown) and MINUS in markdown
+    assert list(table["surface"]) == ["HDPE", "HDPE", "Wood", "HDPE @ 10.4°"]
+    assert "HDPE @ 10.4°" in page and "10.4069" not in page and "10.4069" not in markdown
+    bars, _ = page_report.drawn["plot_surface_bars"]
+    assert "HDPE @ 10.4° fwd" in [t.get_text() for t in bars.axes[-1].get_xticklabels()]
+    # Presentation only: the stored numbers keep their digits.
+    assert pd.read_csv(page_report.out / "table.csv")["period_s_std"].iloc[0] == pytest.approx(table["period_s_std"].iloc[0], rel=1e-9)
+
+
+def test_one_colour_per_group_in_every_figure_and_table_swatch(page_report):
+    from matplotlib.colors import to_hex
+
+    from wormtrack.plots import BACK_COLOR, CM_COLOR, FRONT_COLOR
+    from wormtrack.report.figures import group_colors
+
+    table, drawn = page_report.report.table, page_report.drawn
+    groups = list(zip(table["surface"], table["direction"]))
+    colors = drawn["plot_surface_bars"][1]
+    assert colors is drawn["plot_speed_vs_length"][1] is drawn["plot_trajectory_grid"][1], "one mapping for the report"
+    assert colors == group_colors(table) and set(colors) == set(groups)
+    assert len(set(colors.values())) == len(groups)
+    assert not {to_hex(c) for c in (BACK_COLOR, FRONT_COLOR, CM_COLOR)} & set(colors.values())
+    # Bars: each bar in its group's colour, in every panel.
+    bars = drawn["plot_surface_bars"][0]
+    for axis in bars.axes:
+        assert [to_hex(p.get_facecolor()) for p in axis.patches] == [colors[g] for g in groups]
+    # Scatter: each label's points in that group's colour.
+    scatter = drawn["plot_speed_vs_length"][0].axes[0]
+    by_label = {c.get_label(): to_hex(c.get_facecolor()[0]) for c in scatter.collections}
+    assert by_label == {f"{s} {'fwd' if d > 0 else 'bwd'}": colors[(s, d)] for s, d in groups}
+    # Trajectory grid: each panel's top edge in its video's group colour; the video that reverses has none.
+    grid = drawn["plot_trajectory_grid"][0]
+    edges = {a.get_title(): to_hex(a.spines["top"].get_edgecolor()) for a in grid.axes if a.get_title()}
+    assert edges["hdpe_bwd (HDPE)"] == colors[("HDPE", -1)] and edges["wood_fwd (Wood)"] == colors[("Wood", 1)]
+    assert edges["slope_fwd (HDPE @ 10.4°)"] == colors[("HDPE @ 10.4°", 1)]
+    assert edges["both (HDPE)"] not in colors.values()
+    # Table swatches: the surfaces table and the paper table, row by row.
+    swatches = re.findall(r'<span class="swatch" style="background:(#[0-9a-f]{6})"></span>', page_report.page)
+    assert swatches == [colors[g] for g in groups] * 2
+
+
+def _boxes_overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_legends_sit_outside_the_data(page_report):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    for name in ("plot_surface_bars", "plot_trajectory_grid"):
+        figure = page_report.drawn[name][0]
+        renderer = FigureCanvasAgg(figure).get_renderer()
+        assert figure.legends and not any(a.get_legend() for a in figure.axes)
+        legend = figure.legends[0].get_window_extent(renderer)
+        assert not any(_boxes_overlap(legend, a.get_window_extent(renderer)) for a in figure.axes if a.axison), name
+    scatter = page_report.drawn["plot_speed_vs_length"][0]
+    FigureCanvasAgg(scatter).draw()
+    axis = scatter.axes[0]
+    assert not _boxes_overlap(axis.get_legend().get_window_extent(), axis.get_window_extent())
+
+
+def test_thumbnail_labels_are_at_least_10_px_tall_in_a_900_px_window(page_report):
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextPath
+
+    from wormtrack.report import render
+    from wormtrack.report.figures import FIGURE_DPI
+
+    padding_px = int(re.search(r"body \{[^}]*padding: 0 (\d+)px", render._STYLE).group(1))
+    column_px = 900 - 2 * padding_px
+    grid = page_report.drawn["plot_trajectory_grid"][0]
+    shown = min(1.0, column_px / (grid.get_figwidth() * FIGURE_DPI))  # max-width: 100% shrinks a wider figure
+    texts = [t for a in grid.axes for t in (a.title, *a.get_xticklabels(), *a.get_yticklabels()) if t.get_text()]
+    assert len(texts) > 20
+    for text in texts:
+        capital_pt = TextPath((0, 0), "H", size=text.get_fontsize(), prop=FontProperties(family=text.get_fontfamily())).get_extents().height
+        assert capital_pt / 72 * FIGURE_DPI * shown >= 10, (text.get_text(), text.get_fontsize())
+
+
+def test_trajectory_png_per_analysed_video_kept_when_cached(page_report, tmp_path):
+    names = ["hdpe_fwd", "hdpe_bwd", "wood_fwd", "slope_fwd", "both"]
+    for name in names:
+        png = page_report.out / "videos" / name / "trajectory.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+        assert page_report.report.files[f"videos/{name}/trajectory.png"] == png
+    out = tmp_path / "again"
+    manifest = page_report.out.parent / "manifest.csv"
+    first = run_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
+    assert set(first.experiments["status"]) == {"analysed"}
+    stamps = {n: (out / "videos" / n / "trajectory.png").stat().st_mtime_ns for n in names}
+    (out / "videos" / "wood_fwd" / "trajectory.png").unlink()
+    second = run_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
+    assert set(second.experiments["status"]) == {"cached"}
+    assert (out / "videos" / "wood_fwd" / "trajectory.png").is_file()
+    assert {n: (out / "videos" / n / "trajectory.png").stat().st_mtime_ns for n in names if n != "wood_fwd"} == {
+        n: t for n, t in stamps.items() if n != "wood_fwd"}
+
+
+def test_page_tables_scroll_in_their_own_box_and_figures_fit(page_report):
+    page = page_report.page
+    assert_self_contained(page)
+    assert page.count("<table>") >= 3
+    assert page.count("<table>") == page.count('<div class="table-scroll"><table>') == page.count("</table></div>")
+    style = re.search(r"<style>(.*?)</style>", page, re.DOTALL).group(1)
+    assert re.search(r"\.table-scroll \{[^}]*overflow-x: auto", style)
+    assert re.search(r"img \{[^}]*max-width: 100%", style)
+    assert re.search(r"body \{[^}]*max-width: \d+px", style)
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
+
+
+def test_page_fits_900_to_1920_px_in_chromium(page_report):
+    import importlib.util
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "report_screenshots.py"
+    spec = importlib.util.spec_from_file_location("report_screenshots", script)
+    screenshots = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(screenshots)
+    browser = screenshots._chromium()
+    if browser is None:
+        pytest.skip("chromium not installed")
+    for width in (900, 1920):
+        layout = screenshots.measure(browser, page_report.out / "report.html", width)
+        assert layout["scroll_width"] <= width and not layout["offenders"], (width, layout)
