@@ -903,6 +903,17 @@ def test_legends_sit_outside_the_data(page_report):
     FigureCanvasAgg(scatter).draw()
     axis = scatter.axes[0]
     assert not _boxes_overlap(axis.get_legend().get_window_extent(), axis.get_window_extent())
+    # The pressure plot (export_pressures' figure 9): the legend above the panels, none on the traces.
+    from wormtrack.mcap_io import plot_pressures
+
+    t = np.linspace(0, 6, 200)
+    steps = np.where((t % 3) < 1.5, 40.0, 0.0)
+    pressures = plot_pressures(pd.DataFrame({"t_s": t, **{f"{n}_{k}": steps for n in ("front", "central", "back")
+                                                          for k in ("kpa", "ref_kpa")}}))
+    renderer = FigureCanvasAgg(pressures).get_renderer()
+    legends = [a.get_legend() for a in pressures.axes if a.get_legend()]
+    assert len(legends) == 1
+    assert not any(_boxes_overlap(legends[0].get_window_extent(renderer), a.get_window_extent(renderer)) for a in pressures.axes)
 
 
 def test_thumbnail_labels_are_at_least_10_px_tall_in_a_900_px_window(page_report):

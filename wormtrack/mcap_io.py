@@ -1325,7 +1325,8 @@ def plot_pressures(pressures: pd.DataFrame, ax=None):
         axis.plot(t, pressures[f"{name}_kpa"].to_numpy(float), linestyle="-", color="C0", label="measured")
         axis.set_ylabel(f"{name} (kPa)")
         axis.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize="small")
+    # Above the top panel: a step signal fills every corner of its axes.
+    axes[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize="small", frameon=False)
     axes[-1].set_xlabel("time (s)")
     return figure
 
