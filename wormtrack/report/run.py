@@ -174,7 +174,8 @@ def run_report(
     out_dir : path-like
         Report folder; created. Holds ``table.csv``, ``table.md``, ``report.html``,
         ``report.json``, ``figures/*.png|svg`` and ``videos/NAME/`` per experiment
-        (``strides.csv``, ``trajectory.csv``, ``summary.json``, ``cache.json``).
+        (``strides.csv``, ``trajectory.csv``, ``summary.json``, ``cache.json`` and the
+        figure-11 view ``trajectory.png``).
     jobs : int, optional
         Local worker processes (default: the cores available); 1 runs in this
         process. Ignored when ``scheduler`` is given.
