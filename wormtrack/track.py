@@ -44,6 +44,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
 from wormtrack.video import Frame, LazyImage, VideoInfo, iter_frames, probe_video
 
 if TYPE_CHECKING:
@@ -63,9 +64,10 @@ __all__ = [
     "blob_extent",
     "measure_extent_along_axis",
     "track_targets",
+    "assign_min_cost",
 ]
 
-TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "ok")
+TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "score", "ok")
 
 #: HSV ranges (OpenCV scale: H 0-179, S and V 0-255) of the named colours. Broad on
 #: purpose: the soft mask, not these thresholds, decides where a target's edge is.
@@ -778,8 +780,9 @@ class TrackConfig:
 
     Parameters
     ----------
-    n_targets : int
-        Number of targets of the colour to follow.
+    n_targets : int, optional
+        Number of targets of the colour to follow (default 1; with ``seeds``, the
+        number of seeds, and any other value is an error).
     color : ColorModel or str
         A :class:`ColorModel` or a spec for :meth:`ColorModel.parse` (``"yellow"``,
         ``"auto"``, ``"auto:yellow"``, ``"H1,S1,V1:H2,S2,V2"``).
@@ -809,9 +812,18 @@ class TrackConfig:
         Targets first seen together are numbered 0, 1, ... by increasing x (or y).
     learn_frames : int
         Frames from the start used to learn an ``auto`` colour.
+    seeds : sequence of (x, y) or str, optional
+        One point on each object to follow (pixels, OpenCV pixel centres), or
+        ``"X,Y;X,Y"``. Seeded targets are followed by their appearance
+        (:mod:`wormtrack.follow`), whatever their colour: ``color`` is then not used.
+    seed_frame : int
+        Video frame index the seeds were taken in (default 0); it must lie in the
+        tracked span. Earlier frames are tracked backward from it.
+    follow : FollowConfig
+        Settings of the seeded tracker.
     """
 
-    n_targets: int = 1
+    n_targets: int | None = None
     color: ColorModel | str = "yellow"
     roi: tuple[int, int, int, int] | str | None = None
     start_s: float | None = None
@@ -825,8 +837,20 @@ class TrackConfig:
     extent_axis: tuple[float, float] | None = None
     order: Literal["x", "y"] = "x"
     learn_frames: int = 5
+    seeds: tuple[tuple[float, float], ...] | str | None = None
+    seed_frame: int = 0
+    follow: FollowConfig = FollowConfig()
 
     def __post_init__(self) -> None:
+        seeds = parse_seeds(self.seeds)
+        object.__setattr__(self, "seeds", seeds)
+        seed_problem = None
+        if seeds is not None:
+            if self.n_targets is not None and self.n_targets != len(seeds):
+                seed_problem = f"{len(seeds)} seed(s) given but n_targets = {self.n_targets}: with seeds, the targets are the seeds"
+            object.__setattr__(self, "n_targets", len(seeds))
+        elif self.n_targets is None:
+            object.__setattr__(self, "n_targets", 1)
         color = ColorModel.parse(self.color)
         object.__setattr__(self, "color", color)
         object.__setattr__(self, "roi", parse_roi(self.roi))
@@ -842,6 +866,10 @@ class TrackConfig:
             None if 1 <= self.margin_px <= 20 else f"margin_px must be 1-20, not {self.margin_px}",
             None if self.order in ("x", "y") else f"order must be 'x' or 'y', not {self.order!r}",
             None if self.learn_frames >= 1 else f"learn_frames must be >= 1, not {self.learn_frames}",
+            seed_problem,
+            None if isinstance(self.seed_frame, (int, np.integer)) and self.seed_frame >= 0 else f"seed_frame must be an integer >= 0, not {self.seed_frame!r}",
+            None if isinstance(self.follow, FollowConfig) else f"follow must be a FollowConfig, not {type(self.follow).__name__}",
+            None if seeds is None or self.roi is None else "seeds and roi cannot be combined: a seeded target is searched for around itself",
         ]
         if self.extent_axis is not None:
             try:
@@ -986,7 +1014,7 @@ class _Tracker:
             for i, t in enumerate(active):
                 area_ok = np.array([0.2 * t.area <= b.area_px <= 5 * t.area for b in blobs])
                 cost[i, (cost[i] > self._gate(t)) | ~area_ok] = np.inf
-            rows, cols = _assign(cost)
+            rows, cols = assign_min_cost(cost)
             for i, j in zip(rows, cols):
                 found[active[i].id] = blobs[j]
             free = [j for j in free if j not in set(cols)]
@@ -1002,7 +1030,7 @@ class _Tracker:
                 for i, t in enumerate(lost):
                     area_ok = np.array([0.2 * t.area <= blobs[j].area_px <= 5 * t.area for j in free])
                     cost[i, ~area_ok] = np.inf
-                rows, cols = _assign(cost)
+                rows, cols = assign_min_cost(cost)
                 for i, j in zip(rows, cols):
                     found[lost[i].id] = blobs[free[j]]
                 taken = {free[j] for j in cols}
@@ -1046,8 +1074,19 @@ class _Tracker:
                     break
 
 
-def _assign(cost: np.ndarray) -> tuple[list[int], list[int]]:
-    """Minimum-cost assignment that never uses an infinite (forbidden) pair."""
+def assign_min_cost(cost: np.ndarray) -> tuple[list[int], list[int]]:
+    """Minimum-cost assignment of rows to columns that never uses an infinite pair.
+
+    Parameters
+    ----------
+    cost : ndarray
+        ``(rows, columns)`` costs; ``inf`` forbids a pair.
+
+    Returns
+    -------
+    rows, cols : list of int
+        The assigned pairs (rows left out when only forbidden pairs were left).
+    """
     if cost.size == 0:
         return [], []
     finite = np.isfinite(cost)
@@ -1138,6 +1177,8 @@ def track_targets(
         return track_tags(path, config, progress=progress)
     info = probe_video(path)
     config.check_video(info)
+    if config.seeds is not None:
+        return track_seeded(path, config, info, progress=progress)
     # Large frames stay in their planes and only the windows searched are converted to
     # BGR (LazyImage): at 720p that is what keeps tracking at the decoding rate. Small
     # frames are converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have

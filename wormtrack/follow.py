@@ -1,0 +1,778 @@
+"""Seeded local tracking: follow any object clicked on in one frame, through clutter.
+
+Where :mod:`wormtrack.track` finds targets by their colour, this module follows whatever
+lies under a seed point (a ball, a cart, a marker of no particular colour), the way a
+Tracker (Open Source Physics) user clicks on an object and expects it followed:
+
+1. **Extent** (:func:`segment_around`): the region around the seed that differs from
+   its surroundings (colour distance to the seed's colour, Otsu's threshold, the
+   connected component under the seed). A compact region sets the template's size and
+   the object's centre; anything else (no contrast, a region that runs out of the
+   patch) falls back to a fixed square patch centred on the seed.
+2. **Prediction**: constant velocity, the velocity smoothed (an alpha-beta filter), and
+   a search radius of four times the running RMS of the prediction errors, so that it
+   widens for an accelerating object and narrows for a steady one.
+3. **Appearance**: normalised cross-correlation (``cv2.matchTemplate``,
+   ``TM_CCOEFF_NORMED``, colour) of a template in the search window, the peak refined
+   to sub-pixel precision by a 2-D quadratic fitted to the 3x3 scores around it. The
+   template starts as the seed frame's patch, is blended with the new patch only after
+   confident matches, and the seed frame's template is kept too: the score is checked
+   against it, so a slowly drifting template cannot walk off the object unnoticed.
+4. **Confidence and loss**: the score is the correlation at the peak (0-1). A score
+   below ``min_score``, two peaks of nearly the same cost far apart (ambiguity) or a
+   peak further from the prediction than the motion allows (a jump) give ``ok = 0`` and
+   NaN, never a held position; the prediction coasts and the search widens each frame,
+   and the object is re-acquired once it matches ``reacquire_score`` again.
+5. **Several targets**: each target's candidate peaks are pooled, peaks closer than
+   half an object apart are one object, and the targets are assigned to objects by
+   cost (correlation and distance from the prediction,
+   :func:`wormtrack.track.assign_min_cost`). An object two targets both claim with
+   similar costs (a crossing) goes to neither: both coast until they separate.
+
+Frames before the seed frame are tracked backward from it, in reverse order, by a
+tracker started from the same seed.
+
+Coordinates: pixel centres at integer positions (OpenCV's convention), x right, y down.
+Tracker's marks put pixel centres at ``i + 0.5``: see :func:`read_tracker_marks`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import InputError, check_all
+from wormtrack.video import VideoInfo, iter_frames
+
+__all__ = [
+    "FollowConfig",
+    "ObjectExtent",
+    "FollowResult",
+    "segment_around",
+    "follow_seeds",
+    "parse_seeds",
+    "read_tracker_marks",
+    "track_seeded",
+]
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    """Settings of the seeded tracker (:func:`follow_seeds`).
+
+    Parameters
+    ----------
+    min_score : float
+        Correlation (0-1) below which a match is not the object: ``ok = 0``.
+    reacquire_score : float
+        Correlation needed to take an object up again after a loss (higher than
+        ``min_score``: a wider search meets more look-alikes).
+    update_score : float
+        Correlation above which the template is blended with the matched patch.
+    update_rate : float
+        Weight of the new patch in that blend (0 keeps the seed frame's template).
+    patch_px : int
+        Half-size (pixels) of the fallback template when no compact object is found
+        around the seed.
+    search_px : float
+        Search radius (pixels) around the seed in the first frame after it, before any
+        motion has been measured; also the smallest radius after a loss.
+    max_search_px : float
+        Largest search radius, reached while an object stays lost.
+    min_reach_px : float
+        Smallest search radius while the object is followed.
+    ambiguity : float
+        Two candidate peaks further apart than half the object whose costs differ by
+        less than this make a match ambiguous (``ok = 0``).
+    centre : {"blob", "template"}
+        Reported position: the centroid of the object's region re-segmented in the
+        matched window (``"blob"``, falls back to the template's position when the
+        region is not found), or the template's matched position plus the seed
+        frame's offset of the object's centre in it (``"template"``).
+    segment_px : int
+        Half-size of the patch segmented around the seed.
+    """
+
+    min_score: float = 0.5
+    reacquire_score: float = 0.6
+    update_score: float = 0.8
+    update_rate: float = 0.1
+    patch_px: int = 10
+    search_px: float = 96.0
+    max_search_px: float = 160.0
+    min_reach_px: float = 4.0
+    ambiguity: float = 1.0
+    centre: str = "blob"
+    segment_px: int = 40
+    context: float = 1.6
+
+    def __post_init__(self) -> None:
+        check_all(
+            [
+                None if 0 <= self.min_score < 1 else f"min_score must be in [0, 1), not {self.min_score}",
+                None if self.min_score <= self.reacquire_score <= 1 else f"reacquire_score must be in [min_score, 1], not {self.reacquire_score}",
+                None if 0 <= self.update_score <= 1 else f"update_score must be in [0, 1], not {self.update_score}",
+                None if 0 <= self.update_rate < 1 else f"update_rate must be in [0, 1), not {self.update_rate}",
+                None if 2 <= self.patch_px <= 200 else f"patch_px must be 2-200, not {self.patch_px}",
+                None if self.search_px > 0 else f"search_px must be positive, not {self.search_px}",
+                None if self.max_search_px >= self.search_px else f"max_search_px ({self.max_search_px}) must be >= search_px ({self.search_px})",
+                None if self.min_reach_px > 0 else f"min_reach_px must be positive, not {self.min_reach_px}",
+                None if self.ambiguity >= 0 else f"ambiguity must be >= 0, not {self.ambiguity}",
+                None if self.centre in ("blob", "template", "seed") else f"centre must be 'blob', 'template' or 'seed', not {self.centre!r}",
+                None if 8 <= self.segment_px <= 400 else f"segment_px must be 8-400, not {self.segment_px}",
+            ],
+            context="follow settings",
+        )
+
+
+def parse_seeds(text: str | Sequence[Sequence[float]] | None) -> tuple[tuple[float, float], ...] | None:
+    """Read ``"X,Y;X,Y"`` (pixels, OpenCV pixel centres) or a sequence of pairs.
+
+    Raises
+    ------
+    InputError
+        Not pairs of finite numbers.
+    """
+    if text is None:
+        return None
+    if isinstance(text, str):
+        parts = [p for p in text.replace(" ", "").split(";") if p]
+        pairs = [p.split(",") for p in parts]
+    else:
+        pairs = [list(p) for p in text]
+    try:
+        seeds = tuple((float(p[0]), float(p[1])) for p in pairs if len(p) == 2)
+        if len(seeds) != len(pairs) or not seeds:
+            raise ValueError
+    except (TypeError, ValueError, IndexError):
+        raise InputError(f"bad seeds {text!r}: use X,Y or X,Y;X,Y (pixels)") from None
+    if not all(math.isfinite(v) for s in seeds for v in s):
+        raise InputError(f"bad seeds {text!r}: coordinates must be finite")
+    return seeds
+
+
+# ---------------------------------------------------------------------------------
+# The object's extent around a seed
+
+
+@dataclass(frozen=True)
+class ObjectExtent:
+    """What was found around a seed.
+
+    Attributes
+    ----------
+    x_px, y_px : float
+        The object's centre (the region's centroid, or the seed for a fixed patch).
+    half_w, half_h : int
+        Half-sizes of the template around ``(x_px, y_px)``.
+    area_px : float
+        The region's area (NaN for a fixed patch).
+    compact : bool
+        Whether a compact region was found (else a fixed patch).
+    colour : ndarray
+        Mean BGR colour of the region (of the 3x3 pixels under the seed for a patch).
+    background : ndarray
+        Mean BGR colour of the ring around the region.
+    """
+
+    x_px: float
+    y_px: float
+    half_w: int
+    half_h: int
+    area_px: float
+    compact: bool
+    colour: np.ndarray = field(repr=False)
+    background: np.ndarray = field(repr=False)
+
+
+def _clip_rect(x0: int, y0: int, x1: int, y1: int, shape) -> tuple[int, int, int, int]:
+    h, w = shape[:2]
+    return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+
+
+def _window(image, rect: tuple[int, int, int, int]) -> np.ndarray:
+    """BGR pixels of ``rect = (x0, y0, x1, y1)`` (already inside the frame)."""
+    x0, y0, x1, y1 = rect
+    if hasattr(image, "bgr"):  # LazyImage: convert only this window
+        return image.bgr((x0, y0, x1 - x0, y1 - y0))
+    return image[y0:y1, x0:x1]
+
+
+def segment_around(image, seed: tuple[float, float], config: FollowConfig = FollowConfig()) -> ObjectExtent:
+    """Find the object under ``seed`` in ``image``: its centre and a template size.
+
+    The object is the blob that differs from its surroundings at the seed: over a
+    scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
+    a third of ``config.segment_px``) of the grey image, the first scale at which the
+    response near the seed peaks (in absolute value) is the object's scale, its radius
+    ``sigma * sqrt(2)``. The centre is then the centroid of the blob's weights, each
+    pixel within 1.5 radii weighing by its position between the ring's mean colour
+    (two radii out, 0) and the blob's (1).
+
+    Parameters
+    ----------
+    image : ndarray or LazyImage
+        BGR frame.
+    seed : (x, y)
+        Pixel coordinates on the object (OpenCV pixel centres).
+    config : FollowConfig
+        ``segment_px`` and ``patch_px`` are used.
+
+    Returns
+    -------
+    ObjectExtent
+        ``compact = False`` (a ``patch_px`` square on the seed) when no blob stands out
+        (no peak over scale, or a peak below 6 grey levels of contrast).
+
+    Raises
+    ------
+    InputError
+        The seed lies outside the frame.
+    """
+    height, width = image.shape[:2]
+    sx, sy = float(seed[0]), float(seed[1])
+    if not (-0.5 <= sx < width - 0.5 and -0.5 <= sy < height - 0.5):
+        raise InputError(f"seed {sx:g},{sy:g} lies outside the {width}x{height} frame")
+    r = config.segment_px
+    ix, iy = int(round(sx)), int(round(sy))
+    rect = _clip_rect(ix - r, iy - r, ix + r + 1, iy + r + 1, image.shape)
+    patch = np.ascontiguousarray(_window(image, rect)).astype(np.float32)
+    ox, oy = rect[0], rect[1]
+    px, py = ix - ox, iy - oy
+    core = patch[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2].reshape(-1, 3).mean(axis=0)
+    fallback = ObjectExtent(sx, sy, config.patch_px, config.patch_px, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
+
+    grey = patch.mean(axis=2)
+    responses = []
+    for sigma in 2.0 ** np.arange(0.0, math.log2(max(1.5, r / 3.0)) + 1e-9, 0.25):
+        laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(grey, (0, 0), sigma), cv2.CV_32F, ksize=1)
+        reach = max(1, int(round(0.7 * sigma)))
+        near = laplacian[max(0, py - reach) : py + reach + 1, max(0, px - reach) : px + reach + 1]
+        k = np.unravel_index(int(np.argmax(np.abs(near))), near.shape)
+        responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
+    values = np.array([abs(v) for _, v, _, _ in responses])
+    peak = next((i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]), None)
+    if peak is None or values[peak] < 6.0:
+        return fallback
+    sigma, _, bx, by = responses[peak]
+    radius = sigma * math.sqrt(2.0)
+    found = _blob_centre(patch, bx, by, radius)
+    if found is None:
+        return fallback
+    cx, cy, colour, background, area = found
+    if math.hypot(cx - px, cy - py) > radius + 2:
+        return fallback
+    if config.centre == "seed":
+        cx, cy = sx - ox, sy - oy
+    # The template holds the object and as much of its surroundings again: for a small
+    # object the context (a rail, a track) is much of what makes it unique.
+    half = int(math.ceil(max(4.0, config.context * radius)))
+    return ObjectExtent(cx + ox, cy + oy, half, half, area, True, colour, background)
+
+
+def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
+    """Centroid of a blob of ``radius`` near (bx, by) in ``patch`` (float BGR):
+    ``(x, y, colour, background, area)`` or None when it has no contrast."""
+    h, w = patch.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w]
+    d = np.hypot(xs - bx, ys - by)
+    inner = d <= max(1.0, 0.5 * radius)
+    ring = (d >= 2.0 * radius) & (d <= 2.0 * radius + 2.0)
+    if inner.sum() < 1 or ring.sum() < 8:
+        return None
+    colour = patch[inner].mean(axis=0).astype(np.float64)
+    background = np.median(patch[ring], axis=0).astype(np.float64)
+    axis = colour - background
+    if float(axis @ axis) < 144.0:  # under 12 levels of contrast
+        return None
+    weight = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
+    weight = np.where(d <= 1.5 * radius, weight, 0.0)
+    total = float(weight.sum())
+    if total <= 0:
+        return None
+    return float((weight * xs).sum() / total), float((weight * ys).sum() / total), colour, background, total
+
+
+# ---------------------------------------------------------------------------------
+# Matching
+
+
+def _subpixel_peak(scores: np.ndarray, ix: int, iy: int) -> tuple[float, float]:
+    """Sub-pixel offset of a maximum: a 2-D quadratic least-squares fit to the 3x3
+    scores around (ix, iy) (a border peak keeps its integer position along that axis)."""
+    h, w = scores.shape
+    if not (0 < ix < w - 1 and 0 < iy < h - 1):
+        dx = dy = 0.0
+        if 0 < ix < w - 1:
+            dx = _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1])
+        if 0 < iy < h - 1:
+            dy = _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix])
+        return dx, dy
+    z = scores[iy - 1 : iy + 2, ix - 1 : ix + 2].astype(np.float64).ravel()
+    # z = a + b x + c y + d x² + e x y + f y², x, y in {-1, 0, 1}: closed-form least squares.
+    xs = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], float)
+    ys = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], float)
+    b = (z @ xs) / 6.0
+    c = (z @ ys) / 6.0
+    d = (z @ (3 * xs**2 - 2)) / 6.0
+    f = (z @ (3 * ys**2 - 2)) / 6.0
+    e = (z @ (xs * ys)) / 4.0
+    det = 4 * d * f - e * e
+    if d >= 0 or f >= 0 or det <= 0:
+        return (
+            _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1]),
+            _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix]),
+        )
+    dx = (e * c - 2 * f * b) / det
+    dy = (e * b - 2 * d * c) / det
+    return float(np.clip(dx, -1, 1)), float(np.clip(dy, -1, 1))
+
+
+def _parabola(a: float, b: float, c: float) -> float:
+    denominator = a - 2 * b + c
+    if denominator >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (a - c) / denominator, -0.5, 0.5))
+
+
+@dataclass
+class _Candidate:
+    x: float  # template centre, frame coordinates
+    y: float
+    score: float
+
+
+def _peaks(scores: np.ndarray, floor: float, radius: int, limit: int = 5) -> list[tuple[int, int, float]]:
+    """Local maxima of ``scores`` at or above ``floor``, best first, at least ``radius`` apart."""
+    if scores.size == 0:
+        return []
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    dilated = cv2.dilate(scores, kernel)
+    ys, xs = np.nonzero((scores >= dilated) & (scores >= floor))
+    order = np.argsort(scores[ys, xs])[::-1]
+    out: list[tuple[int, int, float]] = []
+    for k in order:
+        x, y = int(xs[k]), int(ys[k])
+        if all(abs(x - a) > radius or abs(y - b) > radius for a, b, _ in out):
+            out.append((x, y, float(scores[y, x])))
+            if len(out) >= limit:
+                break
+    return out
+
+
+class _Follower:
+    """One seeded target: template, motion state, loss and re-acquisition."""
+
+    def __init__(self, image, extent: ObjectExtent, frame: int, config: FollowConfig):
+        self.config = config
+        self.extent = extent
+        self.half = (extent.half_w, extent.half_h)
+        self.size = float(max(2 * extent.half_w + 1, 2 * extent.half_h + 1))
+        self.radius = extent.half_w / config.context
+        template = self._patch(image, extent.x_px, extent.y_px)
+        if template is None:
+            raise InputError(f"seed {extent.x_px:.1f},{extent.y_px:.1f} is too close to the frame's edge for a template")
+        self.first = template
+        self.template = template.copy()
+        self.pos = np.array([extent.x_px, extent.y_px])
+        self.vel = np.zeros(2)
+        self.velocity_known = False
+        self.last_frame = frame
+        self.missing = 0
+        self.rms_error = float("nan")
+
+    # -- geometry ---------------------------------------------------------------
+    def _patch(self, image, x: float, y: float) -> np.ndarray | None:
+        """The template-sized patch centred on (x, y), sub-pixel (bilinear)."""
+        hw, hh = self.half
+        height, width = image.shape[:2]
+        if x - hw < 0 or y - hh < 0 or x + hw > width - 1 or y + hh > height - 1:
+            return None
+        rect = _clip_rect(int(math.floor(x)) - hw - 1, int(math.floor(y)) - hh - 1, int(math.floor(x)) + hw + 3, int(math.floor(y)) + hh + 3, image.shape)
+        window = _window(image, rect).astype(np.float32)
+        return cv2.getRectSubPix(window, (2 * hw + 1, 2 * hh + 1), (x - rect[0], y - rect[1]))
+
+    def predict(self, frame: int) -> np.ndarray:
+        return self.pos + self.vel * (frame - self.last_frame)
+
+    def reach(self, frame: int) -> float:
+        """Search radius around the prediction for ``frame``."""
+        c = self.config
+        if not self.velocity_known:
+            base = c.search_px
+        else:
+            base = max(c.min_reach_px, 4.0 * self.rms_error + 1.0)
+        gap = max(1, abs(frame - self.last_frame))
+        if gap > 1:
+            # Coasting: the position's uncertainty grows with the time unseen.
+            speed = float(np.hypot(*self.vel))
+            base += (gap - 1) * max(base, 0.25 * speed + 2.0)
+        return float(min(c.max_search_px, base))
+
+    # -- matching ---------------------------------------------------------------
+    def candidates(self, image, frame: int) -> tuple[list[_Candidate], float]:
+        """Candidate positions of the object in ``frame`` (best first) and the best score."""
+        p = self.predict(frame)
+        reach = self.reach(frame)
+        hw, hh = self.half
+        margin = int(math.ceil(reach)) + 2
+        rect = _clip_rect(
+            int(math.floor(p[0])) - hw - margin, int(math.floor(p[1])) - hh - margin,
+            int(math.floor(p[0])) + hw + margin + 2, int(math.floor(p[1])) + hh + margin + 2, image.shape,
+        )
+        x0, y0, x1, y1 = rect
+        if x1 - x0 < 2 * hw + 1 or y1 - y0 < 2 * hh + 1:
+            return [], 0.0
+        window = _window(image, rect).astype(np.float32)
+        scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
+        scores = np.nan_to_num(scores, nan=0.0)
+        best_score = float(scores.max()) if scores.size else 0.0
+        floor = min(self.config.min_score, best_score)
+        found = []
+        for ix, iy, score in _peaks(scores, floor, radius=max(1, int(0.5 * min(hw, hh)))):
+            dx, dy = _subpixel_peak(scores, ix, iy)
+            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score))
+        return found, best_score
+
+    def cost(self, candidate: _Candidate, frame: int) -> float:
+        """Lower is better: a negative log-likelihood of the correlation's shortfall
+        (a spread of 0.1) and of the distance from the prediction (a spread of a
+        quarter of the search radius)."""
+        appearance = (1.0 - candidate.score) / 0.1
+        if not self.velocity_known:
+            return appearance  # anywhere within the first search radius alike
+        d = float(np.hypot(*(np.array([candidate.x, candidate.y]) - self.predict(frame))))
+        return appearance + 0.5 * (4.0 * d / self.reach(frame)) ** 2
+
+    def within_gate(self, candidate: _Candidate, frame: int) -> bool:
+        d = float(np.hypot(*(np.array([candidate.x, candidate.y]) - self.predict(frame))))
+        return d <= self.reach(frame)
+
+    def static_lookalike(self, candidate: _Candidate, previous) -> bool:
+        """Whether ``candidate`` is something that already looked like the object, at the
+        same place, in the previous frame while the object was seen elsewhere: a static
+        look-alike (a dark spot on a rail), not the object that moved there."""
+        if self.missing:
+            return False
+        if math.hypot(candidate.x - self.pos[0], candidate.y - self.pos[1]) <= 0.5 * self.size:
+            return False
+        before = self._patch(previous, candidate.x, candidate.y)
+        if before is None:
+            return False
+        return _ncc(before, self.template) >= candidate.score - 0.05
+
+    def threshold(self) -> float:
+        return self.config.reacquire_score if self.missing else self.config.min_score
+
+    # -- state ------------------------------------------------------------------
+    def accept(self, image, candidate: _Candidate, frame: int) -> tuple[float, float]:
+        """Take ``candidate`` as the object's position; return the reported centre."""
+        new = np.array([candidate.x, candidate.y])
+        gap = max(1, abs(frame - self.last_frame))
+        error = float(np.hypot(*(new - self.predict(frame))))
+        measured_vel = (new - self.pos) / (frame - self.last_frame)
+        if not self.velocity_known:
+            self.vel = measured_vel
+            self.velocity_known = True
+            # The first velocity is measured once: allow for a quarter of it as error.
+            self.rms_error = max(2.0, 0.25 * float(np.hypot(*measured_vel)))
+        else:
+            # Alpha-beta: a velocity that follows a steady acceleration within a frame or
+            # two, smoothed a little against the positions' own noise.
+            self.vel = self.vel + 0.8 * (measured_vel - self.vel) if gap == 1 else measured_vel
+            self.rms_error = math.sqrt(0.5 * self.rms_error**2 + 0.5 * error**2)
+        self.pos = new
+        self.last_frame = frame
+        self.missing = 0
+        if candidate.score >= self.config.update_score and self.config.update_rate > 0:
+            patch = self._patch(image, candidate.x, candidate.y)
+            if patch is not None:
+                blended = (1 - self.config.update_rate) * self.template + self.config.update_rate * patch
+                # Never let the template leave the seed frame's object: blend only while the
+                # result still matches the first template well.
+                if _ncc(blended, self.first) >= self.config.update_score:
+                    self.template = blended
+        return self.centre(image, new)
+
+    def centre(self, image, pos: np.ndarray) -> tuple[float, float]:
+        if self.config.centre != "blob" or not self.extent.compact:
+            return float(pos[0]), float(pos[1])
+        radius = self.radius
+        reach = int(math.ceil(2 * radius + 3))
+        rect = _clip_rect(int(round(pos[0])) - reach, int(round(pos[1])) - reach, int(round(pos[0])) + reach + 1, int(round(pos[1])) + reach + 1, image.shape)
+        patch = _window(image, rect).astype(np.float32)
+        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius)
+        if found is None:
+            return float(pos[0]), float(pos[1])
+        cx, cy = found[0] + rect[0], found[1] + rect[1]
+        if math.hypot(cx - pos[0], cy - pos[1]) > radius:
+            return float(pos[0]), float(pos[1])
+        return cx, cy
+
+    def miss(self) -> None:
+        self.missing += 1
+
+
+def _ncc(a: np.ndarray, b: np.ndarray) -> float:
+    a = a.astype(np.float64).ravel() - a.mean()
+    b = b.astype(np.float64).ravel() - b.mean()
+    denominator = math.sqrt(float(a @ a) * float(b @ b))
+    return float(a @ b) / denominator if denominator > 0 else 0.0
+
+
+def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[tuple[float, float, float, int]]:
+    """Match every follower in ``image``; one ``(x, y, score, ok)`` per follower.
+
+    ``previous`` is the frame matched just before (the later one when going backward).
+    """
+    pooled: list[tuple[int, _Candidate]] = []
+    best_scores = []
+    for k, follower in enumerate(followers):
+        found, best = follower.candidates(image, frame)
+        best_scores.append(best)
+        if previous is not None:
+            found = [c for c in found if not follower.static_lookalike(c, previous)]
+        pooled.extend((k, c) for c in found)
+    # Peaks of different targets closer than half an object are one object.
+    objects: list[list[tuple[int, _Candidate]]] = []
+    for k, c in pooled:
+        for group in objects:
+            g = group[0][1]
+            separation = 0.5 * min(followers[k].size, followers[group[0][0]].size)
+            if math.hypot(c.x - g.x, c.y - g.y) <= separation:
+                group.append((k, c))
+                break
+        else:
+            objects.append([(k, c)])
+    from wormtrack.track import assign_min_cost  # track imports this module
+
+    cost = np.full((len(followers), len(objects)), np.inf)
+    choice: dict[tuple[int, int], _Candidate] = {}
+    for j, group in enumerate(objects):
+        for k, c in group:
+            follower = followers[k]
+            if c.score < follower.threshold() or not follower.within_gate(c, frame):
+                continue
+            value = follower.cost(c, frame)
+            if value < cost[k, j]:
+                cost[k, j] = value
+                choice[(k, j)] = c
+
+    rows, cols = assign_min_cost(cost)
+    assigned = dict(zip(rows, cols))
+    results: list[tuple[float, float, float, int]] = []
+    for k, follower in enumerate(followers):
+        j = assigned.get(k)
+        ok = j is not None
+        if ok:
+            mine = cost[k, j]
+            # An object another target wants about as much: a crossing, identity unsure.
+            contested = any(
+                other != k and np.isfinite(cost[other, j]) and cost[other, j] < mine + follower.config.ambiguity
+                and assigned.get(other) is None
+                for other in range(len(followers))
+            )
+            # Another object this target likes as much, far away: the match is ambiguous.
+            rivals = [cost[k, jj] for jj in range(len(objects)) if jj != j and np.isfinite(cost[k, jj])]
+            ambiguous = any(r < mine + follower.config.ambiguity for r in rivals)
+            ok = not (contested or ambiguous)
+        if ok:
+            c = choice[(k, j)]
+            x, y = follower.accept(image, c, frame)
+            results.append((x, y, float(np.clip(c.score, 0, 1)), 1))
+        else:
+            follower.miss()
+            results.append((math.nan, math.nan, float(np.clip(best_scores[k], 0, 1)), 0))
+    return results
+
+
+@dataclass(frozen=True)
+class FollowResult:
+    """Positions from :func:`follow_seeds`.
+
+    Attributes
+    ----------
+    table : DataFrame
+        ``frame, target, x_px, y_px, score, ok`` (one row per frame and target, in
+        frame order); NaN positions where ``ok = 0``.
+    extents : tuple of ObjectExtent
+        What was found around each seed.
+    """
+
+    table: pd.DataFrame
+    extents: tuple[ObjectExtent, ...]
+
+
+def follow_seeds(
+    frames: Iterable[tuple[int, object]],
+    seeds: Sequence[tuple[float, float]],
+    *,
+    seed_frame: int | None = None,
+    config: FollowConfig = FollowConfig(),
+) -> FollowResult:
+    """Follow the objects under ``seeds`` through ``frames``.
+
+    Parameters
+    ----------
+    frames : iterable of (int, image)
+        ``(frame index, BGR image or LazyImage)`` in increasing index order.
+    seeds : sequence of (x, y)
+        One point on each object, in the seed frame (OpenCV pixel centres).
+    seed_frame : int, optional
+        Index of the frame the seeds belong to (default: the first frame). Frames before
+        it are tracked backward from it (they are held in memory until it arrives).
+    config : FollowConfig
+        Matching, confidence and search settings.
+
+    Returns
+    -------
+    FollowResult
+
+    Raises
+    ------
+    InputError
+        No seeds, a seed outside the frame or at its very edge, or a seed frame that
+        never arrives.
+    """
+    if not seeds:
+        raise InputError("follow_seeds needs at least one seed")
+    before: list[tuple[int, object]] = []
+    rows: list[tuple[int, int, float, float, float, int]] = []
+    followers: list[_Follower] | None = None
+    previous = None
+    extents: tuple[ObjectExtent, ...] = ()
+    for index, image in frames:
+        if followers is None:
+            if seed_frame is not None and index < seed_frame:
+                before.append((index, image))
+                continue
+            if seed_frame is not None and index != seed_frame:
+                raise InputError(f"seed frame {seed_frame} is not among the frames tracked (next is {index})")
+            extents = tuple(segment_around(image, s, config) for s in seeds)
+            followers = [_Follower(image, e, index, config) for e in extents]
+            rows.extend((index, k, e.x_px, e.y_px, 1.0, 1) for k, e in enumerate(extents))
+            previous = image
+            if before:
+                backward = [_Follower(image, e, index, config) for e in extents]
+                back_rows = []
+                later = image
+                for b_index, b_image in reversed(before):
+                    back_rows.extend((b_index, k, *r) for k, r in enumerate(_step(backward, b_image, b_index, later)))
+                    later = b_image
+                rows[:0] = sorted(back_rows, key=lambda r: (r[0], r[1]))
+                before.clear()
+            continue
+        rows.extend((index, k, *r) for k, r in enumerate(_step(followers, image, index, previous)))
+        previous = image
+    if followers is None:
+        where = f"seed frame {seed_frame}" if seed_frame is not None else "a first frame"
+        raise InputError(f"no frames to seed from: {where} never came")
+    table = pd.DataFrame.from_records(rows, columns=["frame", "target", "x_px", "y_px", "score", "ok"])
+    table = table.astype({"frame": "int64", "target": "int64", "ok": "int64"})
+    return FollowResult(table, extents)
+
+
+def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: bool | None = None) -> pd.DataFrame:
+    """:func:`wormtrack.track.track_targets` for a configuration with seeds.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The video.
+    config : TrackConfig
+        With ``seeds``; ``seed_frame``, ``follow``, ``start_s``, ``end_s`` and ``fps``
+        are used.
+    info : VideoInfo
+        The video's probe.
+    progress : bool, optional
+        Show a progress bar (see :func:`wormtrack.track.track_targets`).
+
+    Returns
+    -------
+    DataFrame
+        ``frame, t_s, target, x_px, y_px, area_px, score, ok``; ``area_px`` is the
+        object's area found around the seed (NaN for a fixed patch), ``score`` the
+        match's correlation. ``attrs``: ``video``, ``color`` (None), ``n_frames``,
+        ``full_searches`` (0) and ``extents`` (:class:`ObjectExtent` per seed).
+    """
+    from wormtrack.track import TRACK_COLUMNS, _LAZY_MIN_PIXELS, _expected_frames, _show_progress
+
+    lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
+    times: dict[int, float] = {}
+    bar = None
+    if _show_progress(progress, info):
+        from tqdm import tqdm
+
+        bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
+
+    def indexed():
+        for frame in frames:
+            times[frame.index] = frame.t_s
+            if bar is not None:
+                bar.update(1)
+            yield frame.index, frame.image
+
+    try:
+        result = follow_seeds(indexed(), config.seeds, seed_frame=config.seed_frame, config=config.follow)
+    except InputError as error:
+        raise InputError(f"{info.path.name}: {error}") from None
+    finally:
+        frames.close()
+        if bar is not None:
+            bar.close()
+    table = result.table.copy()
+    table["t_s"] = table["frame"].map(times).astype("float64")
+    areas = np.array([e.area_px for e in result.extents])
+    table["area_px"] = np.where(table["ok"] == 1, areas[table["target"].to_numpy()], np.nan)
+    table = table[list(TRACK_COLUMNS)]
+    table.attrs.update(video=info, color=None, n_frames=len(times), full_searches=0, extents=result.extents)
+    return table
+
+
+def read_tracker_marks(path: str | os.PathLike, *, x_column: str = "x_px", y_column: str = "y_px") -> pd.DataFrame:
+    """Hand marks exported from Tracker (Open Source Physics), in OpenCV pixel coordinates.
+
+    Tracker draws an image from its top-left corner, so a pixel's centre is at
+    ``i + 0.5`` there and at ``i`` in OpenCV and numpy: half a pixel is subtracted.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        CSV with columns ``track, video_frame`` and the two position columns.
+    x_column, y_column : str
+        Columns holding Tracker's image positions in the video's pixels (a clip whose
+        marks were made on a resized copy must be rescaled into such a column first).
+
+    Returns
+    -------
+    DataFrame
+        ``track, frame, x_px, y_px``.
+
+    Raises
+    ------
+    InputError
+        The file is missing or lacks the columns.
+    """
+    try:
+        marks = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError) as error:
+        raise InputError(f"cannot read hand marks {path}: {error}") from None
+    missing = [c for c in ("track", "video_frame", x_column, y_column) if c not in marks.columns]
+    if missing:
+        raise InputError(f"hand marks {path} lack column(s) {', '.join(missing)}")
+    return pd.DataFrame(
+        {
+            "track": marks["track"].astype(str),
+            "frame": marks["video_frame"].astype("int64"),
+            "x_px": marks[x_column].astype(float) - 0.5,
+            "y_px": marks[y_column].astype(float) - 0.5,
+        }
+    )
