@@ -336,6 +336,8 @@ class Blob:
         The soft mask (float32, 0-1) over a window around the blob ...
     origin : (int, int)
         ... whose top-left pixel is at these image coordinates.
+    colour_bgr : ndarray, optional
+        Median BGR colour of the hard-mask component.
     """
 
     x_px: float
@@ -345,6 +347,7 @@ class Blob:
     hard_area_px: int
     weights: np.ndarray = field(repr=False)
     origin: tuple[int, int]
+    colour_bgr: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -627,7 +630,8 @@ def detect_blobs(
         rows = weights.sum(axis=1, dtype=np.float64)
         cx = float(columns @ np.arange(columns.size)) / total + sx0 + x0
         cy = float(rows @ np.arange(rows.size)) / total + sy0 + y0
-        blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0)))
+        colour = _median_colour(patch[sy0:sy1, sx0:sx1], core)
+        blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0), colour))
     blobs.sort(key=lambda b: b.area_px, reverse=True)
     return blobs
 
@@ -899,6 +903,17 @@ class _Target:
     area: float = float("nan")
     size: np.ndarray = field(default_factory=lambda: np.zeros(2))
     moving_known: bool = False  # velocity measured (two sightings in a row, or across a gap)
+    colour: np.ndarray | None = None  # median BGR of the first sighting
+
+    def score(self, blob: Blob) -> float:
+        """How well ``blob`` agrees with this target's model, 0-1: the ratio of its area
+        to the target's running area (smaller over larger) times its colour's closeness
+        to the first sighting's (1 - distance / 80 grey levels in BGR, at least 0)."""
+        area = 1.0 if not np.isfinite(self.area) else min(blob.area_px, self.area) / max(blob.area_px, self.area, 1e-9)
+        colour = 1.0
+        if self.colour is not None and blob.colour_bgr is not None:
+            colour = max(0.0, 1.0 - float(np.linalg.norm(blob.colour_bgr - self.colour)) / 80.0)
+        return float(area * colour)
 
     @property
     def acquired(self) -> bool:
@@ -931,6 +946,7 @@ class _Tracker:
         x, y, w, h = config.roi if config.roi is not None else (0, 0, info.width, info.height)
         self.bounds = (x, y, x + w, y + h)
         self.n_full = 0
+        self.scores: list[float] = []
 
     # -- detection ------------------------------------------------------------
     def _detect(self, image, roi) -> list[Blob]:
@@ -1045,12 +1061,17 @@ class _Tracker:
                     found[t.id] = blobs[j]
 
         out: list[Blob | None] = []
+        self.scores = []
         for t in self.targets:
             blob = found.get(t.id)
             if blob is None:
                 if t.acquired:
                     t.missing += 1
+                self.scores.append(0.0)
             else:
+                self.scores.append(t.score(blob))
+                if t.colour is None:
+                    t.colour = blob.colour_bgr
                 t.update(blob, frame)
             out.append(blob)
         return out
@@ -1129,7 +1150,8 @@ def track_targets(
     *,
     progress: bool | None = None,
 ) -> pd.DataFrame:
-    """Track ``config.n_targets`` targets of one colour through a video.
+    """Track ``config.n_targets`` targets of one colour through a video, or the objects
+    under ``config.seeds`` by their appearance (:func:`wormtrack.follow.track_seeded`).
 
     Parameters
     ----------
@@ -1146,8 +1168,12 @@ def track_targets(
     Returns
     -------
     DataFrame
-        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px, ok``
-        (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``x_px``, ``y_px`` is the
+        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px,
+        score, ok`` (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``score`` (0-1)
+        is the detection's agreement with its target's model: the ratio of its area to
+        the target's running area (smaller over larger) times its colour's closeness
+        to the target's first sighting (1 - BGR distance / 80, at least 0); 0 where
+        not seen. With seeds it is the template's correlation (:mod:`wormtrack.follow`). ``x_px``, ``y_px`` is the
         soft-mask centroid (sub-pixel); NaN and ``ok = 0`` when the target was not seen
         (never an interpolated value). ``attrs`` holds ``video`` (VideoInfo),
         ``color`` (the ColorModel used, learnt if ``auto``), ``n_frames`` (frames
@@ -1221,11 +1247,11 @@ def track_targets(
             n_frames += 1
             for target, blob in enumerate(found):
                 if blob is None:
-                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0)
+                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0.0, 0)
                     if axis is not None:
                         row += (np.nan, np.nan)
                 else:
-                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, 1)
+                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, tracker.scores[target], 1)
                     if axis is not None:
                         extent = blob_extent(blob, axis)
                         row += (extent.lo_px, extent.hi_px) if extent is not None else (np.nan, np.nan)

@@ -1,4 +1,4 @@
-"""``wormtrack track VIDEO``: follow coloured targets or fiducial tags, write ``tracks.csv`` and ``tracks.json``."""
+"""``wormtrack track VIDEO``: follow coloured targets, fiducial tags or seeded objects, write ``tracks.csv`` and ``tracks.json``."""
 
 from __future__ import annotations
 
@@ -15,29 +15,36 @@ from wormtrack.fiducials import DEFAULT_DICTIONARY, TagTrackConfig, display_name
 from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.track import TrackConfig, track_targets
 
-CSV_COLUMNS = ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok"]
-#: Tag targets add the template fit's correlation (see wormtrack.fiducials.TagDetection).
-TAG_CSV_COLUMNS = [*CSV_COLUMNS, "score"]
+#: ``score`` is each detection's confidence, 0-1: a coloured target's agreement with its
+#: model, a seeded object's correlation, a tag's template fit.
+CSV_COLUMNS = ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok", "score"]
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "track",
-        help="track coloured targets or fiducial tags in a video (tracks.csv)",
+        help="track coloured targets, fiducial tags or any object seeded by a point in a video (tracks.csv)",
         description=(
-            "Find N targets of one colour (or ArUco/AprilTag tags, one target per id) in every frame, keep "
-            "their identities, and write DIR/tracks.csv (frame,t_s,target,x_px,y_px,x_m,y_m,area_px,ok; "
-            "tags add score and target is the tag id) and DIR/tracks.json."
+            "Find N targets of one colour (or ArUco/AprilTag tags, one target per id; or the objects under "
+            "--seed points, by their appearance) in every frame, keep their identities, and write "
+            "DIR/tracks.csv (frame,t_s,target,x_px,y_px,x_m,y_m,area_px,ok,score; for tags target is the "
+            "tag id) and DIR/tracks.json."
         ),
     )
     parser.add_argument("video", type=Path, help="video file")
     parser.add_argument(
         "--targets",
-        default="1",
         metavar="N|tag:DICT[:IDS]",
-        help="number of coloured targets (default 1), or fiducial tags: tag:36h11 (every id seen) or "
-        "tag:36h11:0,2,3 (those ids); any ArUco/AprilTag dictionary",
+        help="number of coloured targets (default 1, or the number of seeds), or fiducial tags: tag:36h11 "
+        "(every id seen) or tag:36h11:0,2,3 (those ids); any ArUco/AprilTag dictionary",
     )
+    parser.add_argument(
+        "--seed",
+        metavar="X,Y;X,Y",
+        help="follow the object under each point (pixels, OpenCV pixel centres: Tracker's minus 0.5) by its "
+        "appearance, whatever its colour",
+    )
+    parser.add_argument("--seed-frame", type=int, default=0, metavar="N", help="video frame the seeds were taken in (default 0)")
     parser.add_argument(
         "--color",
         metavar="SPEC",
@@ -64,18 +71,24 @@ def register(subparsers) -> None:
 
 
 def _config(args: argparse.Namespace) -> TrackConfig | TagTrackConfig:
-    spec = str(args.targets).strip()
-    if spec.lower().startswith("tag"):
+    spec = str(args.targets).strip() if args.targets is not None else None
+    if spec is not None and spec.lower().startswith("tag"):
         if args.color is not None:
             raise InputError("--color is for coloured targets, not tags (--targets tag:...)")
+        if args.seed is not None:
+            raise InputError("--seed follows the objects under the points, not tags (--targets tag:...)")
         dictionary, ids = parse_tag_spec(spec)
         return TagTrackConfig(dictionary, ids=ids, roi=args.roi, start_s=args.start, end_s=args.end, fps=args.fps)
+    if args.seed is not None and args.color is not None:
+        raise InputError("--color is for coloured targets: a --seed object is followed by its appearance")
     try:
-        n_targets = int(spec)
+        n_targets = int(spec) if spec is not None else None
     except ValueError:
         raise InputError(f"--targets must be a number of targets or tag:DICTIONARY[:IDS], not {spec!r}") from None
     return TrackConfig(
         n_targets=n_targets,
+        seeds=args.seed,
+        seed_frame=args.seed_frame,
         color=args.color if args.color is not None else "yellow",
         roi=args.roi,
         start_s=args.start,
@@ -113,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         x_m = y_m = np.full(len(table), np.nan)
     table["x_m"], table["y_m"] = x_m, y_m
-    columns = TAG_CSV_COLUMNS if tags else CSV_COLUMNS
+    columns = CSV_COLUMNS
     table = table[columns]
 
     out = args.out
@@ -129,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
                 "fraction_seen": float(len(seen) / len(rows)),
                 "first_t_s": float(seen.t_s.min()) if len(seen) else None,
                 "last_t_s": float(seen.t_s.max()) if len(seen) else None,
-                "mean_area_px": float(seen.area_px.mean()) if len(seen) else None,
+                "mean_area_px": float(seen.area_px.mean()) if seen.area_px.notna().any() else None,
+                "mean_score": float(seen.score.mean()) if len(seen) else None,
             }
         )
     if tags:
@@ -137,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
             entry["redetected_frames"] = tracks.attrs["redetected"][entry["target"]]
     settings = {
         "targets": config.label if tags else config.n_targets,
-        "color": None if tags else (args.color if args.color is not None else "yellow"),
+        "color": None if tags or config.seeds is not None else (args.color if args.color is not None else "yellow"),
+        "seeds": None if tags else config.seeds,
+        "seed_frame": args.seed_frame if not tags and config.seeds is not None else None,
         "roi": config.roi,
         "start_s": args.start,
         "end_s": args.end,
@@ -156,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
         **(
             {"tags": {"dictionary": config.dictionary, "name": display_name(config.dictionary), "ids": list(tracks.attrs["ids"])}}
             if tags
-            else {"color_used": {"name": tracks.attrs["color"].name, "hsv": tracks.attrs["color"].spec}}
+            else {"color_used": {"name": tracks.attrs["color"].name, "hsv": tracks.attrs["color"].spec} if tracks.attrs["color"] is not None else None}
         ),
         "calibration": calibration.to_dict() if calibration is not None else None,
         "targets": per_target,
