@@ -60,6 +60,7 @@ __all__ = [
     "parse_seeds",
     "read_tracker_marks",
     "track_seeded",
+    "estimate_mark_noise",
 ]
 
 
@@ -109,9 +110,10 @@ class FollowConfig:
     max_search_px: float = 160.0
     min_reach_px: float = 4.0
     ambiguity: float = 1.0
-    centre: str = "blob"
+    centre: str = "template"
     segment_px: int = 40
-    context: float = 1.6
+    context: float = 1.3
+    mask: bool = True
 
     def __post_init__(self) -> None:
         check_all(
@@ -210,9 +212,9 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
 
     The object is the blob that differs from its surroundings at the seed: over a
     scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
-    a third of ``config.segment_px``) of the grey image, the first scale at which the
-    response near the seed peaks (in absolute value) is the object's scale, its radius
-    ``sigma * sqrt(2)``. The centre is then the centroid of the blob's weights, each
+    a third of ``config.segment_px``) of the grey image, the scale of the strongest
+    peak over scale of the response near the seed (in absolute value) is the object's
+    scale, its radius ``sigma * sqrt(2)``. The centre is then the centroid of the blob's weights, each
     pixel within 1.5 radii weighing by its position between the ring's mean colour
     (two radii out, 0) and the blob's (1).
 
@@ -258,9 +260,12 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
         k = np.unravel_index(int(np.argmax(np.abs(near))), near.shape)
         responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
     values = np.array([abs(v) for _, v, _, _ in responses])
-    peak = next((i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]), None)
-    if peak is None or values[peak] < 6.0:
+    # The strongest peak over scale: a texture on the object peaks too, but weaker
+    # than the object against its surroundings.
+    peaks = [i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]]
+    if not peaks or values[max(peaks, key=lambda i: values[i])] < 6.0:
         return fallback
+    peak = max(peaks, key=lambda i: values[i])
     sigma, _, bx, by = responses[peak]
     radius = sigma * math.sqrt(2.0)
     found = _blob_centre(patch, bx, by, radius)
@@ -381,6 +386,14 @@ class _Follower:
             raise InputError(f"seed {extent.x_px:.1f},{extent.y_px:.1f} is too close to the frame's edge for a template")
         self.first = template
         self.template = template.copy()
+        self.mask = None
+        if extent.compact and config.mask:
+            # Correlate over the object and a pixel beyond its edge only: the background
+            # in the template's corners changes as the object moves over it.
+            hw, hh = self.half
+            ys, xs = np.mgrid[-hh : hh + 1, -hw : hw + 1]
+            disc = (np.hypot(xs, ys) <= self.radius + 1.5).astype(np.float32)
+            self.mask = np.repeat(disc[..., None], 3, axis=2)
         self.pos = np.array([extent.x_px, extent.y_px])
         self.vel = np.zeros(2)
         self.velocity_known = False
@@ -431,7 +444,10 @@ class _Follower:
         if x1 - x0 < 2 * hw + 1 or y1 - y0 < 2 * hh + 1:
             return [], 0.0
         window = _window(image, rect).astype(np.float32)
-        scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
+        if self.mask is not None:
+            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED, mask=self.mask)
+        else:
+            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
         scores = np.nan_to_num(scores, nan=0.0)
         best_score = float(scores.max()) if scores.size else 0.0
         floor = min(self.config.min_score, best_score)
@@ -466,7 +482,7 @@ class _Follower:
         before = self._patch(previous, candidate.x, candidate.y)
         if before is None:
             return False
-        return _ncc(before, self.template) >= candidate.score - 0.05
+        return _ncc(before, self.template, self.mask) >= candidate.score - 0.05
 
     def threshold(self) -> float:
         return self.config.reacquire_score if self.missing else self.config.min_score
@@ -497,7 +513,7 @@ class _Follower:
                 blended = (1 - self.config.update_rate) * self.template + self.config.update_rate * patch
                 # Never let the template leave the seed frame's object: blend only while the
                 # result still matches the first template well.
-                if _ncc(blended, self.first) >= self.config.update_score:
+                if _ncc(blended, self.first, self.mask) >= self.config.update_score:
                     self.template = blended
         return self.centre(image, new)
 
@@ -520,9 +536,13 @@ class _Follower:
         self.missing += 1
 
 
-def _ncc(a: np.ndarray, b: np.ndarray) -> float:
-    a = a.astype(np.float64).ravel() - a.mean()
-    b = b.astype(np.float64).ravel() - b.mean()
+def _ncc(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Normalised cross-correlation of two same-sized patches (over ``mask`` > 0)."""
+    keep = slice(None) if mask is None else mask.ravel() > 0
+    a = a.astype(np.float64).ravel()[keep]
+    b = b.astype(np.float64).ravel()[keep]
+    a = a - a.mean()
+    b = b - b.mean()
     denominator = math.sqrt(float(a @ a) * float(b @ b))
     return float(a @ b) / denominator if denominator > 0 else 0.0
 
@@ -776,3 +796,39 @@ def read_tracker_marks(path: str | os.PathLike, *, x_column: str = "x_px", y_col
             "y_px": marks[y_column].astype(float) - 0.5,
         }
     )
+
+
+def estimate_mark_noise(marks: pd.DataFrame) -> float:
+    """Scatter (pixels, 2-D RMS) of hand marks on an object in smooth motion.
+
+    Each coordinate is fitted with a quadratic in the frame number (constant
+    acceleration: a rolling ball slows down, a cart speeds up); the residuals' RMS,
+    corrected for the three fitted parameters, is the marks' noise along that axis.
+    What the motion has beyond constant acceleration counts as noise too, so this is
+    an upper bound for jerky motion.
+
+    Parameters
+    ----------
+    marks : DataFrame
+        ``frame, x_px, y_px`` of one object (e.g. one track of
+        :func:`read_tracker_marks`).
+
+    Returns
+    -------
+    float
+        ``sqrt(sigma_x² + sigma_y²)``.
+
+    Raises
+    ------
+    InputError
+        Fewer than five marks.
+    """
+    if len(marks) < 5:
+        raise InputError(f"need at least 5 marks to estimate their noise, got {len(marks)}")
+    frames = marks["frame"].to_numpy(float)
+    variance = 0.0
+    for column in ("x_px", "y_px"):
+        values = marks[column].to_numpy(float)
+        residual = values - np.polyval(np.polyfit(frames, values, 2), frames)
+        variance += float(residual @ residual) / (len(values) - 3)
+    return math.sqrt(variance)
