@@ -10,6 +10,8 @@ measures
   :func:`wormtrack.video.iter_frames` alone (for reference);
 - ``wormtrack_fps``: :func:`wormtrack.track.track_targets` end to end (probe, threaded
   decoding, tracking both blocks), and its RMSE against the known centres;
+- ``seeded_fps``: the same with ``seeds`` at both blocks' first centres (the seeded
+  tracker of :mod:`wormtrack.follow`), and its RMSE;
 - OpenCV's own trackers that this build has (CSRT, KCF, MIL; legacy ones when
   ``cv2.legacy`` exists), one instance per block, decoding included, and their RMSE.
 
@@ -192,6 +194,8 @@ def main(argv=None) -> int:
         n = args.frames
 
         config = TrackConfig(n_targets=2, color="yellow")
+        # The seeded tracker (wormtrack.follow), from each block's true first centre.
+        seeded = TrackConfig(seeds=[tuple(c) for c in truth[0]])
         times, outputs = interleaved_best(
             args.repeat,
             {
@@ -200,6 +204,7 @@ def main(argv=None) -> int:
                 "planes": lambda: decode_pyav(path, bgr=False),
                 "iter": lambda: decode_iter_frames(path),
                 "wormtrack": lambda: track_targets(path, config, progress=False),
+                "seeded": lambda: track_targets(path, seeded, progress=False),
             },
         )
         t_cv, t_av, t_it, t_wt = times["cv"], times["pyav"], times["iter"], times["wormtrack"]
@@ -212,6 +217,12 @@ def main(argv=None) -> int:
         # Identity: target 0 is the left block at the start (block 0 here).
         wt_rmse = rmse(est, truth)
         seen = float(tracks.ok.mean())
+        seeded_tracks = outputs["seeded"]
+        seeded_est = np.full((n, 2, 2), np.nan)
+        for k in (0, 1):
+            rows = seeded_tracks[seeded_tracks.target == k].sort_values("frame")
+            seeded_est[:, k, 0], seeded_est[:, k, 1] = rows.x_px, rows.y_px
+        seeded_rmse = rmse(seeded_est, truth)
 
         decode_fps = n / t_cv
         results = {
@@ -224,6 +235,10 @@ def main(argv=None) -> int:
             "ratio_to_decode": (n / t_wt) / decode_fps,
             "wormtrack_rmse_px": wt_rmse,
             "wormtrack_fraction_seen": seen,
+            "seeded_fps": n / times["seeded"],
+            "seeded_ratio_to_decode": (n / times["seeded"]) / decode_fps,
+            "seeded_rmse_px": seeded_rmse,
+            "seeded_fraction_seen": float(seeded_tracks.ok.mean()),
             "peers": {},
         }
         available = opencv_trackers()
@@ -240,6 +255,7 @@ def main(argv=None) -> int:
         ("PyAV decode, no BGR conversion", results["decode_no_bgr_fps"], None, results["decode_no_bgr_fps"] / decode_fps),
         ("wormtrack iter_frames (threaded)", results["iter_frames_fps"], None, results["iter_frames_fps"] / decode_fps),
         ("wormtrack track_targets", results["wormtrack_fps"], wt_rmse, results["ratio_to_decode"]),
+        ("wormtrack track_targets --seed", results["seeded_fps"], seeded_rmse, results["seeded_ratio_to_decode"]),
     ]
     for name, peer in results["peers"].items():
         if peer["available"]:
@@ -254,8 +270,10 @@ def main(argv=None) -> int:
     speed_ok = results["ratio_to_decode"] >= 0.8
     accuracy_ok = all(wt_rmse < r for r in peers_rmse)
     print(f"target: wormtrack >= 0.80 x decode: {'met' if speed_ok else 'NOT met'} ({results['ratio_to_decode']:.2f})")
+    seeded_speed_ok = results["seeded_ratio_to_decode"] >= 0.8
+    print(f"target: seeded >= 0.80 x decode: {'met' if seeded_speed_ok else 'NOT met'} ({results['seeded_ratio_to_decode']:.2f})")
     print(f"target: more accurate than every OpenCV tracker here: {'met' if accuracy_ok else 'NOT met'}")
-    results["targets"] = {"speed_met": speed_ok, "accuracy_met": accuracy_ok}
+    results["targets"] = {"speed_met": speed_ok, "seeded_speed_met": seeded_speed_ok, "accuracy_met": accuracy_ok}
     if args.json:
         settings = {"frames": args.frames, "peer_frames": args.peer_frames, "repeat": args.repeat}
         save_json(args.json, {"provenance": provenance(settings=settings), **results})

@@ -111,7 +111,7 @@ class FollowConfig:
     min_reach_px: float = 4.0
     ambiguity: float = 1.0
     centre: str = "template"
-    segment_px: int = 40
+    segment_px: int = 64
     context: float = 1.3
     mask: bool = True
 
@@ -230,8 +230,10 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
     Returns
     -------
     ObjectExtent
-        ``compact = False`` (a ``patch_px`` square on the seed) when no blob stands out
-        (no peak over scale, or a peak below 6 grey levels of contrast).
+        ``compact = False`` (a patch of ``patch_px`` on the seed, widened and
+        heightened up to ``segment_px`` until its column and row means vary by 4 grey
+        levels or more) when no blob stands out (no peak over scale, or a peak below
+        6 grey levels of contrast).
 
     Raises
     ------
@@ -249,9 +251,20 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
     ox, oy = rect[0], rect[1]
     px, py = ix - ox, iy - oy
     core = patch[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2].reshape(-1, 3).mean(axis=0)
-    fallback = ObjectExtent(sx, sy, config.patch_px, config.patch_px, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
-
+    # A fixed patch must hold structure along both axes to be located along both:
+    # inside a large flat object it widens (and heightens) until it meets the edges.
     grey = patch.mean(axis=2)
+    half_w = half_h = config.patch_px
+    for _ in range(12):
+        box = grey[max(0, py - half_h) : py + half_h + 1, max(0, px - half_w) : px + half_w + 1]
+        grow_w = half_w < r and float(box.mean(axis=0).std()) < 4.0
+        grow_h = half_h < r and float(box.mean(axis=1).std()) < 4.0
+        if not (grow_w or grow_h):
+            break
+        half_w = min(r, int(math.ceil(half_w * 1.4))) if grow_w else half_w
+        half_h = min(r, int(math.ceil(half_h * 1.4))) if grow_h else half_h
+    fallback = ObjectExtent(sx, sy, half_w, half_h, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
+
     responses = []
     for sigma in 2.0 ** np.arange(0.0, math.log2(max(1.5, r / 3.0)) + 1e-9, 0.25):
         laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(grey, (0, 0), sigma), cv2.CV_32F, ksize=1)
@@ -537,14 +550,18 @@ class _Follower:
 
 
 def _ncc(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
-    """Normalised cross-correlation of two same-sized patches (over ``mask`` > 0)."""
-    keep = slice(None) if mask is None else mask.ravel() > 0
-    a = a.astype(np.float64).ravel()[keep]
-    b = b.astype(np.float64).ravel()[keep]
+    """Normalised cross-correlation of two same-sized patches (over ``mask`` > 0), the
+    measure of ``TM_CCOEFF_NORMED``. Element-wise sums: BLAS's threaded dot products
+    stall on a loaded machine."""
+    a = a.astype(np.float32, copy=False)
+    b = b.astype(np.float32, copy=False)
+    if mask is not None:
+        keep = mask > 0
+        a, b = a[keep], b[keep]
     a = a - a.mean()
     b = b - b.mean()
-    denominator = math.sqrt(float(a @ a) * float(b @ b))
-    return float(a @ b) / denominator if denominator > 0 else 0.0
+    denominator = math.sqrt(float(np.multiply(a, a).sum()) * float(np.multiply(b, b).sum()))
+    return float(np.multiply(a, b).sum()) / denominator if denominator > 0 else 0.0
 
 
 def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[tuple[float, float, float, int]]:
