@@ -212,9 +212,10 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
 
     The object is the blob that differs from its surroundings at the seed: over a
     scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
-    a third of ``config.segment_px``) of the grey image, the scale of the strongest
-    peak over scale of the response near the seed (in absolute value) is the object's
-    scale, its radius ``sigma * sqrt(2)``. The centre is then the centroid of the blob's weights, each
+    a third of ``config.segment_px``) of the grey image, the response near the seed
+    (in absolute value) peaks at one or more scales; the largest scale whose peak is
+    at least 0.8 of the strongest is the object's, its radius ``sigma * sqrt(2)``
+    (a highlight or a texture inside the object peaks at a smaller scale). The centre is then the centroid of the blob's weights, each
     pixel within 1.5 radii weighing by its position between the ring's mean colour
     (two radii out, 0) and the blob's (1).
 
@@ -273,20 +274,25 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
         k = np.unravel_index(int(np.argmax(np.abs(near))), near.shape)
         responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
     values = np.array([abs(v) for _, v, _, _ in responses])
-    # The strongest peak over scale: a texture on the object peaks too, but weaker
-    # than the object against its surroundings.
+    # The largest scale that peaks nearly as strongly as the strongest: a texture, a
+    # highlight or a lamp on the object peak too, at smaller scales, and may even be
+    # the strongest; the object against its surroundings is the largest such blob.
     peaks = [i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]]
-    if not peaks or values[max(peaks, key=lambda i: values[i])] < 6.0:
+    if not peaks or max(values[i] for i in peaks) < 6.0:
         return fallback
-    peak = max(peaks, key=lambda i: values[i])
-    sigma, _, bx, by = responses[peak]
-    radius = sigma * math.sqrt(2.0)
-    found = _blob_centre(patch, bx, by, radius)
+    strongest = max(values[i] for i in peaks)
+    found = None
+    # Largest first; the seed must lie well inside the blob (a click is on the object).
+    for peak in sorted((i for i in peaks if values[i] >= 0.8 * strongest), reverse=True):
+        sigma, _, bx, by = responses[peak]
+        radius = sigma * math.sqrt(2.0)
+        found = _blob_centre(patch, bx, by, radius)
+        if found is not None and math.hypot(found[0] - px, found[1] - py) <= max(2.0, 0.6 * radius):
+            break
+        found = None
     if found is None:
         return fallback
     cx, cy, colour, background, area = found
-    if math.hypot(cx - px, cy - py) > radius + 2:
-        return fallback
     if config.centre == "seed":
         cx, cy = sx - ox, sy - oy
     # The template holds the object and as much of its surroundings again: for a small
@@ -461,7 +467,8 @@ class _Follower:
             scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED, mask=self.mask)
         else:
             scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
-        scores = np.nan_to_num(scores, nan=0.0)
+        # A flat window makes the normalisation 0/0: such places are not the object.
+        scores[~(np.abs(scores) <= 1.0001)] = 0.0
         best_score = float(scores.max()) if scores.size else 0.0
         floor = min(self.config.min_score, best_score)
         found = []
