@@ -181,6 +181,18 @@ def test_a_jump_is_refused_not_reported():
     assert error[ok].max() < 1.0  # whatever it reports after the jump is on the object
 
 
+def test_an_edge_is_not_followed_along_itself(rng):
+    # A long horizontal band: a click on its edge gives a template that matches all
+    # along the edge, so the position along it is unknown and must not be reported.
+    frames = []
+    for _ in range(8):
+        image = np.full((H, W, 3), 90.0) + rng.normal(0, 2.0, (H, W, 3))
+        image[60:, :] += 80.0
+        frames.append(np.clip(image, 0, 255).astype(np.uint8))
+    table = _follow(frames, [(88.0, 60.0)])
+    assert not table.ok.iloc[1:].any(), table
+
+
 def test_track_targets_with_seeds_writes_scores(tmp_path):
     frames, truth = render([_steady], n_frames=20)
     path = tmp_path / "clip.mp4"

@@ -92,24 +92,44 @@ class FollowConfig:
     ambiguity : float
         Two candidate peaks further apart than half the object whose costs differ by
         less than this make a match ambiguous (``ok = 0``).
-    centre : {"blob", "template"}
+    min_roundness : float
+        Smallest ratio of the correlation peak's two curvatures (1 for a round peak):
+        below it the peak is a ridge, the position along it unknown (``ok = 0``).
+        Measured: 0.27-0.9 on the followed balls, carts and renders, 0.02-0.08 for a
+        patch of an edge sliding along a rail.
+    keep_score : float
+        The blended template must still correlate this well with the seed frame's
+        template, or it is not blended (a template that adapts freely walks onto the
+        background).
+    centre : {"blob", "template", "seed"}
         Reported position: the centroid of the object's region re-segmented in the
         matched window (``"blob"``, falls back to the template's position when the
-        region is not found), or the template's matched position plus the seed
-        frame's offset of the object's centre in it (``"template"``).
+        region is not found), the template's matched position, the template being
+        centred on the object's centre found around the seed (``"template"``), or
+        centred on the seed itself (``"seed"``). Measured against hand marks and
+        renders: see the module notes.
     segment_px : int
-        Half-size of the patch segmented around the seed.
+        Half-size of the patch searched around the seed for the object (and the
+        largest half-size of a fallback patch).
+    context : float
+        Template half-size in object radii (the object and a little of its
+        surroundings).
+    mask : bool
+        Correlate over the object's disc only (radius + 1.5 px), not the template's
+        corners, whose background changes as the object moves.
     """
 
     min_score: float = 0.5
     reacquire_score: float = 0.6
     update_score: float = 0.8
     update_rate: float = 0.1
+    keep_score: float = 0.8
     patch_px: int = 10
     search_px: float = 96.0
     max_search_px: float = 160.0
     min_reach_px: float = 4.0
     ambiguity: float = 1.0
+    min_roundness: float = 0.15
     centre: str = "template"
     segment_px: int = 64
     context: float = 1.3
@@ -127,6 +147,8 @@ class FollowConfig:
                 None if self.max_search_px >= self.search_px else f"max_search_px ({self.max_search_px}) must be >= search_px ({self.search_px})",
                 None if self.min_reach_px > 0 else f"min_reach_px must be positive, not {self.min_reach_px}",
                 None if self.ambiguity >= 0 else f"ambiguity must be >= 0, not {self.ambiguity}",
+                None if 0 <= self.min_roundness <= 1 else f"min_roundness must be in [0, 1], not {self.min_roundness}",
+                None if 0 <= self.keep_score <= 1 else f"keep_score must be in [0, 1], not {self.keep_score}",
                 None if self.centre in ("blob", "template", "seed") else f"centre must be 'blob', 'template' or 'seed', not {self.centre!r}",
                 None if 8 <= self.segment_px <= 400 else f"segment_px must be 8-400, not {self.segment_px}",
             ],
@@ -256,14 +278,25 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
     # inside a large flat object it widens (and heightens) until it meets the edges.
     grey = patch.mean(axis=2)
     half_w = half_h = config.patch_px
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
+    # The template must fit inside the frame around the seed (with a pixel to spare
+    # for sub-pixel sampling).
+    ph, pw = grey.shape
+    most_w = max(2, min(r, px - 1, pw - 2 - px))
+    most_h = max(2, min(r, py - 1, ph - 2 - py))
+    half_w, half_h = min(half_w, most_w), min(half_h, most_h)
     for _ in range(12):
-        box = grey[max(0, py - half_h) : py + half_h + 1, max(0, px - half_w) : px + half_w + 1]
-        grow_w = half_w < r and float(box.mean(axis=0).std()) < 4.0
-        grow_h = half_h < r and float(box.mean(axis=1).std()) < 4.0
+        box = (slice(max(0, py - half_h), py + half_h + 1), slice(max(0, px - half_w), px + half_w + 1))
+        grow_w = half_w < most_w and float(grey[box].mean(axis=0).std()) < 4.0
+        grow_h = half_h < most_h and float(grey[box].mean(axis=1).std()) < 4.0
+        # An edge alone (one gradient direction) can be located across it only.
+        if not (grow_w or grow_h) and _isotropy(gx[box], gy[box]) < 0.2:
+            grow_w, grow_h = half_w < most_w, half_h < most_h
         if not (grow_w or grow_h):
             break
-        half_w = min(r, int(math.ceil(half_w * 1.4))) if grow_w else half_w
-        half_h = min(r, int(math.ceil(half_h * 1.4))) if grow_h else half_h
+        half_w = min(most_w, int(math.ceil(half_w * 1.4))) if grow_w else half_w
+        half_h = min(most_h, int(math.ceil(half_h * 1.4))) if grow_h else half_h
     fallback = ObjectExtent(sx, sy, half_w, half_h, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
 
     responses = []
@@ -299,6 +332,14 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
     # object the context (a rail, a track) is much of what makes it unique.
     half = int(math.ceil(max(4.0, config.context * radius)))
     return ObjectExtent(cx + ox, cy + oy, half, half, area, True, colour, background)
+
+
+def _isotropy(gx: np.ndarray, gy: np.ndarray) -> float:
+    """Smaller over larger eigenvalue of the gradients' structure tensor (0 for a
+    straight edge, 1 for structure in every direction)."""
+    xx, yy, xy = float(np.multiply(gx, gx).sum()), float(np.multiply(gy, gy).sum()), float(np.multiply(gx, gy).sum())
+    mean, spread = 0.5 * (xx + yy), math.hypot(0.5 * (xx - yy), xy)
+    return (mean - spread) / (mean + spread) if mean > 0 else 0.0
 
 
 def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
@@ -366,11 +407,34 @@ def _parabola(a: float, b: float, c: float) -> float:
     return float(np.clip(0.5 * (a - c) / denominator, -0.5, 0.5))
 
 
+def _peak_roundness(scores: np.ndarray, ix: int, iy: int, step: int) -> float:
+    """How point-like a peak is: the ratio of the smaller to the larger curvature of
+    the scores around (ix, iy), second differences ``step`` apart (1 for a round peak,
+    near 0 along a ridge: a template that is an edge slides along that edge). 1 where
+    the window is too small to tell."""
+    h, w = scores.shape
+    k = int(min(step, ix, iy, w - 1 - ix, h - 1 - iy))
+    if k < 1:
+        return 1.0
+    centre = 2.0 * scores[iy, ix]
+    dxx = scores[iy, ix + k] + scores[iy, ix - k] - centre
+    dyy = scores[iy + k, ix] + scores[iy - k, ix] - centre
+    dxy = 0.25 * (scores[iy + k, ix + k] - scores[iy + k, ix - k] - scores[iy - k, ix + k] + scores[iy - k, ix - k])
+    # Eigenvalues of minus the Hessian (positive at a maximum).
+    mean = -0.5 * (dxx + dyy)
+    spread = math.hypot(0.5 * (dxx - dyy), dxy)
+    big, small = mean + spread, mean - spread
+    if big <= 0:
+        return 0.0
+    return float(max(0.0, small) / big)
+
+
 @dataclass
 class _Candidate:
     x: float  # template centre, frame coordinates
     y: float
     score: float
+    roundness: float = 1.0
 
 
 def _peaks(scores: np.ndarray, floor: float, radius: int, limit: int = 5) -> list[tuple[int, int, float]]:
@@ -472,9 +536,10 @@ class _Follower:
         best_score = float(scores.max()) if scores.size else 0.0
         floor = min(self.config.min_score, best_score)
         found = []
+        step = max(1, int(round(min(hw, hh) / 3)))
         for ix, iy, score in _peaks(scores, floor, radius=max(1, int(0.5 * min(hw, hh)))):
             dx, dy = _subpixel_peak(scores, ix, iy)
-            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score))
+            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score, _peak_roundness(scores, ix, iy, step)))
         return found, best_score
 
     def cost(self, candidate: _Candidate, frame: int) -> float:
@@ -533,7 +598,7 @@ class _Follower:
                 blended = (1 - self.config.update_rate) * self.template + self.config.update_rate * patch
                 # Never let the template leave the seed frame's object: blend only while the
                 # result still matches the first template well.
-                if _ncc(blended, self.first, self.mask) >= self.config.update_score:
+                if _ncc(blended, self.first, self.mask) >= self.config.keep_score:
                     self.template = blended
         return self.centre(image, new)
 
@@ -626,6 +691,8 @@ def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[
             # Another object this target likes as much, far away: the match is ambiguous.
             rivals = [cost[k, jj] for jj in range(len(objects)) if jj != j and np.isfinite(cost[k, jj])]
             ambiguous = any(r < mine + follower.config.ambiguity for r in rivals)
+            # A peak stretched along a ridge: the template is an edge that slides along it.
+            ambiguous = ambiguous or choice[(k, j)].roundness < follower.config.min_roundness
             ok = not (contested or ambiguous)
         if ok:
             c = choice[(k, j)]
