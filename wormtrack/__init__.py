@@ -9,6 +9,7 @@ video      probe_video, iter_frames (decoding in its own thread), write_video (H
 calibrate  Calibration (scale, ArUco marker, known length, line perspective), travel axis
 track      ColorModel, TrackConfig, track_targets: colour targets with sub-pixel edges
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
+follow     FollowConfig, follow_seeds: any object seeded by a point, by its appearance
 strides    segment_strides: strides from the casings' stick/slip; stride_table_from_schedule
 analyze    analyze_video: casings -> calibrated trajectories, strides, summary
 report     load_manifest, run_report: many experiments -> surface table (process pool or Dask)
@@ -43,6 +44,7 @@ _EXPORTS = {
     "calibrate": ("Calibration", "estimate_travel_axis", "fit_line_perspective"),
     "track": ("ColorModel", "TrackConfig", "track_targets"),
     "fiducials": ("TagTrackConfig", "track_tags", "detect_tags", "resolve_dictionary"),
+    "follow": ("FollowConfig", "follow_seeds", "read_tracker_marks"),
     "strides": ("STRIDE_COLUMNS", "segment_strides", "stride_table_from_schedule", "summarize_strides"),
     "analyze": ("AnalysisConfig", "Analysis", "analyze_video", "save_analysis"),
     "report": ("load_manifest", "run_report", "Report"),
