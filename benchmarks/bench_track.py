@@ -134,6 +134,15 @@ def rmse(estimates: np.ndarray, truth: np.ndarray) -> float:
     return float(np.sqrt(np.nanmean(d2)))
 
 
+def positions(tracks, n: int) -> np.ndarray:
+    """(frame, block, xy) positions of both targets from a tracks table (NaN where lost)."""
+    est = np.full((n, 2, 2), np.nan)
+    for k in (0, 1):
+        rows = tracks[tracks.target == k].sort_values("frame")
+        est[:, k, 0], est[:, k, 1] = rows.x_px, rows.y_px
+    return est
+
+
 def opencv_trackers() -> dict[str, object]:
     """Constructors of the OpenCV trackers this build has (no model files needed)."""
     found = {}
@@ -210,19 +219,11 @@ def main(argv=None) -> int:
         t_cv, t_av, t_it, t_wt = times["cv"], times["pyav"], times["iter"], times["wormtrack"]
         t_planes = times["planes"]
         tracks = outputs["wormtrack"]
-        est = np.full((n, 2, 2), np.nan)
-        for k in (0, 1):
-            rows = tracks[tracks.target == k].sort_values("frame")
-            est[:, k, 0], est[:, k, 1] = rows.x_px, rows.y_px
         # Identity: target 0 is the left block at the start (block 0 here).
-        wt_rmse = rmse(est, truth)
+        wt_rmse = rmse(positions(tracks, n), truth)
         seen = float(tracks.ok.mean())
         seeded_tracks = outputs["seeded"]
-        seeded_est = np.full((n, 2, 2), np.nan)
-        for k in (0, 1):
-            rows = seeded_tracks[seeded_tracks.target == k].sort_values("frame")
-            seeded_est[:, k, 0], seeded_est[:, k, 1] = rows.x_px, rows.y_px
-        seeded_rmse = rmse(seeded_est, truth)
+        seeded_rmse = rmse(positions(seeded_tracks, n), truth)
 
         decode_fps = n / t_cv
         results = {
