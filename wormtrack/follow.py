@@ -234,8 +234,8 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
 
     The object is the blob that differs from its surroundings at the seed: over a
     scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
-    a third of ``config.segment_px``) of the grey image, the response near the seed
-    (in absolute value) peaks at one or more scales; the largest scale whose peak is
+    a third of ``config.segment_px``; their magnitude over the colour channels), the
+    response near the seed peaks at one or more scales; the largest scale whose peak is
     at least 0.8 of the strongest is the object's, its radius ``sigma * sqrt(2)``
     (a highlight or a texture inside the object peaks at a smaller scale). The centre is then the centroid of the blob's weights, each
     pixel within 1.5 radii weighing by its position between the ring's mean colour
@@ -301,10 +301,13 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
 
     responses = []
     for sigma in 2.0 ** np.arange(0.0, math.log2(max(1.5, r / 3.0)) + 1e-9, 0.25):
-        laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(grey, (0, 0), sigma), cv2.CV_32F, ksize=1)
+        # Per colour channel: an object can differ from its surroundings in colour
+        # more than in brightness. The magnitude over channels, in grey levels.
+        laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(patch, (0, 0), sigma), cv2.CV_32F, ksize=1)
+        laplacian = np.sqrt((laplacian * laplacian).sum(axis=2) / 3.0)
         reach = max(1, int(round(0.7 * sigma)))
         near = laplacian[max(0, py - reach) : py + reach + 1, max(0, px - reach) : px + reach + 1]
-        k = np.unravel_index(int(np.argmax(np.abs(near))), near.shape)
+        k = np.unravel_index(int(np.argmax(near)), near.shape)
         responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
     values = np.array([abs(v) for _, v, _, _ in responses])
     # The largest scale that peaks nearly as strongly as the strongest: a texture, a
@@ -507,9 +510,10 @@ class _Follower:
             base = max(c.min_reach_px, 4.0 * self.rms_error + 1.0)
         gap = max(1, abs(frame - self.last_frame))
         if gap > 1:
-            # Coasting: the position's uncertainty grows with the time unseen.
+            # Coasting: the position's uncertainty grows with the time unseen, by up to
+            # the speed per frame (a bounce turns the velocity round).
             speed = float(np.hypot(*self.vel))
-            base += (gap - 1) * max(base, 0.25 * speed + 2.0)
+            base += (gap - 1) * max(base, speed + 2.0)
         return float(min(c.max_search_px, base))
 
     # -- matching ---------------------------------------------------------------
@@ -517,6 +521,12 @@ class _Follower:
         """Candidate positions of the object in ``frame`` (best first) and the best score."""
         p = self.predict(frame)
         reach = self.reach(frame)
+        if self.missing:
+            # Lost: search the whole way from where it was last seen to where it would
+            # be by now (it may have bounced or stopped), widened by the reach.
+            half_way = 0.5 * float(np.hypot(*(p - self.pos)))
+            p = 0.5 * (p + self.pos)
+            reach += half_way
         hw, hh = self.half
         margin = int(math.ceil(reach)) + 2
         rect = _clip_rect(
@@ -549,19 +559,29 @@ class _Follower:
         appearance = (1.0 - candidate.score) / 0.1
         if not self.velocity_known:
             return appearance  # anywhere within the first search radius alike
-        d = float(np.hypot(*(np.array([candidate.x, candidate.y]) - self.predict(frame))))
-        return appearance + 0.5 * (4.0 * d / self.reach(frame)) ** 2
+        return appearance + 0.5 * (4.0 * self._distance(candidate, frame) / self.reach(frame)) ** 2
 
     def within_gate(self, candidate: _Candidate, frame: int) -> bool:
-        d = float(np.hypot(*(np.array([candidate.x, candidate.y]) - self.predict(frame))))
-        return d <= self.reach(frame)
+        return self._distance(candidate, frame) <= self.reach(frame)
+
+    def _distance(self, candidate: _Candidate, frame: int) -> float:
+        """Distance from the prediction; while lost, from the nearest point between the
+        last sighting and the prediction."""
+        point = np.array([candidate.x, candidate.y])
+        p = self.predict(frame)
+        if not self.missing:
+            return float(np.hypot(*(point - p)))
+        span = p - self.pos
+        length2 = float(span @ span)
+        t = 0.0 if length2 == 0 else float(np.clip((point - self.pos) @ span / length2, 0.0, 1.0))
+        return float(np.hypot(*(point - (self.pos + t * span))))
 
     def static_lookalike(self, candidate: _Candidate, previous) -> bool:
         """Whether ``candidate`` is something that already looked like the object, at the
         same place, in the previous frame while the object was seen elsewhere: a static
-        look-alike (a dark spot on a rail), not the object that moved there."""
-        if self.missing:
-            return False
+        look-alike (a dark spot on a rail), not the object that moved there. While
+        the object is lost this holds as well: it was moving, or it is found where it
+        was last seen."""
         if math.hypot(candidate.x - self.pos[0], candidate.y - self.pos[1]) <= 0.5 * self.size:
             return False
         before = self._patch(previous, candidate.x, candidate.y)
