@@ -248,6 +248,36 @@ def test_real_clip_seeded_from_first_hand_mark(realdata, name):
         assert rmse <= goal, (track, rmse, goal)
 
 
+def test_bouncing_cart_follows_constant_acceleration_between_bounces(realdata):
+    # No hand marks, but physics: on the incline the cart's acceleration is constant
+    # between bounces (g sin(theta) -+ friction), the same on every run of one
+    # direction, larger going up (friction adds to gravity) than coming down.
+    video = realdata / "tracker-osp" / "bouncing_cart.mov"
+    tracks = track_targets(video, TrackConfig(seeds="432,245", end_s=4.7), progress=False)  # 4 runs
+    assert tracks.ok.mean() >= 0.9
+    x = tracks.x_px.to_numpy()
+    lost = np.flatnonzero(tracks.ok.to_numpy() == 0)
+    bounds = [-1, *lost, len(x)]
+    # Two frames off each end: the spring is pressed for a few frames around a bounce.
+    runs = [(a + 3, b - 3) for a, b in zip(bounds[:-1], bounds[1:]) if b - a > 14]
+    assert len(runs) >= 3
+    up, down = [], []
+    for a, b in runs:
+        # Up the incline to a stop, then down again: two parabolas, split at the stop.
+        apex = a + int(np.argmax(x[a : b + 1])) if x[a + 1] > x[a] else a + int(np.argmin(x[a : b + 1]))
+        for lo, hi in ((a, apex), (apex, b)):
+            if hi - lo < 8:
+                continue
+            frames = np.arange(lo, hi + 1)
+            coeffs = np.polyfit(frames, x[lo : hi + 1], 2)
+            residual = x[lo : hi + 1] - np.polyval(coeffs, frames)
+            assert np.sqrt(np.mean(residual**2)) < 0.5, (lo, hi)
+            (up if x[hi] > x[lo] else down).append(-2 * coeffs[0])
+    up, down = np.array(up), np.array(down)
+    assert up.std() < 0.03 * up.mean() and down.std() < 0.03 * down.mean()
+    assert 1.0 < up.mean() / down.mean() < 1.1
+
+
 def test_estimate_mark_noise_recovers_known_scatter(rng):
     frames = np.arange(60)
     marks = pd.DataFrame(
