@@ -4,30 +4,51 @@ Where :mod:`wormtrack.track` finds targets by their colour, this module follows 
 lies under a seed point (a ball, a cart, a marker of no particular colour), the way a
 Tracker (Open Source Physics) user clicks on an object and expects it followed:
 
-1. **Extent** (:func:`segment_around`): the region around the seed that differs from
-   its surroundings (colour distance to the seed's colour, Otsu's threshold, the
-   connected component under the seed). A compact region sets the template's size and
-   the object's centre; anything else (no contrast, a region that runs out of the
-   patch) falls back to a fixed square patch centred on the seed.
-2. **Prediction**: constant velocity, the velocity smoothed (an alpha-beta filter), and
-   a search radius of four times the running RMS of the prediction errors, so that it
-   widens for an accelerating object and narrows for a steady one.
+1. **Extent** (:func:`segment_around`): the blob under the seed, from a colour scale
+   space of Laplacians of Gaussian (the largest scale that peaks nearly as strongly as
+   the strongest, so that a highlight or a lamp inside a ball does not win), its centre
+   the centroid of its colour weights. Where no blob stands out, a patch on the seed
+   that grows until it holds structure in both directions (a patch of a straight edge
+   can be located across the edge only).
+2. **Prediction**: constant velocity (an alpha-beta filter), and a search radius of four
+   times the running RMS of the prediction errors, so that it widens for an
+   accelerating object and narrows for a steady one.
 3. **Appearance**: normalised cross-correlation (``cv2.matchTemplate``,
-   ``TM_CCOEFF_NORMED``, colour) of a template in the search window, the peak refined
-   to sub-pixel precision by a 2-D quadratic fitted to the 3x3 scores around it. The
-   template starts as the seed frame's patch, is blended with the new patch only after
-   confident matches, and the seed frame's template is kept too: the score is checked
-   against it, so a slowly drifting template cannot walk off the object unnoticed.
+   ``TM_CCOEFF_NORMED``, colour) of a template over the object's disc only (the
+   background in the template's corners changes as the object moves), the peak refined
+   by a 2-D quadratic fitted to the 3x3 scores around it. The template is blended with
+   the matched patch only after confident matches, and only while the blend still
+   matches the seed frame's template: a template that adapts freely walks onto the
+   background.
 4. **Confidence and loss**: the score is the correlation at the peak (0-1). A score
-   below ``min_score``, two peaks of nearly the same cost far apart (ambiguity) or a
-   peak further from the prediction than the motion allows (a jump) give ``ok = 0`` and
-   NaN, never a held position; the prediction coasts and the search widens each frame,
-   and the object is re-acquired once it matches ``reacquire_score`` again.
+   below ``min_score``, two candidates of nearly the same cost (ambiguity), a peak
+   stretched along a ridge (an edge sliding along itself), a candidate beyond the
+   search radius (a jump the motion does not allow) or one that already looked the
+   same at the same place in the previous frame while the object was elsewhere (a
+   static look-alike) give ``ok = 0`` and NaN, never a held position. A lost object is
+   searched for from its last sighting to its coasted prediction, the radius growing
+   by its speed each frame (a bounce turns the velocity round), and taken up again
+   once it matches ``reacquire_score``.
 5. **Several targets**: each target's candidate peaks are pooled, peaks closer than
    half an object apart are one object, and the targets are assigned to objects by
    cost (correlation and distance from the prediction,
    :func:`wormtrack.track.assign_min_cost`). An object two targets both claim with
    similar costs (a crossing) goes to neither: both coast until they separate.
+
+Measured choices (renders with known positions; Tracker's hand-marked clips):
+
+- sub-pixel peak: the 2-D quadratic gave 0.10 px RMSE on a clean textured render and
+  0.075 px with noise; an ECC translation refinement (``cv2.findTransformECC``, the
+  whole template) 0.53 and 0.50 px;
+- correlation over the object's disc against the whole template: ball clips 1.76 and
+  1.58 px against 2.01 and 1.69 px, and scores that stay above 0.72 on clutter renders
+  (against 0.52);
+- reported centre: the template's match, the template centred on the object's centre
+  found at the seed (default), against re-segmenting the blob in every frame (0.10
+  against 0.25 px on the render; on the hand marks 2.01/1.69/0.78 px against
+  1.74/1.78/1.00 px for the slow ball, fast ball and cart 2, unmasked) and against
+  keeping the seed itself as the reference point (off by the first mark's own error:
+  2.2 px on the slow ball).
 
 Frames before the seed frame are tracked backward from it, in reverse order, by a
 tracker started from the same seed.
