@@ -569,3 +569,21 @@ def test_progress_bar_only_when_asked(tmp_path, capsys):
     assert "bar.mp4" in capsys.readouterr().err  # tqdm's line names the video
     track_targets(path, TrackConfig())  # default: not a terminal here, so silent
     assert capsys.readouterr().err == ""
+
+
+def test_score_is_the_agreement_with_the_target_model(tmp_path):
+    # A yellow square whose side drops from 20 to 10 px at frame 5: a quarter of the
+    # area, so the score falls to about 0.25 - 0.3 there (the running area adapts after).
+    frames = []
+    for f in range(10):
+        image = np.full((90, 120, 3), GREY, np.float64)
+        side = 20 if f < 5 else 10
+        x0 = 30 + 2 * f
+        image[35 : 35 + side, x0 : x0 + side] = YELLOW
+        frames.append(image.astype(np.uint8))
+    path = tmp_path / "shrink.mp4"
+    write_video(path, iter(frames), fps=30)
+    tracks = track_targets(path, TrackConfig(n_targets=1, color="yellow"), progress=False)
+    assert tracks.ok.all() and tracks.score.between(0, 1).all()
+    assert tracks.score.iloc[0] == 1.0 and tracks.score.iloc[1:5].min() > 0.9
+    assert 0.2 < tracks.score.iloc[5] < 0.35
