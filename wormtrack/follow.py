@@ -851,7 +851,8 @@ def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: 
     DataFrame
         ``frame, t_s, target, x_px, y_px, area_px, score, ok``; ``area_px`` is the
         object's area found around the seed (NaN for a fixed patch), ``score`` the
-        match's correlation. ``attrs``: ``video``, ``color`` (None), ``n_frames``,
+        match's correlation (where ``ok = 0``, the best correlation found, which was
+        not enough or not unambiguous). ``attrs``: ``video``, ``color`` (None), ``n_frames``,
         ``full_searches`` (0) and ``extents`` (:class:`ObjectExtent` per seed).
     """
     from wormtrack.track import TRACK_COLUMNS, _LAZY_MIN_PIXELS, _expected_frames, _show_progress
