@@ -174,6 +174,15 @@ def test_frames_before_the_seed_frame_are_tracked_backward():
     assert float(np.sqrt(np.mean(error**2))) < 0.4
 
 
+def test_a_seed_frame_too_far_in_is_refused(monkeypatch):
+    import wormtrack.follow
+
+    frames, truth = render([_steady], n_frames=6)
+    monkeypatch.setattr(wormtrack.follow, "_MAX_HELD_BYTES", 2 * frames[0].size)
+    with pytest.raises(InputError, match="too far"):
+        _follow(frames, [tuple(truth[5, 0])], seed_frame=5)
+
+
 def test_a_jump_is_refused_not_reported():
     # The disc teleports 40 px between frames 15 and 16, then moves on steadily.
     def track(f):

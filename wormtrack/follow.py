@@ -762,6 +762,11 @@ class FollowResult:
     extents: tuple[ObjectExtent, ...]
 
 
+#: Frames before the seed frame are held (as decoded) until it comes; beyond this many
+#: bytes of BGR-equivalent pixels the backward part is refused rather than swapping.
+_MAX_HELD_BYTES = 2 << 30
+
+
 def follow_seeds(
     frames: Iterable[tuple[int, object]],
     seeds: Sequence[tuple[float, float]],
@@ -790,8 +795,9 @@ def follow_seeds(
     Raises
     ------
     InputError
-        No seeds, a seed outside the frame or at its very edge, or a seed frame that
-        never arrives.
+        No seeds, a seed outside the frame or at its very edge, a seed frame that
+        never arrives, or one so far in that the frames before it (tracked backward)
+        would take more than 2 GiB to hold.
     """
     if not seeds:
         raise InputError("follow_seeds needs at least one seed")
@@ -799,11 +805,18 @@ def follow_seeds(
     rows: list[tuple[int, int, float, float, float, int]] = []
     followers: list[_Follower] | None = None
     previous = None
+    held = 0
     extents: tuple[ObjectExtent, ...] = ()
     for index, image in frames:
         if followers is None:
             if seed_frame is not None and index < seed_frame:
                 before.append((index, image))
+                held += int(np.prod(image.shape))
+                if held > _MAX_HELD_BYTES:
+                    raise InputError(
+                        f"seed frame {seed_frame} is too far from the start to track backward in memory "
+                        f"({len(before)} frames held): start closer to it (--start)"
+                    )
                 continue
             if seed_frame is not None and index != seed_frame:
                 raise InputError(f"seed frame {seed_frame} is not among the frames tracked (next is {index})")
