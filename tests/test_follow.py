@@ -227,7 +227,7 @@ def test_track_targets_with_seeds_writes_scores(tmp_path):
     path = tmp_path / "clip.mp4"
     write_video(path, iter(frames), fps=30)
     tracks = track_targets(path, TrackConfig(seeds=[tuple(truth[0, 0])]), progress=False)
-    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "area_px", "score", "ok"]
+    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "area_px", "ok", "score"]
     assert tracks.ok.all()
     error = np.hypot(tracks.x_px - truth[:, 0, 0], tracks.y_px - truth[:, 0, 1])
     assert float(np.sqrt(np.mean(error**2))) < 0.5  # H.264 at its default quality
@@ -325,6 +325,8 @@ def test_cli_seed_errors_are_one_line(tmp_path, capsys):
         (["--seed", "10,10", "--targets", "3"], "n_targets"),
         (["--seed", "60,50", "--seed-frame", "9"], "seed frame 9"),
         (["--seed", "x"], "bad seeds"),
+        (["--seed", "60,50", "--color", "green"], "--color is for coloured targets"),
+        (["--seed", "60,50", "--targets", "tag:36h11"], "not tags"),
     ):
         code = main(["track", str(path), "--out", str(tmp_path / "out"), *argv])
         err = capsys.readouterr().err

@@ -262,7 +262,7 @@ def test_identity_kept_through_a_crossing(tmp_path):
     truth = np.stack([a, b], axis=1)  # (frame, target, xy); they overlap around frame 38
     path = _clip(tmp_path, "cross.mp4", truth)
     tracks = track_targets(path, TrackConfig(n_targets=2, color="yellow"), progress=False)
-    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "area_px", "score", "ok"]
+    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "area_px", "ok", "score"]
     assert len(tracks) == 2 * n
     overlap = np.hypot(*(a - b).T) < 2 * 7 + 2
     for target in (0, 1):  # numbered left to right at the start: 0 = a, 1 = b
@@ -463,7 +463,7 @@ def test_cli_two_carts(realdata, tmp_path, capsys):
     code = main(["track", str(video), "--targets", "2", "--px-per-m", "613.5", "--pixel-aspect", str(642 / 656), "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     tracks = pd.read_csv(out / "tracks.csv")
-    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "score", "ok"]
+    assert list(tracks.columns) == ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok", "score"]
     cal = Calibration.from_scale(613.5, pixel_aspect=642 / 656)
     x_m, y_m = cal.to_metres(tracks.x_px, tracks.y_px)
     np.testing.assert_allclose(tracks.x_m, x_m, rtol=1e-6)

@@ -862,7 +862,7 @@ def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: 
     Returns
     -------
     DataFrame
-        ``frame, t_s, target, x_px, y_px, area_px, score, ok``; ``area_px`` is the
+        ``frame, t_s, target, x_px, y_px, area_px, ok, score``; ``area_px`` is the
         object's area found around the seed (NaN for a fixed patch), ``score`` the
         match's correlation (where ``ok = 0``, the best correlation found, which was
         not enough or not unambiguous). ``attrs``: ``video``, ``color`` (None), ``n_frames``,

@@ -67,7 +67,7 @@ __all__ = [
     "assign_min_cost",
 ]
 
-TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "score", "ok")
+TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "ok", "score")
 
 #: HSV ranges (OpenCV scale: H 0-179, S and V 0-255) of the named colours. Broad on
 #: purpose: the soft mask, not these thresholds, decides where a target's edge is.
@@ -1168,8 +1168,8 @@ def track_targets(
     Returns
     -------
     DataFrame
-        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px,
-        score, ok`` (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``score`` (0-1)
+        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px, ok,
+        score`` (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``score`` (0-1)
         is the detection's agreement with its target's model: the ratio of its area to
         the target's running area (smaller over larger) times its colour's closeness
         to the target's first sighting (1 - BGR distance / 80, at least 0); 0 where
@@ -1247,11 +1247,11 @@ def track_targets(
             n_frames += 1
             for target, blob in enumerate(found):
                 if blob is None:
-                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0.0, 0)
+                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0, 0.0)
                     if axis is not None:
                         row += (np.nan, np.nan)
                 else:
-                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, tracker.scores[target], 1)
+                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, 1, tracker.scores[target])
                     if axis is not None:
                         extent = blob_extent(blob, axis)
                         row += (extent.lo_px, extent.hi_px) if extent is not None else (np.nan, np.nan)
