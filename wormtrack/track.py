@@ -44,6 +44,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
 from wormtrack.video import Frame, LazyImage, VideoInfo, iter_frames, probe_video
 
 if TYPE_CHECKING:
@@ -63,9 +64,10 @@ __all__ = [
     "blob_extent",
     "measure_extent_along_axis",
     "track_targets",
+    "assign_min_cost",
 ]
 
-TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "ok")
+TRACK_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "ok", "score")
 
 #: HSV ranges (OpenCV scale: H 0-179, S and V 0-255) of the named colours. Broad on
 #: purpose: the soft mask, not these thresholds, decides where a target's edge is.
@@ -334,6 +336,8 @@ class Blob:
         The soft mask (float32, 0-1) over a window around the blob ...
     origin : (int, int)
         ... whose top-left pixel is at these image coordinates.
+    colour_bgr : ndarray, optional
+        Median BGR colour of the hard-mask component.
     """
 
     x_px: float
@@ -343,6 +347,7 @@ class Blob:
     hard_area_px: int
     weights: np.ndarray = field(repr=False)
     origin: tuple[int, int]
+    colour_bgr: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -625,7 +630,8 @@ def detect_blobs(
         rows = weights.sum(axis=1, dtype=np.float64)
         cx = float(columns @ np.arange(columns.size)) / total + sx0 + x0
         cy = float(rows @ np.arange(rows.size)) / total + sy0 + y0
-        blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0)))
+        colour = _median_colour(patch[sy0:sy1, sx0:sx1], core)
+        blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0), colour))
     blobs.sort(key=lambda b: b.area_px, reverse=True)
     return blobs
 
@@ -778,8 +784,9 @@ class TrackConfig:
 
     Parameters
     ----------
-    n_targets : int
-        Number of targets of the colour to follow.
+    n_targets : int, optional
+        Number of targets of the colour to follow (default 1; with ``seeds``, the
+        number of seeds, and any other value is an error).
     color : ColorModel or str
         A :class:`ColorModel` or a spec for :meth:`ColorModel.parse` (``"yellow"``,
         ``"auto"``, ``"auto:yellow"``, ``"H1,S1,V1:H2,S2,V2"``).
@@ -809,9 +816,18 @@ class TrackConfig:
         Targets first seen together are numbered 0, 1, ... by increasing x (or y).
     learn_frames : int
         Frames from the start used to learn an ``auto`` colour.
+    seeds : sequence of (x, y) or str, optional
+        One point on each object to follow (pixels, OpenCV pixel centres), or
+        ``"X,Y;X,Y"``. Seeded targets are followed by their appearance
+        (:mod:`wormtrack.follow`), whatever their colour: ``color`` is then not used.
+    seed_frame : int
+        Video frame index the seeds were taken in (default 0); it must lie in the
+        tracked span. Earlier frames are tracked backward from it.
+    follow : FollowConfig
+        Settings of the seeded tracker.
     """
 
-    n_targets: int = 1
+    n_targets: int | None = None
     color: ColorModel | str = "yellow"
     roi: tuple[int, int, int, int] | str | None = None
     start_s: float | None = None
@@ -825,8 +841,20 @@ class TrackConfig:
     extent_axis: tuple[float, float] | None = None
     order: Literal["x", "y"] = "x"
     learn_frames: int = 5
+    seeds: tuple[tuple[float, float], ...] | str | None = None
+    seed_frame: int = 0
+    follow: FollowConfig = FollowConfig()
 
     def __post_init__(self) -> None:
+        seeds = parse_seeds(self.seeds)
+        object.__setattr__(self, "seeds", seeds)
+        seed_problem = None
+        if seeds is not None:
+            if self.n_targets is not None and self.n_targets != len(seeds):
+                seed_problem = f"{len(seeds)} seed(s) given but n_targets = {self.n_targets}: with seeds, the targets are the seeds"
+            object.__setattr__(self, "n_targets", len(seeds))
+        elif self.n_targets is None:
+            object.__setattr__(self, "n_targets", 1)
         color = ColorModel.parse(self.color)
         object.__setattr__(self, "color", color)
         object.__setattr__(self, "roi", parse_roi(self.roi))
@@ -842,6 +870,10 @@ class TrackConfig:
             None if 1 <= self.margin_px <= 20 else f"margin_px must be 1-20, not {self.margin_px}",
             None if self.order in ("x", "y") else f"order must be 'x' or 'y', not {self.order!r}",
             None if self.learn_frames >= 1 else f"learn_frames must be >= 1, not {self.learn_frames}",
+            seed_problem,
+            None if isinstance(self.seed_frame, (int, np.integer)) and self.seed_frame >= 0 else f"seed_frame must be an integer >= 0, not {self.seed_frame!r}",
+            None if isinstance(self.follow, FollowConfig) else f"follow must be a FollowConfig, not {type(self.follow).__name__}",
+            None if seeds is None or self.roi is None else "seeds and roi cannot be combined: a seeded target is searched for around itself",
         ]
         if self.extent_axis is not None:
             try:
@@ -871,6 +903,17 @@ class _Target:
     area: float = float("nan")
     size: np.ndarray = field(default_factory=lambda: np.zeros(2))
     moving_known: bool = False  # velocity measured (two sightings in a row, or across a gap)
+    colour: np.ndarray | None = None  # median BGR of the first sighting
+
+    def score(self, blob: Blob) -> float:
+        """How well ``blob`` agrees with this target's model, 0-1: the ratio of its area
+        to the target's running area (smaller over larger) times its colour's closeness
+        to the first sighting's (1 - distance / 80 grey levels in BGR, at least 0)."""
+        area = 1.0 if not np.isfinite(self.area) else min(blob.area_px, self.area) / max(blob.area_px, self.area, 1e-9)
+        colour = 1.0
+        if self.colour is not None and blob.colour_bgr is not None:
+            colour = max(0.0, 1.0 - float(np.linalg.norm(blob.colour_bgr - self.colour)) / 80.0)
+        return float(area * colour)
 
     @property
     def acquired(self) -> bool:
@@ -903,6 +946,7 @@ class _Tracker:
         x, y, w, h = config.roi if config.roi is not None else (0, 0, info.width, info.height)
         self.bounds = (x, y, x + w, y + h)
         self.n_full = 0
+        self.scores: list[float] = []
 
     # -- detection ------------------------------------------------------------
     def _detect(self, image, roi) -> list[Blob]:
@@ -986,7 +1030,7 @@ class _Tracker:
             for i, t in enumerate(active):
                 area_ok = np.array([0.2 * t.area <= b.area_px <= 5 * t.area for b in blobs])
                 cost[i, (cost[i] > self._gate(t)) | ~area_ok] = np.inf
-            rows, cols = _assign(cost)
+            rows, cols = assign_min_cost(cost)
             for i, j in zip(rows, cols):
                 found[active[i].id] = blobs[j]
             free = [j for j in free if j not in set(cols)]
@@ -1002,7 +1046,7 @@ class _Tracker:
                 for i, t in enumerate(lost):
                     area_ok = np.array([0.2 * t.area <= blobs[j].area_px <= 5 * t.area for j in free])
                     cost[i, ~area_ok] = np.inf
-                rows, cols = _assign(cost)
+                rows, cols = assign_min_cost(cost)
                 for i, j in zip(rows, cols):
                     found[lost[i].id] = blobs[free[j]]
                 taken = {free[j] for j in cols}
@@ -1017,12 +1061,17 @@ class _Tracker:
                     found[t.id] = blobs[j]
 
         out: list[Blob | None] = []
+        self.scores = []
         for t in self.targets:
             blob = found.get(t.id)
             if blob is None:
                 if t.acquired:
                     t.missing += 1
+                self.scores.append(0.0)
             else:
+                self.scores.append(t.score(blob))
+                if t.colour is None:
+                    t.colour = blob.colour_bgr
                 t.update(blob, frame)
             out.append(blob)
         return out
@@ -1046,8 +1095,19 @@ class _Tracker:
                     break
 
 
-def _assign(cost: np.ndarray) -> tuple[list[int], list[int]]:
-    """Minimum-cost assignment that never uses an infinite (forbidden) pair."""
+def assign_min_cost(cost: np.ndarray) -> tuple[list[int], list[int]]:
+    """Minimum-cost assignment of rows to columns that never uses an infinite pair.
+
+    Parameters
+    ----------
+    cost : ndarray
+        ``(rows, columns)`` costs; ``inf`` forbids a pair.
+
+    Returns
+    -------
+    rows, cols : list of int
+        The assigned pairs (rows left out when only forbidden pairs were left).
+    """
     if cost.size == 0:
         return [], []
     finite = np.isfinite(cost)
@@ -1090,7 +1150,8 @@ def track_targets(
     *,
     progress: bool | None = None,
 ) -> pd.DataFrame:
-    """Track ``config.n_targets`` targets of one colour through a video.
+    """Track ``config.n_targets`` targets of one colour through a video, or the objects
+    under ``config.seeds`` by their appearance (:func:`wormtrack.follow.track_seeded`).
 
     Parameters
     ----------
@@ -1107,8 +1168,12 @@ def track_targets(
     Returns
     -------
     DataFrame
-        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px, ok``
-        (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``x_px``, ``y_px`` is the
+        One row per frame and target: ``frame, t_s, target, x_px, y_px, area_px, ok,
+        score`` (plus ``lo_px, hi_px`` with ``config.extent_axis``). ``score`` (0-1)
+        is the detection's agreement with its target's model: the ratio of its area to
+        the target's running area (smaller over larger) times its colour's closeness
+        to the target's first sighting (1 - BGR distance / 80, at least 0); 0 where
+        not seen. With seeds it is the template's correlation (:mod:`wormtrack.follow`). ``x_px``, ``y_px`` is the
         soft-mask centroid (sub-pixel); NaN and ``ok = 0`` when the target was not seen
         (never an interpolated value). ``attrs`` holds ``video`` (VideoInfo),
         ``color`` (the ColorModel used, learnt if ``auto``), ``n_frames`` (frames
@@ -1138,6 +1203,8 @@ def track_targets(
         return track_tags(path, config, progress=progress)
     info = probe_video(path)
     config.check_video(info)
+    if config.seeds is not None:
+        return track_seeded(path, config, info, progress=progress)
     # Large frames stay in their planes and only the windows searched are converted to
     # BGR (LazyImage): at 720p that is what keeps tracking at the decoding rate. Small
     # frames are converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have
@@ -1180,11 +1247,11 @@ def track_targets(
             n_frames += 1
             for target, blob in enumerate(found):
                 if blob is None:
-                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0)
+                    row = (frame.index, frame.t_s, target, np.nan, np.nan, np.nan, 0, 0.0)
                     if axis is not None:
                         row += (np.nan, np.nan)
                 else:
-                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, 1)
+                    row = (frame.index, frame.t_s, target, blob.x_px, blob.y_px, blob.area_px, 1, tracker.scores[target])
                     if axis is not None:
                         extent = blob_extent(blob, axis)
                         row += (extent.lo_px, extent.hi_px) if extent is not None else (np.nan, np.nan)

@@ -1,0 +1,980 @@
+"""Seeded local tracking: follow any object clicked on in one frame, through clutter.
+
+Where :mod:`wormtrack.track` finds targets by their colour, this module follows whatever
+lies under a seed point (a ball, a cart, a marker of no particular colour), the way a
+Tracker (Open Source Physics) user clicks on an object and expects it followed:
+
+1. **Extent** (:func:`segment_around`): the blob under the seed, from a colour scale
+   space of Laplacians of Gaussian (the largest scale that peaks nearly as strongly as
+   the strongest, so that a highlight or a lamp inside a ball does not win), its centre
+   the centroid of its colour weights. Where no blob stands out, a patch on the seed
+   that grows until it holds structure in both directions (a patch of a straight edge
+   can be located across the edge only).
+2. **Prediction**: constant velocity (an alpha-beta filter), and a search radius of four
+   times the running RMS of the prediction errors, so that it widens for an
+   accelerating object and narrows for a steady one.
+3. **Appearance**: normalised cross-correlation (``cv2.matchTemplate``,
+   ``TM_CCOEFF_NORMED``, colour) of a template over the object's disc only (the
+   background in the template's corners changes as the object moves), the peak refined
+   by a 2-D quadratic fitted to the 3x3 scores around it. The template is blended with
+   the matched patch only after confident matches, and only while the blend still
+   matches the seed frame's template: a template that adapts freely walks onto the
+   background.
+4. **Confidence and loss**: the score is the correlation at the peak (0-1). A score
+   below ``min_score``, two candidates of nearly the same cost (ambiguity), a peak
+   stretched along a ridge (an edge sliding along itself), a candidate beyond the
+   search radius (a jump the motion does not allow) or one that already looked the
+   same at the same place in the previous frame while the object was elsewhere (a
+   static look-alike) give ``ok = 0`` and NaN, never a held position. A lost object is
+   searched for from its last sighting to its coasted prediction, the radius growing
+   by its speed each frame (a bounce turns the velocity round), and taken up again
+   once it matches ``reacquire_score``.
+5. **Several targets**: each target's candidate peaks are pooled, peaks closer than
+   half an object apart are one object, and the targets are assigned to objects by
+   cost (correlation and distance from the prediction,
+   :func:`wormtrack.track.assign_min_cost`). An object two targets both claim with
+   similar costs (a crossing) goes to neither: both coast until they separate.
+
+Measured choices (renders with known positions; Tracker's hand-marked clips):
+
+- sub-pixel peak: the 2-D quadratic gave 0.10 px RMSE on a clean textured render and
+  0.075 px with noise; an ECC translation refinement (``cv2.findTransformECC``, the
+  whole template) 0.53 and 0.50 px;
+- correlation over the object's disc against the whole template: ball clips 1.76 and
+  1.58 px against 2.01 and 1.69 px, and scores that stay above 0.72 on clutter renders
+  (against 0.52);
+- reported centre: the template's match, the template centred on the object's centre
+  found at the seed (default), against re-segmenting the blob in every frame (0.10
+  against 0.25 px on the render; on the hand marks 2.01/1.69/0.78 px against
+  1.74/1.78/1.00 px for the slow ball, fast ball and cart 2, unmasked) and against
+  keeping the seed itself as the reference point (off by the first mark's own error:
+  2.2 px on the slow ball).
+
+Frames before the seed frame are tracked backward from it, in reverse order, by a
+tracker started from the same seed.
+
+Coordinates: pixel centres at integer positions (OpenCV's convention), x right, y down.
+Tracker's marks put pixel centres at ``i + 0.5``: see :func:`read_tracker_marks`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import InputError, check_all
+from wormtrack.video import VideoInfo, iter_frames
+
+__all__ = [
+    "FollowConfig",
+    "ObjectExtent",
+    "FollowResult",
+    "segment_around",
+    "follow_seeds",
+    "parse_seeds",
+    "read_tracker_marks",
+    "track_seeded",
+    "estimate_mark_noise",
+]
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    """Settings of the seeded tracker (:func:`follow_seeds`).
+
+    Parameters
+    ----------
+    min_score : float
+        Correlation (0-1) below which a match is not the object: ``ok = 0``.
+    reacquire_score : float
+        Correlation needed to take an object up again after a loss (higher than
+        ``min_score``: a wider search meets more look-alikes).
+    update_score : float
+        Correlation above which the template is blended with the matched patch.
+    update_rate : float
+        Weight of the new patch in that blend (0 keeps the seed frame's template).
+    patch_px : int
+        Half-size (pixels) of the fallback template when no compact object is found
+        around the seed.
+    search_px : float
+        Search radius (pixels) around the seed in the first frame after it, before any
+        motion has been measured; also the smallest radius after a loss.
+    max_search_px : float
+        Largest search radius, reached while an object stays lost.
+    min_reach_px : float
+        Smallest search radius while the object is followed.
+    ambiguity : float
+        Two candidate peaks further apart than half the object whose costs differ by
+        less than this make a match ambiguous (``ok = 0``).
+    min_roundness : float
+        Smallest ratio of the correlation peak's two curvatures (1 for a round peak):
+        below it the peak is a ridge, the position along it unknown (``ok = 0``).
+        Measured: 0.27-0.9 on the followed balls, carts and renders, 0.02-0.08 for a
+        patch of an edge sliding along a rail.
+    keep_score : float
+        The blended template must still correlate this well with the seed frame's
+        template, or it is not blended (a template that adapts freely walks onto the
+        background).
+    centre : {"blob", "template", "seed"}
+        Reported position: the centroid of the object's region re-segmented in the
+        matched window (``"blob"``, falls back to the template's position when the
+        region is not found), the template's matched position, the template being
+        centred on the object's centre found around the seed (``"template"``), or
+        centred on the seed itself (``"seed"``). Measured against hand marks and
+        renders: see the module notes.
+    segment_px : int
+        Half-size of the patch searched around the seed for the object (and the
+        largest half-size of a fallback patch).
+    context : float
+        Template half-size in object radii (the object and a little of its
+        surroundings).
+    mask : bool
+        Correlate over the object's disc only (radius + 1.5 px), not the template's
+        corners, whose background changes as the object moves.
+    """
+
+    min_score: float = 0.5
+    reacquire_score: float = 0.6
+    update_score: float = 0.8
+    update_rate: float = 0.1
+    keep_score: float = 0.8
+    patch_px: int = 10
+    search_px: float = 96.0
+    max_search_px: float = 160.0
+    min_reach_px: float = 4.0
+    ambiguity: float = 1.0
+    min_roundness: float = 0.15
+    centre: str = "template"
+    segment_px: int = 64
+    context: float = 1.3
+    mask: bool = True
+
+    def __post_init__(self) -> None:
+        check_all(
+            [
+                None if 0 <= self.min_score < 1 else f"min_score must be in [0, 1), not {self.min_score}",
+                None if self.min_score <= self.reacquire_score <= 1 else f"reacquire_score must be in [min_score, 1], not {self.reacquire_score}",
+                None if 0 <= self.update_score <= 1 else f"update_score must be in [0, 1], not {self.update_score}",
+                None if 0 <= self.update_rate < 1 else f"update_rate must be in [0, 1), not {self.update_rate}",
+                None if 2 <= self.patch_px <= 200 else f"patch_px must be 2-200, not {self.patch_px}",
+                None if self.search_px > 0 else f"search_px must be positive, not {self.search_px}",
+                None if self.max_search_px >= self.search_px else f"max_search_px ({self.max_search_px}) must be >= search_px ({self.search_px})",
+                None if self.min_reach_px > 0 else f"min_reach_px must be positive, not {self.min_reach_px}",
+                None if self.ambiguity >= 0 else f"ambiguity must be >= 0, not {self.ambiguity}",
+                None if 0 <= self.min_roundness <= 1 else f"min_roundness must be in [0, 1], not {self.min_roundness}",
+                None if 0 <= self.keep_score <= 1 else f"keep_score must be in [0, 1], not {self.keep_score}",
+                None if self.centre in ("blob", "template", "seed") else f"centre must be 'blob', 'template' or 'seed', not {self.centre!r}",
+                None if 8 <= self.segment_px <= 400 else f"segment_px must be 8-400, not {self.segment_px}",
+            ],
+            context="follow settings",
+        )
+
+
+def parse_seeds(text: str | Sequence[Sequence[float]] | None) -> tuple[tuple[float, float], ...] | None:
+    """Read ``"X,Y;X,Y"`` (pixels, OpenCV pixel centres) or a sequence of pairs.
+
+    Raises
+    ------
+    InputError
+        Not pairs of finite numbers.
+    """
+    if text is None:
+        return None
+    if isinstance(text, str):
+        parts = [p for p in text.replace(" ", "").split(";") if p]
+        pairs = [p.split(",") for p in parts]
+    else:
+        pairs = [list(p) for p in text]
+    try:
+        seeds = tuple((float(p[0]), float(p[1])) for p in pairs if len(p) == 2)
+        if len(seeds) != len(pairs) or not seeds:
+            raise ValueError
+    except (TypeError, ValueError, IndexError):
+        raise InputError(f"bad seeds {text!r}: use X,Y or X,Y;X,Y (pixels)") from None
+    if not all(math.isfinite(v) for s in seeds for v in s):
+        raise InputError(f"bad seeds {text!r}: coordinates must be finite")
+    return seeds
+
+
+# ---------------------------------------------------------------------------------
+# The object's extent around a seed
+
+
+@dataclass(frozen=True)
+class ObjectExtent:
+    """What was found around a seed.
+
+    Attributes
+    ----------
+    x_px, y_px : float
+        The object's centre (the region's centroid, or the seed for a fixed patch).
+    half_w, half_h : int
+        Half-sizes of the template around ``(x_px, y_px)``.
+    area_px : float
+        The region's area (NaN for a fixed patch).
+    compact : bool
+        Whether a compact region was found (else a fixed patch).
+    colour : ndarray
+        Mean BGR colour of the region (of the 3x3 pixels under the seed for a patch).
+    background : ndarray
+        Mean BGR colour of the ring around the region.
+    """
+
+    x_px: float
+    y_px: float
+    half_w: int
+    half_h: int
+    area_px: float
+    compact: bool
+    colour: np.ndarray = field(repr=False)
+    background: np.ndarray = field(repr=False)
+
+
+def _clip_rect(x0: int, y0: int, x1: int, y1: int, shape) -> tuple[int, int, int, int]:
+    h, w = shape[:2]
+    return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+
+
+def _window(image, rect: tuple[int, int, int, int]) -> np.ndarray:
+    """BGR pixels of ``rect = (x0, y0, x1, y1)`` (already inside the frame)."""
+    x0, y0, x1, y1 = rect
+    if hasattr(image, "bgr"):  # LazyImage: convert only this window
+        return image.bgr((x0, y0, x1 - x0, y1 - y0))
+    return image[y0:y1, x0:x1]
+
+
+def segment_around(image, seed: tuple[float, float], config: FollowConfig = FollowConfig()) -> ObjectExtent:
+    """Find the object under ``seed`` in ``image``: its centre and a template size.
+
+    The object is the blob that differs from its surroundings at the seed: over a
+    scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
+    a third of ``config.segment_px``; their magnitude over the colour channels), the
+    response near the seed peaks at one or more scales; the largest scale whose peak is
+    at least 0.8 of the strongest is the object's, its radius ``sigma * sqrt(2)``
+    (a highlight or a texture inside the object peaks at a smaller scale). The centre is then the centroid of the blob's weights, each
+    pixel within 1.5 radii weighing by its position between the ring's mean colour
+    (two radii out, 0) and the blob's (1).
+
+    Parameters
+    ----------
+    image : ndarray or LazyImage
+        BGR frame.
+    seed : (x, y)
+        Pixel coordinates on the object (OpenCV pixel centres).
+    config : FollowConfig
+        ``segment_px`` and ``patch_px`` are used.
+
+    Returns
+    -------
+    ObjectExtent
+        ``compact = False`` (a patch of ``patch_px`` on the seed, widened and
+        heightened up to ``segment_px`` until its column and row means vary by 4 grey
+        levels or more) when no blob stands out (no peak over scale, or a peak below
+        6 grey levels of contrast).
+
+    Raises
+    ------
+    InputError
+        The seed lies outside the frame.
+    """
+    height, width = image.shape[:2]
+    sx, sy = float(seed[0]), float(seed[1])
+    if not (-0.5 <= sx < width - 0.5 and -0.5 <= sy < height - 0.5):
+        raise InputError(f"seed {sx:g},{sy:g} lies outside the {width}x{height} frame")
+    r = config.segment_px
+    ix, iy = int(round(sx)), int(round(sy))
+    rect = _clip_rect(ix - r, iy - r, ix + r + 1, iy + r + 1, image.shape)
+    patch = np.ascontiguousarray(_window(image, rect)).astype(np.float32)
+    ox, oy = rect[0], rect[1]
+    px, py = ix - ox, iy - oy
+    core = patch[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2].reshape(-1, 3).mean(axis=0)
+    # A fixed patch must hold structure along both axes to be located along both:
+    # inside a large flat object it widens (and heightens) until it meets the edges.
+    grey = patch.mean(axis=2)
+    half_w = half_h = config.patch_px
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
+    # The template must fit inside the frame around the seed (with a pixel to spare
+    # for sub-pixel sampling).
+    ph, pw = grey.shape
+    most_w = max(2, min(r, px - 1, pw - 2 - px))
+    most_h = max(2, min(r, py - 1, ph - 2 - py))
+    half_w, half_h = min(half_w, most_w), min(half_h, most_h)
+    for _ in range(12):
+        box = (slice(max(0, py - half_h), py + half_h + 1), slice(max(0, px - half_w), px + half_w + 1))
+        grow_w = half_w < most_w and float(grey[box].mean(axis=0).std()) < 4.0
+        grow_h = half_h < most_h and float(grey[box].mean(axis=1).std()) < 4.0
+        # An edge alone (one gradient direction) can be located across it only.
+        if not (grow_w or grow_h) and _isotropy(gx[box], gy[box]) < 0.2:
+            grow_w, grow_h = half_w < most_w, half_h < most_h
+        if not (grow_w or grow_h):
+            break
+        half_w = min(most_w, int(math.ceil(half_w * 1.4))) if grow_w else half_w
+        half_h = min(most_h, int(math.ceil(half_h * 1.4))) if grow_h else half_h
+    fallback = ObjectExtent(sx, sy, half_w, half_h, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
+
+    responses = []
+    for sigma in 2.0 ** np.arange(0.0, math.log2(max(1.5, r / 3.0)) + 1e-9, 0.25):
+        # Per colour channel: an object can differ from its surroundings in colour
+        # more than in brightness. The magnitude over channels, in grey levels.
+        laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(patch, (0, 0), sigma), cv2.CV_32F, ksize=1)
+        laplacian = np.sqrt((laplacian * laplacian).sum(axis=2) / 3.0)
+        reach = max(1, int(round(0.7 * sigma)))
+        near = laplacian[max(0, py - reach) : py + reach + 1, max(0, px - reach) : px + reach + 1]
+        k = np.unravel_index(int(np.argmax(near)), near.shape)
+        responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
+    values = np.array([abs(v) for _, v, _, _ in responses])
+    # The largest scale that peaks nearly as strongly as the strongest: a texture, a
+    # highlight or a lamp on the object peak too, at smaller scales, and may even be
+    # the strongest; the object against its surroundings is the largest such blob.
+    peaks = [i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]]
+    if not peaks or max(values[i] for i in peaks) < 6.0:
+        return fallback
+    strongest = max(values[i] for i in peaks)
+    found = None
+    # Largest first; the seed must lie well inside the blob (a click is on the object).
+    for peak in sorted((i for i in peaks if values[i] >= 0.8 * strongest), reverse=True):
+        sigma, _, bx, by = responses[peak]
+        radius = sigma * math.sqrt(2.0)
+        found = _blob_centre(patch, bx, by, radius)
+        if found is not None and math.hypot(found[0] - px, found[1] - py) <= max(2.0, 0.6 * radius):
+            break
+        found = None
+    if found is None:
+        return fallback
+    cx, cy, colour, background, area = found
+    if config.centre == "seed":
+        cx, cy = sx - ox, sy - oy
+    # The template holds the object and as much of its surroundings again: for a small
+    # object the context (a rail, a track) is much of what makes it unique.
+    half = int(math.ceil(max(4.0, config.context * radius)))
+    return ObjectExtent(cx + ox, cy + oy, half, half, area, True, colour, background)
+
+
+def _isotropy(gx: np.ndarray, gy: np.ndarray) -> float:
+    """Smaller over larger eigenvalue of the gradients' structure tensor (0 for a
+    straight edge, 1 for structure in every direction)."""
+    xx, yy, xy = float(np.multiply(gx, gx).sum()), float(np.multiply(gy, gy).sum()), float(np.multiply(gx, gy).sum())
+    mean, spread = 0.5 * (xx + yy), math.hypot(0.5 * (xx - yy), xy)
+    return (mean - spread) / (mean + spread) if mean > 0 else 0.0
+
+
+def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
+    """Centroid of a blob of ``radius`` near (bx, by) in ``patch`` (float BGR):
+    ``(x, y, colour, background, area)`` or None when it has no contrast."""
+    h, w = patch.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w]
+    d = np.hypot(xs - bx, ys - by)
+    inner = d <= max(1.0, 0.5 * radius)
+    ring = (d >= 2.0 * radius) & (d <= 2.0 * radius + 2.0)
+    if inner.sum() < 1 or ring.sum() < 8:
+        return None
+    colour = patch[inner].mean(axis=0).astype(np.float64)
+    background = np.median(patch[ring], axis=0).astype(np.float64)
+    axis = colour - background
+    if float(axis @ axis) < 144.0:  # under 12 levels of contrast
+        return None
+    weight = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
+    weight = np.where(d <= 1.5 * radius, weight, 0.0)
+    total = float(weight.sum())
+    if total <= 0:
+        return None
+    return float((weight * xs).sum() / total), float((weight * ys).sum() / total), colour, background, total
+
+
+# ---------------------------------------------------------------------------------
+# Matching
+
+
+def _subpixel_peak(scores: np.ndarray, ix: int, iy: int) -> tuple[float, float]:
+    """Sub-pixel offset of a maximum: a 2-D quadratic least-squares fit to the 3x3
+    scores around (ix, iy) (a border peak keeps its integer position along that axis)."""
+    h, w = scores.shape
+    if not (0 < ix < w - 1 and 0 < iy < h - 1):
+        dx = dy = 0.0
+        if 0 < ix < w - 1:
+            dx = _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1])
+        if 0 < iy < h - 1:
+            dy = _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix])
+        return dx, dy
+    z = scores[iy - 1 : iy + 2, ix - 1 : ix + 2].astype(np.float64).ravel()
+    # z = a + b x + c y + d x² + e x y + f y², x, y in {-1, 0, 1}: closed-form least squares.
+    xs = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], float)
+    ys = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], float)
+    b = (z @ xs) / 6.0
+    c = (z @ ys) / 6.0
+    d = (z @ (3 * xs**2 - 2)) / 6.0
+    f = (z @ (3 * ys**2 - 2)) / 6.0
+    e = (z @ (xs * ys)) / 4.0
+    det = 4 * d * f - e * e
+    if d >= 0 or f >= 0 or det <= 0:
+        return (
+            _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1]),
+            _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix]),
+        )
+    dx = (e * c - 2 * f * b) / det
+    dy = (e * b - 2 * d * c) / det
+    return float(np.clip(dx, -1, 1)), float(np.clip(dy, -1, 1))
+
+
+def _parabola(a: float, b: float, c: float) -> float:
+    denominator = a - 2 * b + c
+    if denominator >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (a - c) / denominator, -0.5, 0.5))
+
+
+def _peak_roundness(scores: np.ndarray, ix: int, iy: int, step: int) -> float:
+    """How point-like a peak is: the ratio of the smaller to the larger curvature of
+    the scores around (ix, iy), second differences ``step`` apart (1 for a round peak,
+    near 0 along a ridge: a template that is an edge slides along that edge). 1 where
+    the window is too small to tell."""
+    h, w = scores.shape
+    k = int(min(step, ix, iy, w - 1 - ix, h - 1 - iy))
+    if k < 1:
+        return 1.0
+    centre = 2.0 * scores[iy, ix]
+    dxx = scores[iy, ix + k] + scores[iy, ix - k] - centre
+    dyy = scores[iy + k, ix] + scores[iy - k, ix] - centre
+    dxy = 0.25 * (scores[iy + k, ix + k] - scores[iy + k, ix - k] - scores[iy - k, ix + k] + scores[iy - k, ix - k])
+    # Eigenvalues of minus the Hessian (positive at a maximum).
+    mean = -0.5 * (dxx + dyy)
+    spread = math.hypot(0.5 * (dxx - dyy), dxy)
+    big, small = mean + spread, mean - spread
+    if big <= 0:
+        return 0.0
+    return float(max(0.0, small) / big)
+
+
+@dataclass
+class _Candidate:
+    x: float  # template centre, frame coordinates
+    y: float
+    score: float
+    roundness: float = 1.0
+
+
+def _peaks(scores: np.ndarray, floor: float, radius: int, limit: int = 5) -> list[tuple[int, int, float]]:
+    """Local maxima of ``scores`` at or above ``floor``, best first, at least ``radius`` apart."""
+    if scores.size == 0:
+        return []
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    dilated = cv2.dilate(scores, kernel)
+    ys, xs = np.nonzero((scores >= dilated) & (scores >= floor))
+    order = np.argsort(scores[ys, xs])[::-1]
+    out: list[tuple[int, int, float]] = []
+    for k in order:
+        x, y = int(xs[k]), int(ys[k])
+        if all(abs(x - a) > radius or abs(y - b) > radius for a, b, _ in out):
+            out.append((x, y, float(scores[y, x])))
+            if len(out) >= limit:
+                break
+    return out
+
+
+class _Follower:
+    """One seeded target: template, motion state, loss and re-acquisition."""
+
+    def __init__(self, image, extent: ObjectExtent, frame: int, config: FollowConfig):
+        self.config = config
+        self.extent = extent
+        self.half = (extent.half_w, extent.half_h)
+        self.size = float(max(2 * extent.half_w + 1, 2 * extent.half_h + 1))
+        self.radius = extent.half_w / config.context
+        template = self._patch(image, extent.x_px, extent.y_px)
+        if template is None:
+            raise InputError(f"seed {extent.x_px:.1f},{extent.y_px:.1f} is too close to the frame's edge for a template")
+        self.first = template
+        self.template = template.copy()
+        self.mask = None
+        if extent.compact and config.mask:
+            # Correlate over the object and a pixel beyond its edge only: the background
+            # in the template's corners changes as the object moves over it.
+            hw, hh = self.half
+            ys, xs = np.mgrid[-hh : hh + 1, -hw : hw + 1]
+            disc = (np.hypot(xs, ys) <= self.radius + 1.5).astype(np.float32)
+            self.mask = np.repeat(disc[..., None], 3, axis=2)
+        self.pos = np.array([extent.x_px, extent.y_px])
+        self.vel = np.zeros(2)
+        self.velocity_known = False
+        self.last_frame = frame
+        self.missing = 0
+        self.rms_error = float("nan")
+
+    # -- geometry ---------------------------------------------------------------
+    def _patch(self, image, x: float, y: float) -> np.ndarray | None:
+        """The template-sized patch centred on (x, y), sub-pixel (bilinear)."""
+        hw, hh = self.half
+        height, width = image.shape[:2]
+        if x - hw < 0 or y - hh < 0 or x + hw > width - 1 or y + hh > height - 1:
+            return None
+        rect = _clip_rect(int(math.floor(x)) - hw - 1, int(math.floor(y)) - hh - 1, int(math.floor(x)) + hw + 3, int(math.floor(y)) + hh + 3, image.shape)
+        window = _window(image, rect).astype(np.float32)
+        return cv2.getRectSubPix(window, (2 * hw + 1, 2 * hh + 1), (x - rect[0], y - rect[1]))
+
+    def predict(self, frame: int) -> np.ndarray:
+        return self.pos + self.vel * (frame - self.last_frame)
+
+    def reach(self, frame: int) -> float:
+        """Search radius around the prediction for ``frame``."""
+        c = self.config
+        if not self.velocity_known:
+            base = c.search_px
+        else:
+            base = max(c.min_reach_px, 4.0 * self.rms_error + 1.0)
+        gap = max(1, abs(frame - self.last_frame))
+        if gap > 1:
+            # Coasting: the position's uncertainty grows with the time unseen, by up to
+            # the speed per frame (a bounce turns the velocity round).
+            speed = float(np.hypot(*self.vel))
+            base += (gap - 1) * max(base, speed + 2.0)
+        return float(min(c.max_search_px, base))
+
+    # -- matching ---------------------------------------------------------------
+    def candidates(self, image, frame: int) -> tuple[list[_Candidate], float]:
+        """Candidate positions of the object in ``frame`` (best first) and the best score."""
+        p = self.predict(frame)
+        reach = self.reach(frame)
+        if self.missing:
+            # Lost: search the whole way from where it was last seen to where it would
+            # be by now (it may have bounced or stopped), widened by the reach.
+            half_way = 0.5 * float(np.hypot(*(p - self.pos)))
+            p = 0.5 * (p + self.pos)
+            reach += half_way
+        hw, hh = self.half
+        margin = int(math.ceil(reach)) + 2
+        rect = _clip_rect(
+            int(math.floor(p[0])) - hw - margin, int(math.floor(p[1])) - hh - margin,
+            int(math.floor(p[0])) + hw + margin + 2, int(math.floor(p[1])) + hh + margin + 2, image.shape,
+        )
+        x0, y0, x1, y1 = rect
+        if x1 - x0 < 2 * hw + 1 or y1 - y0 < 2 * hh + 1:
+            return [], 0.0
+        window = _window(image, rect).astype(np.float32)
+        if self.mask is not None:
+            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED, mask=self.mask)
+        else:
+            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
+        # A flat window makes the normalisation 0/0: such places are not the object.
+        scores[~(np.abs(scores) <= 1.0001)] = 0.0
+        best_score = float(scores.max()) if scores.size else 0.0
+        floor = min(self.config.min_score, best_score)
+        found = []
+        step = max(1, int(round(min(hw, hh) / 3)))
+        for ix, iy, score in _peaks(scores, floor, radius=max(1, int(0.5 * min(hw, hh)))):
+            dx, dy = _subpixel_peak(scores, ix, iy)
+            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score, _peak_roundness(scores, ix, iy, step)))
+        return found, best_score
+
+    def cost(self, candidate: _Candidate, frame: int) -> float:
+        """Lower is better: a negative log-likelihood of the correlation's shortfall
+        (a spread of 0.1) and of the distance from the prediction (a spread of a
+        quarter of the search radius)."""
+        appearance = (1.0 - candidate.score) / 0.1
+        if not self.velocity_known:
+            return appearance  # anywhere within the first search radius alike
+        return appearance + 0.5 * (4.0 * self._distance(candidate, frame) / self.reach(frame)) ** 2
+
+    def within_gate(self, candidate: _Candidate, frame: int) -> bool:
+        return self._distance(candidate, frame) <= self.reach(frame)
+
+    def _distance(self, candidate: _Candidate, frame: int) -> float:
+        """Distance from the prediction; while lost, from the nearest point between the
+        last sighting and the prediction."""
+        point = np.array([candidate.x, candidate.y])
+        p = self.predict(frame)
+        if not self.missing:
+            return float(np.hypot(*(point - p)))
+        span = p - self.pos
+        length2 = float(span @ span)
+        t = 0.0 if length2 == 0 else float(np.clip((point - self.pos) @ span / length2, 0.0, 1.0))
+        return float(np.hypot(*(point - (self.pos + t * span))))
+
+    def static_lookalike(self, candidate: _Candidate, previous) -> bool:
+        """Whether ``candidate`` is something that already looked like the object, at the
+        same place, in the previous frame while the object was seen elsewhere: a static
+        look-alike (a dark spot on a rail), not the object that moved there. While
+        the object is lost this holds as well: it was moving, or it is found where it
+        was last seen."""
+        if math.hypot(candidate.x - self.pos[0], candidate.y - self.pos[1]) <= 0.5 * self.size:
+            return False
+        before = self._patch(previous, candidate.x, candidate.y)
+        if before is None:
+            return False
+        return _ncc(before, self.template, self.mask) >= candidate.score - 0.05
+
+    def threshold(self) -> float:
+        return self.config.reacquire_score if self.missing else self.config.min_score
+
+    # -- state ------------------------------------------------------------------
+    def accept(self, image, candidate: _Candidate, frame: int) -> tuple[float, float]:
+        """Take ``candidate`` as the object's position; return the reported centre."""
+        new = np.array([candidate.x, candidate.y])
+        gap = max(1, abs(frame - self.last_frame))
+        error = float(np.hypot(*(new - self.predict(frame))))
+        measured_vel = (new - self.pos) / (frame - self.last_frame)
+        if not self.velocity_known:
+            self.vel = measured_vel
+            self.velocity_known = True
+            # The first velocity is measured once: allow for a quarter of it as error.
+            self.rms_error = max(2.0, 0.25 * float(np.hypot(*measured_vel)))
+        else:
+            # Alpha-beta: a velocity that follows a steady acceleration within a frame or
+            # two, smoothed a little against the positions' own noise.
+            self.vel = self.vel + 0.8 * (measured_vel - self.vel) if gap == 1 else measured_vel
+            self.rms_error = math.sqrt(0.5 * self.rms_error**2 + 0.5 * error**2)
+        self.pos = new
+        self.last_frame = frame
+        self.missing = 0
+        if candidate.score >= self.config.update_score and self.config.update_rate > 0:
+            patch = self._patch(image, candidate.x, candidate.y)
+            if patch is not None:
+                blended = (1 - self.config.update_rate) * self.template + self.config.update_rate * patch
+                # Never let the template leave the seed frame's object: blend only while the
+                # result still matches the first template well.
+                if _ncc(blended, self.first, self.mask) >= self.config.keep_score:
+                    self.template = blended
+        return self.centre(image, new)
+
+    def centre(self, image, pos: np.ndarray) -> tuple[float, float]:
+        if self.config.centre != "blob" or not self.extent.compact:
+            return float(pos[0]), float(pos[1])
+        radius = self.radius
+        reach = int(math.ceil(2 * radius + 3))
+        rect = _clip_rect(int(round(pos[0])) - reach, int(round(pos[1])) - reach, int(round(pos[0])) + reach + 1, int(round(pos[1])) + reach + 1, image.shape)
+        patch = _window(image, rect).astype(np.float32)
+        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius)
+        if found is None:
+            return float(pos[0]), float(pos[1])
+        cx, cy = found[0] + rect[0], found[1] + rect[1]
+        if math.hypot(cx - pos[0], cy - pos[1]) > radius:
+            return float(pos[0]), float(pos[1])
+        return cx, cy
+
+    def miss(self) -> None:
+        self.missing += 1
+
+
+def _ncc(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Normalised cross-correlation of two same-sized patches (over ``mask`` > 0), the
+    measure of ``TM_CCOEFF_NORMED``. Element-wise sums: BLAS's threaded dot products
+    stall on a loaded machine."""
+    a = a.astype(np.float32, copy=False)
+    b = b.astype(np.float32, copy=False)
+    if mask is not None:
+        keep = mask > 0
+        a, b = a[keep], b[keep]
+    a = a - a.mean()
+    b = b - b.mean()
+    denominator = math.sqrt(float(np.multiply(a, a).sum()) * float(np.multiply(b, b).sum()))
+    return float(np.multiply(a, b).sum()) / denominator if denominator > 0 else 0.0
+
+
+def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[tuple[float, float, float, int]]:
+    """Match every follower in ``image``; one ``(x, y, score, ok)`` per follower.
+
+    ``previous`` is the frame matched just before (the later one when going backward).
+    """
+    pooled: list[tuple[int, _Candidate]] = []
+    best_scores = []
+    for k, follower in enumerate(followers):
+        found, best = follower.candidates(image, frame)
+        best_scores.append(best)
+        if previous is not None:
+            found = [c for c in found if not follower.static_lookalike(c, previous)]
+        pooled.extend((k, c) for c in found)
+    # Peaks of different targets closer than half an object are one object.
+    objects: list[list[tuple[int, _Candidate]]] = []
+    for k, c in pooled:
+        for group in objects:
+            g = group[0][1]
+            separation = 0.5 * min(followers[k].size, followers[group[0][0]].size)
+            if math.hypot(c.x - g.x, c.y - g.y) <= separation:
+                group.append((k, c))
+                break
+        else:
+            objects.append([(k, c)])
+    from wormtrack.track import assign_min_cost  # track imports this module
+
+    cost = np.full((len(followers), len(objects)), np.inf)
+    choice: dict[tuple[int, int], _Candidate] = {}
+    for j, group in enumerate(objects):
+        for k, c in group:
+            follower = followers[k]
+            if c.score < follower.threshold() or not follower.within_gate(c, frame):
+                continue
+            value = follower.cost(c, frame)
+            if value < cost[k, j]:
+                cost[k, j] = value
+                choice[(k, j)] = c
+
+    rows, cols = assign_min_cost(cost)
+    assigned = dict(zip(rows, cols))
+    results: list[tuple[float, float, float, int]] = []
+    for k, follower in enumerate(followers):
+        j = assigned.get(k)
+        ok = j is not None
+        if ok:
+            mine = cost[k, j]
+            # An object another target wants about as much: a crossing, identity unsure.
+            contested = any(
+                other != k and np.isfinite(cost[other, j]) and cost[other, j] < mine + follower.config.ambiguity
+                and assigned.get(other) is None
+                for other in range(len(followers))
+            )
+            # Another object this target likes as much, far away: the match is ambiguous.
+            rivals = [cost[k, jj] for jj in range(len(objects)) if jj != j and np.isfinite(cost[k, jj])]
+            ambiguous = any(r < mine + follower.config.ambiguity for r in rivals)
+            # A peak stretched along a ridge: the template is an edge that slides along it.
+            ambiguous = ambiguous or choice[(k, j)].roundness < follower.config.min_roundness
+            ok = not (contested or ambiguous)
+        if ok:
+            c = choice[(k, j)]
+            x, y = follower.accept(image, c, frame)
+            results.append((x, y, float(np.clip(c.score, 0, 1)), 1))
+        else:
+            follower.miss()
+            results.append((math.nan, math.nan, float(np.clip(best_scores[k], 0, 1)), 0))
+    return results
+
+
+@dataclass(frozen=True)
+class FollowResult:
+    """Positions from :func:`follow_seeds`.
+
+    Attributes
+    ----------
+    table : DataFrame
+        ``frame, target, x_px, y_px, score, ok`` (one row per frame and target, in
+        frame order); NaN positions where ``ok = 0``.
+    extents : tuple of ObjectExtent
+        What was found around each seed.
+    """
+
+    table: pd.DataFrame
+    extents: tuple[ObjectExtent, ...]
+
+
+#: Frames before the seed frame are held (as decoded) until it comes; beyond this many
+#: bytes of BGR-equivalent pixels the backward part is refused rather than swapping.
+_MAX_HELD_BYTES = 2 << 30
+
+
+def follow_seeds(
+    frames: Iterable[tuple[int, object]],
+    seeds: Sequence[tuple[float, float]],
+    *,
+    seed_frame: int | None = None,
+    config: FollowConfig = FollowConfig(),
+) -> FollowResult:
+    """Follow the objects under ``seeds`` through ``frames``.
+
+    Parameters
+    ----------
+    frames : iterable of (int, image)
+        ``(frame index, BGR image or LazyImage)`` in increasing index order.
+    seeds : sequence of (x, y)
+        One point on each object, in the seed frame (OpenCV pixel centres).
+    seed_frame : int, optional
+        Index of the frame the seeds belong to (default: the first frame). Frames before
+        it are tracked backward from it (they are held in memory until it arrives).
+    config : FollowConfig
+        Matching, confidence and search settings.
+
+    Returns
+    -------
+    FollowResult
+
+    Raises
+    ------
+    InputError
+        No seeds, a seed outside the frame or at its very edge, a seed frame that
+        never arrives, or one so far in that the frames before it (tracked backward)
+        would take more than 2 GiB to hold.
+    """
+    if not seeds:
+        raise InputError("follow_seeds needs at least one seed")
+    before: list[tuple[int, object]] = []
+    rows: list[tuple[int, int, float, float, float, int]] = []
+    followers: list[_Follower] | None = None
+    previous = None
+    held = 0
+    extents: tuple[ObjectExtent, ...] = ()
+    for index, image in frames:
+        if followers is None:
+            if seed_frame is not None and index < seed_frame:
+                before.append((index, image))
+                held += int(np.prod(image.shape))
+                if held > _MAX_HELD_BYTES:
+                    raise InputError(
+                        f"seed frame {seed_frame} is too far from the start to track backward in memory "
+                        f"({len(before)} frames held): start closer to it (--start)"
+                    )
+                continue
+            if seed_frame is not None and index != seed_frame:
+                raise InputError(f"seed frame {seed_frame} is not among the frames tracked (next is {index})")
+            extents = tuple(segment_around(image, s, config) for s in seeds)
+            followers = [_Follower(image, e, index, config) for e in extents]
+            rows.extend((index, k, e.x_px, e.y_px, 1.0, 1) for k, e in enumerate(extents))
+            previous = image
+            if before:
+                backward = [_Follower(image, e, index, config) for e in extents]
+                back_rows = []
+                later = image
+                for b_index, b_image in reversed(before):
+                    back_rows.extend((b_index, k, *r) for k, r in enumerate(_step(backward, b_image, b_index, later)))
+                    later = b_image
+                rows[:0] = sorted(back_rows, key=lambda r: (r[0], r[1]))
+                before.clear()
+            continue
+        rows.extend((index, k, *r) for k, r in enumerate(_step(followers, image, index, previous)))
+        previous = image
+    if followers is None:
+        where = f"seed frame {seed_frame}" if seed_frame is not None else "a first frame"
+        raise InputError(f"no frames to seed from: {where} never came")
+    table = pd.DataFrame.from_records(rows, columns=["frame", "target", "x_px", "y_px", "score", "ok"])
+    table = table.astype({"frame": "int64", "target": "int64", "ok": "int64"})
+    return FollowResult(table, extents)
+
+
+def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: bool | None = None) -> pd.DataFrame:
+    """:func:`wormtrack.track.track_targets` for a configuration with seeds.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The video.
+    config : TrackConfig
+        With ``seeds``; ``seed_frame``, ``follow``, ``start_s``, ``end_s`` and ``fps``
+        are used.
+    info : VideoInfo
+        The video's probe.
+    progress : bool, optional
+        Show a progress bar (see :func:`wormtrack.track.track_targets`).
+
+    Returns
+    -------
+    DataFrame
+        ``frame, t_s, target, x_px, y_px, area_px, ok, score``; ``area_px`` is the
+        object's area found around the seed (NaN for a fixed patch), ``score`` the
+        match's correlation (where ``ok = 0``, the best correlation found, which was
+        not enough or not unambiguous). ``attrs``: ``video``, ``color`` (None), ``n_frames``,
+        ``full_searches`` (0) and ``extents`` (:class:`ObjectExtent` per seed).
+    """
+    from wormtrack.track import TRACK_COLUMNS, _LAZY_MIN_PIXELS, _expected_frames, _show_progress
+
+    lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
+    times: dict[int, float] = {}
+    bar = None
+    if _show_progress(progress, info):
+        from tqdm import tqdm
+
+        bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
+
+    def indexed():
+        for frame in frames:
+            times[frame.index] = frame.t_s
+            if bar is not None:
+                bar.update(1)
+            yield frame.index, frame.image
+
+    try:
+        result = follow_seeds(indexed(), config.seeds, seed_frame=config.seed_frame, config=config.follow)
+    except InputError as error:
+        raise InputError(f"{info.path.name}: {error}") from None
+    finally:
+        frames.close()
+        if bar is not None:
+            bar.close()
+    table = result.table.copy()
+    table["t_s"] = table["frame"].map(times).astype("float64")
+    areas = np.array([e.area_px for e in result.extents])
+    table["area_px"] = np.where(table["ok"] == 1, areas[table["target"].to_numpy()], np.nan)
+    table = table[list(TRACK_COLUMNS)]
+    table.attrs.update(video=info, color=None, n_frames=len(times), full_searches=0, extents=result.extents)
+    return table
+
+
+def read_tracker_marks(path: str | os.PathLike, *, x_column: str = "x_px", y_column: str = "y_px") -> pd.DataFrame:
+    """Hand marks exported from Tracker (Open Source Physics), in OpenCV pixel coordinates.
+
+    Tracker draws an image from its top-left corner, so a pixel's centre is at
+    ``i + 0.5`` there and at ``i`` in OpenCV and numpy: half a pixel is subtracted.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        CSV with columns ``track, video_frame`` and the two position columns.
+    x_column, y_column : str
+        Columns holding Tracker's image positions in the video's pixels (a clip whose
+        marks were made on a resized copy must be rescaled into such a column first).
+
+    Returns
+    -------
+    DataFrame
+        ``track, frame, x_px, y_px``.
+
+    Raises
+    ------
+    InputError
+        The file is missing or lacks the columns.
+    """
+    try:
+        marks = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError) as error:
+        raise InputError(f"cannot read hand marks {path}: {error}") from None
+    missing = [c for c in ("track", "video_frame", x_column, y_column) if c not in marks.columns]
+    if missing:
+        raise InputError(f"hand marks {path} lack column(s) {', '.join(missing)}")
+    return pd.DataFrame(
+        {
+            "track": marks["track"].astype(str),
+            "frame": marks["video_frame"].astype("int64"),
+            "x_px": marks[x_column].astype(float) - 0.5,
+            "y_px": marks[y_column].astype(float) - 0.5,
+        }
+    )
+
+
+def estimate_mark_noise(marks: pd.DataFrame) -> float:
+    """Scatter (pixels, 2-D RMS) of hand marks on an object in smooth motion.
+
+    Each coordinate is fitted with a quadratic in the frame number (constant
+    acceleration: a rolling ball slows down, a cart speeds up); the residuals' RMS,
+    corrected for the three fitted parameters, is the marks' noise along that axis.
+    What the motion has beyond constant acceleration counts as noise too, so this is
+    an upper bound for jerky motion.
+
+    Parameters
+    ----------
+    marks : DataFrame
+        ``frame, x_px, y_px`` of one object (e.g. one track of
+        :func:`read_tracker_marks`).
+
+    Returns
+    -------
+    float
+        ``sqrt(sigma_x² + sigma_y²)``.
+
+    Raises
+    ------
+    InputError
+        Fewer than five marks.
+    """
+    if len(marks) < 5:
+        raise InputError(f"need at least 5 marks to estimate their noise, got {len(marks)}")
+    frames = marks["frame"].to_numpy(float)
+    variance = 0.0
+    for column in ("x_px", "y_px"):
+        values = marks[column].to_numpy(float)
+        residual = values - np.polyval(np.polyfit(frames, values, 2), frames)
+        variance += float(residual @ residual) / (len(values) - 3)
+    return math.sqrt(variance)
