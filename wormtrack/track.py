@@ -808,7 +808,8 @@ class TrackConfig:
     order : {"x", "y"}
         Targets first seen together are numbered 0, 1, ... by increasing x (or y).
     learn_frames : int
-        Frames from the start used to learn an ``auto`` colour.
+        Kept for compatibility; an ``auto`` colour is now learnt from frames sampled
+        over the span (:mod:`wormtrack.acquire`).
     """
 
     n_targets: int = 1
@@ -896,10 +897,12 @@ class _Target:
 class _Tracker:
     """Frame-by-frame linking; one instance per video."""
 
-    def __init__(self, config: TrackConfig, info: VideoInfo, color: ColorModel):
+    def __init__(self, config: TrackConfig, info: VideoInfo, color: ColorModel, hints=None):
         self.config = config
         self.color = color
         self.targets = [_Target(i) for i in range(config.n_targets)]
+        # Where acquisition found each target: (x, y, reach px, frame); None = largest blobs.
+        self.hints = hints
         x, y, w, h = config.roi if config.roi is not None else (0, 0, info.width, info.height)
         self.bounds = (x, y, x + w, y + h)
         self.n_full = 0
@@ -1009,7 +1012,18 @@ class _Tracker:
                 free = [j for j in free if j not in taken]
             # 3. Targets never seen: the largest free detections, numbered by x (or y).
             new = [t for t in self.targets if not t.acquired]
-            if new and free:
+            if new and free and self.hints is not None:
+                # Acquisition chose these targets: take the detection at each one's place.
+                for t in new:
+                    hx, hy, reach, hint_frame = self.hints[t.id]
+                    gate = reach + 3.0 * abs(frame - hint_frame)
+                    near = [(math.hypot(blobs[j].x_px - hx, blobs[j].y_px - hy), j) for j in free]
+                    near = [(d, j) for d, j in near if d <= gate]
+                    if near:
+                        _, j = min(near)
+                        found[t.id] = blobs[j]
+                        free.remove(j)
+            elif new and free:
                 chosen = sorted(free, key=lambda j: blobs[j].area_px, reverse=True)[: len(new)]
                 axis = 0 if c.order == "x" else 1
                 chosen.sort(key=lambda j: (blobs[j].x_px, blobs[j].y_px)[axis])
@@ -1089,6 +1103,7 @@ def track_targets(
     config: TrackConfig | TagTrackConfig = TrackConfig(),
     *,
     progress: bool | None = None,
+    acquisition=None,
 ) -> pd.DataFrame:
     """Track ``config.n_targets`` targets of one colour through a video.
 
@@ -1103,6 +1118,12 @@ def track_targets(
     progress : bool, optional
         Show a progress bar (tqdm, on stderr). Default: only when stderr is a terminal
         and the video is longer than 5 s.
+    acquisition : wormtrack.acquire.Acquisition, optional
+        The targets and colour box already chosen (:func:`wormtrack.acquire.acquire_video`);
+        by default they are chosen here: an ``auto`` colour is learnt, and the targets
+        are the moving, compact, distinct objects of the colour (see
+        :mod:`wormtrack.acquire`). Without a usable acquisition for a given colour, the
+        largest blobs of the colour are taken.
 
     Returns
     -------
@@ -1112,7 +1133,8 @@ def track_targets(
         soft-mask centroid (sub-pixel); NaN and ``ok = 0`` when the target was not seen
         (never an interpolated value). ``attrs`` holds ``video`` (VideoInfo),
         ``color`` (the ColorModel used, learnt if ``auto``), ``n_frames`` (frames
-        processed) and ``full_searches`` (frames searched in full).
+        processed), ``full_searches`` (frames searched in full) and ``acquisition``
+        (what was chosen and why, or None).
 
     Warns
     -----
@@ -1144,27 +1166,14 @@ def track_targets(
     # exactly the colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion
     # differs by 1-3 grey levels).
     lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    if acquisition is None:
+        acquisition = _acquire(path, config, info)
+    color = acquisition.color if acquisition is not None else config.color
+    hints = None
+    if acquisition is not None:
+        hints = [(c.x_px, c.y_px, 0.5 * math.hypot(c.bbox[2], c.bbox[3]) + 8.0, acquisition.frame_index) for c in acquisition.chosen]
     frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
-    color = config.color
-    buffered: list[Frame] = []
-    if color.auto:
-        for frame in frames:
-            buffered.append(frame)
-            if len(buffered) >= config.learn_frames:
-                break
-        if not buffered:
-            frames.close()
-            raise InputError(f"no frames in the selected span of {info.path.name}")
-        prior = None if color.name == "auto" else color
-        try:
-            color = learn_color(
-                [np.asarray(f.image) for f in buffered], config.n_targets, prior=prior, roi=config.roi, min_area_px=config.min_area_px
-            )
-        except InputError as error:
-            frames.close()
-            raise InputError(f"{info.path.name}: {error}") from None
-
-    tracker = _Tracker(config, info, color)
+    tracker = _Tracker(config, info, color, hints)
     axis = config.extent_axis
     records: list[tuple] = []
     show = _show_progress(progress, info)
@@ -1175,7 +1184,7 @@ def track_targets(
         bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
     n_frames = 0
     try:
-        for frame in _chain(buffered, frames):
+        for frame in frames:
             found = tracker.step(frame.image, frame.index)
             n_frames += 1
             for target, blob in enumerate(found):
@@ -1207,16 +1216,26 @@ def track_targets(
             f"no {color.name} target (HSV {color.spec}) found{where} in {info.path.name}: "
             "check --color (or try --color auto) and --roi"
         )
-    table.attrs.update(video=info, color=color, n_frames=n_frames, full_searches=tracker.n_full)
+    table.attrs.update(video=info, color=color, n_frames=n_frames, full_searches=tracker.n_full, acquisition=acquisition)
     return table
 
 
+def _acquire(path, config: TrackConfig, info: VideoInfo):
+    """The acquisition for a track: required for an ``auto`` colour, a help for a given one."""
+    from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_video
+
+    settings = AcquireConfig(n_targets=config.n_targets, color=config.color, roi=config.roi, start_s=config.start_s,
+                             end_s=config.end_s, fps=config.fps, min_area_px=config.min_area_px, order=config.order)
+    try:
+        return acquire_video(path, settings)
+    except AcquisitionError as error:
+        if config.color.auto:
+            raise InputError(f"{info.path.name}: could not learn a target colour: {error.detail}") from None
+        # A colour given by the user: its largest blobs, as asked.
+        return None
+
+
 _LAZY_MIN_PIXELS = 640 * 480
-
-
-def _chain(first: list[Frame], rest):
-    yield from first
-    yield from rest
 
 
 def _expected_frames(info: VideoInfo, config: TrackConfig) -> int:

@@ -84,10 +84,13 @@ def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], sigma: tuple
     return out / std if std > 0 else out
 
 
-def _board_texture(name: str, n_u: int, n_h: int, rng: np.random.Generator) -> np.ndarray:
-    """RGB texture of a board's front face, rows = h from top (0) downwards, texel 0.25 mm."""
+def _board_texture(name: str, n_u: int, n_h: int, rng: np.random.Generator, rgb=None) -> np.ndarray:
+    """RGB texture of a board's front face, rows = h from top (0) downwards, texel 0.25 mm.
+
+    ``rgb`` replaces the preset's mean colour (the texture kind stays).
+    """
     preset = SURFACES[name]
-    base = np.array(preset.rgb, dtype=np.float32)
+    base = np.array(preset.rgb if rgb is None else rgb, dtype=np.float32)
     shape = (n_h, n_u)
     if name == "hdpe":
         factor = 1 + 0.018 * _smooth_noise(rng, shape, (60, 20)) + 0.008 * _smooth_noise(rng, shape, (40, 0.6))
@@ -364,7 +367,7 @@ class FrameRenderer:
         lo, hi = self.board_range_m
         n_u = int(math.ceil((hi - lo) / self._texel_m)) + 1
         n_h = int(math.ceil(t / self._texel_m)) + 2
-        tex_a = _board_texture(scene.surface, n_u, n_h, trng)
+        tex_a = _board_texture(scene.surface, n_u, n_h, trng, scene.surface_rgb)
         if scene.surface_after is not None:
             tex_b = _board_texture(scene.surface_after, n_u, n_h, trng)
             joint = self.transition_u_m
@@ -401,7 +404,26 @@ class FrameRenderer:
         tex = cv2.remap(self._board_tex, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         region = img[rows, cols]
         region += cov[..., None] * (tex - region)
+        self._props_layer(img)
         return img
+
+    def _props_layer(self, img: np.ndarray) -> None:
+        """The scene's static props, in front of the wall and the board (anti-aliased edges)."""
+        if not self.scene.props:
+            return
+        h, w = img.shape[:2]
+        x = np.arange(w, dtype=np.float32)[None, :]
+        y = np.arange(h, dtype=np.float32)[:, None]
+        for prop in self.scene.props:
+            colour = np.array(prop.rgb, dtype=np.float32)
+            if prop.kind == "frame":
+                d = prop.width_px
+                inner = _overlap(x, 0.5, d - 0.5, w - d - 0.5) * _overlap(y, 0.5, d - 0.5, h - d - 0.5)
+                cover = 1.0 - inner
+            else:
+                x0, y0, x1, y1 = prop.box
+                cover = _overlap(x, 0.5, x0 * w - 0.5, x1 * w - 0.5) * _overlap(y, 0.5, y0 * h - 0.5, y1 * h - 0.5)
+            img += cover[..., None] * (colour - img)
 
     def _marker_layer(self, img: np.ndarray) -> None:
         if self.scene.marker_mm is None:
@@ -600,6 +622,21 @@ class FrameRenderer:
         region = img[0:yb, xa:xb]
         region += a[..., None] * (color - region)
 
+    def _exposure(self, t_s: float) -> float:
+        """An auto-exposing camera's gain: a slow drift, and a rise while the hand darkens the view."""
+        strength = self.config.auto_exposure
+        if strength == 0:
+            return 1.0
+        phase = float(np.random.default_rng([self.config.seed, 41]).uniform(0, 2 * math.pi))
+        drift = 0.6 * math.sin(2 * math.pi * t_s / 5.0 + phase)
+        hand = self._hand(t_s)
+        covered = 0.0
+        if hand is not None:
+            x, _, radius = hand
+            w = self.camera.width
+            covered = max(0.0, min(x + radius, w) - max(x - radius, 0.0)) / w
+        return 1.0 + strength * (drift + 2.0 * covered)
+
     def _occluded(self, hand: tuple[float, float, float] | None, pose: Pose) -> tuple[bool, bool]:
         if hand is None:
             return False, False
@@ -681,6 +718,11 @@ class FrameRenderer:
         if cfg.flicker > 0:
             gain = 1.0 + cfg.flicker * (0.7 * math.sin(2 * math.pi * 0.9 * t_s + 1.3) + 0.3 * float(frng.uniform(-1, 1)))
             out = cv2.convertScaleAbs(out, alpha=gain)
+        if cfg.auto_exposure > 0 or tuple(cfg.white_balance) != (1.0, 1.0, 1.0):
+            exposure = self._exposure(t_s)
+            gains = np.array(cfg.white_balance, dtype=np.float32) * np.float32(exposure)
+            out = np.clip(out.astype(np.float32) * gains + 0.5, 0, 255).astype(np.uint8)
+            gain *= exposure
         if self._noise is not None:
             k, dy, dx = int(frng.integers(0, 3)), int(frng.integers(0, 16)), int(frng.integers(0, 16))
             h, w = self.camera.height, self.camera.width

@@ -26,6 +26,7 @@ __all__ = [
     "Scene",
     "CameraConfig",
     "RenderConfig",
+    "StaticProp",
     "FrontSide",
 ]
 
@@ -143,6 +144,44 @@ class RobotGeometry:
 
 
 @dataclass(frozen=True)
+class StaticProp:
+    """Something in view that never moves: a box, or a frame round the whole image.
+
+    Acquisition must not take it for a target, however much its colour looks like one.
+
+    Parameters
+    ----------
+    rgb : tuple of 3 ints
+        Its colour, 0-255.
+    box : (x0, y0, x1, y1)
+        Its rectangle as fractions of the frame's width and height (``kind="box"``).
+    kind : {"box", "frame"}
+        A filled rectangle, or a border of ``width_px`` all round the image (a dark
+        or coloured frame round a board filmed from above).
+    width_px : float
+        Width of the border (``kind="frame"``), pixels.
+    """
+
+    rgb: tuple[int, int, int]
+    box: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    kind: Literal["box", "frame"] = "box"
+    width_px: float = 12.0
+
+    def __post_init__(self) -> None:
+        box_ok = len(self.box) == 4 and all(_finite(v) and 0 <= v <= 1 for v in self.box)
+        check_all(
+            [
+                None if len(self.rgb) == 3 and all(_finite(v) and 0 <= v <= 255 for v in self.rgb) else f"rgb must be 3 values in 0-255, got {self.rgb!r}",
+                None if self.kind in ("box", "frame") else f"kind must be 'box' or 'frame', got {self.kind!r}",
+                None if box_ok and (self.kind == "frame" or (self.box[0] < self.box[2] and self.box[1] < self.box[3]))
+                else f"box must be (x0, y0, x1, y1) fractions with x0 < x1 and y0 < y1, got {self.box!r}",
+                None if _finite(self.width_px) and self.width_px > 0 else f"width_px must be positive, got {self.width_px!r}",
+            ],
+            context="StaticProp",
+        )
+
+
+@dataclass(frozen=True)
 class Scene:
     """The physical set-up in front of the camera.
 
@@ -167,6 +206,12 @@ class Scene:
     geometry : RobotGeometry
     board_thickness_mm : float
         Visible thickness of the board's front face.
+    surface_rgb : tuple of 3 ints, optional
+        The board's mean colour instead of the surface preset's (its texture kind and
+        friction stay): a benchtop or a wood of another hue.
+    props : tuple of StaticProp
+        Static objects in view, drawn in front of the wall and the board, behind the
+        robot.
     """
 
     surface: str = "hdpe"
@@ -178,6 +223,8 @@ class Scene:
     marker_id: int = 0
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     board_thickness_mm: float = 12.0
+    surface_rgb: tuple[int, int, int] | None = None
+    props: tuple[StaticProp, ...] = ()
 
     def __post_init__(self) -> None:
         names = sorted(SURFACES)
@@ -194,6 +241,9 @@ class Scene:
                 None if isinstance(self.marker_id, int) and 0 <= self.marker_id < 50 else f"marker_id must be 0-49 (DICT_4X4_50), got {self.marker_id!r}",
                 None if isinstance(self.geometry, RobotGeometry) else "geometry must be a RobotGeometry",
                 None if _finite(self.board_thickness_mm) and self.board_thickness_mm > 0 else "board_thickness_mm must be positive",
+                None if self.surface_rgb is None or (len(self.surface_rgb) == 3 and all(_finite(v) and 0 <= v <= 255 for v in self.surface_rgb))
+                else f"surface_rgb must be 3 values in 0-255, got {self.surface_rgb!r}",
+                None if all(isinstance(p, StaticProp) for p in self.props) else "props must be StaticProp objects",
             ],
             context="Scene",
         )
@@ -207,7 +257,13 @@ class Scene:
         return SURFACES[self.surface]
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        # Options at their defaults stay out: the shipped samples' sidecars keep their keys.
+        if self.surface_rgb is None:
+            del out["surface_rgb"]
+        if not self.props:
+            del out["props"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -330,6 +386,13 @@ class RenderConfig:
         libx264 preset.
     seed : int
         Seed of every random choice (textures, noise, flicker).
+    white_balance : (r, g, b)
+        Gains of the three channels applied to every frame: ``(1.15, 1.0, 0.75)`` is a
+        warm (tungsten-like) light on a camera balanced for daylight.
+    auto_exposure : float
+        Strength of a camera's automatic exposure: a slow drift of the global gain
+        (± this fraction) and a reaction to the hand, which darkens the view as it
+        crosses (the gain rises by up to this fraction). 0 = fixed exposure.
     """
 
     noise_sigma: float = 0.0
@@ -340,6 +403,8 @@ class RenderConfig:
     crf: int = 18
     preset: str = "medium"
     seed: int = 0
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    auto_exposure: float = 0.0
 
     def __post_init__(self) -> None:
         occ = self.occlusion_s
@@ -356,6 +421,9 @@ class RenderConfig:
                 None if isinstance(self.crf, int) and 0 <= self.crf <= 51 else f"crf must be an int in [0, 51], got {self.crf!r}",
                 None if self.preset in _X264_PRESETS else f"preset must be one of {list(_X264_PRESETS)}, got {self.preset!r}",
                 None if isinstance(self.seed, int) and self.seed >= 0 else f"seed must be an int >= 0, got {self.seed!r}",
+                None if len(self.white_balance) == 3 and all(_finite(v) and 0.2 <= v <= 3 for v in self.white_balance)
+                else f"white_balance must be 3 gains in [0.2, 3], got {self.white_balance!r}",
+                None if _finite(self.auto_exposure) and 0 <= self.auto_exposure <= 0.5 else f"auto_exposure must lie in [0, 0.5], got {self.auto_exposure!r}",
             ],
             context="RenderConfig",
         )
@@ -363,6 +431,13 @@ class RenderConfig:
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["occlusion_s"] = None if self.occlusion_s is None else list(self.occlusion_s)
+        # Options at their defaults stay out: the shipped samples' sidecars keep their keys.
+        if tuple(self.white_balance) == (1.0, 1.0, 1.0):
+            del out["white_balance"]
+        else:
+            out["white_balance"] = list(self.white_balance)
+        if self.auto_exposure == 0:
+            del out["auto_exposure"]
         return out
 
 
