@@ -41,8 +41,8 @@ import cv2
 import numpy as np
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.track import ColorModel, detect_blobs, parse_roi
-from wormtrack.video import iter_frames, probe_video
+from wormtrack.track import ColorModel, detect_blobs, learn_color, parse_roi
+from wormtrack.video import iter_frames, probe_video, read_frames
 
 __all__ = [
     "AcquireConfig",
@@ -60,12 +60,12 @@ __all__ = [
 class AcquisitionError(InputError):
     """The targets asked for could not be told apart from what else is in view.
 
-    ``detail`` is the message without the video's name; ``n_found`` is how many
+    ``detail`` is what was seen, without the video's name or the advice; ``n_found`` is how many
     acceptable objects were seen (more than asked for when the refusal is an ambiguity).
     """
 
-    def __init__(self, name: str, detail: str, n_found: int):
-        super().__init__(f"{name}: {detail}")
+    def __init__(self, name: str, detail: str, n_found: int, advice: str = "give --seed or --color"):
+        super().__init__(f"{name}: {detail}; {advice}")
         self.detail = detail
         self.n_found = n_found
 
@@ -324,7 +324,11 @@ def sample_frames(
     wanted = set(np.unique(np.linspace(0, span - 1, n).round().astype(int)).tolist()) | {int(i) for i in include}
     last_wanted = max(wanted)
     frames, indices = [], []
-    stream = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend="pyav", lazy=True)
+    # As the tracker decodes (track_targets): large frames stay planar and only the
+    # sampled ones are converted; small ones are converted by FFmpeg, so the colours
+    # learnt are exactly those the tracker will see.
+    lazy = info.width * info.height > 640 * 480
+    stream = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend="pyav", lazy=lazy)
     try:
         for position, frame in enumerate(stream):
             if position in wanted:
@@ -524,6 +528,8 @@ def _judge(c: _Component, chain: list[_Component | None], any_motion: bool, k: f
 
 
 _S_FLOORS = (50, 80, 110, 140, 170, 200)
+_MIN_PURITY = 0.25
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
 def _scale_factor(width: int) -> int:
@@ -537,6 +543,7 @@ def acquire_targets(
     *,
     indices: Sequence[int] | None = None,
     name: str = "video",
+    head: Sequence[np.ndarray] | None = None,
 ) -> Acquisition:
     """Find the targets in a few sampled frames: moving (or seeded), compact, distinct.
 
@@ -551,6 +558,12 @@ def acquire_targets(
         The frames' indices in the video (default 0, 1, ...).
     name : str
         The video's name, for messages.
+    head : sequence of ndarray, optional
+        The span's first few consecutive frames. A learnt colour is then first fitted
+        to them (:func:`wormtrack.track.learn_color`, the fit the tracker's sub-pixel
+        accuracy was validated with) and kept if it isolates the chosen targets in the
+        chosen frame and in most samples; otherwise the box refitted to the targets'
+        pixels over the samples is used.
 
     Returns
     -------
@@ -605,9 +618,10 @@ def acquire_targets(
 
     what = (prior.name.split(":")[-1] + " " if prior is not None else (color.name + " " if not color.auto else ""))
     best = None  # (quality, box, reference sample, chosen comps, candidates, rejected)
-    most_found, ambiguous = 0, None
+    most_found, ambiguous, diffuse = 0, None, 0
     for box in boxes:
-        per_sample = [_components(h, box, m if any_motion else None, limits, bounds)[0] for h, m in zip(hsvs, moving)]
+        found = [_components(h, box, m if any_motion else None, limits, bounds) for h, m in zip(hsvs, moving)]
+        per_sample = [f[0] for f in found]
         references = [seed_sample] if seeds_small else [i for i in range(min(3, len(per_sample)))]
         for r in references:
             reference = per_sample[r]
@@ -640,38 +654,52 @@ def acquire_targets(
                     if ambiguous is None or len(good) > ambiguous[0]:
                         ambiguous = (len(good), box)
                     continue
-                # Purity: the chosen objects' share of the colour box in the frame.
-                mask_total = sum(c.area for c in reference) + 1e-9
-                purity = sum(reference[i].area for i in chosen_ids) / mask_total
+                # Purity: the chosen objects' share of all the frame's pixels in the box. A
+                # colour that is everywhere in view (browns, greys) does not make a target
+                # distinct, however well one patch of it moves.
+                purity = sum(reference[i].area for i in chosen_ids) / max(1, cv2.countNonZero(found[r][1]))
+                if purity < _MIN_PURITY:
+                    diffuse = max(diffuse, len(chosen_ids))
+                    continue
                 quality = float(np.mean([judged[i][0].score for i in chosen_ids])) * math.sqrt(purity)
             if best is None or quality > best[0]:
                 rejected = [judged[i][0] for i in range(len(judged)) if i not in chosen_ids]
-                best = (quality, box, r, [reference[i] for i in chosen_ids], [judged[i][0] for i in chosen_ids], rejected)
+                # The chosen objects' components in every sample they were seen in, with
+                # that sample's labels: the refit takes their pixels over the whole clip.
+                seen = [(hsvs[s_i], found[s_i][2], d) for i in chosen_ids for s_i, d in enumerate(chains[i]) if d is not None]
+                best = (quality, box, r, [reference[i] for i in chosen_ids], [judged[i][0] for i in chosen_ids], rejected, seen)
             break
 
     if best is None:
         if seeds_small:
             raise AcquisitionError(name,
-                f"no compact blob of one colour at the seeds {_format_points(config.seeds)}; "
-                "check the seeds (X,Y in pixels, in the seed frame), or give --color", 0)
+                f"no compact blob of one colour at the seeds {_format_points(config.seeds)}", 0,
+                "check the seeds (X,Y in pixels, in the seed frame), or give --color")
         if ambiguous is not None:
             raise AcquisitionError(name,
                 f"found {ambiguous[0]} moving {what}objects of similar colour and look where {config.n_targets} "
-                "were asked for; give --seed or --roi", ambiguous[0])
+                f"{'were' if config.n_targets > 1 else 'was'} asked for", ambiguous[0], "give --seed or --roi")
         moving_word = "moving " if any_motion else ""
+        if diffuse >= config.n_targets and most_found >= config.n_targets:
+            raise AcquisitionError(name,
+                f"found {most_found} {moving_word}object{'s' if most_found != 1 else ''}, but of a colour that fills much "
+                f"more of the view than {'they do' if most_found != 1 else 'it does'} (not distinct from the surroundings)",
+                0)
         raise AcquisitionError(name,
             f"found {most_found} {moving_word}{what}object{'s' if most_found != 1 else ''} where {config.n_targets} "
-            f"{'were' if config.n_targets > 1 else 'was'} asked for; give --seed or --color", most_found)
+            f"{'were' if config.n_targets > 1 else 'was'} asked for", most_found)
 
-    _, box, r, comps, chosen, rejected = best
-    final = _refit(box, comps, hsvs[r], moving[r] if any_motion else None, limits, bounds) if color.auto else box
+    _, box, r, comps, chosen, rejected, seen = best
+    final = box
+    if color.auto:
+        final = _head_fit(head, config, prior, seen, hsvs[r], limits, bounds) or _refit(box, seen, hsvs[r], limits, bounds)
     frame = frames[r]
     positions = _measure(frame, final, chosen, config, k)
     if positions is None and final is not box:
         final = box
         positions = _measure(frame, final, chosen, config, k)
     if positions is None:
-        raise AcquisitionError(name, f"the targets found could not be measured in frame {indices[r]}; give --color", 0)
+        raise AcquisitionError(name, f"the targets found could not be measured in frame {indices[r]}", 0, "give --color")
     import dataclasses
 
     chosen = [dataclasses.replace(c, x_px=p[0], y_px=p[1], area_px=p[2], bbox=p[3]) for c, p in zip(chosen, positions)]
@@ -704,31 +732,89 @@ def _pick(good: list[int], judged, reference, config: AcquireConfig) -> list[int
     return None
 
 
-def _refit(box: ColorModel, comps: list[_Component], hsv, moving, limits, bounds) -> ColorModel:
-    """The box fitted to the chosen objects' own pixels, as loose as keeps them isolated."""
-    _, _, labels = _components(hsv, box, moving, limits, bounds)
+def _refit(box: ColorModel, seen, reference, limits, bounds) -> ColorModel:
+    """The box fitted to the chosen objects' own pixels over the samples, as loose as keeps them isolated.
+
+    ``seen`` holds (hsv, labels, component) of every sighting of a chosen object;
+    ``reference`` is the chosen frame's HSV image.
+    """
     pixels = []
-    for c in comps:
-        core = (labels == c.label).astype(np.uint8)
-        inner = cv2.erode(core, np.ones((3, 3), np.uint8)).astype(bool)
-        pixels.append(hsv[inner if inner.sum() >= 4 else core.astype(bool)])
+    for sample_hsv, labels, c in seen:
+        x, y, w, h = c.bbox
+        core = (labels[y : y + h, x : x + w] == c.label).astype(np.uint8)
+        # The object's filled interior, not only its pixels inside the probing box:
+        # otherwise the hue range found would end where the probe's window did.
+        filled = cv2.morphologyEx(np.pad(core, 3), cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))[3:-3, 3:-3]
+        inner = cv2.erode(filled, _CROSS).astype(bool)
+        pixels.append(sample_hsv[y : y + h, x : x + w][inner if inner.sum() >= 4 else core.astype(bool)])
+    pieces = pixels
     pixels = np.concatenate(pixels)
     centre = (box.lo[0] + 8) % 180
     dh = ((pixels[:, 0].astype(int) - centre + 90) % 180) - 90
-    # 2-98 %: 4:2:0 chroma smears the surroundings' hue a pixel into the core.
+    # 2-98 %, but no wider than 3 robust standard deviations: 4:2:0 chroma smears the
+    # surroundings' hue into the edge of the core, out to the probing window's limits.
     lo_dh, hi_dh = np.percentile(dh, [2, 98])
+    median = float(np.median(dh))
+    sigma = max(1.0, 1.4826 * float(np.median(np.abs(dh - median))))
+    lo_dh, hi_dh = max(lo_dh, median - 3 * sigma), min(hi_dh, median + 3 * sigma)
     lo_h, hi_h = int(round(centre + lo_dh - 4)) % 180, int(round(centre + hi_dh + 4)) % 180
-    s_fit = int(max(40, np.percentile(pixels[:, 1], 5) - 30))
-    v_fit = int(max(40, np.percentile(pixels[:, 2], 5) - 40))
+    # Saturation and value floors from the chosen frame (the tracker starts there;
+    # samples where a hand shades an object would pull them down for the whole clip),
+    # read in the loosest probe that still isolates the objects there: a tight probe
+    # leaves out their own paler edge pixels.
+    chosen_here = [c for h, _, c in seen if h is reference]
+    own = np.concatenate([p for p, (h, _, _) in zip(pieces, seen) if h is reference])
+    for floor in _S_FLOORS:
+        if floor >= box.lo[1]:
+            break
+        probe = ColorModel(box.lo[:1] + (floor, box.lo[2]), box.hi, name="probe")
+        found, _, labels = _components(reference, probe, None, limits, bounds)
+        if not _keeps_apart(probe, chosen_here, reference, limits, bounds):
+            continue
+        parts = []
+        for c in chosen_here:
+            d = next(d for d in found if d.bbox[0] - 1 <= c.x <= d.bbox[0] + d.bbox[2] and d.bbox[1] - 1 <= c.y <= d.bbox[1] + d.bbox[3])
+            core = (labels == d.label).astype(np.uint8)
+            inner = cv2.erode(core, _CROSS).astype(bool)
+            parts.append(reference[inner if inner.sum() >= 4 else core.astype(bool)])
+        own = np.concatenate(parts)
+        break
+    s_fit = int(max(40, np.percentile(own[:, 1], 5) - 30))
+    v_fit = int(max(40, np.percentile(own[:, 2], 5) - 40))
     # Loosen the saturation and value floors only as far as the objects stay apart
-    # from their surroundings (on wood under warm light, only saturation separates).
+    # from their surroundings in every sample (on wood under warm light, only
+    # saturation separates).
+    by_sample: dict[int, tuple] = {}
+    for sample_hsv, _, c in sorted(seen, key=lambda t: t[0] is not reference):
+        by_sample.setdefault(id(sample_hsv), (sample_hsv, []))[1].append(c)
+    # A sample where two objects were linked to one component says nothing about the box.
+    by_sample = [(h, group) for h, group in by_sample.values() if len({id(c) for c in group}) == len(group)]
     for s_lo in sorted({s_fit, *range(s_fit, box.lo[1] + 1, 10), box.lo[1]}):
         s_lo = max(s_lo, min(s_fit, box.lo[1]))
         for v_lo in (v_fit, 50):
             candidate = ColorModel((lo_h, s_lo, v_lo), (hi_h, 255, 255), name="learnt")
-            if _keeps_apart(candidate, comps, hsv, limits, bounds):
+            # In the chosen frame, and in most samples (a hand crossing one is no reason
+            # to tighten the box for the whole clip).
+            apart = [_keeps_apart(candidate, group, sample_hsv, limits, bounds) for sample_hsv, group in by_sample]
+            if apart and apart[0] and np.mean(apart) >= 0.75:
                 return candidate
     return ColorModel(box.lo, box.hi, name="learnt")
+
+
+def _head_fit(head, config: AcquireConfig, prior, seen, reference, limits, bounds) -> ColorModel | None:
+    """The colour :func:`wormtrack.track.learn_color` fits to the first frames, if it isolates the chosen objects."""
+    if not head:
+        return None
+    try:
+        fitted = learn_color(list(head), config.n_targets, prior=prior, roi=config.roi, min_area_px=config.min_area_px)
+    except InputError:
+        return None
+    groups: dict[int, tuple] = {}
+    for sample_hsv, _, c in sorted(seen, key=lambda t: t[0] is not reference):
+        groups.setdefault(id(sample_hsv), (sample_hsv, []))[1].append(c)
+    groups = [(h, g) for h, g in groups.values() if len({id(c) for c in g}) == len(g)]
+    apart = [_keeps_apart(fitted, g, h, limits, bounds) for h, g in groups]
+    return fitted if apart and apart[0] and np.mean(apart) >= 0.75 else None
 
 
 def _keeps_apart(box: ColorModel, comps: list[_Component], hsv, limits, bounds) -> bool:
@@ -739,7 +825,12 @@ def _keeps_apart(box: ColorModel, comps: list[_Component], hsv, limits, bounds) 
         if len(match) != 1 or id(match[0]) in used:
             return False
         d = match[0]
-        if d.area > 1.3 * c.area + 4 or d.border or d.isolation < min(0.9, c.isolation):
+        # Grown beyond its edge pixels: merged with something of the colour.
+        x, y, w, h = c.bbox
+        slack = 2 + 0.1 * max(w, h)
+        grown = (d.bbox[0] < x - slack or d.bbox[1] < y - slack or d.bbox[0] + d.bbox[2] > x + w + slack
+                 or d.bbox[1] + d.bbox[3] > y + h + slack)
+        if grown or d.border or d.isolation < min(0.9, c.isolation):
             return False
         used.add(id(d))
     return True
@@ -768,7 +859,7 @@ def _format_points(points) -> str:
     return ";".join(f"{x:g},{y:g}" for x, y in points)
 
 
-def acquire_video(path: str | os.PathLike, config: AcquireConfig = AcquireConfig()) -> Acquisition:
+def acquire_video(path: str | os.PathLike, config: AcquireConfig = AcquireConfig(), *, head_frames: int = 5) -> Acquisition:
     """Sample a video (:func:`sample_frames`) and find its targets (:func:`acquire_targets`).
 
     Parameters
@@ -777,6 +868,9 @@ def acquire_video(path: str | os.PathLike, config: AcquireConfig = AcquireConfig
         The video.
     config : AcquireConfig
         What to look for, and in which span.
+    head_frames : int
+        First frames of the span a learnt colour is fitted to first (see
+        :func:`acquire_targets`' ``head``); 0 to use only the samples.
 
     Returns
     -------
@@ -797,7 +891,10 @@ def acquire_video(path: str | os.PathLike, config: AcquireConfig = AcquireConfig
     include = (config.seed_frame,) if config.seeds is not None else ()
     frames, indices = sample_frames(path, config.n_samples, start_s=config.start_s, end_s=config.end_s, fps=config.fps,
                                     max_scan_frames=max(config.max_scan_frames, config.seed_frame + 1), include=include)
-    return acquire_targets(frames, config, indices=indices, name=os.path.basename(os.fspath(path)))
+    head = None
+    if config.color.auto and head_frames > 0:
+        head = read_frames(path, head_frames, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
+    return acquire_targets(frames, config, indices=indices, name=os.path.basename(os.fspath(path)), head=head)
 
 
 # ---------------------------------------------------------------------------------

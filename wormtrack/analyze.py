@@ -58,12 +58,13 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from wormtrack.acquire import Acquisition, AcquireConfig, AcquisitionError, acquire_video, parse_seeds, plot_acquisition
 from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_axis, fit_line_perspective
 from wormtrack.errors import InputError, check_all
 from wormtrack.fiducials import DEFAULT_DICTIONARY, dictionary_size, resolve_dictionary, short_name
 from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, empty_stride_table, segment_strides, summarize_strides
-from wormtrack.track import ColorModel, TrackConfig, detect_blobs, learn_color, parse_roi, track_targets
-from wormtrack.video import VideoInfo, iter_frames, probe_video, read_frames
+from wormtrack.track import ColorModel, TrackConfig, parse_roi, track_targets
+from wormtrack.video import VideoInfo, iter_frames, probe_video
 
 __all__ = [
     "AnalysisConfig",
@@ -148,6 +149,14 @@ class AnalysisConfig:
         marker) at that position. See :func:`analyze_video`.
     progress : bool, optional
         Progress bar (default: on a terminal, for videos longer than 5 s).
+    seeds : ((x, y), (x, y)) or "X,Y;X,Y", optional
+        A point on the back casing, then one on the front casing (pixels, OpenCV pixel
+        centres) in frame ``seed_frame``: the casings are the blobs there, their colour
+        learnt around them against the background (see :mod:`wormtrack.acquire`). The
+        front side follows from them. Without seeds the casings are found
+        automatically: the two moving, compact, yellowish objects of one size.
+    seed_frame : int
+        Frame of the analysed span (0 = its first) the seeds were given in.
     """
 
     px_per_m: float | None = None
@@ -173,9 +182,12 @@ class AnalysisConfig:
     margin_px: int = 3
     perspective: Literal["auto", "on", "off"] = "auto"
     progress: bool | None = None
+    seeds: tuple[tuple[float, float], ...] | str | None = None
+    seed_frame: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "roi", parse_roi(self.roi))
+        object.__setattr__(self, "seeds", parse_seeds(self.seeds))
 
         def positive(name: str) -> str | None:
             value = getattr(self, name)
@@ -201,6 +213,9 @@ class AnalysisConfig:
             None if 0 < self.max_length_change < 1 else "max_length_change must lie in (0, 1)",
             None if self.perspective in ("auto", "on", "off") else f"perspective must be 'auto', 'on' or 'off', not {self.perspective!r}",
             None if self.marker_dict is None or self.marker_mm is not None else "marker_dict needs marker_mm (the marker's side)",
+            None if self.seeds is None or len(self.seeds) == 2 else f"give two seeds (back casing first), not {len(self.seeds)}",
+            None if isinstance(self.seed_frame, int) and not isinstance(self.seed_frame, bool) and self.seed_frame >= 0
+            else f"seed_frame must be an integer >= 0, not {self.seed_frame!r}",
         ]
         check_all(problems, context="analysis settings")
         if self.marker_dict is not None:
@@ -232,6 +247,8 @@ class Analysis:
     video : VideoInfo
     config : AnalysisConfig
         The settings after the sidecar's defaults were applied.
+    acquisition : Acquisition, optional
+        How the casings were found (``targets.png``).
     """
 
     trajectory: pd.DataFrame
@@ -241,6 +258,7 @@ class Analysis:
     events: pd.DataFrame = field(repr=False)
     video: VideoInfo = field(repr=False)
     config: AnalysisConfig = field(repr=False)
+    acquisition: Acquisition | None = field(default=None, repr=False)
 
     def plot(self, *, zoom_s: tuple[float, float] | None = None):
         """The figure-11 view; see :func:`plot_trajectory`."""
@@ -337,51 +355,39 @@ def _with_sidecar(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> tup
 # The analysis
 
 
-def _acquire(images: list[np.ndarray], config: AnalysisConfig, name: str) -> tuple[ColorModel, np.ndarray]:
-    """The casings' colour model and the image direction from the back to the front casing."""
-    spec = ColorModel.parse(config.color or "auto:yellow")
-    if spec.auto:
-        try:
-            color = learn_color(images, 2, prior=None if spec.name == "auto" else spec, roi=config.roi)
-        except InputError:
-            # Not two compact blobs of the colour: count what the prior's own box finds.
-            prior = spec if spec.name != "auto" else ColorModel.preset("yellow")
-            found = max((len([b for b in detect_blobs(im, ColorModel(prior.lo, prior.hi, name=prior.name.split(":")[-1]),
-                                                      roi=config.roi) if b.hard_area_px >= 30]) for im in images), default=0)
-            if found == 0:
-                raise InputError(
-                    f"{name}: no casing colour found in the first frames (looked for {spec.name}); "
-                    "give --color (e.g. yellow or H1,S1,V1:H2,S2,V2) or an --roi around the robot"
-                ) from None
-            if found == 1:
-                raise InputError(
-                    f"{name}: only one casing visible in the first frames; both yellow casings must be in view "
-                    "(check --roi, --start)"
-                ) from None
+def _acquire(path: Path, config: AnalysisConfig) -> tuple[Acquisition, str]:
+    """The casings (back, front) as acquisition finds them, and the front side.
+
+    Without seeds the casings are the two moving, compact, yellowish objects of about
+    one size (areas within a factor 2); with seeds, the blobs at the seeds (back first).
+    """
+    name = path.name
+    settings = AcquireConfig(n_targets=2, color=config.color or "auto:yellow", roi=config.roi, seeds=config.seeds,
+                             seed_frame=config.seed_frame, start_s=config.start_s, end_s=config.end_s, fps=config.fps,
+                             max_size_ratio=None if config.seeds is not None else 2.0, max_area_fraction=0.08)
+    try:
+        found = acquire_video(path, settings)
+    except AcquisitionError as error:
+        if config.seeds is None and error.n_found == 0:
             raise InputError(
-                f"{name}: could not learn the casings' colour in the first frames; give --color explicitly "
-                "(e.g. yellow or H1,S1,V1:H2,S2,V2) or an --roi around the robot"
+                f"{name}: no casing colour found (looked for {settings.color.name}): {error.detail}; "
+                "give --color (e.g. yellow or H1,S1,V1:H2,S2,V2), --seed or an --roi around the robot"
             ) from None
-    else:
-        color = spec
-    best = None
-    for image in images:
-        blobs = detect_blobs(image, color, roi=config.roi)
-        if not blobs:
-            continue
-        if best is None or len(blobs) > len(best):
-            best = blobs
-        if len(blobs) >= 2:
-            break
-    if not best:
-        raise InputError(f"{name}: no {color.name} casing (HSV {color.spec}) in the first frames; check --color and --roi")
-    if len(best) < 2 or best[1].area_px < 0.3 * best[0].area_px:
-        raise InputError(f"{name}: only one casing visible in the first frames; both casings must be in view (check --roi, --start)")
-    a, b = best[0], best[1]
-    left, right = (a, b) if a.x_px <= b.x_px else (b, a)
-    back, front = (left, right) if config.front_side != "left" else (right, left)
-    u = np.array([front.x_px - back.x_px, front.y_px - back.y_px])
-    return color, u / np.hypot(*u)
+        if config.seeds is None and error.n_found == 1:
+            raise InputError(f"{name}: only one casing visible: {error.detail} (both casings must be in view)") from None
+        raise
+    if config.seeds is not None:
+        back, front = found.chosen
+        seeded_side = "right" if front.x_px >= back.x_px else "left"
+        if config.front_side is not None and config.front_side != seeded_side:
+            raise InputError(
+                f"{name}: the seeds put the front casing on the {seeded_side} of the back one, but front side "
+                f"{config.front_side!r} was given; give the back casing's seed first"
+            )
+        return found.with_labels(["back", "front"]), seeded_side
+    front_side = config.front_side or "right"
+    labels = ["back", "front"] if front_side == "right" else ["front", "back"]
+    return found.with_labels(labels), front_side
 
 
 def _edge_speed(rear: np.ndarray, front: np.ndarray, ok: np.ndarray) -> np.ndarray:
@@ -680,8 +686,6 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     )
     if not has_scale:
         _calibrate(path, config, {}, info, np.array([]), np.array([1.0, 0.0]))  # raises the "no scale" error
-    front_side = config.front_side or "right"
-    config = dataclasses.replace(config, front_side=front_side)
     # A casing hidden for more than two frames is looked for in the whole frame: its
     # last velocity was measured on a half-covered casing (a hand crossing it), and
     # extrapolating it sent the search window away while the casing stood still.
@@ -689,19 +693,21 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
                                fps=config.fps, margin_px=config.margin_px, max_missing=2)
     track_config.check_video(info)
 
-    images = read_frames(path, 5, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
-    if not images:
-        raise InputError(f"{path.name}: no frames in the selected span")
-    color, axis0 = _acquire(images, config, path.name)
+    acquisition, front_side = _acquire(path, config)
+    config = dataclasses.replace(config, front_side=front_side)
+    back, front = sorted(acquisition.chosen, key=lambda c: c.label != "back")
+    axis0 = np.array([front.x_px - back.x_px, front.y_px - back.y_px])
+    axis0 = axis0 / np.hypot(*axis0)
+    color = acquisition.color
     track_config = dataclasses.replace(track_config, color=color, extent_axis=(float(axis0[0]), float(axis0[1])))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        tracks = track_targets(path, track_config, progress=config.progress)
+        tracks = track_targets(path, track_config, progress=config.progress, acquisition=acquisition)
     notes = [str(w.message) for w in caught]
     for note in notes:
         warnings.warn(note, stacklevel=2)
 
-    # Targets are numbered by image x when first seen together.
+    # Targets are numbered in acquisition order; back and front follow from the front side.
     wide = {}
     for target, rows in tracks.groupby("target"):
         wide[int(target)] = rows.set_index("frame").sort_index()
@@ -843,6 +849,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             "noise_m": events.attrs.get("noise_m"),
             "motion_threshold_m": events.attrs.get("threshold_m"),
             "full_frame_searches": int(tracks.attrs.get("full_searches", 0)),
+            "acquisition": acquisition.to_dict(),
         },
         "motion": {
             "duration_s": duration,
@@ -854,7 +861,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         "n_strides": int(len(strides)),
         "warnings": notes,
     }
-    return Analysis(trajectory, strides, summary, calibration, events, info, config)
+    return Analysis(trajectory, strides, summary, calibration, events, info, config, acquisition)
 
 
 # ---------------------------------------------------------------------------------
@@ -868,8 +875,9 @@ def save_analysis(
     overlay: bool | None = None,
     mcap: bool | None = None,
 ) -> dict[str, Path]:
-    """Write ``trajectory.csv``, ``strides.csv``, ``summary.json``, ``trajectory.png`` (and
-    ``overlay.mp4``, ``results.mcap``) into ``out_dir``, each atomically.
+    """Write ``trajectory.csv``, ``strides.csv``, ``summary.json``, ``trajectory.png``,
+    ``targets.png`` (the frame the casings were found in, labelled) (and ``overlay.mp4``,
+    ``results.mcap``) into ``out_dir``, each atomically.
 
     ``overlay`` / ``mcap`` default to the analysis' config. Returns the paths written.
     """
@@ -883,6 +891,8 @@ def save_analysis(
     files["trajectory.csv"] = save_csv(out / "trajectory.csv", analysis.trajectory)
     files["strides.csv"] = save_csv(out / "strides.csv", analysis.strides[list(STRIDE_COLUMNS)])
     files["trajectory.png"] = save_figure(out / "trajectory.png", analysis.plot())
+    if analysis.acquisition is not None:
+        files["targets.png"] = save_figure(out / "targets.png", plot_acquisition(analysis.acquisition, title=analysis.video.path.name))
     if overlay:
         files["overlay.mp4"] = write_overlay(analysis, out / "overlay.mp4")
     if mcap:

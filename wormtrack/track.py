@@ -808,8 +808,8 @@ class TrackConfig:
     order : {"x", "y"}
         Targets first seen together are numbered 0, 1, ... by increasing x (or y).
     learn_frames : int
-        Kept for compatibility; an ``auto`` colour is now learnt from frames sampled
-        over the span (:mod:`wormtrack.acquire`).
+        Frames from the start an ``auto`` colour is first fitted to; kept when it
+        isolates the targets chosen over the span (:func:`wormtrack.acquire.acquire_targets`).
     """
 
     n_targets: int = 1
@@ -1227,10 +1227,10 @@ def _acquire(path, config: TrackConfig, info: VideoInfo):
     settings = AcquireConfig(n_targets=config.n_targets, color=config.color, roi=config.roi, start_s=config.start_s,
                              end_s=config.end_s, fps=config.fps, min_area_px=config.min_area_px, order=config.order)
     try:
-        return acquire_video(path, settings)
+        return acquire_video(path, settings, head_frames=config.learn_frames)
     except AcquisitionError as error:
         if config.color.auto:
-            raise InputError(f"{info.path.name}: could not learn a target colour: {error.detail}") from None
+            raise InputError(f"{info.path.name}: could not learn a target colour: {error.detail}; give --seed or --color") from None
         # A colour given by the user: its largest blobs, as asked.
         return None
 

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
             "Track the two yellow casings of the robot, measure their displacements along the travel axis in "
             "metres and segment the strides. A sidecar VIDEO.json beside the video supplies defaults (fps, "
             "px_per_m, front_side, surface, marker, casing_length_mm, incline_deg). Writes trajectory.csv, "
-            "strides.csv, summary.json and trajectory.png into DIR (default reports/<video stem>/)."
+            "strides.csv, summary.json, trajectory.png and targets.png (where the casings were found) into DIR (default reports/<video stem>/)."
         ),
     )
     parser.add_argument("video", type=Path, help="video file")
@@ -36,6 +36,11 @@ def register(subparsers) -> None:
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
+    parser.add_argument("--seed", metavar="X,Y;X,Y",
+                        help="a point on the back casing, then one on the front casing (pixels, OpenCV pixel centres): "
+                             "the casings are the blobs there")
+    parser.add_argument("--seed-frame", type=int, default=0, metavar="N",
+                        help="frame of the analysed span the seeds are given in (default 0, its first)")
     parser.add_argument("--fps", type=finite_number("--fps"), metavar="F", help="true frame rate (slow-motion footage)")
     parser.add_argument("--start", type=finite_number("--start"), metavar="S", help="start time, s")
     parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
@@ -74,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
         edge=args.edge,
         use_sidecar=not args.no_sidecar,
         progress=False if args.no_progress else None,
+        seeds=args.seed,
+        seed_frame=args.seed_frame,
     )
     analysis = analyze_video(args.video, config)
     out = _output_dir(args)

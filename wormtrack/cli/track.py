@@ -27,7 +27,8 @@ def register(subparsers) -> None:
         description=(
             "Find N targets of one colour (or ArUco/AprilTag tags, one target per id) in every frame, keep "
             "their identities, and write DIR/tracks.csv (frame,t_s,target,x_px,y_px,x_m,y_m,area_px,ok; "
-            "tags add score and target is the tag id) and DIR/tracks.json."
+            "tags add score and target is the tag id), DIR/tracks.json and, for colour targets, DIR/targets.png "
+            "(the frame they were chosen in, labelled)."
         ),
     )
     parser.add_argument("video", type=Path, help="video file")
@@ -162,6 +163,13 @@ def run(args: argparse.Namespace) -> int:
         "targets": per_target,
         "columns": columns,
     }
+    acquisition = tracks.attrs.get("acquisition")
+    if acquisition is not None:
+        from wormtrack.acquire import plot_acquisition
+        from wormtrack.outputs import save_figure
+
+        summary["acquisition"] = acquisition.to_dict()
+        save_figure(out / "targets.png", plot_acquisition(acquisition, title=args.video.name))
     save_json(out / "tracks.json", summary)
     for note in notes:
         warnings.warn(note, stacklevel=1)
