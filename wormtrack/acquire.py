@@ -532,9 +532,10 @@ _MIN_PURITY = 0.25
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
-def _scale_factor(width: int) -> int:
-    # Acquisition needs blobs, not edges: frames wider than ~640 px are halved (or more).
-    return max(1, int(round(width / 640.0)))
+def _scale_factor(width: int, height: int) -> int:
+    # Acquisition needs blobs, not edges: frames are shrunk to about 320 x 240 pixels
+    # (labelling components in every probe and sample is the cost).
+    return max(1, int(math.sqrt(width * height / (320.0 * 240.0))))
 
 
 def acquire_targets(
@@ -582,7 +583,7 @@ def acquire_targets(
     indices = list(indices) if indices is not None else list(range(len(frames)))
     full_h, full_w = frames[0].shape[:2]
     rx, ry, rw, rh = config.roi if config.roi is not None else (0, 0, full_w, full_h)
-    k = _scale_factor(rw)
+    k = _scale_factor(rw, rh)
     crops = [f[ry : ry + rh, rx : rx + rw] for f in frames]
     small = [cv2.resize(c, (rw // k, rh // k), interpolation=cv2.INTER_AREA) if k > 1 else c for c in crops]
     hsvs = [cv2.cvtColor(s, cv2.COLOR_BGR2HSV) for s in small]
@@ -620,13 +621,17 @@ def acquire_targets(
     best = None  # (quality, box, reference sample, chosen comps, candidates, rejected)
     most_found, ambiguous, diffuse = 0, None, 0
     for box in boxes:
-        found = [_components(h, box, m if any_motion else None, limits, bounds) for h, m in zip(hsvs, moving)]
-        per_sample = [f[0] for f in found]
-        references = [seed_sample] if seeds_small else [i for i in range(min(3, len(per_sample)))]
+        references = [seed_sample] if seeds_small else [i for i in range(min(3, len(hsvs)))]
+        found: list = [None] * len(hsvs)
         for r in references:
+            found[r] = _components(hsvs[r], box, moving[r] if any_motion else None, limits, bounds)
+            if not any(c.fill >= 0.45 and not c.border for c in found[r][0]):
+                continue  # nothing in this frame could be a target: the other samples need no labelling
+            for i in range(len(hsvs)):
+                if found[i] is None:
+                    found[i] = _components(hsvs[i], box, moving[i] if any_motion else None, limits, bounds)
+            per_sample = [f[0] for f in found]
             reference = per_sample[r]
-            if not reference:
-                continue
             chains = _link(reference, per_sample, diag)
             judged = [_judge(c, chain, any_motion, k) for c, chain in zip(reference, chains)]
             if seeds_small:
@@ -692,7 +697,10 @@ def acquire_targets(
     _, box, r, comps, chosen, rejected, seen = best
     final = box
     if color.auto:
-        final = _head_fit(head, config, prior, seen, hsvs[r], limits, bounds) or _refit(box, seen, hsvs[r], limits, bounds)
+        # Without a prior, the first-frame fit looks only at hues near the targets' (a
+        # fit over every hue costs seconds and may settle on other objects).
+        near = prior or ColorModel((box.lo[0], 0, 0), (box.hi[0], 255, 255), name="near")
+        final = _head_fit(head, config, near, seen, hsvs[r], limits, bounds) or _refit(box, seen, hsvs[r], limits, bounds)
     frame = frames[r]
     positions = _measure(frame, final, chosen, config, k)
     if positions is None and final is not box:
