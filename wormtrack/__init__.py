@@ -9,6 +9,7 @@ video      probe_video, iter_frames (decoding in its own thread), write_video (H
 calibrate  Calibration (scale, ArUco marker, known length, line perspective), travel axis
 track      ColorModel, TrackConfig, track_targets: colour targets with sub-pixel edges
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
+acquire    acquire_video: which objects are the targets (moving, compact, distinct) and their colour
 strides    segment_strides: strides from the casings' stick/slip; stride_table_from_schedule
 analyze    analyze_video: casings -> calibrated trajectories, strides, summary
 report     load_manifest, run_report: many experiments -> surface table (process pool or Dask)
@@ -43,6 +44,7 @@ _EXPORTS = {
     "calibrate": ("Calibration", "estimate_travel_axis", "fit_line_perspective"),
     "track": ("ColorModel", "TrackConfig", "track_targets"),
     "fiducials": ("TagTrackConfig", "track_tags", "detect_tags", "resolve_dictionary"),
+    "acquire": ("AcquireConfig", "Acquisition", "acquire_video"),
     "strides": ("STRIDE_COLUMNS", "segment_strides", "stride_table_from_schedule", "summarize_strides"),
     "analyze": ("AnalysisConfig", "Analysis", "analyze_video", "save_analysis"),
     "report": ("load_manifest", "run_report", "Report"),

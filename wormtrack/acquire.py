@@ -790,21 +790,13 @@ def _refit(box: ColorModel, seen, reference, limits, bounds) -> ColorModel:
     s_fit = int(max(40, np.percentile(own[:, 1], 5) - 30))
     v_fit = int(max(40, np.percentile(own[:, 2], 5) - 40))
     # Loosen the saturation and value floors only as far as the objects stay apart
-    # from their surroundings in every sample (on wood under warm light, only
-    # saturation separates).
-    by_sample: dict[int, tuple] = {}
-    for sample_hsv, _, c in sorted(seen, key=lambda t: t[0] is not reference):
-        by_sample.setdefault(id(sample_hsv), (sample_hsv, []))[1].append(c)
-    # A sample where two objects were linked to one component says nothing about the box.
-    by_sample = [(h, group) for h, group in by_sample.values() if len({id(c) for c in group}) == len(group)]
+    # from their surroundings (on wood under warm light, only saturation separates).
+    by_sample = _by_sample(seen, reference)
     for s_lo in sorted({s_fit, *range(s_fit, box.lo[1] + 1, 10), box.lo[1]}):
         s_lo = max(s_lo, min(s_fit, box.lo[1]))
         for v_lo in (v_fit, 50):
             candidate = ColorModel((lo_h, s_lo, v_lo), (hi_h, 255, 255), name="learnt")
-            # In the chosen frame, and in most samples (a hand crossing one is no reason
-            # to tighten the box for the whole clip).
-            apart = [_keeps_apart(candidate, group, sample_hsv, limits, bounds) for sample_hsv, group in by_sample]
-            if apart and apart[0] and np.mean(apart) >= 0.75:
+            if _isolates(candidate, by_sample, limits, bounds):
                 return candidate
     return ColorModel(box.lo, box.hi, name="learnt")
 
@@ -817,12 +809,23 @@ def _head_fit(head, config: AcquireConfig, prior, seen, reference, limits, bound
         fitted = learn_color(list(head), config.n_targets, prior=prior, roi=config.roi, min_area_px=config.min_area_px)
     except InputError:
         return None
+    return fitted if _isolates(fitted, _by_sample(seen, reference), limits, bounds) else None
+
+
+def _by_sample(seen, reference) -> list[tuple[np.ndarray, list[_Component]]]:
+    """The sightings grouped per sample, the chosen frame first; a sample where two
+    objects were linked to one component says nothing about a box and is left out."""
     groups: dict[int, tuple] = {}
     for sample_hsv, _, c in sorted(seen, key=lambda t: t[0] is not reference):
         groups.setdefault(id(sample_hsv), (sample_hsv, []))[1].append(c)
-    groups = [(h, g) for h, g in groups.values() if len({id(c) for c in g}) == len(g)]
-    apart = [_keeps_apart(fitted, g, h, limits, bounds) for h, g in groups]
-    return fitted if apart and apart[0] and np.mean(apart) >= 0.75 else None
+    return [(h, g) for h, g in groups.values() if len({id(c) for c in g}) == len(g)]
+
+
+def _isolates(box: ColorModel, groups, limits, bounds) -> bool:
+    """Whether ``box`` keeps the objects apart in the chosen frame and in most samples
+    (a hand crossing one is no reason to tighten the box for the whole clip)."""
+    apart = [_keeps_apart(box, g, h, limits, bounds) for h, g in groups]
+    return bool(apart) and apart[0] and float(np.mean(apart)) >= 0.75
 
 
 def _keeps_apart(box: ColorModel, comps: list[_Component], hsv, limits, bounds) -> bool:

@@ -4,9 +4,11 @@ The pipeline of :func:`analyze_video` (``wormtrack analyze``):
 
 1. settings: the :class:`AnalysisConfig`, with defaults from the sidecar ``VIDEO.json``
    beside the video when there is one (:func:`load_sidecar`);
-2. acquisition: the casings' colour is learnt from the first frames (a yellow prior,
-   :func:`wormtrack.track.learn_color`), the two casings found, and the line through
-   them gives a first travel axis in the image (a rolled camera is handled here);
+2. acquisition (:func:`wormtrack.acquire.acquire_video`): the casings are the two moving,
+   compact, yellowish objects of one size in frames sampled over the clip (or the blobs
+   at the given seeds), their colour box learnt against the background; the line
+   through them gives a first travel axis in the image (a rolled camera is handled
+   here). When it cannot tell which objects they are, it refuses;
 3. tracking: :func:`wormtrack.track.track_targets` follows both casings, measuring each
    one's rear and front edges along that axis from a soft, colour-linear mask
    (sub-pixel); the back/front identity comes from the front side. Frames where a
