@@ -116,7 +116,8 @@ class AcquireConfig:
         Frames sampled, evenly spread over the scanned part of the span.
     max_scan_frames : int
         Frames decoded at most to draw the samples from (decoding is the cost: the
-        samples cover the first this-many frames of a long video).
+        samples cover the first this-many frames of a long video; 240 frames at 30 fps
+        hold two strides of the robot).
     min_area_px : float
         Smallest component taken as an object (full-resolution pixels).
     max_area_fraction : float
@@ -140,7 +141,7 @@ class AcquireConfig:
     end_s: float | None = None
     fps: float | None = None
     n_samples: int = 12
-    max_scan_frames: int = 450
+    max_scan_frames: int = 240
     min_area_px: float = 6.0
     max_area_fraction: float = 0.03
     similar_ratio: float = 0.7
@@ -285,7 +286,7 @@ def sample_frames(
     start_s: float | None = None,
     end_s: float | None = None,
     fps: float | None = None,
-    max_scan_frames: int = 450,
+    max_scan_frames: int = 240,
     include: Sequence[int] = (),
 ) -> tuple[list[np.ndarray], list[int]]:
     """About ``n`` frames spread evenly over a video's span (or its first ``max_scan_frames``).
