@@ -31,6 +31,7 @@ Coordinates: pixel centres at integer positions (OpenCV's convention), x right, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Sequence
@@ -258,8 +259,6 @@ class Acquisition:
 
     def with_labels(self, labels: Sequence[str]) -> Acquisition:
         """A copy whose chosen targets carry these labels (same order)."""
-        import dataclasses
-
         chosen = tuple(dataclasses.replace(c, label=str(name)) for c, name in zip(self.chosen, labels))
         return dataclasses.replace(self, chosen=chosen)
 
@@ -709,8 +708,6 @@ def acquire_targets(
         positions = _measure(frame, final, chosen, config, k)
     if positions is None:
         raise AcquisitionError(name, f"the targets found could not be measured in frame {indices[r]}", 0, "give --color")
-    import dataclasses
-
     chosen = [dataclasses.replace(c, x_px=p[0], y_px=p[1], area_px=p[2], bbox=p[3]) for c, p in zip(chosen, positions)]
     if not seeds_small:
         axis = 0 if config.order == "x" else 1
