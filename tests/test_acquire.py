@@ -12,7 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_targets, acquire_video, parse_seeds, plot_acquisition
+from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_targets, acquire_video, plot_acquisition
+from wormtrack.follow import parse_seeds
 from wormtrack.analyze import AnalysisConfig, analyze_video
 from wormtrack.cli import main
 from wormtrack.errors import InputError
