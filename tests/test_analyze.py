@@ -125,6 +125,12 @@ def test_perspective_is_corrected_from_the_casings(perspective_clip):
     assert_strides_match(analysis.strides, strides)
     record = analysis.summary["calibration"]["perspective"]
     assert record["applied"] and record["significant"]
+    # Every guard passed, with its figures recorded: rigid casings of one length.
+    checks = record["checks"]
+    assert checks["failed"] == [] and "rigid bodies" in record["reason"]
+    assert checks["residual_px"] <= checks["residual_limit_px"] and checks["casing_mismatch"] < 0.005
+    assert analysis.summary["axis"]["check"]["disagreement_deg"] < 1.0
+    assert analysis.summary["axis"]["check"]["used"] == "acquisition"
     assert analysis.calibration.method == "line"
     assert analysis.calibration.details["scale_source"] == "casing length"  # the sidecar's casing_length_mm
     assert record["base"]["method"] == "scale"
@@ -334,3 +340,94 @@ def test_sidecar_reading(clips, tmp_path):
         AnalysisConfig(px_per_m=1000.0, casing_length_mm=32.0)
     with pytest.raises(InputError, match="front_side"):
         AnalysisConfig(front_side="up")
+
+
+def _growing_front_casing(monkeypatch, growth_per_m: float) -> None:
+    """Make the renderer's front casing longer the further it has moved forward (a body
+    that changes shape as it goes, which mimics perspective in that casing alone)."""
+    from wormtrack.synth import render as render_module
+
+    original_parts = render_module.FrameRenderer._parts
+
+    def parts(self, pose):
+        out = original_parts(self, pose)
+        u0, u1, h0, h1 = out["front"]
+        out["front"] = (u0, u0 + (u1 - u0) * (1.0 + growth_per_m * pose.front_x_m), h0, h1)
+        return out
+
+    monkeypatch.setattr(render_module.FrameRenderer, "_parts", parts)
+
+
+def test_a_casing_that_changes_length_is_not_taken_for_perspective(tmp_path, monkeypatch):
+    # The front casing grows by 1.5 % per cm it moves (about +10 % over the clip), the
+    # back one stays rigid; the camera looks square at the robot.
+    _growing_front_casing(monkeypatch, growth_per_m=1.5)
+    video = _render(tmp_path, "growing")
+    monkeypatch.undo()
+    truth, _ = truth_of(video)
+    with pytest.warns(UserWarning, match="perspective correction .* not applied, the sidecar scale is kept"):
+        analysis = analyze_video(video)
+    record = analysis.summary["calibration"]["perspective"]
+    assert record["significant"] and not record["applied"]
+    assert not record["checks"]["consistent"] and "different perspective" in record["reason"]
+    assert analysis.calibration.method == "scale" and analysis.calibration.px_per_m == PX_PER_M
+    # The rigid back casing is measured at the given scale, as on the clean render.
+    back_rmse, back_seen = displacement_errors(analysis, truth)["back"]
+    assert back_rmse <= 0.1e-3 and back_seen >= 0.99
+    # Forced on, it is applied, but not silently.
+    with pytest.warns(UserWarning, match=r"applied anyway \(perspective='on'\)"):
+        forced = analyze_video(video, AnalysisConfig(perspective="on"))
+    assert forced.summary["calibration"]["perspective"]["applied"]
+
+
+def test_travel_axis_is_checked_against_the_motion(analyses, clips):
+    # The hard clip's camera is rolled by 4 degrees: axis and motion agree with it.
+    for name in ("clean", "hard", "backward"):
+        check = analyses[name].summary["axis"]["check"]
+        assert check["motion_well_determined"] and not check["disagrees"], name
+        assert check["disagreement_deg"] < 1.0, name
+    hard = analyses["hard"].summary["axis"]["check"]
+    assert hard["motion_angle_deg"] == pytest.approx(4.0, abs=0.5)
+
+
+def test_a_travel_axis_off_the_motion_is_replaced_by_it(clips, monkeypatch):
+    # Acquisition fooled by 20 degrees (as by a robot whose two "casings" are not on
+    # its line of motion): the motion sets the axis and the edges are measured again.
+    import wormtrack.analyze as analyze_module
+
+    acquire = analyze_module._acquire
+
+    def rotated(images, config, name):
+        color, axis = acquire(images, config, name)
+        turn = np.radians(20.0)
+        return color, np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]) @ axis
+
+    monkeypatch.setattr(analyze_module, "_acquire", rotated)
+    with pytest.warns(UserWarning, match=r"disagrees with their motion .* by (19|20)\.\d deg"):
+        analysis = analyze_video(clips["clean"])
+    check = analysis.summary["axis"]["check"]
+    assert check["disagrees"] and check["used"] == "motion"
+    assert check["remeasured_disagreement_deg"] < 1.0
+    assert analysis.summary["axis"]["image_angle_deg"] == pytest.approx(0.0, abs=0.5)
+    truth, strides = truth_of(clips["clean"])
+    for which, (rmse, seen) in displacement_errors(analysis, truth).items():
+        assert rmse <= 0.1e-3 and seen >= 0.99, (which, rmse, seen)
+    assert_strides_match(analysis.strides, strides)
+
+
+def test_real_soft_robot_gets_no_false_perspective(realdata):
+    # GeckoBot (VDI 2018): the two yellowish "casings" found are a whole soft robot and a
+    # leg, and it walks up the image while they sit 24 degrees off that line. Before these
+    # guards it applied a 71 % "perspective correction" and measured along 68 degrees.
+    video = realdata / "geckobot" / "geckobot_vdi2018_lauf2_incl00.mp4"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        analysis = analyze_video(video, AnalysisConfig(fps=25.06, px_per_m=670.0, end_s=30.0))
+    record = analysis.summary["calibration"]["perspective"]
+    assert not record["applied"]
+    assert analysis.calibration.method == "scale" and analysis.calibration.px_per_m == 670.0
+    assert not (record["checks"]["rigid"] and record["checks"]["same_length"])
+    check = analysis.summary["axis"]["check"]
+    assert check["used"] == "motion" and check["disagreement_deg"] > 10.0
+    assert abs(analysis.summary["axis"]["image_angle_deg"]) == pytest.approx(90.0, abs=5.0)  # up the image
+    assert any("disagrees with their motion" in str(w.message) for w in caught)

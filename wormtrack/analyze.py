@@ -28,12 +28,20 @@ The pipeline of :func:`analyze_video` (``wormtrack analyze``):
    (3.6 % on the hard sample), and px/m stated for an uncorrected view holds nowhere
    in particular: the casings, measured hundreds of times on the line of motion
    itself, are the better-conditioned source. ``summary.json`` records the fit and
-   the calibration it replaced (``calibration.perspective``);
+   the calibration it replaced (``calibration.perspective``). The correction is
+   applied only when the casings behave as two rigid bodies of one constant length
+   (their lengths' spread about the model at the level of their noise, the two
+   lengths equal, each casing alone giving the same perspective) and the change of
+   scale is well determined; otherwise the scale given is kept, with a warning, and
+   ``calibration.perspective.reason`` says why;
 5. trajectories: each casing's reference point (by default the middle of its two
    edges, see :class:`AnalysisConfig` ``edge``) is mapped to metres, the travel axis
-   re-estimated there from all the positions, and positions along it (forward = back
-   to front casing) become displacements from the first frame in which each casing
-   is seen;
+   re-estimated there from the casings' displacements, and positions along it
+   (forward = back to front casing) become displacements from the first frame in
+   which each casing is seen. The axis of step 2 is checked against the principal
+   direction of the casings' motion: beyond a few degrees (when the motion is well
+   determined) the edges are measured again along the motion, with a warning, and
+   an axis that still disagrees is an error (``axis.check`` records both);
 6. strides: :func:`wormtrack.strides.segment_strides` on the two trajectories.
 
 Nothing is invented: a frame where a casing is not seen is NaN with ``ok = 0``.
@@ -142,7 +150,9 @@ class AnalysisConfig:
         square at the robot sees the casings longer at one side of the frame, and that
         change of length is the change of scale. ``"auto"`` (default) corrects when the
         scale changes measurably (> 0.5 % across the tracked span, > 5 standard
-        errors, see :meth:`wormtrack.calibrate.LinePerspective.is_significant`); ``"on"`` always; ``"off"`` never. When it corrects, the scale at the
+        errors, see :meth:`wormtrack.calibrate.LinePerspective.is_significant`) and
+        the casings pass the rigidity checks (module docstring, step 4); ``"on"``
+        always (a warning when the checks fail); ``"off"`` never. When it corrects, the scale at the
         casings' mean position comes from the casing length if one is known (given, or
         the sidecar's ``casing_length_mm``), else from the chosen calibration (scale or
         marker) at that position. See :func:`analyze_video`.
@@ -501,22 +511,250 @@ def _calibrate(
     )
 
 
+def _track_casings(path: Path, track_config: TrackConfig, axis: np.ndarray, progress: bool | None) -> tuple[pd.DataFrame, list[str]]:
+    """Both casings tracked with their edges measured along ``axis``; the tracker's warnings (re-issued)."""
+    track_config = dataclasses.replace(track_config, extent_axis=(float(axis[0]), float(axis[1])))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        tracks = track_targets(path, track_config, progress=progress)
+    notes = [str(w.message) for w in caught]
+    for note in notes:
+        warnings.warn(note, stacklevel=3)
+    return tracks, notes
+
+
+def _measure_casings(
+    tracks: pd.DataFrame, axis: np.ndarray, config: AnalysisConfig, front_side: str
+) -> tuple[np.ndarray, np.ndarray, dict[str, dict[str, np.ndarray]]]:
+    """Frames, times and, per casing, its quality-checked reference point, edges and length along ``axis``."""
+    # Targets are numbered by image x when first seen together.
+    wide = {}
+    for target, rows in tracks.groupby("target"):
+        wide[int(target)] = rows.set_index("frame").sort_index()
+    left_id, right_id = 0, 1
+    if wide[0]["x_px"].dropna().median() > wide[1]["x_px"].dropna().median():
+        left_id, right_id = 1, 0
+    ids = {"back": left_id, "front": right_id} if front_side == "right" else {"back": right_id, "front": left_id}
+    frames = wide[0].index.to_numpy()
+    t_s = wide[0]["t_s"].to_numpy()
+    per: dict[str, dict[str, np.ndarray]] = {}
+    for which, target in ids.items():
+        rows = wide[target]
+        ok = rows["ok"].to_numpy().astype(bool)
+        lo, hi = rows["lo_px"].to_numpy(), rows["hi_px"].to_numpy()
+        length = hi - lo
+        good = _quality(length, ok, config.max_length_change, rear=lo, front=hi)
+        cx, cy = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
+        s_c = cx * axis[0] + cy * axis[1]
+        if config.edge == "centroid":
+            s_ref = s_c
+        else:
+            leftward = axis[0] < 0  # the axis points back -> front; "left" is the image's
+            pick = {"centre": 0.5 * (lo + hi), "rear": lo, "front": hi,
+                    "left": hi if leftward else lo, "right": lo if leftward else hi}
+            s_ref = pick[config.edge]
+        px = np.where(good, cx + (s_ref - s_c) * axis[0], np.nan)
+        py = np.where(good, cy + (s_ref - s_c) * axis[1], np.nan)
+        per[which] = {"ok": good, "x_px": px, "y_px": py, "length_px": np.where(good, length, np.nan), "seen": ok,
+                      "rear_px": np.where(good, lo, np.nan), "front_px": np.where(good, hi, np.nan),
+                      "centroid_x_px": np.where(ok, cx, np.nan), "centroid_y_px": np.where(ok, cy, np.nan),
+                      "speed_px": _edge_speed(lo, hi, good)}
+    return frames, t_s, per
+
+
+AXIS_TOLERANCE_DEG = 5.0
+"""Largest angle between the travel axis from the casings' placement and their motion
+accepted without re-measuring (a few degrees: the robot's casings sit on its line of
+motion; the rolled and yawed renders agree within 1 degree)."""
+
+
+def _motion_direction(per: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
+    """The principal direction of the casings' displacements over the clip, and how well it is determined.
+
+    Each casing's positions are taken relative to its own median, so that where the two
+    casings sit relative to each other plays no part: only how they move.
+    """
+    moves = []
+    for d in per.values():
+        xy = np.column_stack([d["centroid_x_px"], d["centroid_y_px"]])
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if len(xy) >= 3:
+            moves.append(xy - np.median(xy, axis=0))
+    record: dict[str, Any] = {"motion_direction": None, "motion_angle_deg": None, "motion_span_px": 0.0,
+                              "motion_angle_uncertainty_deg": None, "motion_well_determined": False}
+    if not moves:
+        return record
+    steps = np.vstack(moves)
+    centred = steps - steps.mean(axis=0)
+    if float(np.abs(centred).max()) < 1e-9:
+        return record
+    _, singular, vt = np.linalg.svd(centred, full_matrices=False)
+    n = len(centred)
+    along, across = (float(v) / math.sqrt(n) for v in singular)
+    direction = vt[0]
+    projected = centred @ direction
+    span = float(np.percentile(projected, 95) - np.percentile(projected, 5))
+    # Standard error of the direction of a line through n points with this scatter.
+    uncertainty = math.degrees(across / max(along, 1e-12) / math.sqrt(n))
+    record.update(
+        motion_direction=[float(v) for v in direction],
+        motion_angle_deg=math.degrees(math.atan2(-direction[1], direction[0])),
+        motion_span_px=span,
+        motion_angle_uncertainty_deg=uncertainty,
+        # Moved at least ten pixels, along a line rather than in a blob.
+        motion_well_determined=bool(span >= 10.0 and across <= 0.5 * along),
+    )
+    return record
+
+
+def _check_travel_axis(per: dict[str, dict[str, np.ndarray]], axis: np.ndarray, front_side: str) -> dict[str, Any]:
+    """Compare the travel axis ``axis`` with the direction the casings move in.
+
+    Returns a record with both directions, their angle (``disagreement_deg``, the angle
+    between the two lines) and ``disagrees``: the motion is well determined and the
+    lines differ by more than :data:`AXIS_TOLERANCE_DEG` (or three standard errors of
+    the motion's direction). The motion direction is signed to point forward: towards
+    the front casing, or towards the front side when the casings lie across it.
+    """
+    record = _motion_direction(per)
+    record["acquisition_direction"] = [float(v) for v in axis]
+    record["acquisition_angle_deg"] = math.degrees(math.atan2(-axis[1], axis[0]))
+    record["disagreement_deg"] = None
+    record["disagrees"] = False
+    if record["motion_direction"] is None:
+        return record
+    direction = np.asarray(record["motion_direction"])
+    cosine = abs(float(direction @ axis))
+    disagreement = math.degrees(math.acos(min(1.0, cosine)))
+    record["disagreement_deg"] = disagreement
+    offsets = [np.nanmedian(np.column_stack([d["centroid_x_px"], d["centroid_y_px"]]), axis=0) for d in (per["back"], per["front"])]
+    toward = offsets[1] - offsets[0]
+    if not np.isfinite(toward).all() or abs(float(toward @ direction)) < 0.5 * float(np.hypot(*toward)):
+        toward = np.array([1.0, 0.0]) if front_side == "right" else np.array([-1.0, 0.0])
+    if float(direction @ toward) < 0:
+        direction = -direction
+    record["motion_direction"] = [float(v) for v in direction]
+    record["motion_angle_deg"] = math.degrees(math.atan2(-direction[1], direction[0]))
+    tolerance = max(AXIS_TOLERANCE_DEG, 3.0 * record["motion_angle_uncertainty_deg"])
+    record["disagrees"] = bool(record["motion_well_determined"] and disagreement > tolerance)
+    return record
+
+
+def _still_edges(d: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """A casing's rear and front edges in the frames where it is seen and still
+    (a casing moving more than a pixel per frame is shortened by motion blur)."""
+    still = d["ok"] & (d["speed_px"] < 1.0)
+    return d["rear_px"][still], d["front_px"][still]
+
+
 def _fit_perspective(per: dict[str, dict[str, np.ndarray]], axis: np.ndarray, s0_px: float) -> tuple[LinePerspective | None, str | None]:
     """The perspective along the travel axis from both casings' lengths (frames where they stand still)."""
     rear, front, group = [], [], []
     for i, which in enumerate(("back", "front")):
-        d = per[which]
-        # A casing moving more than a pixel per frame is shortened by motion blur.
-        still = d["ok"] & (d["speed_px"] < 1.0)
-        rear.append(d["rear_px"][still])
-        front.append(d["front_px"][still])
-        group.append(np.full(int(still.sum()), i))
+        r, f = _still_edges(per[which])
+        rear.append(r)
+        front.append(f)
+        group.append(np.full(len(r), i))
     rear_all, front_all = np.concatenate(rear), np.concatenate(front)
     try:
         return fit_line_perspective(rear_all, front_all, group=np.concatenate(group), axis=axis, s0_px=s0_px,
                                     min_samples=20), None
     except InputError as error:
         return None, str(error)
+
+
+RIGID_RESIDUAL_FLOOR_PX = 0.25
+"""Spread of the casings' lengths about the perspective model always accepted: the
+edge biases of a few hundredths to tenths of a pixel that depend on what lies beside
+a casing (0.01-0.08 px on the shipped renders, noisy and blurred ones included)."""
+
+RIGID_RESIDUAL_NOISE_FACTOR = 4.0
+"""Above the floor, the spread may reach this many times the frame-to-frame noise of
+the lengths (a body that changes shape gives tens of times more)."""
+
+MAX_CASING_MISMATCH = 0.02
+"""Largest relative difference between the two casings' lengths at the same scale for
+a correction to be applied: the casings are identical, so half of it is the
+uncertainty of a scale taken from their length (1 %); 0.1 % on the perspective
+renders, 7-300 % where the "casings" are parts of another robot or of a damaged video."""
+
+
+def _perspective_checks(per: dict[str, dict[str, np.ndarray]], fit: LinePerspective) -> dict[str, Any]:
+    """Whether the casings behave as two rigid bodies of one constant length seen in perspective.
+
+    Tests, each recorded with its figures: the lengths' spread about the fitted model
+    is at the level of their frame-to-frame noise (``rigid``: a body that changes shape
+    or length over time leaves residuals far beyond it); the two casings have the same
+    length at the same scale (``same_length``); each casing on its own gives the same
+    perspective (``consistent``: a change of length of one casing that follows its
+    position passes for perspective only in that one); and the change of scale is known
+    to better than a fifth of itself (``well_determined``).
+    """
+    noises = []
+    for d in per.values():
+        r, f = _still_edges(d)
+        steps = np.diff(f - r)
+        steps = steps[np.isfinite(steps)]
+        if steps.size >= 3:
+            noises.append(1.4826 * float(np.median(np.abs(steps - np.median(steps)))) / math.sqrt(2))
+    noise = float(np.median(noises)) if noises else float("nan")
+    residual_limit = max(RIGID_RESIDUAL_FLOOR_PX, RIGID_RESIDUAL_NOISE_FACTOR * noise) if math.isfinite(noise) else RIGID_RESIDUAL_FLOOR_PX
+    k_back, k_front = fit.group_lengths_px if len(fit.group_lengths_px) == 2 else (fit.length_px, fit.length_px)
+    mismatch = abs(k_back - k_front) / (0.5 * (k_back + k_front)) if k_back + k_front > 0 else float("inf")
+    own = {}
+    for which in ("back", "front"):
+        r, f = _still_edges(per[which])
+        try:
+            alone = fit_line_perspective(r, f, axis=fit.axis, s0_px=fit.s0_px, min_samples=20)
+        except InputError:
+            continue
+        own[which] = (alone.c_per_px, alone.c_std_per_px)
+    lo, hi = (v - fit.s0_px for v in fit.span_px)
+    if len(own) == 2:
+        (c_b, u_b), (c_f, u_f) = own["back"], own["front"]
+        # Edge biases make the two casings' c differ by more than their standard errors
+        # on renders without perspective: a difference that changes the scale by less
+        # than a correction worth applying (0.5 %) is no contradiction.
+        insignificant = 5e-3 / (2.0 * max(hi - lo, 1.0))
+        c_tolerance = 5.0 * math.hypot(u_b, u_f) + 0.1 * abs(fit.c_per_px) + insignificant
+        consistent = bool(abs(c_b - c_f) <= c_tolerance)
+    else:
+        c_b = c_f = c_tolerance = float("nan")
+        consistent = True  # one casing alone cannot contradict itself
+    # d(change)/dc of ((1 + c hi) / (1 + c lo))^2 - 1, for the change's standard error.
+    ratio = (1.0 + fit.c_per_px * hi) / (1.0 + fit.c_per_px * lo)
+    change_std = abs(2.0 * ratio * (hi - lo) / (1.0 + fit.c_per_px * lo) ** 2) * fit.c_std_per_px
+    change = fit.scale_change()
+    relative_std = change_std / abs(change) if change else float("inf")
+    checks = {
+        "length_noise_px": noise,
+        "residual_px": fit.residual_px,
+        "residual_limit_px": residual_limit,
+        "rigid": bool(fit.residual_px <= residual_limit),
+        "casing_mismatch": mismatch,
+        "casing_mismatch_limit": MAX_CASING_MISMATCH,
+        "same_length": bool(mismatch <= MAX_CASING_MISMATCH),
+        "c_back_per_px": c_b,
+        "c_front_per_px": c_f,
+        "c_tolerance_per_px": c_tolerance,
+        "consistent": consistent,
+        "scale_change": change,
+        "scale_change_std": change_std,
+        "well_determined": bool(math.isfinite(relative_std) and relative_std <= 0.2),
+    }
+    failed = []
+    if not checks["rigid"]:
+        failed.append(f"the casings' lengths scatter by {fit.residual_px:.2f} px about the perspective model, beyond "
+                      f"{residual_limit:.2f} px (their noise is {noise:.3f} px): not two rigid bodies of constant length")
+    if not checks["same_length"]:
+        failed.append(f"the two casings measure {k_back:.1f} and {k_front:.1f} px at the same scale "
+                      f"({100 * mismatch:.1f} % apart, more than {100 * MAX_CASING_MISMATCH:.0f} %)")
+    if not consistent:
+        failed.append(f"each casing alone gives a different perspective (c = {c_b:.3g} and {c_f:.3g} /px)")
+    if not checks["well_determined"]:
+        failed.append(f"the change of scale ({100 * change:.2f} %) is uncertain by {100 * change_std:.2f} %")
+    checks["failed"] = failed
+    return checks
 
 
 def _correct_perspective(
@@ -549,9 +787,24 @@ def _correct_perspective(
         return base, source, record
     record["fit"] = fit.to_dict()
     record["significant"] = fit.is_significant()
-    apply = config.perspective == "on" or record["significant"]
-    if not apply:
+    checks = _perspective_checks(per, fit)
+    record["checks"] = checks
+    trusted = not checks["failed"]
+    apply = config.perspective == "on" or (record["significant"] and trusted)
+    if not record["significant"]:
         record["reason"] = "no significant change of scale along the travel axis"
+    elif not trusted:
+        # A correction the data contradict is no correction: keep the scale given.
+        record["reason"] = "; ".join(checks["failed"])
+        verdict = "applied anyway (perspective='on')" if apply else f"not applied, the {source} is kept"
+        record["warning"] = (f"perspective correction of {100 * fit.scale_change():+.1f} % across the view {verdict}: "
+                             + record["reason"])
+    else:
+        record["reason"] = (f"the scale changes by {100 * fit.scale_change():+.2f} ± {100 * checks['scale_change_std']:.2f} % "
+                            "across the tracked span and the casings behave as rigid bodies of one length")
+    if config.perspective == "on" and "warning" not in record:
+        record["reason"] = "perspective='on': " + record["reason"]
+    if not apply:
         if base.method != "marker":
             return base, source, record
         fit = dataclasses.replace(fit, c_per_px=0.0)
@@ -562,7 +815,7 @@ def _correct_perspective(
                                             scale_source="casing length")
         new_source = f"perspective from the casings, scale from the casing length ({source})"
         k_back, k_front = fit.group_lengths_px
-        if abs(k_back / k_front - 1.0) > 0.005:
+        if abs(k_back / k_front - 1.0) > 0.005 and "warning" not in record:
             # The two casings are the same length: one of them is measured off by
             # what lies beside it, and the scale (their mean) by half the difference.
             record["warning"] = (
@@ -653,7 +906,9 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     -----
     UserWarning
         The video broke off mid-way (results cover the frames read); no complete stride
-        found; the given incline disagrees with the one seen; a casing was lost often.
+        found; the given incline disagrees with the one seen; a casing was lost often;
+        the travel axis disagreed with the casings' motion; a perspective correction
+        was refused (the casings do not behave as rigid bodies of one length).
 
     Raises
     ------
@@ -661,7 +916,8 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         Missing file, not a video, no frames.
     InputError
         No scale anywhere, bad settings, an unreadable sidecar, an ROI outside the frame,
-        no casing colour found, only one casing visible.
+        no casing colour found, only one casing visible, a travel axis that disagrees
+        with the casings' motion even when measured along it.
 
     Examples
     --------
@@ -693,47 +949,31 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     if not images:
         raise InputError(f"{path.name}: no frames in the selected span")
     color, axis0 = _acquire(images, config, path.name)
-    track_config = dataclasses.replace(track_config, color=color, extent_axis=(float(axis0[0]), float(axis0[1])))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        tracks = track_targets(path, track_config, progress=config.progress)
-    notes = [str(w.message) for w in caught]
-    for note in notes:
-        warnings.warn(note, stacklevel=2)
-
-    # Targets are numbered by image x when first seen together.
-    wide = {}
-    for target, rows in tracks.groupby("target"):
-        wide[int(target)] = rows.set_index("frame").sort_index()
-    left_id, right_id = 0, 1
-    if wide[0]["x_px"].dropna().median() > wide[1]["x_px"].dropna().median():
-        left_id, right_id = 1, 0
-    ids = {"back": left_id, "front": right_id} if front_side == "right" else {"back": right_id, "front": left_id}
-    frames = wide[0].index.to_numpy()
-    t_s = wide[0]["t_s"].to_numpy()
-
-    u0 = axis0
-    per: dict[str, dict[str, np.ndarray]] = {}
-    for which, target in ids.items():
-        rows = wide[target]
-        ok = rows["ok"].to_numpy().astype(bool)
-        lo, hi = rows["lo_px"].to_numpy(), rows["hi_px"].to_numpy()
-        length = hi - lo
-        good = _quality(length, ok, config.max_length_change, rear=lo, front=hi)
-        cx, cy = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
-        s_c = cx * u0[0] + cy * u0[1]
-        if config.edge == "centroid":
-            s_ref = s_c
-        else:
-            leftward = u0[0] < 0  # the axis points back -> front; "left" is the image's
-            pick = {"centre": 0.5 * (lo + hi), "rear": lo, "front": hi,
-                    "left": hi if leftward else lo, "right": lo if leftward else hi}
-            s_ref = pick[config.edge]
-        px = np.where(good, cx + (s_ref - s_c) * u0[0], np.nan)
-        py = np.where(good, cy + (s_ref - s_c) * u0[1], np.nan)
-        per[which] = {"ok": good, "x_px": px, "y_px": py, "length_px": np.where(good, length, np.nan), "seen": ok,
-                      "rear_px": np.where(good, lo, np.nan), "front_px": np.where(good, hi, np.nan),
-                      "speed_px": _edge_speed(lo, hi, good)}
+    track_config = dataclasses.replace(track_config, color=color)
+    tracks, notes = _track_casings(path, track_config, axis0, config.progress)
+    frames, t_s, per = _measure_casings(tracks, axis0, config, front_side)
+    u0, axis_record = axis0, _check_travel_axis(per, axis0, front_side)
+    if axis_record["disagrees"]:
+        # The casings' edges were measured along the wrong line: measure them again
+        # along the line they move on.
+        u0 = np.asarray(axis_record["motion_direction"])
+        note = (f"the travel axis from the casings' placement ({axis_record['acquisition_angle_deg']:.1f} deg) "
+                f"disagrees with their motion ({axis_record['motion_angle_deg']:.1f} deg) by "
+                f"{axis_record['disagreement_deg']:.1f} deg; measuring along the direction of motion")
+        notes.append(note)
+        warnings.warn(f"{path.name}: {note}", stacklevel=2)
+        tracks, renotes = _track_casings(path, track_config, u0, config.progress)
+        notes += renotes
+        frames, t_s, per = _measure_casings(tracks, u0, config, front_side)
+        recheck = _check_travel_axis(per, u0, front_side)
+        axis_record["remeasured_disagreement_deg"] = recheck["disagreement_deg"]
+        if recheck["disagrees"]:
+            raise InputError(
+                f"{path.name}: the travel axis cannot be resolved: measured along the casings' motion "
+                f"({axis_record['motion_angle_deg']:.1f} deg) they then move along {recheck['motion_angle_deg']:.1f} deg; "
+                "check --roi and --front, and that the two targets are the robot's casings"
+            )
+    axis_record["used"] = "motion" if axis_record["disagrees"] else "acquisition"
 
     n_frames = len(frames)
     for which in ("back", "front"):
@@ -762,6 +1002,10 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         raise InputError(f"{path.name}: the casings were too rarely seen to measure anything")
     forward_hint = np.nanmean(metric["front"], axis=0) - np.nanmean(metric["back"], axis=0)
     origin, axis_m = estimate_travel_axis(both, toward=forward_hint)
+    if axis_record["motion_well_determined"]:
+        # The line the casings move along, not the line through where they sit.
+        moves = np.vstack([metric[w] - np.nanmedian(metric[w], axis=0) for w in ("back", "front")])
+        _, axis_m = estimate_travel_axis(moves, toward=axis_m)
     along = {w: (metric[w] - origin) @ axis_m for w in ("back", "front")}
     start_positions = {}
     for which in ("back", "front"):
@@ -828,6 +1072,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             "metric_direction": [float(v) for v in axis_m],
             "elevation_deg": elevation_deg,
             "origin_m": [float(v) for v in origin],
+            "check": axis_record,
         },
         "tracking": {
             "color": {"name": color.name, "hsv": color.spec},
