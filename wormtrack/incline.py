@@ -36,7 +36,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import cv2
 import numpy as np
@@ -242,8 +242,15 @@ def _hough_candidates(smooth: np.ndarray, roi, max_lines: int = 40) -> list[tupl
     gx = cv2.Sobel(u8, cv2.CV_32F, 1, 0)
     gy = cv2.Sobel(u8, cv2.CV_32F, 0, 1)
     mag = np.abs(gx) + np.abs(gy)
-    hi = max(20.0, 0.5 * float(np.percentile(mag, 99.5)))
+    strongest = float(np.percentile(mag, 99.5))
+    hi = max(20.0, 0.5 * strongest)
     edges = cv2.Canny(u8, hi / 2.5, hi)
+    # Dark props (a cord, a marker) set the strongest gradients: a light board's top
+    # edge against a light wall is three times weaker. Its edges come from a second,
+    # lower threshold (the Hough vote still asks for a long straight line).
+    low = max(20.0, 0.15 * strongest)
+    if low < hi:
+        edges |= cv2.Canny(u8, low / 2.5, low)
     # Frame borders (letterboxing, encoder edge artefacts) are straight and long but
     # never the board: blank a few pixels along them.
     border = 4
@@ -260,7 +267,24 @@ def _hough_candidates(smooth: np.ndarray, roi, max_lines: int = 40) -> list[tupl
     lines = cv2.HoughLines(edges, 1, np.pi / 720, threshold)
     if lines is None:
         return []
-    return [(float(r), float(t), k) for k, ((r, t),) in enumerate(lines[:max_lines])]
+    # One strong line fills the top of the list with its near-duplicates (neighbouring
+    # angle and offset bins), and a long vertical cord with its own: keep the
+    # strongest of each, so that a weaker but distinct edge (a board's top edge half
+    # hidden by the robot on it) still gets its turn.
+    kept: list[tuple[float, float, int]] = []
+    for k, ((r, t),) in enumerate(lines):
+        duplicate = False
+        for r0, t0, _ in kept:
+            dt = abs(t - t0)
+            same_dir = dt < math.radians(1.5) or abs(dt - math.pi) < math.radians(1.5)
+            if same_dir and abs((r if dt < 1.0 else -r) - r0) < 4.0:
+                duplicate = True
+                break
+        if not duplicate:
+            kept.append((float(r), float(t), k))
+            if len(kept) >= max_lines:
+                break
+    return kept
 
 
 def _line_from_hough(rho: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -708,6 +732,7 @@ def find_slip_onset(
     min_departure: float = 0.0,
     sustain: int = 5,
     baseline_window: int = 30,
+    persist: bool = True,
 ) -> SlipOnset:
     """First sustained departure of a position from rest, and its sub-frame time.
 
@@ -715,9 +740,31 @@ def find_slip_onset(
     The noise σ comes from the frame-to-frame differences (robust, so a short slip at
     the end does not inflate it). Motion starts at the first sample where ``s`` exceeds
     the median of the preceding ``baseline_window`` samples by ``max(k_sigma σ,
-    min_departure)`` and stays beyond it for ``sustain`` samples. The onset time is
-    then refined by fitting ``s = b + c (t - t0)²`` for ``t > t0`` (an object that
-    breaks away under constant force accelerates uniformly) on a grid of ``t0``.
+    min_departure)``, stays beyond it for ``sustain`` samples and, with ``persist``,
+    never comes back to rest afterwards (within half that departure of the baseline):
+    an object that slips keeps sliding or stays where it stopped, while a tracking
+    fault of a few frames, or a knock, returns. The onset time is then refined by
+    fitting ``s = b + c (t - t0)²`` for ``t > t0`` (an object that breaks away under
+    constant force accelerates uniformly) on a grid of ``t0``.
+
+    Its uncertainty covers the hinge fit, the frame quantisation and every sample
+    where the onset could be: from the last sample still at rest (within ``2 σ`` of
+    the baseline) to the first sample of the sustained departure.
+
+    Parameters
+    ----------
+    t_s, s : array_like
+        Times (s) and positions (any unit); NaN samples are skipped.
+    k_sigma : float
+        Departure that counts as motion, in units of the noise σ.
+    min_departure : float
+        Smallest departure that counts as motion (units of ``s``).
+    sustain : int
+        Samples the departure must last.
+    baseline_window : int
+        Samples of the running baseline before each candidate.
+    persist : bool
+        Reject a departure after which the position returns to rest.
 
     Returns
     -------
@@ -739,6 +786,8 @@ def find_slip_onset(
     for i in range(3, n - sustain + 1):
         ref = float(np.median(s[max(0, i - baseline_window) : i]))
         if s[i] - ref > threshold and np.all(s[i : i + sustain] - ref > threshold) and s[i + sustain - 1] > s[i]:
+            if persist and np.any(s[i + sustain :] - ref < 0.5 * threshold):
+                continue
             index = i
             break
     if index < 0:
@@ -767,6 +816,14 @@ def find_slip_onset(
     inside = grid[sse <= sse[best] + scale]
     u_fit = 0.5 * float(inside.max() - inside.min()) if len(inside) > 1 else dt / 20.0
     uncertainty = math.hypot(u_fit, dt / math.sqrt(12.0))
+    # Where the onset could be: after the last sample still on the fitted rest level.
+    x_best = np.clip(tw - t0, 0, None) ** 2
+    design = np.column_stack([np.ones_like(x_best), x_best])
+    (rest_level, _), *_ = np.linalg.lstsq(design, sw, rcond=None)
+    band = 2.0 * max(sigma, math.sqrt(sse[best] / dof))
+    at_rest = np.flatnonzero(s[lo:index] - rest_level <= band)
+    t_rest = float(t[lo + at_rest[-1]]) if at_rest.size else float(t[lo])
+    uncertainty = max(uncertainty, t0 - t_rest, float(t[index]) - t0)
     return SlipOnset(True, t0, uncertainty, int(index), sigma, threshold)
 
 
@@ -850,22 +907,34 @@ class TiltResult:
     units: str
     series: pd.DataFrame = field(repr=False, compare=False)
     settings: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    status: Literal["slipped", "no slip", "failed"] = "slipped"
+    failure_reason: str = ""
+    level_deg: float = 0.0
+    level_source: str = "image horizontal"
+    board_start_t_s: float = math.nan
+    tracking_faults: tuple[dict[str, Any], ...] = field(default=(), compare=False)
 
     @property
     def message(self) -> str:
+        faults = f" ({_fault_note(self.tracking_faults)})" if self.tracking_faults else ""
+        if self.status == "failed":
+            return f"tilt test failed: {self.failure_reason}; no μs{faults}"
         if self.slipped:
             return (
                 f"slipped at θ* = {self.theta_star_deg:.2f} ± {self.theta_star_uncertainty_deg:.2f}°: "
-                f"μs = {self.mu_s:.4f} ± {self.mu_s_uncertainty:.4f}"
+                f"μs = {self.mu_s:.4f} ± {self.mu_s_uncertainty:.4f}{faults}"
             )
-        return f"no slip up to {self.max_angle_deg:.2f}°: μs > {self.mu_s_lower_bound:.3f}"
+        return f"no slip up to {self.max_angle_deg:.2f}°: μs > {self.mu_s_lower_bound:.3f}{faults}"
 
     def to_dict(self) -> dict[str, Any]:
         numbers = "theta_star_deg theta_star_uncertainty_deg mu_s mu_s_uncertainty max_angle_deg mu_s_lower_bound"
         return (
-            {"video": self.video, "slipped": bool(self.slipped)}
+            {"video": self.video, "status": self.status, "slipped": bool(self.slipped),
+             "failure_reason": self.failure_reason or None}
             | _numbers(self, numbers + " onset_t_s onset_uncertainty_s angle_rate_deg_s")
             | {"angle_source": self.angle_source, "angle_log_check_deg": _opt(self.angle_log_check_deg)}
+            | {"level_deg": _opt(self.level_deg), "level_source": self.level_source,
+               "board_start_t_s": _opt(self.board_start_t_s), "tracking_faults": list(self.tracking_faults)}
             | {"displacement_noise": _opt(self.noise), "displacement_units": self.units, "message": self.message}
         )
 
@@ -1017,20 +1086,38 @@ def analyze_tilt(
             source = Path(angle_log).name
     else:
         source = "video"
+    name = Path(video_path).name
     wide = _track(video_path, color=color, n_targets=n_targets, fps=fps, start_s=start_s, end_s=end_s, roi=roi)
     targets = _targets(wide)
     xs = wide[[f"x{k}_px" for k in targets]].to_numpy()
     ys = wide[[f"y{k}_px" for k in targets]].to_numpy()
+    frame_numbers = wide["frame"].to_numpy()
+    t = wide["t_s"].to_numpy(float)
+    faults: list[dict[str, Any]] = []
+    for k, target in enumerate(targets):
+        spikes = _one_frame_spikes(xs[:, k], floor=2.0) | _one_frame_spikes(ys[:, k], floor=2.0)
+        for i in np.flatnonzero(spikes):
+            faults.append({"frame": int(frame_numbers[i]), "t_s": float(t[i]), "what": f"target {target} position"})
+        xs[spikes, k] = np.nan
+        ys[spikes, k] = np.nan
     # The robot's lowest point rests on the board: the hint for which edge is the board.
     hints = {}
-    for frame_index, x_row, y_row in zip(wide["frame"].to_numpy(), xs, ys):
+    for frame_index, x_row, y_row in zip(frame_numbers, xs, ys):
         if np.isfinite(x_row).any():
             hints[int(frame_index)] = (float(np.nanmean(x_row)), float(np.nanmean(y_row)))
     lines = measure_board_angles(video_path, start_s=start_s, end_s=end_s, fps=fps, near_px=hints)
-    lines = lines.set_index("frame").reindex(wide["frame"].to_numpy())
-    t = wide["t_s"].to_numpy(float)
-    video_angle = np.abs(lines["angle_deg"].to_numpy(float))
+    lines = lines.set_index("frame").reindex(frame_numbers)
     signed = lines["angle_deg"].to_numpy(float)
+    angle_spikes = _one_frame_spikes(signed, floor=0.3)
+    for i in np.flatnonzero(angle_spikes):
+        faults.append({"frame": int(frame_numbers[i]), "t_s": float(t[i]), "what": "board angle"})
+    signed = np.where(angle_spikes, np.nan, signed)
+    lines.loc[lines.index[angle_spikes], ["angle_deg", "point_x_px", "point_y_px"]] = np.nan
+    faults.sort(key=lambda f: (f["frame"], f["what"]))
+    if faults:
+        warnings.warn(f"{name}: {_fault_note(faults)}", stacklevel=2)
+    level = _level_reference(t, signed, sustain_frames)
+    video_angle = np.abs(signed - level["level_deg"])
     check = math.nan
     if log is not None:
         log_angle = np.interp(t + angle_log_offset_s, log["t_s"].to_numpy(), np.abs(log["angle_deg"].to_numpy()), left=np.nan, right=np.nan)
@@ -1039,7 +1126,7 @@ def analyze_tilt(
             check = float(np.median(np.abs(log_angle[both] - video_angle[both])))
             if check > log_tolerance_deg:
                 warnings.warn(
-                    f"{Path(video_path).name}: the angle log differs from the board angle measured in the video by "
+                    f"{name}: the angle log differs from the board angle measured in the video by "
                     f"{check:.2f}° (median); check its clock offset and units",
                     stacklevel=2,
                 )
@@ -1053,7 +1140,8 @@ def analyze_tilt(
     direction = np.stack([np.cos(a), -np.sin(a)], axis=1)
     # One downhill sense for the whole clip (the board starts level, where the sense
     # of a single frame is arbitrary): the side that goes down at the steepest angle.
-    steepest = signed[int(np.nanargmax(np.abs(signed)))] if np.isfinite(signed).any() else 0.0
+    tilt_signed = signed - level["level_deg"]
+    steepest = tilt_signed[int(np.nanargmax(np.abs(tilt_signed)))] if np.isfinite(tilt_signed).any() else 0.0
     downhill = -direction if steepest > 0 else direction
     if pivot is None:
         first = np.nonzero(np.isfinite(signed))[0]
@@ -1070,16 +1158,17 @@ def analyze_tilt(
             continue  # a target barely seen (e.g. n_targets larger than the robot's casings)
         disp.append(s_k - np.nanmedian(s_k[first[: max(5, min(len(first), 15))]]))
     if not disp:
-        raise InputError(f"{Path(video_path).name}: the {color} target is seen in too few frames")
+        raise InputError(f"{name}: the {color} target is seen in too few frames")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         s = np.nanmean(np.vstack(disp), axis=0)
     usable = np.isfinite(s) & np.isfinite(angle)
     if usable.sum() < 2 * sustain_frames + 3:
-        raise InputError(f"{Path(video_path).name}: too few frames with both the target and the board angle")
+        raise InputError(f"{name}: too few frames with both the target and the board angle")
     onset = find_slip_onset(t[usable], s[usable], k_sigma=k_sigma, min_departure=min_departure_px, sustain=sustain_frames)
     dt = float(np.median(np.diff(t)))
     window = angle_window_s if angle_window_s is not None else 15 * dt
+    failure = None
     if onset.slipped:
         fit_mask = np.isfinite(angle) & (t <= onset.t_s + window)
         theta, u_fit, rate = _local_linear(t[fit_mask], angle[fit_mask], onset.t_s, window)
@@ -1093,22 +1182,34 @@ def analyze_tilt(
             per_frame = lines["angle_uncertainty_deg"].to_numpy(float)[near]
             if np.isfinite(per_frame).any():
                 u_theta = math.hypot(u_theta, float(np.nanmedian(per_frame)))
+        board_start = level["board_start_t_s"]
+        if math.isfinite(board_start) and onset.t_s < board_start:
+            failure = (f"the robot moved along the board at t = {onset.t_s:.2f} s, before the board started to rise "
+                       f"(t = {board_start:.2f} s): a knock or a tracking fault, not a slip")
+        elif theta < MIN_PLAUSIBLE_SLIP_DEG:
+            failure = (f"the motion found at t = {onset.t_s:.2f} s is at a board angle of {theta:.2f}° "
+                       f"(below {MIN_PLAUSIBLE_SLIP_DEG:.0f}°): not a plausible slip")
+    if onset.slipped and failure is None:
         mu = math.tan(math.radians(theta))
         u_mu = math.radians(u_theta) / math.cos(math.radians(theta)) ** 2
         max_angle = float(np.nanmax(angle[t <= onset.t_s])) if np.any(np.isfinite(angle[t <= onset.t_s])) else theta
         lower = math.nan
+        status = "slipped"
     else:
-        theta = u_theta = mu = u_mu = rate = math.nan
+        theta = u_theta = mu = u_mu = math.nan
+        if failure is None:
+            rate = math.nan
         # The largest angle reached, smoothed over a few frames so one noisy frame does
         # not set the bound.
         smooth = pd.Series(angle).rolling(5, center=True, min_periods=1).median().to_numpy()
         max_angle = float(np.nanmax(smooth))
-        lower = math.tan(math.radians(max_angle))
+        lower = math.tan(math.radians(max_angle)) if failure is None else math.nan
+        status = "no slip" if failure is None else "failed"
     units = "m" if px_per_m else "px"
     scale = float(px_per_m) if px_per_m else 1.0
     series = pd.DataFrame(
         {
-            "frame": wide["frame"].to_numpy(),
+            "frame": frame_numbers,
             "t_s": t,
             "angle_deg": angle,
             "angle_video_deg": video_angle,
@@ -1118,15 +1219,15 @@ def analyze_tilt(
     settings |= {"pivot_px": pivot.tolist()}
     return TiltResult(
         video=str(video_path),
-        slipped=onset.slipped,
+        slipped=status == "slipped",
         theta_star_deg=theta,
         theta_star_uncertainty_deg=u_theta,
         mu_s=mu,
         mu_s_uncertainty=u_mu,
         max_angle_deg=max_angle,
         mu_s_lower_bound=lower,
-        onset_t_s=onset.t_s,
-        onset_uncertainty_s=onset.uncertainty_s,
+        onset_t_s=onset.t_s if status != "no slip" else math.nan,
+        onset_uncertainty_s=onset.uncertainty_s if status != "no slip" else math.nan,
         angle_rate_deg_s=rate,
         angle_source=source,
         angle_log_check_deg=check,
@@ -1134,7 +1235,85 @@ def analyze_tilt(
         units=units,
         series=series,
         settings=settings,
+        status=status,
+        failure_reason=failure or "",
+        level_deg=level["level_deg"],
+        level_source=level["level_source"],
+        board_start_t_s=level["board_start_t_s"],
+        tracking_faults=tuple(faults),
     )
+
+
+MIN_PLAUSIBLE_SLIP_DEG = 2.0
+"""Below this board angle a "slip" is a fault (a knock, a tracking error), not friction:
+μs < 0.035 is far below any material pair a crawling robot's casings meet."""
+
+
+def _one_frame_spikes(values: np.ndarray, *, floor: float, k_sigma: float = 10.0) -> np.ndarray:
+    """Samples (at most two in a row) that jump away from both neighbours and back.
+
+    A tracked position cannot leave its neighbours for one frame and return: the
+    running median of five samples passes through any steady or accelerating motion
+    (a monotone run is its own median) and steps, but not through such a spike. A
+    departure from it beyond ``max(k_sigma σ, floor)``, σ the frame-to-frame noise,
+    is a tracking fault.
+    """
+    v = np.asarray(values, float)
+    finite = np.isfinite(v)
+    spikes = np.zeros(v.shape, bool)
+    if finite.sum() < 7:
+        return spikes
+    idx = np.flatnonzero(finite)
+    w = v[idx]
+    # The first and last two samples have no neighbours on one side: never judged.
+    median = pd.Series(w).rolling(5, center=True, min_periods=5).median().to_numpy()
+    sigma = _robust_sigma(np.diff(w)) / math.sqrt(2)
+    limit = max(k_sigma * sigma if np.isfinite(sigma) else 0.0, floor)
+    with np.errstate(invalid="ignore"):
+        spikes[idx] = np.abs(w - median) > limit
+    return spikes
+
+
+def _fault_note(faults: Sequence[Mapping[str, Any]]) -> str:
+    frames = sorted({f["frame"] for f in faults})
+    shown = ", ".join(str(f) for f in frames[:8]) + (" ..." if len(frames) > 8 else "")
+    return (f"{len(frames)} frame(s) with a one-frame jump of a tracked position or of the board angle "
+            f"(frames {shown}): tracking faults, excluded")
+
+
+def _level_reference(t: np.ndarray, signed_deg: np.ndarray, sustain: int) -> dict[str, Any]:
+    """The image angle of the level board, and when the board starts to rise.
+
+    A tilt test starts from a level board: its image angle while it is still at the
+    start is the level (a rolled camera sees it turned by the roll). The board starts
+    to rise at the first frame from which the angle stays more than ``max(0.3°, 6 σ)``
+    from that level for ``sustain`` frames (σ: the frame-to-frame noise of the angle).
+    A board already moving in the first frames gives no level: the image horizontal
+    is used, ``level_source`` says so.
+    """
+    finite = np.flatnonzero(np.isfinite(signed_deg))
+    record = {"level_deg": 0.0, "level_source": "image horizontal (no still board at the start)",
+              "board_start_t_s": math.nan}
+    if finite.size < 2 * sustain + 10:
+        return record
+    a, tt = signed_deg[finite], t[finite]
+    sigma = _robust_sigma(np.diff(a)) / math.sqrt(2)
+    limit = max(0.3, 6.0 * sigma if np.isfinite(sigma) else 0.0)
+    first = float(np.median(a[:10]))
+    start = None
+    for i in range(len(a) - sustain + 1):
+        if np.all(np.abs(a[i : i + sustain] - first) > limit):
+            start = i
+            break
+    if start is None:
+        record["level_deg"] = float(np.median(a))
+        record["level_source"] = "the board's angle (it never moved)"
+        return record
+    if start >= 10:
+        record["level_deg"] = float(np.median(a[:start]))
+        record["level_source"] = f"the board's angle while still at the start ({tt[start - 1] - tt[0]:.2f} s)"
+    record["board_start_t_s"] = float(tt[start])
+    return record
 
 
 @dataclass(frozen=True)
@@ -1175,13 +1354,15 @@ def summarize_trials(results: Sequence[TiltResult]) -> TrialSummary:
 
     Trials without slip do not enter the mean; the largest of their lower bounds is
     reported as ``mu_s_lower_bound`` (every trial says μs exceeds its own bound).
-    One trial gives a standard deviation of NaN.
+    Failed trials (``status == "failed"``) enter neither. One trial gives a standard
+    deviation of NaN.
     """
     if not results:
         raise InputError("summarize_trials needs at least one tilt result")
     rows = [
         {
             "video": r.video,
+            "status": r.status,
             "slipped": bool(r.slipped),
             "theta_star_deg": r.theta_star_deg,
             "theta_star_uncertainty_deg": r.theta_star_uncertainty_deg,
@@ -1195,7 +1376,7 @@ def summarize_trials(results: Sequence[TiltResult]) -> TrialSummary:
     slipped = table[table["slipped"]]
     n = len(slipped)
     std = (lambda col: float(slipped[col].std(ddof=1)) if n > 1 else math.nan)
-    not_slipped = [r.mu_s_lower_bound for r in results if not r.slipped]
+    not_slipped = [r.mu_s_lower_bound for r in results if not r.slipped and r.status != "failed"]
     return TrialSummary(
         n_trials=len(results),
         n_slipped=n,

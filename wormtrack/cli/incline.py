@@ -155,6 +155,10 @@ def _tilt(args) -> int:
         summary = summarize_trials(results)
         _save_summary(Path(args.out) / "tilt_summary.json", summary.to_dict(), args.videos)
         print(summary.message)
+    failed = [r for r in results if r.status == "failed"]
+    if failed:
+        # Written with status "failed" and its reason, but never a μs: the run fails.
+        raise InputError("; ".join(f"{Path(r.video).name}: tilt test failed: {r.failure_reason}" for r in failed))
     return 0
 
 

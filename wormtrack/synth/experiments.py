@@ -21,6 +21,7 @@ import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -286,6 +287,9 @@ def simulate_tilt(
     front_side: Literal["right", "left"] = "right",
     marker_mm: float | None = 30.0,
     segment_s: float = 0.02,
+    mu_s: float | None = None,
+    rig: bool = False,
+    glitch_s: Sequence[tuple[float, str]] = (),
 ) -> Experiment:
     """Tilt test: both anchors deflated, the board angle ramps up until the robot slides.
 
@@ -294,6 +298,26 @@ def simulate_tilt(
     segment's middle. The clip ends once the robot has slid ``slide_m`` down the board.
     Both anchors rest on their casings with the preset's deflated coefficient of the
     back anchor (one material pair, so θ* = atan(μs) holds for the whole robot).
+
+    Parameters
+    ----------
+    surface : str
+        Surface preset (its deflated μs unless ``mu_s`` is given).
+    rate_deg_s, hold_s, slide_m, segment_s : float
+        Board angle rate, level time before it rises, slide distance that ends the
+        clip, simulator segment (see above).
+    front_side : {"right", "left"}
+        Image side the robot faces.
+    marker_mm : float or None
+        ArUco marker side, mm.
+    mu_s : float, optional
+        Static friction coefficient of the casings on the board, for a slip at a
+        chosen angle atan(μs) (below 40 degrees).
+    rig : bool
+        Draw the tilt rig: hinge, stopper and pull cord (:class:`FrameRenderer` ``props``).
+    glitch_s : sequence of (time s, kind)
+        One-frame disturbances at these times (kinds ``"flash"``, ``"object"``, see
+        :class:`FrameRenderer`), recorded in the sidecar as ``glitches``.
 
     Returns
     -------
@@ -310,8 +334,11 @@ def simulate_tilt(
         context="simulate_tilt",
     )
     preset = SURFACES[surface] if surface in SURFACES else None
-    check_all([None if preset else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}"])
-    mu_s = preset.mu_s_low
+    check_all([None if preset else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}",
+               None if mu_s is None or (isinstance(mu_s, (int, float)) and 0 < mu_s < 1) else f"mu_s must lie in (0, 1), got {mu_s!r}",
+               *(None if len(g) == 2 and math.isfinite(g[0]) and g[0] >= 0 and g[1] in ("flash", "object")
+                 else f"glitch_s entries must be (time >= 0, 'flash' or 'object'), got {g!r}" for g in glitch_s)])
+    mu_s = preset.mu_s_low if mu_s is None else float(mu_s)
     params = RobotParams(mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio)
     theta_model = math.degrees(math.atan(mu_s))
     check_all([None if theta_model < 40 else f"{surface}: atan(mu_s) = {theta_model:.1f} deg is too steep for a tilt scene"])
@@ -357,8 +384,15 @@ def simulate_tilt(
         "t_slip_s": t_star,
         "segment_s": segment_s,
     }
+    options: dict[str, Any] = {"pivot": "rear"}
+    if rig:
+        options["props"] = True
+        info["rig"] = "hinge, stopper and pull cord in view"
+    if glitch_s:
+        options["glitch_s"] = [(float(t), kind) for t, kind in glitch_s]
+        info["glitches"] = [{"t_s": float(t), "kind": kind} for t, kind in glitch_s]
     return Experiment("tilt", scene, motion, params, _pressure_log(None, float(motion["t_s"].iloc[-1])), None, info,
-                      renderer_options={"pivot": "rear"})
+                      renderer_options=options)
 
 
 def simulate_slide(
@@ -455,7 +489,10 @@ def _renderer_for(experiment: Experiment, camera: CameraConfig, render: RenderCo
     start = (lo + hi) / 2 - (need_lo + need_hi) / 2
     if pivot is not None:
         start = hi - need_hi  # tilt: start high up the board, slide down towards the hinge
-    return FrameRenderer(scene, camera, render, start_u_m=start, pivot_x_m=pivot, board_range_m=board_range)
+    options = experiment.renderer_options
+    glitches = [(int(round(t * camera.fps)), kind) for t, kind in options.get("glitch_s", ())]
+    return FrameRenderer(scene, camera, render, start_u_m=start, pivot_x_m=pivot, board_range_m=board_range,
+                         props=bool(options.get("props", False)), glitches=glitches)
 
 
 def _frame_poses(motion: pd.DataFrame, t: np.ndarray) -> list[Pose]:

@@ -203,6 +203,12 @@ class FrameRenderer:
         the board tilts), m.
     board_range_m : (lo, hi)
         Extent of the board along u, m, relative to the pivot.
+    props : bool
+        Draw a tilt rig: the hinge at the pivot, a stopper on the board at the hinge
+        end and the pull cord that lifts the board (default off).
+    glitches : sequence of (frame index, kind)
+        One-frame disturbances: ``"flash"`` (the whole frame over-exposed) or
+        ``"object"`` (a yellow object flashing past just above the robot).
 
     Examples
     --------
@@ -214,8 +220,13 @@ class FrameRenderer:
 
     def __init__(self, scene: Scene, camera: CameraConfig, render: RenderConfig | None = None, *,
                  start_u_m: float | None = None, pivot_x_m: float | None = None,
-                 board_range_m: tuple[float, float] | None = None):
+                 board_range_m: tuple[float, float] | None = None, props: bool = False,
+                 glitches: Sequence[tuple[int, str]] = ()):
         render = render or RenderConfig()
+        self.props = bool(props)
+        self.glitches = {int(i): str(kind) for i, kind in glitches}
+        check_all([None if kind in ("flash", "object") else f"glitch kind must be 'flash' or 'object', got {kind!r}"
+                   for kind in self.glitches.values()], context="FrameRenderer")
         check_all(
             [
                 None if isinstance(scene, Scene) else "scene must be a Scene",
@@ -401,7 +412,28 @@ class FrameRenderer:
         tex = cv2.remap(self._board_tex, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         region = img[rows, cols]
         region += cov[..., None] * (tex - region)
+        if self.props:
+            self._draw_rig(img, board_deg)
         return img
+
+    def _draw_rig(self, img: np.ndarray, board_deg: float) -> None:
+        """The tilt rig: a stopper block at the board's hinge end, the hinge, the pull cord."""
+        cam = self.camera
+        stopper = self.project([0.0, 0.008, 0.008, 0.0], [0.0, 0.0, 0.016, 0.016], board_deg)
+        cv2.fillConvexPoly(img, np.round(stopper * 16).astype(np.int32), (58.0, 58.0, 64.0), cv2.LINE_AA, shift=4)
+        hinge = (self.hom @ np.array([self.pivot_x_m, -0.004, 1.0]))
+        centre = hinge[:2] / hinge[2]
+        radius = max(int(round(0.006 * cam.px_per_m)), 2)
+        cv2.circle(img, (int(round(centre[0] * 16)), int(round(centre[1] * 16))), radius * 16, (90.0, 90.0, 96.0), -1, cv2.LINE_AA, shift=4)
+        # The cord: from a point of the board's top edge straight up out of the frame.
+        u_cord = 0.75 * cam.width / cam.px_per_m
+        m = self.board_matrix(board_deg)
+        attach = (m @ np.array([u_cord, 0.0, 1.0]))[:2]
+        ends = np.array([[attach[0], attach[1], 1.0], [attach[0], attach[1] + 2.0, 1.0]]) @ self.hom.T
+        ends = ends[:, :2] / ends[:, 2:3]
+        thick = max(int(round(0.0015 * cam.px_per_m)), 1)
+        cv2.line(img, tuple(int(round(v * 16)) for v in ends[0]), tuple(int(round(v * 16)) for v in ends[1]),
+                 (44.0, 40.0, 36.0), thick, cv2.LINE_AA, shift=4)
 
     def _marker_layer(self, img: np.ndarray) -> None:
         if self.scene.marker_mm is None:
@@ -685,5 +717,15 @@ class FrameRenderer:
             k, dy, dx = int(frng.integers(0, 3)), int(frng.integers(0, 16)), int(frng.integers(0, 16))
             h, w = self.camera.height, self.camera.width
             out = cv2.add(out, self._noise[k, dy:dy + h, dx:dx + w], dtype=cv2.CV_8U)
+        glitch = self.glitches.get(int(index))
+        if glitch == "flash":
+            out = cv2.convertScaleAbs(out, alpha=1.7, beta=40.0)
+        elif glitch == "object":
+            # A yellow object passing in front of the back casing's upper front corner for one frame.
+            geo = self.scene.geometry
+            u_corner = self.start_u_m + mid.back_x_m + geo.casing_length_mm * _MM
+            p = self.project([u_corner], [geo.casing_height_mm * _MM], mid.board_deg)[0]
+            radius = int(round(0.45 * geo.casing_length_mm * _MM * self.camera.px_per_m))
+            cv2.circle(out, (int(round(p[0])), int(round(p[1]))), max(radius, 3), tuple(int(c) for c in COLORS["casing"]), -1, cv2.LINE_AA)
         back_occ, front_occ = self._occluded(self._hand(t_s), mid)
         return out, FrameInfo(back_occ, front_occ, gain)
