@@ -67,6 +67,31 @@ def rendered(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def rig_tilts(tmp_path_factory):
+    """Tilt tests the old detector got wrong: the robot sits on a level board for 3 s, the
+    hinge, a stopper and the pull cord are in view, the camera is rolled, and while the
+    board is level a yellow object flashes past one casing for one frame (and, in the
+    first, the whole frame is over-exposed once). Slips at 20 deg and, implausibly, 1 deg."""
+    from wormtrack.synth.experiments import render_experiment, simulate_tilt
+    from wormtrack.synth.scene import CameraConfig, RenderConfig
+
+    out = tmp_path_factory.mktemp("rig_tilts")
+    clips = {}
+    jobs = {
+        "slip20": (simulate_tilt("hdpe", rate_deg_s=4.0, hold_s=3.0, slide_m=0.03, mu_s=math.tan(math.radians(20.0)),
+                                 rig=True, glitch_s=[(1.5, "object"), (2.2, "flash")]), 2.0),
+        "slip1": (simulate_tilt("hdpe", rate_deg_s=2.0, hold_s=1.0, slide_m=0.02, mu_s=math.tan(math.radians(1.0)),
+                                rig=True, front_side="left"), -1.5),
+    }
+    for name, (experiment, roll) in jobs.items():
+        video = out / f"{name}.mp4"
+        render_experiment(video, experiment, CameraConfig(roll_deg=roll, **CAMERA),
+                          RenderConfig(noise_sigma=1.0, preset="veryfast", seed=3), progress=False)
+        clips[name] = (video, json.loads(video.with_suffix(".json").read_text()))
+    return clips
+
+
+@pytest.fixture(scope="session")
 def tilt_result(rendered):
     return analyze_tilt(rendered["tilt"][0])
 
@@ -241,6 +266,74 @@ def test_tilt_theta_star_and_mu_s(rendered, tilt_result):
     angle = r.series["angle_video_deg"].to_numpy()
     assert np.all(np.isfinite(angle))
     assert np.max(np.abs(angle - truth["incline_deg"].to_numpy()[: len(angle)])) < 0.2
+
+
+def test_tilt_after_a_level_hold_with_a_glitch_rig_and_roll(rig_tilts):
+    video, side = rig_tilts["slip20"]
+    with pytest.warns(UserWarning, match=r"one-frame jump .* tracking faults, excluded"):
+        r = analyze_tilt(video)
+    assert r.status == "slipped" and r.slipped
+    assert abs(r.theta_star_deg - side["theta_star_deg"]) < 0.5
+    # The uncertainty covers the error (it includes every frame the onset could be in).
+    assert abs(r.theta_star_deg - side["theta_star_deg"]) <= 3 * r.theta_star_uncertainty_deg
+    assert abs(r.onset_t_s - side["t_slip_s"]) < 3 / side["fps"]
+    # The yellow object's frame is excluded and said so; the level is the rolled view's.
+    glitch_frame = round(side["glitches"][0]["t_s"] * side["fps"])
+    assert glitch_frame in {f["frame"] for f in r.tracking_faults}
+    assert "tracking faults, excluded" in r.message and r.to_dict()["tracking_faults"]
+    assert r.level_deg == pytest.approx(2.0, abs=0.2)
+    assert r.board_start_t_s == pytest.approx(side["hold_s"], abs=0.2)
+
+
+def test_tilt_slip_at_an_implausible_angle_fails(rig_tilts, tmp_path, capsys):
+    video, side = rig_tilts["slip1"]
+    assert side["theta_star_deg"] < 2.0
+    r = analyze_tilt(video)
+    assert r.status == "failed" and not r.slipped
+    assert math.isnan(r.mu_s) and math.isnan(r.theta_star_deg) and math.isnan(r.mu_s_lower_bound)
+    assert "below 2°" in r.failure_reason and "no μs" in r.message
+    # CLI: the JSON says "failed" with the reason, then one error line and exit 2.
+    assert main(["incline", "tilt", str(video), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("wormtrack: error: slip1.mp4: tilt test failed:")
+    record = json.loads((tmp_path / "tilt.json").read_text())
+    assert record["status"] == "failed" and record["mu_s"] is None and "below 2°" in record["failure_reason"]
+
+
+def test_tilt_motion_before_the_board_rises_fails(rig_tilts, monkeypatch):
+    # The robot is pushed 30 px towards the hinge (downhill, image left) while the board is
+    # still level, and stays there: a knock, not a slip.
+    import wormtrack.incline as incline
+
+    video, side = rig_tilts["slip20"]
+    track = incline._track
+    knock_s = 1.0
+
+    def knocked(*args, **kwargs):
+        wide = track(*args, **kwargs)
+        later = wide["t_s"] >= knock_s
+        for column in [c for c in wide.columns if c.startswith("x") and c.endswith("_px")]:
+            wide.loc[later, column] -= 30.0
+        return wide
+
+    monkeypatch.setattr(incline, "_track", knocked)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        r = analyze_tilt(video)
+    assert r.status == "failed" and math.isnan(r.mu_s)
+    assert "before the board started to rise" in r.failure_reason
+    assert r.onset_t_s == pytest.approx(knock_s, abs=0.1)
+
+
+def test_slip_onset_ignores_a_departure_that_returns(rng):
+    fps = 30.0
+    t = np.arange(300) / fps
+    t0 = 7.0
+    s = 0.5 * 40.0 * np.clip(t - t0, 0, None) ** 2 + rng.normal(0, 0.1, t.size)
+    s[60:68] += 25.0 + np.arange(8)  # the tracker on something else (moving) for eight frames
+    onset = find_slip_onset(t, s)
+    assert onset.slipped and abs(onset.t_s - t0) < 1.0 / fps
+    assert find_slip_onset(t, s, persist=False).t_s == pytest.approx(2.0, abs=0.05)
 
 
 def test_tilt_outputs(rendered, tilt_result, tmp_path):

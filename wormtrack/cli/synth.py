@@ -51,6 +51,18 @@ def _camera_render_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _glitch(text: str) -> tuple[float, str]:
+    """``T:KIND`` -> (T, KIND) for --glitch."""
+    when, _, kind = text.partition(":")
+    try:
+        t = float(when)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected T:KIND (e.g. 1.5:flash), got {text!r}") from None
+    if kind not in ("flash", "object") or not t >= 0:
+        raise argparse.ArgumentTypeError(f"expected T:KIND with T >= 0 and KIND flash or object, got {text!r}")
+    return t, kind
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("synth", help="render synthetic experiments with ground truth",
                                    description="Render simulated experiments of the robot as videos with exact ground truth.")
@@ -69,6 +81,10 @@ def register(subparsers) -> None:
     tilt.add_argument("--rate-deg-s", type=float, default=1.0)
     tilt.add_argument("--hold-s", type=float, default=1.0)
     tilt.add_argument("--slide-m", type=float, default=0.12)
+    tilt.add_argument("--mu-s", type=float, default=None, help="static friction (slip at atan(mu_s)); default the surface's")
+    tilt.add_argument("--rig", action="store_true", help="draw the hinge, a stopper and the pull cord")
+    tilt.add_argument("--glitch", type=_glitch, action="append", default=[], metavar="T:KIND",
+                      help="a one-frame flash or yellow object at T s (KIND flash or object); repeatable")
     _camera_render_options(tilt)
     tilt.set_defaults(handler=_run, output_dir=_video_folder)
     slide = sub.add_parser("slide", help="slide test: released on a slope steeper than its static limit")
@@ -114,7 +130,8 @@ def _run(args) -> int:
                                     incline_deg=args.incline_deg, surface_after=args.surface_after,
                                     transition_m=args.transition_m, stride_period_s=args.stride_period_s, **common)
     elif args.synth_command == "tilt":
-        experiment = simulate_tilt(rate_deg_s=args.rate_deg_s, hold_s=args.hold_s, slide_m=args.slide_m, **common)
+        experiment = simulate_tilt(rate_deg_s=args.rate_deg_s, hold_s=args.hold_s, slide_m=args.slide_m, mu_s=args.mu_s,
+                                   rig=args.rig, glitch_s=args.glitch, **common)
     else:
         experiment = simulate_slide(incline_deg=args.incline_deg, hold_s=args.hold_s, slide_m=args.slide_m, **common)
     out = render_experiment(args.out, experiment, camera, render, progress=not args.no_progress and sys.stderr.isatty())
