@@ -557,6 +557,11 @@ def detect_board_line(
     return min(family, key=height_at_centre)
 
 
+def _same_edge(line: BoardLine, previous: BoardLine) -> bool:
+    """Whether ``line`` continues ``previous`` (the board turns little between frames)."""
+    return abs(_angle_diff(line.angle_deg, previous.angle_deg)) < 3.0 and abs(float(previous.distance_px(*line.point_px))) < 6.0
+
+
 def detect_board_angle(image: np.ndarray, **kwargs) -> BoardAngle:
     """Image angle of the board's top edge and its standard error, degrees.
 
@@ -583,12 +588,16 @@ def measure_board_angles(
     tolerance_deg: float = 8.0,
     near_px: Mapping[int, tuple[float, float]] | None = None,
     roi: tuple[int, int, int, int] | None = None,
+    relock_frames: int = 5,
 ) -> pd.DataFrame:
     """The board edge in every ``every``-th frame of a video.
 
     Each frame's edge is refined from the previous one (fast and consistent while the
     board turns); the Hough search runs on the first frame and whenever the edge is
-    lost.
+    lost. A search that finds a different line than the last one (a flash, a passing
+    object) is not followed on: that frame is left empty and the next ones are refined
+    from the last good edge, until the old edge has been lost for ``relock_frames``
+    frames in a row.
 
     Returns
     -------
@@ -599,10 +608,11 @@ def measure_board_angles(
     """
     from wormtrack.video import iter_frames
 
-    check_all(_problems("integer >= 1", {"every": every}), context="measure_board_angles")
+    check_all(_problems("integer >= 1", {"every": every, "relock_frames": relock_frames}), context="measure_board_angles")
     rows = []
     previous: BoardLine | None = None
     lost = 0
+    streak = 0
     for frame in iter_frames(video_path, start_s=start_s, end_s=end_s, fps=fps):
         if frame.index % every:
             continue
@@ -613,10 +623,14 @@ def measure_board_angles(
             line = detect_board_line(
                 frame.image, expected_deg=expected, tolerance_deg=tol, near_px=hint, roi=roi, previous=previous
             )
+            if previous is not None and streak < relock_frames and not _same_edge(line, previous):
+                raise InputError("a different line than the board's edge in the previous frames")
         except InputError:
             lost += 1
+            streak += 1
             rows.append((frame.index, frame.t_s) + (math.nan,) * 6)
             continue
+        streak = 0
         previous = line
         rows.append(
             (frame.index, frame.t_s, line.angle_deg, line.uncertainty_deg, line.point_px[0], line.point_px[1], line.n_points, line.rms_px)
