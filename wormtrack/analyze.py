@@ -974,6 +974,12 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
                 "check --roi and --front, and that the two targets are the robot's casings"
             )
     axis_record["used"] = "motion" if axis_record["disagrees"] else "acquisition"
+    if not axis_record["motion_well_determined"]:
+        note = (f"the casings' motion does not determine a direction (they moved {axis_record['motion_span_px']:.0f} px "
+                "along their main direction): the travel axis from their placement is unchecked; are the tracked "
+                "targets the robot's casings?")
+        notes.append(note)
+        warnings.warn(f"{path.name}: {note}", stacklevel=2)
 
     n_frames = len(frames)
     for which in ("back", "front"):

@@ -902,6 +902,18 @@ class TiltResult:
         Unit of the displacement: ``"m"`` with a scale, else ``"px"``.
     series : DataFrame
         ``t_s, angle_deg, angle_video_deg, displacement`` (+ ``_m`` or ``_px``) per frame.
+    status : {"slipped", "no slip", "failed"}
+        ``"failed"``: what was found is not a slip (see ``failure_reason``); θ* and μs
+        are NaN.
+    failure_reason : str
+        Why the test failed (empty otherwise).
+    level_deg, level_source : float, str
+        Image angle taken as level (the still board at the start, else 0) and where
+        it came from.
+    board_start_t_s : float
+        When the board started to rise (NaN when it did not, or from the first frame).
+    tracking_faults : tuple of dict
+        Frames excluded as one-frame tracking faults: ``frame, t_s, what``.
     """
 
     video: str
@@ -1014,25 +1026,37 @@ def analyze_tilt(
     """Static friction from a tilt-test video: θ* at the slip onset and μs = tan θ*.
 
     1. The colour targets (the robot's casings) are tracked
-       (:func:`wormtrack.track.track_targets`).
+       (:func:`wormtrack.track.track_targets`). A tracked position that leaves its
+       neighbours for one or two frames and comes back (a flash, an object passing
+       the casing) is a tracking fault: excluded, warned about and listed in
+       ``tracking_faults``; likewise a one-frame jump of the board angle.
     2. The board's top edge is measured in every frame (:func:`measure_board_angles`,
        the robot's position telling which edge is the board's); or the angle comes
        from ``angle_log``, interpolated at the frame times and cross-checked against
        the video angle (a warning when they differ by more than
-       ``log_tolerance_deg`` in median).
+       ``log_tolerance_deg`` in median). The board starts level: its image angle
+       while it is still at the start is the zero of the video angle (a rolled
+       camera sees the level board turned by its roll), and the frame where it
+       starts to turn away from it is ``board_start_t_s``.
     3. Each target's position is projected on the board's downhill direction,
        relative to the board's hinge (the common point of all the edges), so that the
        board's rotation does not count as motion; the targets' displacements are
        averaged.
-    4. The slip onset (:func:`find_slip_onset`) gives the time t0; θ* is the board
-       angle at t0 from a local straight-line fit of angle against time.
+    4. The slip onset (:func:`find_slip_onset`): a departure from rest downhill,
+       sustained for ``sustain_frames`` and never returning to rest, gives the time
+       t0; θ* is the board angle at t0 from a local straight-line fit of angle
+       against time.
+    5. An onset before the board starts to rise, or at a board angle below
+       :data:`MIN_PLAUSIBLE_SLIP_DEG`, is not a slip (a knock, a fault): the result has
+       ``status = "failed"`` with ``failure_reason``, and no θ* or μs.
 
     Uncertainty: ``u(θ*)² = u_fit(θ at t0)² + (dθ/dt · u(t0))² + u_edge²``: the
     standard error of the local angle fit, the angle the board turns within the
-    onset's time uncertainty (which includes a frame period / √12), and one frame's
-    edge-fit error (shared by neighbouring frames, so not averaged away; video angle
-    only); ``u(μs) = u(θ*) / cos² θ*``. Not included: camera roll or perspective
-    (the image angle is taken as the board angle).
+    onset's time uncertainty (which covers the hinge fit, a frame period / √12 and
+    every frame the onset could be in), and one frame's edge-fit error (shared by
+    neighbouring frames, so not averaged away; video angle only);
+    ``u(μs) = u(θ*) / cos² θ*``. Not included: perspective (the image angle of the
+    edge, less the level's, is taken as the board angle).
 
     Parameters
     ----------
@@ -1057,7 +1081,8 @@ def analyze_tilt(
     Returns
     -------
     TiltResult
-        A robot that never slips gives ``slipped=False`` and ``mu_s_lower_bound``.
+        ``status``: ``"slipped"`` (θ*, μs), ``"no slip"`` (``slipped=False`` and
+        ``mu_s_lower_bound``) or ``"failed"`` (``failure_reason``, no μs).
 
     Raises
     ------
