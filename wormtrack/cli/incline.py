@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from wormtrack.cli._common import print_usage
@@ -157,8 +158,11 @@ def _tilt(args) -> int:
         print(summary.message)
     failed = [r for r in results if r.status == "failed"]
     if failed:
-        # Written with status "failed" and its reason, but never a μs: the run fails.
-        raise InputError("; ".join(f"{Path(r.video).name}: tilt test failed: {r.failure_reason}" for r in failed))
+        # The outputs say "failed" and why (so they are published), never a μs; the
+        # run itself fails, with the one-line error of any refused input.
+        message = "; ".join(f"{Path(r.video).name}: tilt test failed: {r.failure_reason}" for r in failed)
+        print(f"wormtrack: error: {' '.join(message.split())}", file=sys.stderr)
+        return 2
     return 0
 
 
