@@ -793,6 +793,9 @@ def _correct_perspective(
     apply = config.perspective == "on" or (record["significant"] and trusted)
     if not record["significant"]:
         record["reason"] = "no significant change of scale along the travel axis"
+        if not (checks["rigid"] and checks["same_length"]):
+            record["reason"] += "; nor could one be trusted: " + "; ".join(
+                f for f in checks["failed"] if "uncertain" not in f and "different perspective" not in f)
     elif not trusted:
         # A correction the data contradict is no correction: keep the scale given.
         record["reason"] = "; ".join(checks["failed"])
