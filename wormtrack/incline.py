@@ -599,6 +599,21 @@ def measure_board_angles(
     from the last good edge, until the old edge has been lost for ``relock_frames``
     frames in a row.
 
+    Parameters
+    ----------
+    video_path : path-like
+    start_s, end_s, fps : float, optional
+        Span analysed and frame-rate override (see :func:`wormtrack.video.iter_frames`).
+    every : int
+        Measure every ``every``-th frame.
+    expected_deg, tolerance_deg, roi :
+        Constraints of the first search (see :func:`detect_board_line`).
+    near_px : mapping of frame index to (x, y), optional
+        Per frame, a point just above the board (the tracked robot).
+    relock_frames : int
+        Frames the last good edge must have been lost for before a different line is
+        followed.
+
     Returns
     -------
     DataFrame
