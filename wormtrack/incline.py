@@ -496,10 +496,13 @@ def detect_board_line(
         refined = _refine_twice(smooth, np.asarray(previous.point_px), previous.direction, None, 8.0, step_px)
         if refined is not None:
             line = refined[0]
+            # A fit that scatters far more than the previous one has mixed in another
+            # edge (a casing's foot, a shadow, blur): search afresh instead.
             if (
                 abs(_angle_diff(line.angle_deg, previous.angle_deg)) < 3.0
                 and line.length_px > 0.5 * previous.length_px
                 and abs(float(previous.distance_px(*line.point_px))) < 6.0
+                and line.rms_px <= max(1.5 * previous.rms_px, previous.rms_px + 0.3)
             ):
                 return line
     candidates = _hough_candidates(smooth, roi)
