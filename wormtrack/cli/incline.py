@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from wormtrack.cli._common import print_usage
@@ -155,6 +156,13 @@ def _tilt(args) -> int:
         summary = summarize_trials(results)
         _save_summary(Path(args.out) / "tilt_summary.json", summary.to_dict(), args.videos)
         print(summary.message)
+    failed = [r for r in results if r.status == "failed"]
+    if failed:
+        # The outputs say "failed" and why (so they are published), never a μs; the
+        # run itself fails, with the one-line error of any refused input.
+        message = "; ".join(f"{Path(r.video).name}: tilt test failed: {r.failure_reason}" for r in failed)
+        print(f"wormtrack: error: {' '.join(message.split())}", file=sys.stderr)
+        return 2
     return 0
 
 
