@@ -520,6 +520,13 @@ def _calibrate(
     )
 
 
+def _placement_axis(acquisition: Acquisition) -> np.ndarray:
+    """Unit image direction from the back casing to the front one, where acquisition found them."""
+    back, front = sorted(acquisition.chosen, key=lambda c: c.label != "back")
+    axis = np.array([front.x_px - back.x_px, front.y_px - back.y_px])
+    return axis / np.hypot(*axis)
+
+
 def _track_casings(path: Path, track_config: TrackConfig, axis: np.ndarray, progress: bool | None,
                    acquisition: Acquisition) -> tuple[pd.DataFrame, list[str]]:
     """Both casings, from where ``acquisition`` found them, tracked with their edges measured
@@ -959,9 +966,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
 
     acquisition, front_side = _acquire(path, config)
     config = dataclasses.replace(config, front_side=front_side)
-    back, front = sorted(acquisition.chosen, key=lambda c: c.label != "back")
-    axis0 = np.array([front.x_px - back.x_px, front.y_px - back.y_px])
-    axis0 = axis0 / np.hypot(*axis0)
+    axis0 = _placement_axis(acquisition)
     track_config = dataclasses.replace(track_config, color=acquisition.color)
     tracks, notes = _track_casings(path, track_config, axis0, config.progress, acquisition)
     frames, t_s, per = _measure_casings(tracks, axis0, config, front_side)
