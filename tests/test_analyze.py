@@ -133,14 +133,18 @@ def test_perspective_is_corrected_from_the_casings(perspective_clip):
     assert analysis.summary["axis"]["check"]["used"] == "acquisition"
     assert analysis.calibration.method == "line"
     assert analysis.calibration.details["scale_source"] == "casing length"  # the sidecar's casing_length_mm
-    assert record["base"]["method"] == "scale"
+    assert record["base"]["method"] == "marker"  # the sidecar's marker, first by the scale rule
     fit = record["fit"]
     c_true, px_per_m_true = _true_line_scale(perspective_clip, fit["axis"], fit["s0_px"])
     assert fit["c_per_px"] == pytest.approx(c_true, rel=0.05)
     assert analysis.calibration.px_per_m == pytest.approx(px_per_m_true, rel=0.004)
     assert analysis.summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, abs=0.1)
     # The uncorrected view: the stated 2000 px/m holds only before perspective.
-    flat = analyze_video(perspective_clip, AnalysisConfig(perspective="off"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        flat = analyze_video(perspective_clip, AnalysisConfig(perspective="off", px_per_m=2000.0))
+    # ... and says so: the casings, measured on that plane, are not their known 32 mm.
+    assert any("the casings measure" in str(w.message) and "not the 32 mm known" in str(w.message) for w in caught)
     assert flat.calibration.method == "scale"
     assert max(r for r, _ in displacement_errors(flat, truth).values()) > 1e-3
     # A marker given instead: the casing length still sets the scale under perspective.
@@ -169,16 +173,19 @@ def test_trajectory_never_invents_values(analyses, clips):
 
 def test_summary_records_settings_and_calibration(analyses, clips):
     summary = analyses["clean"].summary
-    assert summary["calibration"]["method"] == "scale"
-    assert summary["calibration"]["source"] == "sidecar scale"
-    assert summary["calibration"]["px_per_m"] == PX_PER_M
+    # The sidecar's marker (measured in the video, first by the scale rule), its px/m cross-checked.
+    assert summary["calibration"]["method"] == "line"
+    assert summary["calibration"]["source"] == "uniform scale from the marker's sides (sidecar marker)"
+    assert summary["calibration"]["px_per_m"] == pytest.approx(PX_PER_M, rel=2e-3)
+    checks = {c["source"]: c for c in summary["calibration"]["scale"]["cross_checks"]}
+    assert abs(checks["px_per_m"]["relative_difference"]) < 2e-3 and abs(checks["casing_length"]["relative_difference"]) < 5e-3
     assert summary["front_side"] == "right"
     assert summary["surface"] == "hdpe"
     assert summary["video"]["fps_used"] == 30.0
     assert abs(summary["axis"]["elevation_deg"]) < 0.5  # a level board and a level camera
     forward = summary["strides"]["forward"]
     assert forward["n_strides"] == len(analyses["clean"].strides)
-    # The casing measures its true length (32 mm) through the sidecar's scale.
+    # The casing measures its true length (32 mm) through the sidecar's marker.
     assert summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, abs=0.1)
     assert analyses["backward"].summary["front_side"] == "left"
     assert analyses["hard"].summary["axis"]["image_angle_deg"] == pytest.approx(4.0, abs=0.3)
@@ -206,7 +213,7 @@ def test_edges_and_incline(clips):
     video = clips["clean"]
     truth, _ = truth_of(video)
     centre = max(r for r, _ in displacement_errors(analyze_video(video), truth).values())
-    left = analyze_video(video, AnalysisConfig(edge="left", incline_deg=7.5))
+    left = analyze_video(video, AnalysisConfig(edge="left", incline_deg=7.5, px_per_m=PX_PER_M))
     # One edge (the paper's choice) is noisier than the mean of both edges.
     assert centre < max(r for r, _ in displacement_errors(left, truth).values()) <= 0.2e-3
     assert left.summary["incline_deg"] == 7.5 and left.summary["incline_source"] == "given"
@@ -324,7 +331,7 @@ def test_cli_sidecar_roi_scale(clips, tmp_path, capsys):
     _fails(["analyze", str(bare)], capsys, "no scale")
     _fails(["analyze", str(clips["clean"]), "--roi", "400,100,200,100"], capsys, "outside")
     _fails(["analyze", str(clips["clean"]), "--roi", "1,2,3"], capsys, "ROI")
-    assert main(["analyze", str(clips["clean"]), "--px-per-m", "1", "--marker-mm", "30"]) == 2  # argparse: one scale
+    assert main(["analyze", str(clips["clean"]), "--board", "4x7"]) == 2  # a checkerboard needs --square-mm
     capsys.readouterr()
 
 
@@ -336,8 +343,10 @@ def test_sidecar_reading(clips, tmp_path):
     odd.with_suffix(".json").write_text(json.dumps([1, 2]))
     with pytest.raises(InputError, match="JSON object"):
         load_sidecar(odd)
-    with pytest.raises(InputError, match="one scale"):
-        AnalysisConfig(px_per_m=1000.0, casing_length_mm=32.0)
+    # Several scales are allowed: the scale rule uses one and cross-checks the others.
+    assert AnalysisConfig(px_per_m=1000.0, casing_length_mm=32.0).scale_sources().available() == ("px_per_m", "casing_length")
+    with pytest.raises(InputError, match="square"):
+        AnalysisConfig(board="4x7")
     with pytest.raises(InputError, match="front_side"):
         AnalysisConfig(front_side="up")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import cv2
 import numpy as np
@@ -192,8 +193,10 @@ def test_resolve_calibration(realdata):
     assert resolve_calibration(ramp) is None
     with pytest.raises(InputError, match="no scale for BallOnRamp.mp4"):
         resolve_calibration(ramp, required=True)
-    with pytest.raises(InputError, match="not both"):
-        resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
+    # Both given: the marker comes first (SCALE_PRECEDENCE), is not in view, and the stated scale is used.
+    with pytest.warns(UserWarning, match="marker 40 mm was not usable .* used the 1000 px/m"):
+        both = resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
+    assert both.method == "scale" and both.px_per_m == 1000
 
 
 # ---------------------------------------------------------------------------------
@@ -287,3 +290,116 @@ def test_line_perspective_bad_input():
         Calibration.from_line(fit, (0.0, 0.0))
     with pytest.raises(InputError, match="length_m"):
         Calibration.from_line(fit, (0.0, 0.0), length_m=-1.0)
+
+
+# ---------------------------------------------------------------------------------
+# The one scale rule, checkerboards, known points
+
+
+def test_scale_rule_precedence_and_levels():
+    from wormtrack.calibrate import SCALE_PRECEDENCE, ScaleSources, choose_scale
+
+    assert SCALE_PRECEDENCE == ("board", "marker", "known", "px_per_m", "casing_length")
+    every = ScaleSources(px_per_m=2500, marker_mm=40, board="4x7", square_mm=80, known="1,2;3,4;10", casing_length_mm=32)
+    assert choose_scale(every).order == SCALE_PRECEDENCE
+    sidecar = ScaleSources(px_per_m=2000, marker_mm=30)
+    # What is given wins over the sidecar as a whole; the sidecar only when nothing is given.
+    chosen = choose_scale(ScaleSources(casing_length_mm=32), sidecar)
+    assert (chosen.level, chosen.order) == ("given", ("casing_length",))
+    chosen = choose_scale(ScaleSources(), sidecar)
+    assert (chosen.level, chosen.order) == ("sidecar", ("marker", "px_per_m"))
+    assert choose_scale(None, None).order == ()
+    assert ScaleSources.from_sidecar({"marker": {"side_mm": 30.0, "id": 3}, "checkerboard": {"pattern": "4x7", "square_mm": 80}}) \
+        == ScaleSources(marker_mm=30.0, marker_id=3, board=(4, 7), square_mm=80)
+    with pytest.raises(InputError, match="square size"):
+        ScaleSources(board=(4, 7))
+    with pytest.raises(InputError, match="positive"):
+        ScaleSources(px_per_m=-1)
+
+
+def test_parse_board_and_known_points():
+    from wormtrack.calibrate import parse_board, parse_known_points
+
+    assert parse_board("4x7") == (4, 7) and parse_board(" 9X6 ") == (9, 6) and parse_board([5, 3]) == (5, 3)
+    for bad in ("4", "4x", "2x7", "axb", "4x7x2"):
+        with pytest.raises(InputError, match="inner corners"):
+            parse_board(bad)
+    assert parse_known_points("10,20; 110.5,20;40") == ((10.0, 20.0), (110.5, 20.0), 40.0)
+    for bad, match in (("10,20;110,20", "X1,Y1"), ("1,2;3,4;-5", "positive"), ("1,2;1,2;5", "coincide"), ("1,2;3;4", "X1,Y1")):
+        with pytest.raises(InputError, match=match):
+            parse_known_points(bad)
+
+
+def test_resolve_scale_falls_back_and_cross_checks(tmp_path):
+    from wormtrack.calibrate import ScaleSources, resolve_scale
+
+    video = tmp_path / "plain.mp4"
+    write_video(video, [np.full((120, 160, 3), 128, np.uint8)] * 3, 10.0)
+    # The marker comes first, is not in view: the known points are used, with a warning.
+    sources = ScaleSources(marker_mm=40, known="10,50;110,50;40")
+    with pytest.warns(UserWarning, match="marker 40 mm was not usable .* used the points 40 mm apart"):
+        resolved = resolve_scale(video, sources)
+    assert resolved.source == "known" and resolved.calibration.px_per_m == pytest.approx(2500.0)
+    # Two sources 4 % apart: the first by the rule is used, the other flagged.
+    sources = ScaleSources(px_per_m=2600.0, known="10,50;110,50;40")
+    with pytest.warns(UserWarning, match=r"the 2600 px/m gives 2600.0 px/m .* \+4.0 % from the points 40 mm apart \(2500.0 px/m\)"):
+        resolved = resolve_scale(video, sources, reference_px=(60, 50))
+    assert resolved.source == "known" and resolved.label == "given known points"
+    (check,) = resolved.checks
+    assert check["relative_difference"] == pytest.approx(2600 / 2500 - 1) and check["disagrees"]
+    # Within 2 %: silent.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = resolve_scale(video, ScaleSources(px_per_m=2520.0, known="10,50;110,50;40"))
+    assert not quiet.disagreements
+    with pytest.raises(InputError, match="no scale for plain.mp4"):
+        resolve_scale(video, ScaleSources(), required=True)
+    with pytest.raises(InputError, match="needs the tracked casings"):
+        resolve_scale(video, ScaleSources(casing_length_mm=32.0))
+
+
+def test_board_calibration_on_a_tilted_view(tmp_path):
+    """A checkerboard warped by a known homography: the plane map and its scale come back."""
+    from wormtrack.calibrate import find_board_corners
+
+    square = 60  # texture pixels, 20 mm
+    tex = np.full((7 * square, 10 * square), 230, np.uint8)
+    for r in range(5):
+        for c in range(8):
+            if (r + c) % 2 == 0:
+                tex[square + r * square: square + (r + 1) * square, square + c * square: square + (c + 1) * square] = 25
+    tex_to_world = np.array([[0.02 / square, 0, 0.5 * 0.02 / square - 0.02], [0, 0.02 / square, 0.5 * 0.02 / square - 0.02], [0, 0, 1]])
+    world_to_px = _tilted_camera()
+    image = cv2.warpPerspective(tex, world_to_px @ tex_to_world, (640, 480), flags=cv2.INTER_AREA, borderValue=140)
+    image = cv2.cvtColor(cv2.GaussianBlur(image, (0, 0), 0.6), cv2.COLOR_GRAY2BGR)
+    corners, grid = find_board_corners(image, (7, 4))
+    assert corners.shape == (28, 2) and grid.shape == (28, 2)
+    cal = Calibration.from_board([image], (7, 4), 0.02)
+    assert cal.details["residual_px"] < 0.1 and not cal.details["partial"]
+    h_true = np.linalg.inv(world_to_px)
+    for point in ((150.0, 120.0), (500.0, 400.0)):
+        for axis in ((1.0, 0.0), (0.0, 1.0)):
+            true = 1.0 / Calibration(h_true / h_true[2, 2], "board", 1.0).metres_per_px(point, axis)
+            assert cal.px_per_m_along(point, axis) == pytest.approx(true, rel=2e-3)
+    # Something lying on a corner of the board: the largest visible part still gives the plane.
+    covered = image.copy()
+    last_column = corners.reshape(4, 7, 2)[:, -1]
+    cv2.fillPoly(covered, [np.round(np.vstack([last_column + [-12, -30], last_column[::-1] + [40, 30]])).astype(np.int32)], (0, 200, 255))
+    part = Calibration.from_board([covered], (7, 4), 0.02)
+    assert part.details["partial"] and part.details["corners_used"] < 28
+    assert part.px_per_m_along((300.0, 240.0), (1.0, 0.0)) == pytest.approx(cal.px_per_m_along((300.0, 240.0), (1.0, 0.0)), rel=5e-3)
+    with pytest.raises(InputError, match="no 9x6 checkerboard"):
+        Calibration.from_board([np.full((100, 100, 3), 128, np.uint8)], (9, 6), 0.02)
+
+
+def test_geckobot_checkerboard_scale(realdata):
+    """The real clip's 8 cm squares (5 x 8 squares, 4 x 7 inner corners; the robot always
+    covers part of the board): about 670 px/m as its SOURCE.md states."""
+    clip = realdata / "geckobot" / "geckobot_vdi2018_lauf2_incl00.mp4"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its broken container timestamps
+        cal = Calibration.from_board(clip, (4, 7), 0.08, max_frames=6)
+    assert cal.px_per_m == pytest.approx(670, rel=0.02)
+    assert cal.details["scale_rel_uncertainty"] < 0.01
+    for axis in ((1.0, 0.0), (0.0, 1.0)):
+        assert cal.px_per_m_along((195.0, 240.0), axis) == pytest.approx(670, rel=0.02)

@@ -703,7 +703,7 @@ def test_incline_and_non_crawl_rows(sim_set, tmp_path):
     assert report.failures.empty
 
 
-def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(tmp_path, monkeypatch):
+def test_default_analysis_passes_the_row_settings_and_scales(tmp_path, monkeypatch):
     import wormtrack.analyze as analyze_module
     from wormtrack.analyze import AnalysisConfig
     from wormtrack.report import Experiment, analyze_experiment, run_experiment
@@ -712,7 +712,7 @@ def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(
 
     def fake_analyze_video(path, config):
         seen.append(config)
-        if config.marker_mm is not None:
+        if config.px_per_m is None:
             raise InputError(f"no ArUco marker found in {Path(path).name}")
         strides, trajectory = simulated_experiment({"duration_s": 6.0})
         return SimpleNamespace(strides=strides, trajectory=trajectory, summary={"px_per_m": config.px_per_m})
@@ -722,11 +722,11 @@ def test_default_analysis_passes_the_row_settings_and_falls_back_between_scales(
                             marker_mm=30.0, front_side="left", fps=60.0, incline_deg=0.0)
     result = run_experiment(experiment, AnalysisConfig(casing_length_mm=32.0, edge="rear"), analyze_experiment)
     assert result.ok and result.summary == {"px_per_m": 2000.0} and len(result.strides) == 2
-    assert result.warnings == ("marker_mm was not usable (no ArUco marker found in a.mp4); used px_per_m",)
-    first, second = seen
-    assert (first.marker_mm, first.px_per_m, first.casing_length_mm) == (30.0, None, None)
-    assert (second.marker_mm, second.px_per_m, second.casing_length_mm) == (None, 2000.0, None)
-    assert second.front_side == "left" and second.fps == 60.0 and second.edge == "rear" and second.progress is False
+    # One analysis with all the row's scales (the scale rule inside picks and cross-checks);
+    # the row's scales replace the config's.
+    (config,) = seen
+    assert (config.marker_mm, config.px_per_m, config.casing_length_mm) == (30.0, 2000.0, None)
+    assert config.front_side == "left" and config.fps == 60.0 and config.edge == "rear" and config.progress is False
     # With one scale that fails, the error is the analysis' own.
     seen.clear()
     only_marker = Experiment(name="b", video=str(tmp_path / "b.mp4"), surface="HDPE", marker_mm=30.0)

@@ -6,7 +6,9 @@ model -> simulate -> fit:
 errors     WormtrackError, InputError (a ValueError), VideoError (an OSError)
 outputs    atomic writes, provenance metadata
 video      probe_video, iter_frames (decoding in its own thread), write_video (H.264)
-calibrate  Calibration (scale, ArUco marker, known length, line perspective), travel axis
+calibrate  Calibration (scale, checkerboard, ArUco marker, known length, line perspective),
+           the one scale rule (choose_scale, resolve_scale), travel axis
+lens       CameraModel, calibrate_camera: lens distortion, undistorted points
 track      ColorModel, TrackConfig, track_targets: colour targets with sub-pixel edges
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
 acquire    acquire_video: which objects are the targets (moving, compact, distinct) and their colour
@@ -42,7 +44,8 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "errors": ("WormtrackError", "InputError", "VideoError"),
     "video": ("VideoInfo", "probe_video", "iter_frames", "read_frames", "write_video"),
-    "calibrate": ("Calibration", "estimate_travel_axis", "fit_line_perspective"),
+    "calibrate": ("Calibration", "ScaleSources", "choose_scale", "resolve_scale", "estimate_travel_axis", "fit_line_perspective"),
+    "lens": ("CameraModel", "calibrate_camera", "load_camera"),
     "track": ("ColorModel", "TrackConfig", "track_targets"),
     "fiducials": ("TagTrackConfig", "track_tags", "detect_tags", "resolve_dictionary"),
     "acquire": ("AcquireConfig", "Acquisition", "acquire_video"),

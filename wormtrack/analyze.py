@@ -70,7 +70,18 @@ import pandas as pd
 
 from wormtrack.acquire import Acquisition, AcquireConfig, AcquisitionError, acquire_video, plot_acquisition
 from wormtrack.follow import parse_seeds
-from wormtrack.calibrate import Calibration, LinePerspective, estimate_travel_axis, fit_line_perspective
+from wormtrack.calibrate import (
+    Calibration,
+    LinePerspective,
+    ScaleSources,
+    choose_scale,
+    estimate_travel_axis,
+    fit_line_perspective,
+    parse_board,
+    parse_known_points,
+    resolve_scale,
+    marker_scale_along,
+)
 from wormtrack.errors import InputError, check_all
 from wormtrack.fiducials import DEFAULT_DICTIONARY, dictionary_size, resolve_dictionary, short_name
 from wormtrack.strides import STRIDE_COLUMNS, detect_motion_events, empty_stride_table, segment_strides, summarize_strides
@@ -91,7 +102,8 @@ __all__ = [
 TRAJECTORY_COLUMNS = ("frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok")
 """The columns of ``trajectory.csv`` every consumer can rely on (extra ones follow them)."""
 
-SIDECAR_KEYS = ("fps", "px_per_m", "front_side", "surface", "marker", "casing_length_mm", "incline_deg")
+SIDECAR_KEYS = ("fps", "px_per_m", "front_side", "surface", "marker", "checkerboard", "known", "casing_length_mm", "incline_deg",
+                "camera")
 """Keys of ``VIDEO.json`` the analysis uses; any other key is ignored."""
 
 Edge = Literal["centre", "rear", "front", "left", "right", "centroid"]
@@ -104,12 +116,22 @@ class AnalysisConfig:
     Parameters
     ----------
     px_per_m, marker_mm, casing_length_mm : float, optional
-        The scale, at most one of: pixels per metre on the surface plane; the side of
-        a fiducial marker lying in that plane, mm; or the length of one yellow casing
-        along the travel axis, mm.
+        The scale: pixels per metre on the surface plane; the side of a
+        fiducial marker lying in that plane, mm; or the length of one yellow
+        casing along the travel axis, mm. Several may be given: the one scale rule
+        (:func:`wormtrack.calibrate.choose_scale`) picks one and cross-checks the rest.
     marker_dict : str, optional
         Dictionary of the ``marker_mm`` marker (default ArUco ``DICT_4X4_50``; any name
         :func:`wormtrack.fiducials.resolve_dictionary` accepts, e.g. ``"36h11"``).
+    board : (cols, rows) or "COLSxROWS", optional
+        Inner corners of a checkerboard lying on the surface (with ``square_mm``).
+    square_mm : float, optional
+        Side of the checkerboard's squares, mm.
+    known : ((x1, y1), (x2, y2), mm) or "X1,Y1;X2,Y2;MM", optional
+        Two image points a known distance apart on the surface.
+    camera : path, optional
+        ``camera.json`` from ``wormtrack calibrate camera``: tracked points (and the
+        marker's or board's corners) are undistorted before they are mapped to metres.
     front_side : {"right", "left"}, optional
         Image side the robot's front casing is on (default right).
     surface : str, optional
@@ -176,6 +198,10 @@ class AnalysisConfig:
     marker_mm: float | None = None
     marker_dict: str | None = None
     casing_length_mm: float | None = None
+    board: tuple[int, int] | str | None = None
+    square_mm: float | None = None
+    known: tuple | str | None = None
+    camera: str | os.PathLike | None = None
     front_side: Literal["right", "left"] | None = None
     surface: str | None = None
     color: str | None = None
@@ -209,14 +235,13 @@ class AnalysisConfig:
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
             return None if ok else f"{name} must be a positive number, not {value!r}"
 
-        scales = [n for n in ("px_per_m", "marker_mm", "casing_length_mm") if getattr(self, n) is not None]
         incline = self.incline_deg
         incline_ok = incline is None or incline == "auto" or (
             isinstance(incline, (int, float)) and math.isfinite(incline) and -60 < incline < 60
         )
-        problems = [positive(n) for n in ("px_per_m", "marker_mm", "casing_length_mm", "fps", "pixel_aspect", "m_back", "m_front")]
+        problems = [positive(n) for n in ("px_per_m", "marker_mm", "casing_length_mm", "square_mm", "fps", "pixel_aspect",
+                                          "m_back", "m_front")]
         problems += [
-            None if len(scales) <= 1 else f"give one scale, not {' and '.join(scales)}",
             None if self.front_side in (None, "right", "left") else f"front_side must be 'right' or 'left', not {self.front_side!r}",
             None if self.edge in ("centre", "rear", "front", "left", "right", "centroid") else f"unknown edge {self.edge!r}",
             None if self.start_s is None or (math.isfinite(self.start_s) and self.start_s >= 0) else f"start_s must be >= 0, not {self.start_s}",
@@ -235,6 +260,16 @@ class AnalysisConfig:
             object.__setattr__(self, "marker_dict", resolve_dictionary(self.marker_dict))
         if self.color is not None:
             ColorModel.parse(self.color)
+        if self.camera is not None:
+            object.__setattr__(self, "camera", os.fspath(self.camera))
+        sources = self.scale_sources()  # checks board / known
+        object.__setattr__(self, "board", sources.board)
+        object.__setattr__(self, "known", sources.known)
+
+    def scale_sources(self) -> ScaleSources:
+        """The scales given in these settings, for :func:`wormtrack.calibrate.resolve_scale`."""
+        return ScaleSources(px_per_m=self.px_per_m, marker_mm=self.marker_mm, marker_dict=self.marker_dict, board=self.board,
+                            square_mm=self.square_mm, known=self.known, casing_length_mm=self.casing_length_mm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -288,7 +323,9 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
     Returns only :data:`SIDECAR_KEYS` that are present and not null, checked:
     ``fps``, ``px_per_m``, ``casing_length_mm`` positive numbers, ``front_side`` right
     or left, ``marker`` an object with a positive ``side_mm`` (and optionally ``id``),
-    ``incline_deg`` a number, ``surface`` a string. Other keys are ignored.
+    ``checkerboard`` an object with ``pattern`` ("COLSxROWS" inner corners) and ``square_mm``,
+    ``known`` "X1,Y1;X2,Y2;MM", ``camera`` the path of a ``camera.json`` (relative to
+    the sidecar; an object there is a description and ignored), ``incline_deg`` a number, ``surface`` a string. Other keys are ignored.
 
     Raises
     ------
@@ -329,6 +366,23 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
             out[key] = value
         elif key == "surface":
             out[key] = str(value)
+        elif key == "checkerboard":
+            try:
+                if not isinstance(value, dict):
+                    raise InputError(f"checkerboard must be an object with pattern and square_mm, not {value!r}")
+                out[key] = {"pattern": parse_board(value.get("pattern", "")),
+                            "square_mm": number("checkerboard.square_mm", value.get("square_mm"), positive=True)}
+            except InputError as error:
+                problems.append(str(error))
+        elif key == "known":
+            try:
+                out[key] = parse_known_points(value)
+            except InputError as error:
+                problems.append(str(error))
+        elif key == "camera":
+            # Only a path is a lens model; the renderer's sidecars describe their camera as an object.
+            if isinstance(value, str):
+                out[key] = str(path.parent / value)
         elif key == "marker":
             if not isinstance(value, dict):
                 problems.append(f"marker must be an object with side_mm, not {value!r}")
@@ -351,17 +405,20 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
 
 
 def _with_sidecar(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> tuple[AnalysisConfig, dict[str, Any]]:
-    """Fill the config's unset fields from the sidecar; return it and where the scale came from."""
+    """Fill the config's unset fields from the sidecar; return it and the sidecar's scale entries.
+
+    Which scale is used (the config's win over the sidecar's as a whole) is decided by
+    :func:`wormtrack.calibrate.choose_scale`.
+    """
     if not sidecar:
         return config, {}
     changes: dict[str, Any] = {}
-    for key in ("fps", "front_side", "surface"):
+    for key in ("fps", "front_side", "surface", "camera"):
         if getattr(config, key) is None and key in sidecar:
             changes[key] = sidecar[key]
     if config.incline_deg is None and "incline_deg" in sidecar:
         changes["incline_deg"] = sidecar["incline_deg"]
-    given_scale = any(getattr(config, k) is not None for k in ("px_per_m", "marker_mm", "casing_length_mm"))
-    return dataclasses.replace(config, **changes), ({} if given_scale else sidecar)
+    return dataclasses.replace(config, **changes), sidecar
 
 
 # ---------------------------------------------------------------------------------
@@ -487,37 +544,22 @@ def _calibrate(
     info: VideoInfo,
     lengths_px: np.ndarray,
     axis: np.ndarray,
-) -> tuple[Calibration, str]:
-    """The calibration the settings ask for, and a word on where it came from."""
+    reference_px: np.ndarray | None = None,
+    camera=None,
+):
+    """The plane calibration by the one scale rule, a word on where it came from, and the record.
+
+    The casing-length source gets the casings' median length along ``axis``;
+    scales are cross-checked along ``axis`` at ``reference_px`` (the casings' mean
+    position).
+    """
     aspect = config.pixel_aspect if config.pixel_aspect is not None else info.sample_aspect
-    if config.px_per_m is not None:
-        return Calibration.from_scale(config.px_per_m, pixel_aspect=aspect), "given scale"
-    if config.marker_mm is not None:
-        return Calibration.from_marker(path, config.marker_mm / 1000.0, dictionary=config.marker_dict or DEFAULT_DICTIONARY), "given marker"
-    if config.casing_length_mm is not None:
-        return _from_casings(lengths_px, config.casing_length_mm, axis, aspect, path), "given casing length"
-    # A sidecar's scale wins over its marker: a homography from a marker a few tens of
-    # pixels wide extrapolates its corner errors (~0.05 px) into errors of 1-9 mm across
-    # a 640 px frame (measured on renders), while a stated scale is exact on the plane.
-    if "px_per_m" in sidecar_scale:
-        return Calibration.from_scale(sidecar_scale["px_per_m"], pixel_aspect=aspect), "sidecar scale"
-    marker = sidecar_scale.get("marker")
-    if marker and marker.get("side_mm"):
-        try:
-            return (
-                Calibration.from_marker(path, marker["side_mm"] / 1000.0, marker_id=marker.get("id"), dictionary=marker["dictionary"]),
-                "sidecar marker",
-            )
-        except InputError as error:
-            if "casing_length_mm" not in sidecar_scale:
-                raise
-            warnings.warn(f"{path.name}: the sidecar's marker was not usable ({error}); using its casing length", stacklevel=3)
-    if "casing_length_mm" in sidecar_scale:
-        return _from_casings(lengths_px, sidecar_scale["casing_length_mm"], axis, aspect, path), "sidecar casing length"
-    raise InputError(
-        f"no scale for {path.name}: give --px-per-m, --marker-mm (a marker in view; --marker-dict, default {DEFAULT_DICTIONARY}) "
-        "or --casing-length-mm, or put px_per_m / marker / casing_length_mm in its sidecar JSON"
+    resolved = resolve_scale(
+        path, config.scale_sources(), ScaleSources.from_sidecar(sidecar_scale), pixel_aspect=aspect,
+        casing=lambda length_mm: _from_casings(lengths_px, length_mm, axis, aspect, path),
+        reference_px=reference_px, axis=axis, required=True, camera=camera, warn_disagreements=False,
     )
+    return resolved.calibration, resolved.label, resolved
 
 
 def _placement_axis(acquisition: Acquisition) -> np.ndarray:
@@ -528,9 +570,10 @@ def _placement_axis(acquisition: Acquisition) -> np.ndarray:
 
 
 def _track_casings(path: Path, track_config: TrackConfig, axis: np.ndarray, progress: bool | None,
-                   acquisition: Acquisition) -> tuple[pd.DataFrame, list[str]]:
+                   acquisition: Acquisition, camera=None) -> tuple[pd.DataFrame, list[str]]:
     """Both casings, from where ``acquisition`` found them, tracked with their edges measured
-    along ``axis``; the tracker's warnings (re-issued)."""
+    along ``axis`` (undistorted through ``camera``, a lens model, when given); the tracker's
+    warnings (re-issued)."""
     track_config = dataclasses.replace(track_config, extent_axis=(float(axis[0]), float(axis[1])))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -538,6 +581,8 @@ def _track_casings(path: Path, track_config: TrackConfig, axis: np.ndarray, prog
     notes = [str(w.message) for w in caught]
     for note in notes:
         warnings.warn(note, stacklevel=3)
+    if camera is not None:
+        tracks = _undistort_tracks(tracks, camera, axis)
     return tracks, notes
 
 
@@ -850,9 +895,10 @@ def _correct_perspective(
         unit = Calibration.from_line(fit, origin, px_per_m=1.0, pixel_aspect=aspect)
         corners = np.asarray(base.details["corners_px"], float)
         x_m, y_m = unit.to_metres(corners[:, 0], corners[:, 1])
-        side = float(np.mean(np.hypot(np.roll(x_m, -1) - x_m, np.roll(y_m, -1) - y_m)))
+        # The scale along the travel axis (an oblique marker's sides differ).
+        along = marker_scale_along(np.column_stack([x_m, y_m]), base.details["side_m"], np.diag([aspect, 1.0]) @ axis)
         top = np.array([x_m[1] - x_m[0], y_m[1] - y_m[0]])
-        calibration = Calibration.from_line(fit, origin, px_per_m=side / base.details["side_m"], pixel_aspect=aspect,
+        calibration = Calibration.from_line(fit, origin, px_per_m=along, pixel_aspect=aspect,
                                             angle_rad=math.atan2(top[1], top[0]), scale_source="marker sides")
         new_source = (f"perspective from the casings, scale from the marker's sides ({source})" if apply
                       else f"uniform scale from the marker's sides ({source})")
@@ -865,9 +911,44 @@ def _correct_perspective(
     return calibration, new_source, record
 
 
+def _models_perspective(calibration: Calibration) -> bool:
+    """Whether a plane calibration's homography carries measured perspective (a board; a marker beyond its noise)."""
+    return calibration.method == "board" or (calibration.method == "marker" and bool(calibration.details.get("perspective_significant")))
+
+
+def _plane_record(calibration: Calibration, reference_px: np.ndarray | None, axis: np.ndarray) -> dict[str, Any]:
+    """The plane calibration's scale along and across the travel axis at the casings, and how well it is known."""
+    record: dict[str, Any] = {"method": calibration.method,
+                              "scale_rel_uncertainty": calibration.details.get("scale_rel_uncertainty")}
+    for key in ("residual_px", "affine_residual_px", "corner_spread_px"):
+        if key in calibration.details:
+            record[key] = calibration.details[key]
+    if reference_px is not None:
+        across = np.array([-axis[1], axis[0]])
+        record["reference_px"] = [float(v) for v in reference_px]
+        record["px_per_m_along_axis"] = calibration.px_per_m_along(reference_px, axis)
+        record["px_per_m_across_axis"] = calibration.px_per_m_along(reference_px, across)
+    return record
+
+
+def _undistort_tracks(tracks: pd.DataFrame, camera, axis: np.ndarray) -> pd.DataFrame:
+    """The tracks as an ideal pinhole camera would have seen them: centroids and both edges undistorted."""
+    out = tracks.copy()
+    x, y = tracks["x_px"].to_numpy(float), tracks["y_px"].to_numpy(float)
+    s_c = x * axis[0] + y * axis[1]
+    ux, uy = camera.undistort_points(x, y)
+    out["x_px"], out["y_px"] = ux, uy
+    for column in ("lo_px", "hi_px"):
+        if column in tracks:
+            offset = tracks[column].to_numpy(float) - s_c
+            ex, ey = camera.undistort_points(x + offset * axis[0], y + offset * axis[1])
+            out[column] = ex * axis[0] + ey * axis[1]
+    return out
+
+
 def _marker_axes(calibration: Calibration) -> bool:
     """Whether the metric axes are the marker's (its homography, or a line map turned to it)."""
-    return calibration.method == "marker" or calibration.details.get("scale_source") == "marker sides"
+    return calibration.method in ("marker", "board") or calibration.details.get("scale_source") == "marker sides"
 
 
 def _casing_length_mm(config: AnalysisConfig, sidecar: dict[str, Any] | None) -> float | None:
@@ -952,11 +1033,14 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     info = probe_video(path)
     sidecar = load_sidecar(path) if config.use_sidecar else None
     config, sidecar_scale = _with_sidecar(config, sidecar)
-    has_scale = any(getattr(config, k) is not None for k in ("px_per_m", "marker_mm", "casing_length_mm")) or any(
-        k in sidecar_scale for k in ("px_per_m", "marker", "casing_length_mm")
-    )
-    if not has_scale:
+    if not choose_scale(config.scale_sources(), ScaleSources.from_sidecar(sidecar_scale)).order:
         _calibrate(path, config, {}, info, np.array([]), np.array([1.0, 0.0]))  # raises the "no scale" error
+    camera = None
+    if config.camera is not None:
+        from wormtrack.lens import load_camera
+
+        camera = load_camera(config.camera)
+        camera.check_size((info.width, info.height), path.name)
     # A casing hidden for more than two frames is looked for in the whole frame: its
     # last velocity was measured on a half-covered casing (a hand crossing it), and
     # extrapolating it sent the search window away while the casing stood still.
@@ -968,7 +1052,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
     config = dataclasses.replace(config, front_side=front_side)
     axis0 = _placement_axis(acquisition)
     track_config = dataclasses.replace(track_config, color=acquisition.color)
-    tracks, notes = _track_casings(path, track_config, axis0, config.progress, acquisition)
+    tracks, notes = _track_casings(path, track_config, axis0, config.progress, acquisition, camera)
     frames, t_s, per = _measure_casings(tracks, axis0, config, front_side)
     u0, axis_record = axis0, _check_travel_axis(per, axis0, front_side)
     if axis_record["disagrees"]:
@@ -980,7 +1064,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
                 f"{axis_record['disagreement_deg']:.1f} deg; measuring along the direction of motion")
         notes.append(note)
         warnings.warn(f"{path.name}: {note}", stacklevel=2)
-        tracks, renotes = _track_casings(path, track_config, u0, config.progress, acquisition)
+        tracks, renotes = _track_casings(path, track_config, u0, config.progress, acquisition, camera)
         notes += renotes
         frames, t_s, per = _measure_casings(tracks, u0, config, front_side)
         recheck = _check_travel_axis(per, u0, front_side)
@@ -1008,11 +1092,38 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             warnings.warn(f"{path.name}: the {which} casing was seen in only {100 * seen:.0f} % of the frames", stacklevel=2)
 
     lengths = np.concatenate([per["back"]["length_px"], per["front"]["length_px"]])
-    calibration, scale_source = _calibrate(path, config, sidecar_scale, info, lengths, u0)
+    tracked = np.vstack([np.column_stack([per[w]["x_px"], per[w]["y_px"]]) for w in ("back", "front")])
+    tracked = tracked[np.isfinite(tracked).all(axis=1)]
+    reference_px = tracked.mean(axis=0) if len(tracked) else None
+    with warnings.catch_warnings(record=True) as scale_notes:
+        warnings.simplefilter("always")
+        calibration, scale_source, resolved = _calibrate(path, config, sidecar_scale, info, lengths, u0, reference_px, camera)
+    for note in scale_notes:
+        notes.append(str(note.message))
+        warnings.warn(str(note.message), stacklevel=2)
     aspect = config.pixel_aspect if config.pixel_aspect is not None else info.sample_aspect
-    calibration, scale_source, perspective = _correct_perspective(
-        calibration, scale_source, config, per, u0, aspect, _casing_length_mm(config, sidecar)
-    )
+    plane = _plane_record(calibration, reference_px, u0)
+    if _models_perspective(calibration):
+        # The plane's own homography (a board's many corners, or a marker that shows
+        # perspective beyond its corners' noise) already maps the whole plane; the
+        # 1-D correction along the axis knows nothing across it (measured on an
+        # oblique render: 0.73 mm RMSE replacing the marker's homography, 0.33 mm with it).
+        perspective = {"mode": config.perspective, "applied": False,
+                       "reason": f"the {calibration.method}'s homography models the perspective of the plane"}
+    else:
+        calibration, scale_source, perspective = _correct_perspective(
+            calibration, scale_source, config, per, u0, aspect, _casing_length_mm(config, sidecar)
+        )
+    if perspective.get("applied"):
+        # Scales from different places in a perspective view differ by the perspective
+        # itself (9 % between a corner marker and the robot at 6 deg yaw): not a fault.
+        for check in resolved.checks:
+            check.pop("disagrees", None)
+            check["note"] = "not compared: the scale changes across the view (perspective corrected from the casings)"
+    else:
+        for note in resolved.disagreements:
+            notes.append(note)
+            warnings.warn(note, stacklevel=2)
     if "warning" in perspective:
         notes.append(perspective["warning"])
         warnings.warn(f"{path.name}: {perspective['warning']}", stacklevel=2)
@@ -1076,6 +1187,13 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         notes.append(str(note.message))
         warnings.warn(f"{path.name}: {note.message}", stacklevel=2)
 
+    measured_mm = _measured_length_mm(calibration, per, u0)
+    known_mm = _casing_length_mm(config, sidecar)
+    if measured_mm is not None and known_mm is not None and abs(measured_mm / known_mm - 1.0) > 0.02:
+        note = (f"the casings measure {measured_mm:.1f} mm on the calibrated plane, not the {known_mm:g} mm known: "
+                f"the scale ({scale_source}) is off by about {100 * (measured_mm / known_mm - 1.0):+.1f} %")
+        notes.append(note)
+        warnings.warn(f"{path.name}: {note}", stacklevel=2)
     duration = float(t_s[-1] - t_s[0]) if n_frames > 1 else 0.0
     cm = trajectory["cm_x_m"].to_numpy()
     cm_valid = np.flatnonzero(np.isfinite(cm))
@@ -1089,7 +1207,8 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         "front_side": front_side,
         "incline_deg": None if incline is None else float(incline),
         "incline_source": incline_source,
-        "calibration": {**calibration.to_dict(), "source": scale_source, "perspective": perspective},
+        "calibration": {**calibration.to_dict(), "source": scale_source, "scale": {**resolved.to_dict(), **plane},
+                        "camera": camera.to_dict() if camera is not None else None, "perspective": perspective},
         "axis": {
             "image_direction": [float(v) for v in u0],
             "image_angle_deg": math.degrees(math.atan2(-u0[1], u0[0])),
@@ -1108,7 +1227,7 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
             "back_start_along_m": start_positions["back"],
             "front_start_along_m": start_positions["front"],
             "casing_length_px": float(np.nanmedian(lengths)) if np.isfinite(lengths).any() else None,
-            "casing_length_mm": _measured_length_mm(calibration, per, u0),
+            "casing_length_mm": measured_mm,
             "noise_m": events.attrs.get("noise_m"),
             "motion_threshold_m": events.attrs.get("threshold_m"),
             "full_frame_searches": int(tracks.attrs.get("full_searches", 0)),

@@ -9,8 +9,12 @@ the robot (or cart, or block) moves on. It can come from
   (:meth:`Calibration.from_marker`): corners detected to sub-pixel precision in several
   frames and averaged, then the homography of the surface plane (which also corrects a
   camera that does not look straight down);
+- a checkerboard of known square size lying on the surface (:meth:`Calibration.from_board`):
+  its inner corners, found in frames sampled over the video, give a homography over
+  the whole field;
 - an object of known length (:meth:`Calibration.from_length`,
-  :meth:`Calibration.from_points`), e.g. a casing measured along the travel axis;
+  :meth:`Calibration.from_points`), e.g. a casing measured along the travel axis, or
+  two points a known distance apart on the surface;
 - the perspective along a straight line of motion, fitted from an object of constant
   length that moves along it (:func:`fit_line_perspective`,
   :meth:`Calibration.from_line`): a camera that looks at the surface at an angle sees
@@ -23,9 +27,14 @@ metre along image y); along x there are ``px_per_m / pixel_aspect`` pixels per m
 pixels wide, so ``pixel_aspect = 642/656`` and ``px_per_m = 613.5`` give 626.9 px/m
 horizontally, as its SOURCE.md says.
 
+Which source wins when several are given is decided in one place,
+:func:`choose_scale` (see :data:`SCALE_PRECEDENCE`); :func:`resolve_scale` applies it,
+cross-checks the sources it did not use and is what every command calls.
+
 Metric axes: with a given scale, x_m and y_m point like the image's x (right) and y
 (down), origin at pixel (0, 0). With a marker, the origin is the marker's top-left
-corner and the axes run along its top edge (x) and left edge (y), as printed. With a
+corner and the axes run along its top edge (x) and left edge (y), as printed; with a
+board, its first inner corner, x along its first row of corners. With a
 line fit, x_m and y_m point like the image's x and y, origin at the fit's reference
 point.
 """
@@ -34,6 +43,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -46,6 +56,17 @@ from wormtrack.errors import InputError, check_all
 
 __all__ = [
     "Calibration",
+    "ScaleSources",
+    "ScaleChoice",
+    "ResolvedScale",
+    "SCALE_PRECEDENCE",
+    "choose_scale",
+    "resolve_scale",
+    "parse_board",
+    "parse_known_points",
+    "find_board_corners",
+    "square_scale_along",
+    "marker_scale_along",
     "LinePerspective",
     "fit_line_perspective",
     "estimate_travel_axis",
@@ -65,7 +86,7 @@ class Calibration:
     ----------
     homography : ndarray
         3x3 matrix ``H`` with ``[x_m, y_m, 1] ~ H @ [x_px, y_px, 1]``.
-    method : {"scale", "marker", "length", "line"}
+    method : {"scale", "marker", "board", "length", "line"}
         How it was obtained.
     px_per_m : float
         Nominal scale (pixels per metre along image y; for a marker, the square root of its
@@ -77,7 +98,7 @@ class Calibration:
     """
 
     homography: np.ndarray
-    method: Literal["scale", "marker", "length", "line"]
+    method: Literal["scale", "marker", "board", "length", "line"]
     px_per_m: float
     pixel_aspect: float = 1.0
     details: dict[str, Any] = field(default_factory=dict)
@@ -142,6 +163,7 @@ class Calibration:
         n_frames: int = 10,
         model: Literal["homography", "affine"] = "homography",
         dictionary: str = ARUCO_DICTIONARY,
+        camera=None,
     ) -> Calibration:
         """Calibrate from a fiducial marker of side ``side_m`` on the surface.
 
@@ -162,6 +184,8 @@ class Calibration:
         dictionary : str
             The marker's dictionary (default ArUco ``DICT_4X4_50``), any name
             :func:`wormtrack.fiducials.resolve_dictionary` accepts (``36h11``, ...).
+        camera : wormtrack.lens.CameraModel, optional
+            The lens: corners are undistorted before the homography is fitted.
 
         Raises
         ------
@@ -199,6 +223,8 @@ class Calibration:
         elif marker_id not in seen:
             raise InputError(f"{display_name(dictionary)} marker {marker_id} not found (seen: {sorted(seen)})")
         stack = np.array([found[marker_id] for found in per_frame if marker_id in found])  # (k, 4, 2)
+        if camera is not None:
+            stack = np.stack(camera.undistort_points(stack[..., 0], stack[..., 1]), axis=-1)
         corners = np.median(stack, axis=0)
         spread = float(np.sqrt(((stack - corners) ** 2).sum(axis=2).mean())) if len(stack) > 1 else float("nan")
         world = np.array([[0.0, 0.0], [side_m, 0.0], [side_m, side_m], [0.0, side_m]])
@@ -221,8 +247,126 @@ class Calibration:
             "corner_spread_px": spread,
             "residual_m": residual_m,
             "model": model,
+            **_marker_perspective(corners, world, spread),
         }
         return cls(h, "marker", px_per_m, 1.0, details)
+
+    @classmethod
+    def from_board(
+        cls,
+        source: str | os.PathLike | Sequence[np.ndarray],
+        pattern: tuple[int, int],
+        square_m: float,
+        *,
+        max_frames: int = 60,
+        min_detections: int = 3,
+        camera=None,
+    ) -> Calibration:
+        """Calibrate from a checkerboard of ``square_m`` squares lying on the surface.
+
+        The board's inner corners (:func:`find_board_corners`) are looked for in frames
+        sampled evenly over the video (a robot crossing the board hides it in some);
+        the median of the detections, the camera being still, is fitted by one
+        homography over all the corners: the whole field is covered, so nothing is
+        extrapolated far.
+
+        Parameters
+        ----------
+        source : path or sequence of ndarray
+            A video or BGR images of the same view.
+        pattern : (cols, rows)
+            Inner corners per row and per column (a board of 5 x 8 squares has 4 x 7).
+        square_m : float
+            Side of one square, metres.
+        max_frames : int
+            Frames sampled from a video.
+        min_detections : int
+            Stop sampling once the board was found this often.
+        camera : wormtrack.lens.CameraModel, optional
+            The lens: corners are undistorted before the homography is fitted.
+
+        Returns
+        -------
+        Calibration
+            ``method="board"``; ``details`` hold the corners' residual about the
+            homography (``residual_px``), their spread over frames, the frames used and
+            ``scale_rel_uncertainty``.
+
+        Raises
+        ------
+        InputError
+            Bad arguments, or the board not found in any sampled frame.
+        """
+        cols, rows = _check_pattern(pattern)
+        check_all([None if isinstance(square_m, (int, float)) and math.isfinite(square_m) and square_m > 0
+                   else f"square side must be positive, not {square_m!r}"], context="board calibration")
+        name = "the images"
+        if isinstance(source, (str, os.PathLike)):
+            name = os.path.basename(os.fspath(source))
+            images = _sample_frames(source, max_frames)
+        else:
+            images = list(source)
+        found, parts = [], []
+        n_read = 0
+        for image in images:
+            n_read += 1
+            detection = find_board_corners(image, (cols, rows), partial=not found)
+            if detection is None:
+                continue
+            if len(detection[0]) == cols * rows:
+                found.append(detection[0])
+                if len(found) >= min_detections:
+                    break
+            else:
+                parts.append(detection)
+        if not found and parts:
+            # Something lies on the board in every frame: the largest part seen.
+            best, grid = max(parts, key=lambda d: len(d[0]))
+            found, cols_rows_grid = [best], grid
+        else:
+            cols_rows_grid = None
+        if not found:
+            raise InputError(
+                f"no {cols}x{rows} checkerboard (inner corners) found in {n_read} frames of {name}; "
+                "count the inner corners (squares - 1 per side), and keep the whole board in view in some frames"
+            )
+        stack = np.array(found)
+        if camera is not None:
+            stack = np.stack(camera.undistort_points(stack[..., 0], stack[..., 1]), axis=-1)
+        corners = np.median(stack, axis=0)
+        spread = float(np.sqrt(((stack - corners) ** 2).sum(axis=2).mean())) if len(stack) > 1 else float("nan")
+        if cols_rows_grid is None:
+            gx, gy = np.meshgrid(np.arange(cols), np.arange(rows))
+            cols_rows_grid = np.column_stack([gx.ravel(), gy.ravel()]).astype(float)
+        world = cols_rows_grid * square_m
+        h, _ = cv2.findHomography(corners, world, 0)
+        if h is None:
+            raise InputError(f"the checkerboard corners found in {name} do not define a plane map")
+        back = _apply(np.linalg.inv(h), world)
+        residual_px = float(np.sqrt(((back - corners) ** 2).sum(axis=1).mean()))
+        centre = corners.mean(axis=0)
+        cal = cls(h / h[2, 2], "board", 1.0, 1.0, {})
+        px_per_m = 1.0 / math.sqrt(cal.metres_per_px(centre, (1.0, 0.0)) * cal.metres_per_px(centre, (0.0, 1.0)))
+        extent_px = float(np.hypot(*np.ptp(corners, axis=0)))
+        # A scale fitted to n points spread over extent_px: the standard error of a slope.
+        rel = residual_px * math.sqrt(12.0 / len(corners)) / extent_px
+        if residual_px > 1.0:
+            warnings.warn(
+                f"{name}: the checkerboard corners lie {residual_px:.2f} px (rms) off one plane map: "
+                "a bent board or lens distortion (give --camera)", stacklevel=2)
+        details = {
+            "pattern": [cols, rows],
+            "square_m": float(square_m),
+            "corners_used": int(len(corners)),
+            "partial": bool(len(corners) < cols * rows),
+            "frames_used": int(len(stack)),
+            "frames_read": int(n_read),
+            "corners_px": corners.tolist(),
+            "corner_spread_px": spread,
+            "residual_px": residual_px,
+            "scale_rel_uncertainty": float(rel),
+        }
+        return cls(h / h[2, 2], "board", float(px_per_m), 1.0, details)
 
     @classmethod
     def from_line(
@@ -326,6 +470,14 @@ class Calibration:
         a, b = _apply(self.homography, np.array([p - 0.5 * u, p + 0.5 * u]))
         return float(np.hypot(*(b - a)))
 
+    def px_per_m_along(self, point_px: Sequence[float], axis: Sequence[float]) -> float:
+        """Local scale at ``point_px``: image pixels per metre on the surface along image ``axis``.
+
+        For a marker or board seen obliquely this differs along and across the travel
+        axis; ``px_per_m`` (a nominal value) is neither.
+        """
+        return 1.0 / self.metres_per_px(point_px, axis)
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready record of this calibration."""
         return {
@@ -335,6 +487,549 @@ class Calibration:
             "homography_px_to_m": np.asarray(self.homography).tolist(),
             **({"details": self.details} if self.details else {}),
         }
+
+
+def _marker_perspective(corners: np.ndarray, world: np.ndarray, spread: float) -> dict[str, Any]:
+    """Whether four marker corners show perspective beyond their noise, and the scale's uncertainty.
+
+    The best affine map of the square leaves the corners ``affine_residual_px`` off: a
+    few hundredths of a pixel (their noise) for a marker facing the camera or seen from
+    afar, tenths to pixels for one close and oblique. Only then is the homography's
+    perspective measured rather than noise, which extrapolated to the robot costs
+    millimetres (see :func:`resolve_scale`).
+    """
+    design = np.column_stack([world, np.ones(4)])
+    coef, *_ = np.linalg.lstsq(design, corners, rcond=None)
+    residual = float(np.sqrt(((corners - design @ coef) ** 2).sum(axis=1).mean()))
+    noise = max(spread if math.isfinite(spread) else 0.0, 0.05)
+    significant = residual > max(0.25, 4.0 * noise)
+    side_px = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T)))
+    # A side measured between two corners, each off by the noise (or by the unmodelled
+    # perspective when the affine view is used).
+    sigma = noise if significant else max(noise, residual)
+    return {
+        "affine_residual_px": residual,
+        "perspective_significant": bool(significant),
+        "side_px": side_px,
+        "scale_rel_uncertainty": float(math.sqrt(2.0) * sigma / side_px),
+    }
+
+
+def square_scale_along(corners: np.ndarray, side: float, direction: Sequence[float]) -> float:
+    """Units of ``corners`` per unit of ``side`` along ``direction``, from a square's four corners.
+
+    The best affine map from the square (TL, TR, BR, BL, side ``side``) to its
+    ``corners``: a square seen obliquely is a parallelogram whose sides have
+    different scales, and the mean of its sides is neither the scale along the
+    travel axis nor across it.
+
+    Examples
+    --------
+    >>> corners = np.array([[0, 0], [100, 0], [100, 50], [0, 50]])  # foreshortened 2x across
+    >>> [round(square_scale_along(corners, 0.04, d), 6) for d in ((1, 0), (0, 1))]
+    [2500.0, 1250.0]
+    """
+    c = np.asarray(corners, float)
+    world = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
+    coef, *_ = np.linalg.lstsq(np.column_stack([world, np.ones(4)]), c, rcond=None)
+    to_image = coef[:2].T  # image = to_image @ world + t
+    d = np.asarray(direction, float)
+    d = d / np.hypot(*d)
+    # One image unit along d is |to_image^-1 d| metres.
+    return float(1.0 / np.hypot(*(np.linalg.solve(to_image, d))))
+
+
+def marker_scale_along(corners: np.ndarray, side: float, direction: Sequence[float], *, noise_px: float = 0.05) -> float:
+    """A marker's scale along ``direction``: its sides' mean when it faces the camera, else its affine fit's.
+
+    The mean of the four sides averages the corners' noise best, but only a marker
+    whose image is a square (up to that noise) has one scale in every direction; a
+    marker seen obliquely is a parallelogram, and its scale along the travel axis is
+    :func:`square_scale_along`'s. Anisotropy beyond ``max(1 %, 6 x noise / side)``
+    decides.
+
+    Parameters
+    ----------
+    corners : array_like, shape (4, 2)
+        TL, TR, BR, BL in pixels (or pixel-like units).
+    side : float
+        The marker's side, metres.
+    direction : (d_x, d_y)
+        Direction of the scale wanted, in the corners' frame.
+    noise_px : float
+        Error of one corner.
+    """
+    c = np.asarray(corners, float)
+    world = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
+    coef, *_ = np.linalg.lstsq(np.column_stack([world, np.ones(4)]), c, rcond=None)
+    stretch = np.linalg.svd(coef[:2].T, compute_uv=False)
+    side_px = float(np.mean(np.hypot(*(np.roll(c, -1, axis=0) - c).T)))
+    if stretch[0] / stretch[1] - 1.0 > max(0.01, 6.0 * noise_px / side_px):
+        return square_scale_along(c, side, direction)
+    return side_px / side
+
+
+def _check_pattern(pattern: Any) -> tuple[int, int]:
+    ok = (isinstance(pattern, (tuple, list)) and len(pattern) == 2
+          and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 3 for v in pattern))
+    if not ok:
+        # OpenCV's detector needs at least 3 x 3 inner corners.
+        raise InputError(f"board pattern must be (cols, rows) inner corners, each >= 3, not {pattern!r}")
+    return int(pattern[0]), int(pattern[1])
+
+
+def parse_board(text: str | Sequence[int]) -> tuple[int, int]:
+    """``"COLSxROWS"`` (inner corners, e.g. ``"4x7"``) -> ``(4, 7)``.
+
+    Raises
+    ------
+    InputError
+        Not two integers >= 3 joined by ``x``.
+    """
+    if not isinstance(text, str):
+        return _check_pattern(tuple(text))
+    parts = text.lower().replace(" ", "").split("x")
+    try:
+        pattern = tuple(int(v) for v in parts)
+    except ValueError:
+        pattern = None
+    if pattern is None or len(pattern) != 2:
+        raise InputError(f"board must be COLSxROWS inner corners (e.g. 4x7), not {text!r}")
+    return _check_pattern(pattern)
+
+
+def parse_known_points(text: str | Sequence[Any]) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """``"X1,Y1;X2,Y2;MM"`` -> ``((x1, y1), (x2, y2), mm)``: two image points a known distance apart.
+
+    Raises
+    ------
+    InputError
+        Not two points and a positive distance, or the points coincide.
+    """
+    try:
+        if isinstance(text, str):
+            a, b, mm = text.replace(" ", "").split(";")
+            p1 = tuple(float(v) for v in a.split(","))
+            p2 = tuple(float(v) for v in b.split(","))
+            distance = float(mm)
+        else:
+            p1, p2, distance = tuple(float(v) for v in text[0]), tuple(float(v) for v in text[1]), float(text[2])
+        values = [*p1, *p2, distance]
+        if len(p1) != 2 or len(p2) != 2 or not all(math.isfinite(v) for v in values):
+            raise ValueError
+    except (ValueError, TypeError, IndexError):
+        raise InputError(f'known points must be "X1,Y1;X2,Y2;MM" (pixels, pixels, millimetres), not {text!r}') from None
+    if distance <= 0:
+        raise InputError(f"the known distance must be positive, not {distance} mm")
+    if p1 == p2:
+        raise InputError("the two known points coincide")
+    return (p1[0], p1[1]), (p2[0], p2[1]), distance
+
+
+def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: bool = False):
+    """The inner corners of a checkerboard in a BGR (or grey) image, sub-pixel, or None.
+
+    ``findChessboardCornersSB`` (its corners are located by the pattern's own
+    symmetry), else ``findChessboardCorners`` + ``cornerSubPix``. A detection whose
+    corners do not lie on one plane map within a pixel is dropped: both detectors
+    sometimes fit the pattern to other edges in the view. The corners run along rows
+    from the one nearest the image's top-left.
+
+    Parameters
+    ----------
+    image : ndarray
+    pattern : (cols, rows)
+        Inner corners of the whole board.
+    partial : bool
+        When the whole board is not found (something lies on it), return the largest
+        part of it that is visible (``CALIB_CB_LARGER``), at least 3 x 3 corners.
+
+    Returns
+    -------
+    None, or (corners, grid)
+        ``corners`` (n, 2) pixels and ``grid`` (n, 2) their (column, row) indices on
+        the board (for a part, from its own first corner).
+    """
+    cols, rows = _check_pattern(pattern)
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    accurate = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    ok, corners = cv2.findChessboardCornersSB(grey, (cols, rows), flags=accurate)
+    size = (cols, rows)
+    if not ok:
+        ok, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+                                                | cv2.CALIB_CB_FAST_CHECK)
+        if ok:
+            corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1),
+                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 0.01))
+    if not ok and partial:
+        ok, corners = cv2.findChessboardCornersSB(grey, (3, 3), flags=accurate | cv2.CALIB_CB_LARGER)
+        if ok:
+            size = _grid_size(np.asarray(corners, float).reshape(-1, 2))
+            if size is None or sorted(size) > sorted((cols, rows)) or min(size) < 3 or max(size) > max(cols, rows):
+                return None
+    if not ok:
+        return None
+    pts = np.asarray(corners, float).reshape(-1, 2)
+    if pts[0].sum() > pts[-1].sum():
+        pts = pts[::-1].copy()
+    gx, gy = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
+    grid = np.column_stack([gx.ravel(), gy.ravel()]).astype(float)
+    h, _ = cv2.findHomography(grid, pts, 0)
+    if h is None or np.sqrt(((_apply(h, grid) - pts) ** 2).sum(axis=1).mean()) > 1.0:
+        return None
+    return pts, grid
+
+
+def _grid_size(pts: np.ndarray) -> tuple[int, int] | None:
+    """(per row, rows) of corners listed row by row: a row ends where the step turns."""
+    steps = np.diff(pts, axis=0)
+    first = steps[0]
+    turn = np.flatnonzero(np.hypot(*(steps - first).T) > 0.5 * np.hypot(*first))
+    per_row = int(turn[0]) + 1 if turn.size else len(pts)
+    if len(pts) % per_row:
+        return None
+    return per_row, len(pts) // per_row
+
+
+def _sample_frames(path: str | os.PathLike, max_frames: int):
+    """Up to ``max_frames`` frames spread evenly over a video (decoded in order)."""
+    from wormtrack.video import iter_frames, probe_video
+
+    n = probe_video(path).n_frames or max_frames
+    step = max(1, int(n) // max(1, max_frames))
+    for frame in iter_frames(path):
+        if frame.index % step == 0:
+            yield frame.image
+
+
+# ---------------------------------------------------------------------------------
+# The scale rule: which source gives the calibration, for every command
+
+SCALE_PRECEDENCE = ("board", "marker", "known", "px_per_m", "casing_length")
+"""The order in which the sources of one level are used (the first usable one gives the
+calibration; the others are cross-checked against it): what is measured in the video
+itself first, then a stated number, then the robot.
+
+- ``board``: a checkerboard on the surface, many corners over the whole field;
+- ``marker``: a fiducial marker on the surface (four corners; its homography when it
+  shows perspective, else its uniform scale);
+- ``known``: two image points a known distance apart;
+- ``px_per_m``: a stated scale (it holds for this video only if it was measured at the
+  same zoom and place);
+- ``casing_length``: the robot's casing length (needs the tracked casings).
+
+Levels: what is given for this run (command-line flags, a manifest row, the API's
+config) wins over the video's sidecar as a whole; the sidecar is read only when
+nothing was given."""
+
+
+@dataclass(frozen=True)
+class ScaleSources:
+    """Every way a scale can be given, from one level (flags or manifest row, or a sidecar).
+
+    Parameters
+    ----------
+    px_per_m : float, optional
+        Pixels per metre on the surface (along image y with non-square pixels).
+    marker_mm : float, optional
+        Side of an ArUco marker lying on the surface, mm.
+    marker_id : int, optional
+        Which marker (default the one seen most).
+    marker_dict : str, optional
+        The marker's dictionary (default ArUco ``DICT_4X4_50``; any name
+        :func:`wormtrack.fiducials.resolve_dictionary` accepts).
+    board : (cols, rows), optional
+        Inner corners of a checkerboard on the surface; needs ``square_mm``.
+    square_mm : float, optional
+        Side of the checkerboard's squares, mm.
+    known : ((x1, y1), (x2, y2), mm), optional
+        Two image points (pixels) that lie ``mm`` apart on the surface.
+    casing_length_mm : float, optional
+        Length of one casing along the travel axis, mm.
+    """
+
+    px_per_m: float | None = None
+    marker_mm: float | None = None
+    marker_id: int | None = None
+    marker_dict: str | None = None
+    board: tuple[int, int] | None = None
+    square_mm: float | None = None
+    known: tuple[tuple[float, float], tuple[float, float], float] | None = None
+    casing_length_mm: float | None = None
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> str | None:
+            v = getattr(self, name)
+            ok = v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0)
+            return None if ok else f"{name} must be a positive number, not {v!r}"
+
+        problems = [positive(n) for n in ("px_per_m", "marker_mm", "square_mm", "casing_length_mm")]
+        problems.append(None if (self.board is None) == (self.square_mm is None)
+                        else "a checkerboard needs both its inner corners (board) and its square size (square_mm)")
+        check_all(problems, context="scale")
+        if self.board is not None:
+            object.__setattr__(self, "board", parse_board(self.board))
+        if self.known is not None:
+            object.__setattr__(self, "known", parse_known_points(self.known))
+
+    def available(self) -> tuple[str, ...]:
+        """The sources given, in :data:`SCALE_PRECEDENCE` order."""
+        present = {"board": self.board is not None, "marker": self.marker_mm is not None,
+                   "known": self.known is not None, "px_per_m": self.px_per_m is not None,
+                   "casing_length": self.casing_length_mm is not None}
+        return tuple(name for name in SCALE_PRECEDENCE if present[name])
+
+    def describe(self, name: str) -> str:
+        """A short phrase for one source (``"marker 40 mm"``)."""
+        return {
+            "board": lambda: f"{self.board[0]}x{self.board[1]} checkerboard of {self.square_mm:g} mm squares" if self.board else "",
+            "px_per_m": lambda: f"{self.px_per_m:g} px/m",
+            "marker": lambda: f"marker {self.marker_mm:g} mm",
+            "known": lambda: f"points {self.known[2]:g} mm apart" if self.known else "",
+            "casing_length": lambda: f"casing length {self.casing_length_mm:g} mm",
+        }[name]()
+
+    @classmethod
+    def from_sidecar(cls, sidecar: dict[str, Any] | None) -> ScaleSources:
+        """The scale entries of a (checked) sidecar dict: ``px_per_m``, ``marker``
+        (``side_mm``, ``id``), ``checkerboard`` (``pattern`` "COLSxROWS", ``square_mm``),
+        ``known`` ("X1,Y1;X2,Y2;MM") and ``casing_length_mm``."""
+        sidecar = sidecar or {}
+        marker = sidecar.get("marker") or {}
+        board = sidecar.get("checkerboard") or {}
+        return cls(
+            px_per_m=sidecar.get("px_per_m"),
+            marker_mm=marker.get("side_mm"),
+            marker_id=marker.get("id"),
+            marker_dict=marker.get("dictionary"),
+            board=board.get("pattern"),
+            square_mm=board.get("square_mm"),
+            known=sidecar.get("known"),
+            casing_length_mm=sidecar.get("casing_length_mm"),
+        )
+
+
+@dataclass(frozen=True)
+class ScaleChoice:
+    """What :func:`choose_scale` decided: the level used and its sources in the order tried."""
+
+    level: Literal["given", "sidecar", "none"]
+    sources: ScaleSources
+    order: tuple[str, ...]
+
+
+def choose_scale(given: ScaleSources | None, sidecar: ScaleSources | None = None) -> ScaleChoice:
+    """The one scale rule: which level, and in which order its sources are tried.
+
+    What is given for the run wins over the sidecar as a whole; within a level,
+    :data:`SCALE_PRECEDENCE`. The first source in ``order`` gives the calibration when
+    it can be used, the next ones otherwise; the rest are cross-checks.
+
+    Examples
+    --------
+    >>> choose_scale(ScaleSources(marker_mm=40, px_per_m=2500), ScaleSources(board=(4, 7), square_mm=80)).order
+    ('marker', 'px_per_m')
+    """
+    for level, sources in (("given", given), ("sidecar", sidecar)):
+        if sources is not None and sources.available():
+            return ScaleChoice(level, sources, sources.available())
+    return ScaleChoice("none", ScaleSources(), ())
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedScale:
+    """The calibration :func:`resolve_scale` chose, where it came from, and the cross-checks.
+
+    Attributes
+    ----------
+    calibration : Calibration or None
+        None when no source was given (and none was required).
+    source : str
+        The source used (a :data:`SCALE_PRECEDENCE` name), or ``"none"``.
+    level : {"given", "sidecar", "none"}
+    label : str
+        A phrase for the record, e.g. ``"given marker"``.
+    checks : list of dict
+        One per other source of the level: its scale along the axis at the reference
+        point, the relative difference from the calibration's, or why it could not be
+        computed.
+    notes : list of str
+        Sources that were not usable (warned).
+    disagreements : list of str
+        Cross-checks beyond the tolerance (warned unless the caller asked to judge them).
+    """
+
+    calibration: Calibration | None
+    source: str
+    level: str
+    label: str
+    checks: list[dict[str, Any]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    disagreements: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready record (the calibration itself is recorded separately)."""
+        return {"source": self.source, "level": self.level, "label": self.label, "cross_checks": self.checks}
+
+
+def _scale_for_check(calibration: Calibration, reference: np.ndarray, axis: Sequence[float]) -> float:
+    """A calibration's px/m along ``axis`` at ``reference``, as the analysis will use it.
+
+    A marker without measurable perspective gives the uniform scale of its corners'
+    affine fit: its homography's perspective terms are then noise, which
+    extrapolated a few marker sides away moves the scale by percents (2.4 % on a
+    36 px marker 150 px from the robot, measured on a render).
+    """
+    if calibration.method == "marker" and not calibration.details.get("perspective_significant", True):
+        corners = np.asarray(calibration.details["corners_px"], float)
+        return square_scale_along(corners, calibration.details["side_m"], axis)
+    return calibration.px_per_m_along(reference, axis)
+
+
+def _calibration_for(name: str, sources: ScaleSources, video, pixel_aspect: float, casing, camera) -> Calibration:
+    if name == "board":
+        if video is None:
+            raise InputError("a checkerboard calibration needs the video")
+        return Calibration.from_board(video, sources.board, sources.square_mm / 1000.0, camera=camera)
+    if name == "px_per_m":
+        return Calibration.from_scale(sources.px_per_m, pixel_aspect=pixel_aspect)
+    if name == "marker":
+        if video is None:
+            raise InputError("a marker calibration needs the video")
+        return Calibration.from_marker(video, sources.marker_mm / 1000.0, marker_id=sources.marker_id,
+                                       dictionary=sources.marker_dict or ARUCO_DICTIONARY, camera=camera)
+    if name == "known":
+        p1, p2, mm = sources.known
+        if camera is not None:
+            x, y = camera.undistort_points([p1[0], p2[0]], [p1[1], p2[1]])
+            p1, p2 = (x[0], y[0]), (x[1], y[1])
+        return Calibration.from_points(p1, p2, mm / 1000.0, pixel_aspect=pixel_aspect)
+    if casing is None:
+        raise InputError("a scale from the casing length needs the tracked casings (only the robot analysis has them)")
+    return casing(sources.casing_length_mm)
+
+
+def resolve_scale(
+    video: str | os.PathLike | None,
+    given: ScaleSources | None = None,
+    sidecar: ScaleSources | None = None,
+    *,
+    pixel_aspect: float = 1.0,
+    casing=None,
+    reference_px: Sequence[float] | None = None,
+    axis: Sequence[float] = (1.0, 0.0),
+    tolerance: float = 0.02,
+    required: bool = False,
+    camera=None,
+    warn_disagreements: bool = True,
+) -> ResolvedScale:
+    """The calibration for a video by the one scale rule (:func:`choose_scale`), cross-checked.
+
+    Every command (``analyze``, ``track``, ``incline``, ``report``) calls this, so the
+    same video with the same settings gets the same calibration through each. The
+    sources of the chosen level are tried in order; one that cannot be used (a marker
+    not found) passes to the next with a warning. Every other source of the level is
+    computed too and its scale along ``axis`` at ``reference_px`` compared with the
+    calibration's: more than ``tolerance`` apart is a warning (a marker whose size was
+    mistyped, a px/m measured for another zoom).
+
+    Parameters
+    ----------
+    video : path or None
+        The video (a marker or board is looked for in it).
+    given, sidecar : ScaleSources, optional
+        The run's sources and the sidecar's.
+    pixel_aspect : float
+        Pixel width / height for the scale-like sources (px/m, points, casing length).
+    casing : callable, optional
+        ``casing(length_mm) -> Calibration``: the casing-length source, which needs
+        tracked casings (the robot analysis passes it; elsewhere that source is skipped).
+    reference_px : (x, y), optional
+        Where scales are compared (the tracked objects' mean position); default the
+        marker's or board's centre, else the image origin.
+    axis : (u_x, u_y)
+        Image direction scales are compared along (the travel axis).
+    tolerance : float
+        Relative disagreement that is warned about.
+    required : bool
+        Raise when no source was given.
+    camera : wormtrack.lens.CameraModel, optional
+        The lens: marker and board corners and known points are undistorted first
+        (the points the calibration is applied to must be undistorted alike).
+    warn_disagreements : bool
+        Warn about cross-checks beyond ``tolerance`` (a caller that can tell a
+        perspective from a wrong scale judges them itself).
+
+    Returns
+    -------
+    ResolvedScale
+
+    Raises
+    ------
+    InputError
+        ``required`` and no source; every source of the level unusable (the first
+        one's error).
+    """
+    choice = choose_scale(given, sidecar)
+    if not choice.order:
+        if required:
+            name = os.path.basename(os.fspath(video)) if video is not None else "the video"
+            raise InputError(
+                f"no scale for {name}: give --px-per-m, --board COLSxROWS --square-mm S, --marker-mm (a marker in view; --marker-dict, "
+                f"default {ARUCO_DICTIONARY}), --known \"X1,Y1;X2,Y2;MM\" or --casing-length-mm, or put them in its sidecar JSON"
+            )
+        return ResolvedScale(None, "none", "none", "none")
+    name_of = os.path.basename(os.fspath(video)) if video is not None else "the video"
+    notes: list[str] = []
+    built: dict[str, Calibration | InputError] = {}
+    primary = None
+    first_error: InputError | None = None
+    for name in choice.order:
+        try:
+            built[name] = _calibration_for(name, choice.sources, video, pixel_aspect, casing, camera)
+        except InputError as error:
+            built[name] = error
+            first_error = first_error or error
+            continue
+        if primary is None:
+            primary = name
+    if primary is None:
+        raise first_error
+    for name in choice.order[: choice.order.index(primary)]:
+        note = f"{name_of}: the {choice.sources.describe(name)} was not usable ({built[name]}); used the {choice.sources.describe(primary)}"
+        notes.append(note)
+        warnings.warn(note, stacklevel=2)
+    calibration = built[primary]
+    if reference_px is None:
+        corners = calibration.details.get("corners_px")
+        reference_px = np.mean(np.asarray(corners, float), axis=0) if corners else (0.0, 0.0)
+    reference = np.asarray(reference_px, float)
+    scale = _scale_for_check(calibration, reference, axis)
+    checks = []
+    disagreements: list[str] = []
+    for name in choice.order[choice.order.index(primary) + 1:]:
+        other = built[name]
+        record: dict[str, Any] = {"source": name, "what": choice.sources.describe(name)}
+        if isinstance(other, InputError):
+            record["error"] = str(other)
+        else:
+            other_scale = _scale_for_check(other, reference, axis)
+            difference = other_scale / scale - 1.0
+            record.update({"px_per_m_along": other_scale, "relative_difference": difference,
+                           "scale_rel_uncertainty": other.details.get("scale_rel_uncertainty")})
+            if abs(difference) > tolerance:
+                note = (f"{name_of}: the {choice.sources.describe(name)} gives {other_scale:.1f} px/m along the travel axis, "
+                        f"{100 * difference:+.1f} % from the {choice.sources.describe(primary)} ({scale:.1f} px/m) used; "
+                        "check both")
+                record["disagrees"] = True
+                disagreements.append(note)
+                if warn_disagreements:
+                    warnings.warn(note, stacklevel=2)
+        checks.append(record)
+    words = {"board": "checkerboard", "px_per_m": "scale", "marker": "marker", "known": "known points",
+             "casing_length": "casing length"}
+    label = f"{'given' if choice.level == 'given' else 'sidecar'} {words[primary]}"
+    return ResolvedScale(calibration, primary, choice.level, label, checks, notes, disagreements)
 
 
 def _check_positive(**values: float) -> None:
@@ -736,36 +1431,48 @@ def resolve_calibration(
     pixel_aspect: float | None = None,
     required: bool = False,
     marker_dictionary: str | None = None,
+    sources: ScaleSources | None = None,
+    use_sidecar: bool = True,
+    camera=None,
 ) -> Calibration | None:
-    """The calibration a command line asks for: a scale, a marker, or none.
+    """The calibration a command line asks for, by the one scale rule (:func:`resolve_scale`).
 
-    ``pixel_aspect`` defaults to the video's declared sample aspect ratio;
-    ``marker_dictionary`` (default ``DICT_4X4_50``) is the marker's dictionary.
+    Parameters
+    ----------
+    video : path or None
+        The video; its sidecar ``VIDEO.json`` supplies the scale when nothing is given.
+    px_per_m, marker_side_m : float, optional
+        Shorthands for ``sources`` (marker side in metres).
+    pixel_aspect : float, optional
+        Default: the video's declared sample aspect ratio.
+    required : bool
+        Raise when there is no scale at all.
+    sources : ScaleSources, optional
+        Every source given for the run.
+    use_sidecar : bool
+        Read the sidecar's scale when nothing is given.
+    camera : wormtrack.lens.CameraModel, optional
+        The lens (see :func:`resolve_scale`).
+    marker_dictionary : str, optional
+        The ``marker_side_m`` marker's dictionary (default ``DICT_4X4_50``).
 
     Raises
     ------
     InputError
-        Both a scale and a marker given; ``required`` and neither given; no marker
-        found.
+        ``required`` and no scale; no usable source (a marker not found).
     """
-    if px_per_m is not None and marker_side_m is not None:
-        raise InputError("give either a scale (--px-per-m) or a marker size (--marker-mm), not both")
+    if sources is None:
+        sources = ScaleSources(px_per_m=px_per_m, marker_mm=None if marker_side_m is None else marker_side_m * 1000.0,
+                               marker_dict=marker_dictionary)
     if pixel_aspect is None:
         pixel_aspect = 1.0
         if video is not None:
             from wormtrack.video import probe_video
 
             pixel_aspect = probe_video(video).sample_aspect
-    if px_per_m is not None:
-        return Calibration.from_scale(px_per_m, pixel_aspect=pixel_aspect)
-    if marker_side_m is not None:
-        if video is None:
-            raise InputError("a marker calibration needs the video")
-        return Calibration.from_marker(video, marker_side_m, dictionary=marker_dictionary or ARUCO_DICTIONARY)
-    if required:
-        name = os.path.basename(os.fspath(video)) if video is not None else "the video"
-        raise InputError(
-            f"no scale for {name}: give --px-per-m, or --marker-mm with a marker in view (--marker-dict, default {ARUCO_DICTIONARY}), "
-            "or a known object length"
-        )
-    return None
+    sidecar = None
+    if use_sidecar and video is not None and not sources.available():
+        from wormtrack.analyze import load_sidecar
+
+        sidecar = ScaleSources.from_sidecar(load_sidecar(video))
+    return resolve_scale(video, sources, sidecar, pixel_aspect=pixel_aspect, required=required, camera=camera).calibration

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from wormtrack.cli._common import finite_number
+from wormtrack.cli._common import add_scale_arguments, finite_number
 
 __all__ = ["register"]
 
@@ -27,11 +27,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument("video", type=Path, help="video file")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
-    scale = parser.add_mutually_exclusive_group()
-    scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale on the surface plane, pixels per metre")
-    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of a marker in view (see --marker-dict), mm")
-    scale.add_argument("--casing-length-mm", type=finite_number("--casing-length-mm"), metavar="F", help="length of one casing along the travel axis, mm")
-    parser.add_argument("--marker-dict", metavar="NAME", help="dictionary of the --marker-mm marker (default DICT_4X4_50; e.g. 36h11)")
+    add_scale_arguments(parser, casing=True)
     parser.add_argument("--front", choices=("right", "left"), help="image side of the front casing (default right)")
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
@@ -66,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
         marker_mm=args.marker_mm,
         marker_dict=args.marker_dict,
         casing_length_mm=args.casing_length_mm,
+        board=args.board,
+        square_mm=args.square_mm,
+        known=args.known,
+        camera=args.camera,
         front_side=args.front,
         surface=args.surface,
         color=args.color,
@@ -87,5 +87,7 @@ def run(args: argparse.Namespace) -> int:
     files = save_analysis(analysis, out)
     summary = analysis.summary
     parts = [f"{name}: {s['n_strides']} strides" for name, s in summary["strides"].items() if s["n_strides"]]
-    print(f"{args.video.name}: {', '.join(parts) or 'no strides'}; wrote {len(files)} files to {out}")
+    casing = summary["tracking"].get("casing_length_mm")
+    scale = f"; casing {casing:.1f} mm on the plane ({summary['calibration']['source']})" if casing else ""
+    print(f"{args.video.name}: {', '.join(parts) or 'no strides'}{scale}; wrote {len(files)} files to {out}")
     return 0

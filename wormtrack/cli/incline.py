@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from wormtrack.cli._common import print_usage
+from wormtrack.cli._common import add_scale_arguments, print_usage, scale_sources
 from wormtrack.errors import InputError
 
 __all__ = ["register"]
@@ -76,7 +76,7 @@ def _output_dir(args) -> Path | None:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, metavar="F", help="true frame rate (slow-motion footage, e.g. 240)")
-    parser.add_argument("--px-per-m", type=float, metavar="F", help="image scale along the board, px/m")
+    add_scale_arguments(parser, camera=False)
     parser.add_argument("--start", type=float, metavar="S", help="analyse from this time, s")
     parser.add_argument("--end", type=float, metavar="S", help="analyse up to this time, s")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="track only inside this rectangle")
@@ -90,7 +90,15 @@ def _common_options(args) -> dict:
         from wormtrack.track import parse_roi
 
         roi = parse_roi(args.roi)
-    return {"fps": args.fps, "px_per_m": args.px_per_m, "start_s": args.start, "end_s": args.end, "roi": roi}
+    return {"fps": args.fps, "start_s": args.start, "end_s": args.end, "roi": roi}
+
+
+def _scale_of(video: str, args) -> float | None:
+    """The video's scale (px/m) by the one scale rule: the flags, else its sidecar's scale."""
+    from wormtrack.calibrate import resolve_calibration
+
+    calibration = resolve_calibration(video, sources=scale_sources(args))
+    return None if calibration is None else calibration.px_per_m
 
 
 def _inputs(videos: list[str]) -> dict[str, str]:
@@ -125,7 +133,7 @@ def _each_video(args, analyze, save, options) -> list:
     common = _common_options(args)
     results = []
     for video, folder, kwargs in zip(args.videos, _folders(Path(args.out), args.videos), options):
-        result = analyze(video, **common, **kwargs)
+        result = analyze(video, **common, px_per_m=_scale_of(video, args), **kwargs)
         save(result, folder)
         results.append(result)
         print(f"{Path(video).name}: {result.message}")

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from wormtrack.calibrate import resolve_calibration
-from wormtrack.cli._common import finite_number
+from wormtrack.calibrate import resolve_scale
+from wormtrack.cli._common import add_scale_arguments, scale_sources, finite_number
 from wormtrack.errors import InputError
-from wormtrack.fiducials import DEFAULT_DICTIONARY, TagTrackConfig, display_name, parse_tag_spec, resolve_dictionary
+from wormtrack.fiducials import TagTrackConfig, display_name, parse_tag_spec
 from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.track import TrackConfig, track_targets
 
@@ -52,10 +52,7 @@ def register(subparsers) -> None:
         help="yellow, green, red, blue, auto (learnt from the video), auto:<name>, or H1,S1,V1:H2,S2,V2 "
         "(OpenCV HSV, H 0-179). Default yellow",
     )
-    scale = parser.add_mutually_exclusive_group()
-    scale.add_argument("--px-per-m", type=finite_number("--px-per-m"), metavar="F", help="scale: pixels per metre (along image y)")
-    scale.add_argument("--marker-mm", type=finite_number("--marker-mm"), metavar="F", help="side of a marker in view (see --marker-dict), mm")
-    parser.add_argument("--marker-dict", metavar="NAME", help=f"dictionary of the --marker-mm marker (default {DEFAULT_DICTIONARY}; e.g. 36h11)")
+    add_scale_arguments(parser)
     parser.add_argument(
         "--pixel-aspect",
         type=finite_number("--pixel-aspect"),
@@ -103,27 +100,36 @@ def run(args: argparse.Namespace) -> int:
     tags = isinstance(config, TagTrackConfig)
     if args.pixel_aspect is not None and args.pixel_aspect <= 0:
         raise InputError(f"--pixel-aspect must be positive, not {args.pixel_aspect}")
-    if args.marker_dict is not None:
-        marker_dict = resolve_dictionary(args.marker_dict)
-        if args.marker_mm is None:
-            raise InputError("--marker-dict names the dictionary of the --marker-mm marker: give --marker-mm too")
-    else:
-        marker_dict = None
-    calibration = resolve_calibration(
-        args.video,
-        px_per_m=args.px_per_m,
-        marker_side_m=args.marker_mm / 1000 if args.marker_mm is not None else None,
-        pixel_aspect=args.pixel_aspect,
-        marker_dictionary=marker_dict,
-    )
+    sources = scale_sources(args)
+    marker_dict = sources.marker_dict
+    from wormtrack.analyze import load_sidecar
+    from wormtrack.calibrate import ScaleSources
+    from wormtrack.video import probe_video
+
+    info = probe_video(args.video)
+    sidecar = load_sidecar(args.video) or {}
+    camera_path = args.camera if args.camera is not None else sidecar.get("camera")
+    camera = None
+    if camera_path is not None:
+        from wormtrack.lens import load_camera
+
+        camera = load_camera(camera_path)
+        camera.check_size((info.width, info.height), args.video.name)
+    aspect = args.pixel_aspect if args.pixel_aspect is not None else info.sample_aspect
+    resolved = resolve_scale(args.video, sources, ScaleSources.from_sidecar(sidecar), pixel_aspect=aspect,
+                             camera=camera)
+    calibration = resolved.calibration
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         tracks = track_targets(args.video, config, progress=False if args.no_progress else None)
     notes = [str(w.message) for w in caught]
 
     table = tracks.copy()
+    x_px, y_px = table["x_px"].to_numpy(), table["y_px"].to_numpy()
+    if camera is not None:
+        x_px, y_px = camera.undistort_points(x_px, y_px)
     if calibration is not None:
-        x_m, y_m = calibration.to_metres(table["x_px"].to_numpy(), table["y_px"].to_numpy())
+        x_m, y_m = calibration.to_metres(x_px, y_px)
     else:
         x_m = y_m = np.full(len(table), np.nan)
     table["x_m"], table["y_m"] = x_m, y_m
@@ -162,6 +168,10 @@ def run(args: argparse.Namespace) -> int:
         "px_per_m": args.px_per_m,
         "marker_mm": args.marker_mm,
         "marker_dict": marker_dict,
+        "board": args.board,
+        "square_mm": args.square_mm,
+        "known": args.known,
+        "camera": str(camera_path) if camera_path is not None else None,
         "pixel_aspect": args.pixel_aspect,
     }
     summary = {
@@ -175,7 +185,11 @@ def run(args: argparse.Namespace) -> int:
             if tags
             else {"color_used": {"name": tracks.attrs["color"].name, "hsv": tracks.attrs["color"].spec} if tracks.attrs["color"] is not None else None}
         ),
-        "calibration": calibration.to_dict() if calibration is not None else None,
+        "calibration": ({**calibration.to_dict(), "scale": {**resolved.to_dict(),
+                         "scale_rel_uncertainty": calibration.details.get("scale_rel_uncertainty"),
+                         "residual_px": calibration.details.get("residual_px")}}
+                        if calibration is not None else None),
+        "camera": camera.to_dict() if camera is not None else None,
         "targets": per_target,
         "columns": columns,
     }

@@ -64,6 +64,8 @@ AnalyzeFn = Callable[["Experiment", Any], Any]
 
 CACHE_FILE = "cache.json"
 _SCALES = ("px_per_m", "marker_mm", "casing_length_mm")
+# Every scale field of AnalysisConfig: a row's scales replace all of the config's.
+_ALL_SCALES = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "board", "square_mm", "known")
 _OUTPUT_FILES = ("strides.csv", "summary.json")
 
 
@@ -86,6 +88,7 @@ class Experiment:
     front_side: str | None = None
     fps: float | None = None
     casing_length_mm: float | None = None
+    camera: str | None = None
     notes: str = ""
     marker_dict: str | None = None
 
@@ -116,7 +119,7 @@ class Experiment:
         analysis finds each stride's direction itself), so renaming a surface does
         not re-analyse its videos.
         """
-        keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg")
+        keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg", "camera")
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
 
@@ -143,13 +146,13 @@ def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
 
     ``config`` is a :class:`wormtrack.analyze.AnalysisConfig` (None: its defaults).
     The experiment's own settings (front side, fps, incline, scale) replace the
-    fields of the same name; a scale given for the experiment replaces any scale of
-    ``config``. When the experiment gives several scales, the marker is tried first
-    (its homography also undoes perspective), then px_per_m, then the casing
-    length: if the analysis rejects one (say the marker is not found), the next is
-    used with a warning, as the analysis does with a sidecar's scales. What neither
-    gives, the analysis takes from the video's sidecar. The analysis draws no
-    progress bar of its own unless ``config`` asks for one.
+    fields of the same name; scales given for the experiment replace every scale of
+    ``config``. Which of several scales is used, and the fallback when one cannot
+    be (a marker not found), is the analysis' own scale rule
+    (:func:`wormtrack.calibrate.choose_scale`), the same as for ``wormtrack analyze``
+    with those flags: a video gets the same calibration through either command.
+    What the row gives no scale for, the analysis takes from the video's sidecar.
+    The analysis draws no progress bar of its own unless ``config`` asks for one.
     """
     from wormtrack.analyze import AnalysisConfig, analyze_video
 
@@ -159,25 +162,16 @@ def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
     common = {k: v for k, v in settings.items() if k in names and k not in _SCALES and k != "marker_dict"}
     if "progress" in names and getattr(base, "progress", None) is None:
         common["progress"] = False
-    scales = [k for k in ("marker_mm", "px_per_m", "casing_length_mm") if k in settings and k in names]
-    attempts = [{**{k: None for k in _SCALES if k in names}, k: settings[k]} for k in scales] or [{}]
-    if "marker_dict" in names:
-        # The marker's dictionary goes with the marker attempt only (alone it means nothing).
-        for scale in (a for a in attempts if a):
-            scale["marker_dict"] = settings.get("marker_dict") if "marker_mm" in scale and scale["marker_mm"] is not None else None
-    first_error: InputError | None = None
-    for i, scale in enumerate(attempts):
-        try:
-            analysis = analyze_video(experiment.video, dataclasses.replace(base, **common, **scale))
-        except InputError as error:
-            first_error = first_error or error
-            if i == len(attempts) - 1:
-                raise first_error from None
-            continue
-        if first_error is not None:
-            warnings.warn(f"{scales[0]} was not usable ({first_error}); used {scales[i]}", stacklevel=2)
-        return analysis
-    raise AssertionError("unreachable")  # pragma: no cover
+    row_scales = {k: settings[k] for k in _SCALES if k in settings and k in names}
+    if row_scales:
+        common.update({k: None for k in _ALL_SCALES if k in names})
+        common.update(row_scales)
+        if "marker_mm" in row_scales and "marker_dict" in names:
+            # The marker's dictionary goes with the marker (alone it means nothing).
+            common["marker_dict"] = settings.get("marker_dict")
+    if experiment.camera is not None and "camera" in names:
+        common["camera"] = experiment.camera
+    return analyze_video(experiment.video, dataclasses.replace(base, **common))
 
 
 def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:

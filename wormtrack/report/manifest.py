@@ -9,8 +9,9 @@ frame rate a row leaves empty; the row wins where both give a value. A scale
 (``px_per_m``, ``marker_mm`` or the extra column ``casing_length_mm``) given in the row
 overrides the sidecar's (the extra column ``marker_dict`` names the marker's
 dictionary, default ArUco ``DICT_4X4_50``); without one, the analysis takes the scale from the sidecar
-itself. A row may give several scales: the marker is tried first (its homography
-also undoes perspective), then px_per_m, then the casing length.
+itself. A row may give several scales: which one is used is the scale rule of
+:func:`wormtrack.calibrate.choose_scale`, the same as for ``wormtrack analyze``. The
+extra column ``camera`` names a lens model (``wormtrack calibrate camera``).
 
 A row whose direction is ``none`` (a tilt or slide test sharing the manifest) is
 kept with a ``skip`` reason: it is listed in the report but not analysed.
@@ -44,7 +45,7 @@ MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "p
 """Columns of a manifest; only ``video`` and ``surface`` are required."""
 
 # Optional columns beyond the documented ones: analysis settings a lab may need per video.
-EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict")
+EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera")
 
 SIDECAR_FILLS = ("surface", "direction", "incline_deg", "front_side", "fps")
 """Fields a sidecar ``VIDEO.json`` fills when the row leaves them empty."""
@@ -162,7 +163,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
     row: dict[str, Any] = {
         "video": None, "surface": None, "direction": 0, "incline_deg": math.nan, "repeat": None,
         "px_per_m": math.nan, "marker_mm": math.nan, "front_side": None, "notes": "",
-        "fps": math.nan, "casing_length_mm": math.nan, "marker_dict": None,
+        "fps": math.nan, "casing_length_mm": math.nan, "marker_dict": None, "camera": None,
     }
     video_text = raw.get("video")
     video: Path | None = None
@@ -217,6 +218,13 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         row["surface"] = str(surface).strip()
     notes = raw.get("notes")
     row["notes"] = "" if _blank(notes) else str(notes).strip()
+    camera = raw.get("camera")
+    if not _blank(camera):
+        camera_path = Path(os.path.expanduser(str(camera).strip()))
+        camera_path = camera_path if camera_path.is_absolute() else base / camera_path
+        row["camera"] = str(camera_path)
+        if not camera_path.is_file():
+            problems.append(f"camera file {camera} not found (looked for {camera_path})")
     row["error"] = "; ".join(problems) if problems else None
     return row
 
@@ -298,7 +306,8 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
         outputs), ``video`` (absolute path), ``surface``, ``direction`` (+1, -1 or
         0 = auto), ``incline_deg``, ``repeat``, ``px_per_m``, ``marker_mm``,
         ``front_side``, ``notes``, ``fps``, ``casing_length_mm``, ``marker_dict``
-        (canonical dictionary name of the marker, :func:`wormtrack.fiducials.resolve_dictionary`; NaN or None where
+        (canonical dictionary name of the marker, :func:`wormtrack.fiducials.resolve_dictionary`),
+        ``camera`` (a lens model's path, for ``--camera``; NaN or None where
         unknown) and ``error``: None for a usable row, else why it cannot be used
         (missing video, bad value, unreadable sidecar); ``skip``: None, or why
         the row is not a crawl to analyse (direction ``none``). Columns the
@@ -347,6 +356,6 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
     for column in ("incline_deg", "px_per_m", "marker_mm", "fps", "casing_length_mm"):
         frame[column] = frame[column].astype("float64")
     # Text columns keep None (not NaN) for "unknown", so that tests like `if row["surface"]` work.
-    for column in ("video", "surface", "front_side", "error", "skip", "marker_dict"):
+    for column in ("video", "surface", "front_side", "camera", "error", "skip", "marker_dict"):
         frame[column] = pd.Series([r[column] for r in resolved], index=frame.index, dtype=object)
     return frame

@@ -1,0 +1,175 @@
+"""Plane calibration on renders of an oblique camera (marker, checkerboard, lens), and one
+scale rule through every command."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from planar_scene import board_corners_m, camera_homography, render_plane_crawl
+from wormtrack.analyze import AnalysisConfig, analyze_video
+from wormtrack.calibrate import Calibration, ScaleSources, choose_scale, resolve_calibration, square_scale_along
+from wormtrack.cli import main
+
+SIZE = (480, 360)
+BOARD = (7, 3, 0.02)  # inner corners of 8 x 4 squares of 20 mm, on the board beside the robot's path
+OBLIQUE = {"f_px": 520.0, "distance_m": 0.42, "tilt_deg": 50.0, "roll_deg": 8.0, "yaw_deg": 10.0}
+LENS_K = np.array([[520.0, 0.0, 239.5], [0.0, 520.0, 179.5], [0.0, 0.0, 1.0]])
+LENS_DIST = np.array([-0.25, 0.08, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def oblique(tmp_path_factory):
+    """The robot crawling on a board seen 50 deg off its normal, rolled 8 deg and yawed 10 deg,
+    a 40 mm marker and a checkerboard lying on the board (76 frames, 480x360)."""
+    folder = tmp_path_factory.mktemp("oblique")
+    h = camera_homography(SIZE, **OBLIQUE)
+    return render_plane_crawl(folder / "oblique.mp4", h, SIZE, fps=10.0, board=BOARD)
+
+
+def _true_scale_along(h: np.ndarray, u: float) -> float:
+    """Image pixels per metre along the travel axis at board position u (on the robot's line)."""
+    a, b = (h @ np.array([u, 0.0, 1.0]), h @ np.array([u + 1e-4, 0.0, 1.0]))
+    return float(np.hypot(*(b[:2] / b[2] - a[:2] / a[2])) / 1e-4)
+
+
+def _errors(analysis, truth: pd.DataFrame) -> dict[str, float]:
+    merged = analysis.trajectory.merge(truth, on="frame", suffixes=("", "_true"))
+    out = {}
+    for which in ("back", "front"):
+        seen = merged[f"{which}_ok"] == 1
+        assert seen.mean() > 0.95
+        error = (merged[f"{which}_x_m"] - merged[f"{which}_x_m_true"])[seen]
+        out[which] = float(np.sqrt(np.mean(error ** 2)))
+    return out
+
+
+def _quiet_analysis(video, config):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        analysis = analyze_video(video, config)
+    return analysis, [str(w.message) for w in caught]
+
+
+def test_oblique_marker_gives_the_scale_along_the_travel_axis(oblique):
+    analysis, notes = _quiet_analysis(oblique.video, AnalysisConfig(marker_mm=40.0))
+    scale = analysis.summary["calibration"]["scale"]
+    true_along = _true_scale_along(oblique.plane_to_px, 0.06)
+    # Seen obliquely: the plane's scale across the travel axis is a third below the one along it.
+    assert scale["px_per_m_across_axis"] < 0.75 * scale["px_per_m_along_axis"]
+    assert analysis.calibration.details["perspective_significant"]
+    assert scale["px_per_m_along_axis"] == pytest.approx(true_along, rel=0.02)
+    errors = _errors(analysis, oblique.truth)
+    # 4 corners of a 50 px marker extrapolated 250 px: the far casing is ~1 % off (measured 0.09 / 0.82 mm).
+    assert errors["back"] <= 0.3e-3 and errors["front"] <= 1.2e-3, errors
+    lengths = analysis.strides["length_m"].to_numpy()
+    assert len(lengths) == len(oblique.strides)
+    np.testing.assert_allclose(lengths, oblique.strides["length_m"], rtol=0.02)
+    assert analysis.summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, rel=0.02)
+    assert not any("gives" in n for n in notes)
+
+
+def test_checkerboard_maps_the_whole_field(oblique):
+    cal = Calibration.from_board(oblique.video, BOARD[:2], BOARD[2], max_frames=4)
+    assert cal.method == "board" and cal.details["residual_px"] < 0.25
+    # Every inner corner back where it is on the plane (up to the board's own origin and axes).
+    truth = board_corners_m(BOARD)
+    got = np.column_stack(cal.to_metres(*np.asarray(cal.details["corners_px"]).T))
+    d_true = np.hypot(*(truth - truth[0]).T)
+    d_got = np.hypot(*(got - got[0]).T)
+    np.testing.assert_allclose(d_got, d_true, atol=2.5e-4)  # single corners: 0.1-0.3 px off on this small render
+    # The scale along the robot's line, far from the board's centre.
+    for u in (0.0, 0.2):
+        p = oblique.plane_to_px @ np.array([u, 0.0, 1.0])
+        direction = (oblique.plane_to_px @ np.array([u + 1e-3, 0.0, 1.0]))
+        direction = direction[:2] / direction[2] - p[:2] / p[2]
+        assert cal.px_per_m_along(p[:2] / p[2], direction) == pytest.approx(_true_scale_along(oblique.plane_to_px, u), rel=1e-2)
+    analysis, _ = _quiet_analysis(oblique.video, AnalysisConfig(board="7x3", square_mm=20.0))
+    assert analysis.summary["calibration"]["source"] == "given checkerboard"
+    assert analysis.summary["calibration"]["perspective"]["applied"] is False
+    errors = _errors(analysis, oblique.truth)
+    assert max(errors.values()) <= 0.3e-3, errors
+    np.testing.assert_allclose(analysis.strides["length_m"], oblique.strides["length_m"], rtol=0.01)
+
+
+def test_one_scale_rule_through_every_command(oblique, tmp_path):
+    """Every kind of scale in the sidecar: analyze, report, track and incline use the same calibration."""
+    video = tmp_path / "run.mp4"
+    video.write_bytes(oblique.video.read_bytes())
+    true_along = _true_scale_along(oblique.plane_to_px, 0.06)
+    sidecar = {"px_per_m": round(true_along * 1.1, 1), "marker": {"side_mm": 40.0},
+               "checkerboard": {"pattern": "7x3", "square_mm": 20.0}, "casing_length_mm": 32.0, "front_side": "right"}
+    video.with_suffix(".json").write_text(json.dumps(sidecar))
+    assert choose_scale(None, ScaleSources.from_sidecar(sidecar)).order == ("board", "marker", "px_per_m", "casing_length")
+
+    assert main(["analyze", str(video), "--out", str(tmp_path / "analyze"), "--no-progress"]) == 0
+    analyzed = json.loads((tmp_path / "analyze" / "summary.json").read_text())
+    plane = np.asarray(analyzed["calibration"]["homography_px_to_m"])
+    assert analyzed["calibration"]["source"] == "sidecar checkerboard"
+    # The px/m 10 % off is cross-checked and flagged; the marker agrees.
+    checks = {c["source"]: c for c in analyzed["calibration"]["scale"]["cross_checks"]}
+    assert checks["px_per_m"]["relative_difference"] > 0.05  # 10 % at u = 6 cm, less where the robot is on average
+    assert abs(checks["marker"]["relative_difference"]) < 0.02
+    assert any("px/m gives" in w and "from the 7x3 checkerboard" in w for w in analyzed["warnings"])
+
+    manifest = tmp_path / "manifest.csv"
+    manifest.write_text("video,surface\nrun.mp4,HDPE\n")
+    assert main(["report", str(manifest), "--out", str(tmp_path / "report"), "--jobs", "1"]) == 0
+    reported = json.loads(next((tmp_path / "report").rglob("summary.json")).read_text())
+    np.testing.assert_allclose(reported["calibration"]["homography_px_to_m"], plane, rtol=1e-12)
+
+    assert main(["track", str(video), "--targets", "2", "--out", str(tmp_path / "track"), "--no-progress"]) == 0
+    tracked = json.loads((tmp_path / "track" / "tracks.json").read_text())
+    assert tracked["calibration"]["scale"]["source"] == "board"
+    np.testing.assert_allclose(tracked["calibration"]["homography_px_to_m"], plane, rtol=1e-12)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the same px/m cross-check warning
+        inclined = resolve_calibration(video)  # what `wormtrack incline` calls
+    np.testing.assert_allclose(inclined.homography, plane, rtol=1e-12)
+    # Flags win over the sidecar as a whole, the same everywhere.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        given = resolve_calibration(video, sources=ScaleSources(px_per_m=1500.0))
+    assert given.method == "scale" and given.px_per_m == 1500.0
+
+
+def test_lens_model_restores_the_strides(tmp_path_factory, tmp_path):
+    """The same crawl through a barrel lens: with --camera the strides are the truth's to 0.2 %."""
+    folder = tmp_path_factory.mktemp("lens")
+    h = camera_homography(SIZE, f_px=520.0, distance_m=0.40, tilt_deg=20.0, roll_deg=4.0, yaw_deg=5.0)
+    pinhole = render_plane_crawl(folder / "pinhole.mp4", h, SIZE, fps=10.0, board=BOARD, marker_mm=None)
+    bent = render_plane_crawl(folder / "barrel.mp4", h, SIZE, fps=10.0, board=BOARD, marker_mm=None, lens=(LENS_K, LENS_DIST))
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps({"model": "standard", "image_size": list(SIZE), "camera_matrix": LENS_K.tolist(),
+                                  "distortion": LENS_DIST.tolist()}))
+    config = AnalysisConfig(board="7x3", square_mm=20.0)
+    reference, _ = _quiet_analysis(pinhole.video, config)
+    corrected, _ = _quiet_analysis(bent.video, AnalysisConfig(board="7x3", square_mm=20.0, camera=camera))
+    raw, _ = _quiet_analysis(bent.video, config)
+    truth = bent.strides["length_m"].to_numpy()
+    np.testing.assert_allclose(corrected.strides["length_m"], truth, rtol=2e-3)
+    np.testing.assert_allclose(reference.strides["length_m"], truth, rtol=4e-3)  # the pinhole render, same analysis
+    assert max(_errors(corrected, bent.truth).values()) <= 0.3e-3
+    assert corrected.summary["calibration"]["camera"]["distortion"][0] == pytest.approx(-0.25)
+    # Without the lens model the board's corners fit one plane map less well, and the strides are off.
+    assert raw.calibration.details["residual_px"] > 1.5 * corrected.calibration.details["residual_px"]
+    raw_error = np.abs(raw.strides["length_m"].to_numpy() / truth - 1).max()
+    assert raw_error > 5e-3  # measured 1.9 %, and 0.08 % with the model
+
+
+def test_square_scale_along():
+    # A 40 mm square seen foreshortened by half across, rotated 30 deg.
+    a = np.radians(30)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.04
+    corners = (square * [2500.0, 1250.0]) @ rot.T + [100.0, 80.0]
+    along = rot @ [1.0, 0.0]
+    assert square_scale_along(corners, 0.04, along) == pytest.approx(2500.0)
+    assert square_scale_along(corners, 0.04, rot @ [0.0, 1.0]) == pytest.approx(1250.0)
+    mean_of_sides = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T))) / 0.04
+    assert mean_of_sides == pytest.approx(1875.0)
