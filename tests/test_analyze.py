@@ -133,7 +133,7 @@ def test_perspective_is_corrected_from_the_casings(perspective_clip):
     assert analysis.summary["axis"]["check"]["used"] == "acquisition"
     assert analysis.calibration.method == "line"
     assert analysis.calibration.details["scale_source"] == "casing length"  # the sidecar's casing_length_mm
-    assert record["base"]["method"] == "marker"  # the sidecar's marker, first by the scale rule
+    assert record["base"]["method"] == "scale"
     fit = record["fit"]
     c_true, px_per_m_true = _true_line_scale(perspective_clip, fit["axis"], fit["s0_px"])
     assert fit["c_per_px"] == pytest.approx(c_true, rel=0.05)
@@ -173,19 +173,19 @@ def test_trajectory_never_invents_values(analyses, clips):
 
 def test_summary_records_settings_and_calibration(analyses, clips):
     summary = analyses["clean"].summary
-    # The sidecar's marker (measured in the video, first by the scale rule), its px/m cross-checked.
-    assert summary["calibration"]["method"] == "line"
-    assert summary["calibration"]["source"] == "uniform scale from the marker's sides (sidecar marker)"
-    assert summary["calibration"]["px_per_m"] == pytest.approx(PX_PER_M, rel=2e-3)
+    assert summary["calibration"]["method"] == "scale"
+    assert summary["calibration"]["source"] == "sidecar scale"
+    assert summary["calibration"]["px_per_m"] == PX_PER_M
+    # The sidecar's marker and casing length, cross-checked, agree.
     checks = {c["source"]: c for c in summary["calibration"]["scale"]["cross_checks"]}
-    assert abs(checks["px_per_m"]["relative_difference"]) < 2e-3 and abs(checks["casing_length"]["relative_difference"]) < 5e-3
+    assert abs(checks["marker"]["relative_difference"]) < 2e-3 and abs(checks["casing_length"]["relative_difference"]) < 5e-3
     assert summary["front_side"] == "right"
     assert summary["surface"] == "hdpe"
     assert summary["video"]["fps_used"] == 30.0
     assert abs(summary["axis"]["elevation_deg"]) < 0.5  # a level board and a level camera
     forward = summary["strides"]["forward"]
     assert forward["n_strides"] == len(analyses["clean"].strides)
-    # The casing measures its true length (32 mm) through the sidecar's marker.
+    # The casing measures its true length (32 mm) through the sidecar's scale.
     assert summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, abs=0.1)
     assert analyses["backward"].summary["front_side"] == "left"
     assert analyses["hard"].summary["axis"]["image_angle_deg"] == pytest.approx(4.0, abs=0.3)

@@ -193,9 +193,8 @@ def test_resolve_calibration(realdata):
     assert resolve_calibration(ramp) is None
     with pytest.raises(InputError, match="no scale for BallOnRamp.mp4"):
         resolve_calibration(ramp, required=True)
-    # Both given: the marker comes first (SCALE_PRECEDENCE), is not in view, and the stated scale is used.
-    with pytest.warns(UserWarning, match="marker 40 mm was not usable .* used the 1000 px/m"):
-        both = resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
+    # Both given: the stated scale comes first (SCALE_PRECEDENCE); the marker, not in view, is a failed cross-check.
+    both = resolve_calibration(ramp, px_per_m=1000, marker_side_m=0.04)
     assert both.method == "scale" and both.px_per_m == 1000
 
 
@@ -299,7 +298,7 @@ def test_line_perspective_bad_input():
 def test_scale_rule_precedence_and_levels():
     from wormtrack.calibrate import SCALE_PRECEDENCE, ScaleSources, choose_scale
 
-    assert SCALE_PRECEDENCE == ("board", "marker", "known", "px_per_m", "casing_length")
+    assert SCALE_PRECEDENCE == ("board", "px_per_m", "marker", "known", "casing_length")
     every = ScaleSources(px_per_m=2500, marker_mm=40, board="4x7", square_mm=80, known="1,2;3,4;10", casing_length_mm=32)
     assert choose_scale(every).order == SCALE_PRECEDENCE
     sidecar = ScaleSources(px_per_m=2000, marker_mm=30)
@@ -307,7 +306,7 @@ def test_scale_rule_precedence_and_levels():
     chosen = choose_scale(ScaleSources(casing_length_mm=32), sidecar)
     assert (chosen.level, chosen.order) == ("given", ("casing_length",))
     chosen = choose_scale(ScaleSources(), sidecar)
-    assert (chosen.level, chosen.order) == ("sidecar", ("marker", "px_per_m"))
+    assert (chosen.level, chosen.order) == ("sidecar", ("px_per_m", "marker"))
     assert choose_scale(None, None).order == ()
     assert ScaleSources.from_sidecar({"marker": {"side_mm": 30.0, "id": 3}, "checkerboard": {"pattern": "4x7", "square_mm": 80}}) \
         == ScaleSources(marker_mm=30.0, marker_id=3, board=(4, 7), square_mm=80)
@@ -335,18 +334,18 @@ def test_resolve_scale_falls_back_and_cross_checks(tmp_path):
 
     video = tmp_path / "plain.mp4"
     write_video(video, [np.full((120, 160, 3), 128, np.uint8)] * 3, 10.0)
-    # The marker comes first, is not in view: the known points are used, with a warning.
+    # The marker comes before the known points, is not in view: they are used, with a warning.
     sources = ScaleSources(marker_mm=40, known="10,50;110,50;40")
     with pytest.warns(UserWarning, match="marker 40 mm was not usable .* used the points 40 mm apart"):
         resolved = resolve_scale(video, sources)
     assert resolved.source == "known" and resolved.calibration.px_per_m == pytest.approx(2500.0)
     # Two sources 4 % apart: the first by the rule is used, the other flagged.
     sources = ScaleSources(px_per_m=2600.0, known="10,50;110,50;40")
-    with pytest.warns(UserWarning, match=r"the 2600 px/m gives 2600.0 px/m .* \+4.0 % from the points 40 mm apart \(2500.0 px/m\)"):
+    with pytest.warns(UserWarning, match=r"points 40 mm apart gives 2500.0 px/m .* -3.8 % from the 2600 px/m"):
         resolved = resolve_scale(video, sources, reference_px=(60, 50))
-    assert resolved.source == "known" and resolved.label == "given known points"
+    assert resolved.source == "px_per_m" and resolved.label == "given scale"
     (check,) = resolved.checks
-    assert check["relative_difference"] == pytest.approx(2600 / 2500 - 1) and check["disagrees"]
+    assert check["relative_difference"] == pytest.approx(2500 / 2600 - 1) and check["disagrees"]
     # Within 2 %: silent.
     with warnings.catch_warnings():
         warnings.simplefilter("error")

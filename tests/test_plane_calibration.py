@@ -104,7 +104,7 @@ def test_one_scale_rule_through_every_command(oblique, tmp_path):
     sidecar = {"px_per_m": round(true_along * 1.1, 1), "marker": {"side_mm": 40.0},
                "checkerboard": {"pattern": "7x3", "square_mm": 20.0}, "casing_length_mm": 32.0, "front_side": "right"}
     video.with_suffix(".json").write_text(json.dumps(sidecar))
-    assert choose_scale(None, ScaleSources.from_sidecar(sidecar)).order == ("board", "marker", "px_per_m", "casing_length")
+    assert choose_scale(None, ScaleSources.from_sidecar(sidecar)).order == ("board", "px_per_m", "marker", "casing_length")
 
     assert main(["analyze", str(video), "--out", str(tmp_path / "analyze"), "--no-progress"]) == 0
     analyzed = json.loads((tmp_path / "analyze" / "summary.json").read_text())

@@ -551,10 +551,11 @@ def test_cli_bad_input_one_line_exit_2(tmp_path, capsys):
         assert not out.exists(), name  # nothing written on error
 
 
-def test_cli_scale_options_are_exclusive(tmp_path, capsys):
-    code = main(["track", "v.mp4", "--px-per-m", "100", "--marker-mm", "40", "--out", str(tmp_path)])
+def test_cli_scale_options_follow_the_scale_rule(tmp_path, capsys):
+    # Several scales may be given (one is used, the others cross-checked); a board needs its square size.
+    code = main(["track", "v.mp4", "--px-per-m", "100", "--board", "4x7", "--out", str(tmp_path)])
     assert code == 2
-    assert "not allowed with" in capsys.readouterr().err
+    assert "needs both its inner corners (board) and its square size" in capsys.readouterr().err
 
 
 def test_video_errors_are_os_errors():
