@@ -59,6 +59,31 @@ def test_bad_numbers_are_refused_before_anything_is_written(tmp_path, capsys, ar
     assert not out.exists() or not any(out.iterdir())
 
 
+@pytest.mark.parametrize(
+    "extra, expected",
+    [
+        (["--px-per-m", "1e-300"], "px_per_m 1e-300 is outside"),
+        (["--px-per-m", "2500", "--fps", "1e7"], "fps 1e+07 is above"),
+    ],
+)
+def test_scales_and_rates_that_can_only_be_wrong(short_clip, tmp_path, capsys, extra, expected):
+    code = main(["analyze", str(short_clip), "--out", str(tmp_path / "o"), "--no-sidecar", *extra])
+    _one_line_error(capsys, code, expected)
+
+
+def test_a_sidecar_frame_rate_that_can_only_be_wrong(short_clip, tmp_path, capsys):
+    import json
+    import shutil
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(short_clip, video)
+    video.with_suffix(".json").write_text(json.dumps({"fps": 1e9, "px_per_m": 2500}))
+    started = time.perf_counter()
+    code = main(["analyze", str(video), "--out", str(tmp_path / "o")])
+    _one_line_error(capsys, code, "fps 1e+09 is above")
+    assert time.perf_counter() - started < 10  # refused, not 300 M samples allocated first
+
+
 def test_short_series_give_no_strides_not_a_crash(short_clip, tmp_path, capsys):
     for extra in ([], ["--start", "0", "--end", "0.2"], ["--fps", "240", "--end", "0.25"]):
         out = tmp_path / f"o{len(extra)}"

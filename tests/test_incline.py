@@ -378,6 +378,10 @@ def test_tilt_with_angle_log(rendered, tmp_path, tilt_result):
     with pytest.warns(UserWarning, match="differs from the board angle"):
         r_bad = analyze_tilt(video, angle_log=bad)
     assert r_bad.theta_star_deg == pytest.approx(r.theta_star_deg + 3.0, abs=0.1)
+    # A log that covers only the first half second says nothing about the rest of the test.
+    short = truth[truth["t_s"] <= 0.5][["t_s", "incline_deg"]].rename(columns={"incline_deg": "angle_deg"})
+    with pytest.raises(InputError, match=r"the angle log \(angle log\) covers t = 0.00-0.50 s"):
+        analyze_tilt(video, angle_log=short)
 
 
 def test_summarize_trials(tilt_result):

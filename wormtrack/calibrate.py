@@ -115,6 +115,10 @@ class Calibration:
         [1.0, 1.0]
         """
         _check_positive(px_per_m=px_per_m, pixel_aspect=pixel_aspect)
+        low, high = PX_PER_M_RANGE
+        check_all([None if low <= px_per_m <= high else f"px_per_m {px_per_m:g} is outside {low:g}-{high:g} pixels per metre",
+                   None if 0.1 <= pixel_aspect <= 10 else f"pixel_aspect {pixel_aspect:g} is outside 0.1-10"],
+                  context="calibration")
         ox, oy = (float(v) for v in origin_px)
         sx = pixel_aspect / px_per_m
         sy = 1.0 / px_per_m
@@ -1029,6 +1033,10 @@ def resolve_scale(
              "casing_length": "casing length"}
     label = f"{'given' if choice.level == 'given' else 'sidecar'} {words[primary]}"
     return ResolvedScale(calibration, primary, choice.level, label, checks, notes, disagreements)
+
+
+PX_PER_M_RANGE = (1.0, 1e8)
+"""Scales accepted, px/m: from a pixel per metre (a room seen from afar) to 10 nm per pixel."""
 
 
 def _check_positive(**values: float) -> None:

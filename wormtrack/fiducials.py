@@ -51,6 +51,7 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.video import fps_problem
 
 __all__ = [
     "DEFAULT_DICTIONARY",
@@ -505,7 +506,7 @@ class TagTrackConfig:
             object.__setattr__(self, "ids", ids)
         check_all(
             [
-                None if self.fps is None or (math.isfinite(self.fps) and self.fps > 0) else f"fps must be positive, not {self.fps}",
+                fps_problem(self.fps),
                 None if self.start_s is None or self.start_s >= 0 else f"start_s must be >= 0, not {self.start_s}",
                 None if self.start_s is None or self.end_s is None or self.end_s > self.start_s
                 else f"end_s ({self.end_s}) must be after start_s ({self.start_s})",

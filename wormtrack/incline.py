@@ -1178,6 +1178,15 @@ def analyze_tilt(
     check = math.nan
     if log is not None:
         log_angle = np.interp(t + angle_log_offset_s, log["t_s"].to_numpy(), np.abs(log["angle_deg"].to_numpy()), left=np.nan, right=np.nan)
+        covered = float(np.isfinite(log_angle).mean()) if len(t) else 0.0
+        if covered < 0.9:
+            # Outside the log there is no angle: a slip there could not be seen, and
+            # "no slip up to X deg" would describe the log, not the test.
+            raise InputError(
+                f"{Path(video_path).name}: the angle log ({source}) covers t = {log['t_s'].iloc[0] - angle_log_offset_s:.2f}-"
+                f"{log['t_s'].iloc[-1] - angle_log_offset_s:.2f} s, {covered:.0%} of the video's {t[0]:.2f}-{t[-1]:.2f} s; "
+                "give the whole log, its clock offset, or --start/--end"
+            )
         both = np.isfinite(log_angle) & np.isfinite(video_angle)
         if both.sum() >= 3:
             check = float(np.median(np.abs(log_angle[both] - video_angle[both])))

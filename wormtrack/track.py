@@ -45,7 +45,7 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
-from wormtrack.video import Frame, LazyImage, VideoInfo, iter_frames, probe_video
+from wormtrack.video import LazyImage, VideoInfo, fps_problem, iter_frames, probe_video
 
 if TYPE_CHECKING:
     from wormtrack.fiducials import TagTrackConfig
@@ -861,7 +861,7 @@ class TrackConfig:
         object.__setattr__(self, "roi", parse_roi(self.roi))
         problems = [
             None if isinstance(self.n_targets, (int, np.integer)) and self.n_targets >= 1 else f"n_targets must be an integer >= 1, not {self.n_targets!r}",
-            None if self.fps is None or (math.isfinite(self.fps) and self.fps > 0) else f"fps must be positive, not {self.fps}",
+            fps_problem(self.fps),
             None if self.start_s is None or self.start_s >= 0 else f"start_s must be >= 0, not {self.start_s}",
             None if self.start_s is None or self.end_s is None or self.end_s > self.start_s else f"end_s ({self.end_s}) must be after start_s ({self.start_s})",
             None if self.search_px > 0 else f"search_px must be positive, not {self.search_px}",

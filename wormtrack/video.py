@@ -832,12 +832,27 @@ def iter_frames(
     return _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base=True)
 
 
+MAX_FPS = 1e6
+"""Highest frame rate accepted: beyond it a rate is a typo (times would be microseconds apart)."""
+
+
+def fps_problem(fps: float | None, name: str = "fps") -> str | None:
+    """What is wrong with a frame-rate override, or None (None itself is fine: no override)."""
+    if fps is None:
+        return None
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        return f"{name} must be a positive number, not {fps!r}"
+    if fps > MAX_FPS:
+        return f"{name} {fps:g} is above {MAX_FPS:.0e} frames per second; is it a typo?"
+    return None
+
+
 def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, say_time_base: bool) -> Iterator[Frame]:
     """:func:`iter_frames`; ``say_time_base=False`` for readers that return images without times."""
     check_all(
         [
             None if backend in ("pyav", "opencv") else f"backend must be 'pyav' or 'opencv', not {backend!r}",
-            None if fps is None or (math.isfinite(fps) and fps > 0) else f"fps must be a positive number, not {fps}",
+            fps_problem(fps),
             None if start_s is None or (math.isfinite(start_s) and start_s >= 0) else f"start_s must be >= 0, not {start_s}",
             None if end_s is None or math.isfinite(end_s) else f"end_s must be a finite number, not {end_s}",
             None

@@ -203,4 +203,7 @@ def run(args: argparse.Namespace) -> int:
     save_json(out / "tracks.json", summary)
     for note in notes:
         warnings.warn(note, stacklevel=1)
+    seen = ", ".join(f"{e['target']}: {e['fraction_seen']:.0%}" for e in per_target)
+    print(f"{args.video.name}: {len(per_target)} target(s) in {int(tracks.attrs['n_frames'])} frames (seen {seen}); "
+          f"wrote {out / 'tracks.csv'} and tracks.json")
     return 0
