@@ -9,8 +9,10 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wormtrack.cli import main
@@ -240,3 +242,22 @@ def test_angle_log_with_text_is_refused(tmp_path):
     log.write_text("t_s,angle_deg\n0,0\n1,1.5\n2,n/a\n3,4.5\n")
     with pytest.raises(InputError, match=r"1 row\(s\) with a value that is not a number \(line 4\)"):
         load_angle_log(log)
+
+
+def test_portrait_video_with_vertical_travel_reads_forward(tmp_path):
+    """A sample turned to portrait (travel up the image): forward, at the sample's speed
+    (it was read backward, back and front swapped)."""
+    import cv2
+
+    from wormtrack.analyze import AnalysisConfig, analyze_video
+    from wormtrack.video import iter_frames
+
+    frames = [cv2.rotate(np.asarray(f.image), cv2.ROTATE_90_COUNTERCLOCKWISE)
+              for f in iter_frames(SAMPLES / "hdpe_forward.mp4", end_s=7.0)]
+    video = write_video(tmp_path / "portrait.mp4", frames, fps=30)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        analysis = analyze_video(video, AnalysisConfig(px_per_m=2500, use_sidecar=False, progress=False))
+    assert len(analysis.strides) >= 1 and (analysis.strides["direction"] == 1).all()
+    assert analysis.strides["speed_m_s"].mean() == pytest.approx(8.85e-3, rel=0.02)
+    assert abs(analysis.summary["axis"]["image_angle_deg"] - 90.0) < 2.0
