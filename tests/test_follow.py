@@ -114,6 +114,15 @@ def test_clean_render_is_followed_to_sub_pixel_accuracy():
     assert table.score.between(0, 1).all() and table.score.iloc[1:].min() > 0.6
 
 
+def test_an_object_seeded_at_the_frame_edge_is_followed():
+    # Seeded 5 px from the left edge (its 8 px half-template would not fit) and moving in.
+    frames, truth = render([lambda f: (5.0 + 2.0 * f, 60.0)], n_frames=25)
+    table = _follow(frames, [tuple(truth[0, 0])])
+    ok, error = _errors(table, truth)
+    assert ok[5:].all()
+    assert float(np.sqrt(np.mean(error[ok] ** 2))) < 0.6
+
+
 def test_the_object_is_found_around_a_click_off_its_centre():
     frames, truth = render([_steady], n_frames=2)
     extent = segment_around(frames[0], (truth[0, 0, 0] + 2.0, truth[0, 0, 1] - 1.5))

@@ -479,6 +479,10 @@ def _peaks(scores: np.ndarray, floor: float, radius: int, limit: int = 5) -> lis
     return out
 
 
+_MIN_HALF_PX = 4
+"""Smallest template half-size (pixels) left for an object seeded at the frame's edge."""
+
+
 class _Follower:
     """One seeded target: template, motion state, loss and re-acquisition."""
 
@@ -489,6 +493,15 @@ class _Follower:
         self.size = float(max(2 * extent.half_w + 1, 2 * extent.half_h + 1))
         self.radius = extent.half_w / config.context
         template = self._patch(image, extent.x_px, extent.y_px)
+        if template is None:
+            # An object near the frame's edge: a template cut down to what is in view.
+            height, width = image.shape[:2]
+            fit = (int(min(self.half[0], math.floor(extent.x_px), math.floor(width - 1 - extent.x_px))),
+                   int(min(self.half[1], math.floor(extent.y_px), math.floor(height - 1 - extent.y_px))))
+            if min(fit) >= _MIN_HALF_PX:
+                self.half = fit
+                self.size = float(max(2 * fit[0] + 1, 2 * fit[1] + 1))
+                template = self._patch(image, extent.x_px, extent.y_px)
         if template is None:
             raise InputError(f"seed {extent.x_px:.1f},{extent.y_px:.1f} is too close to the frame's edge for a template")
         self.first = template
