@@ -261,3 +261,18 @@ def test_portrait_video_with_vertical_travel_reads_forward(tmp_path):
     assert len(analysis.strides) >= 1 and (analysis.strides["direction"] == 1).all()
     assert analysis.strides["speed_m_s"].mean() == pytest.approx(8.85e-3, rel=0.02)
     assert abs(analysis.summary["axis"]["image_angle_deg"] - 90.0) < 2.0
+
+
+def test_output_piped_into_a_reader_that_stops(tmp_path):
+    """`wormtrack mcap info --json FILE | head -1`: the reader closes the pipe early; no
+    BrokenPipeError traceback, exit 141 as a shell pipeline would say."""
+    recording = SAMPLES / "hdpe_forward_pressures.mcap"
+    command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
+               "mcap", "info", str(recording), "--json", "--scan"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    process.stdout.close()  # the reader is gone before anything is written (head after its first line)
+    err = process.stderr.read()
+    process.stderr.close()
+    assert process.wait(timeout=60) == 141
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()
