@@ -45,7 +45,7 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
-from wormtrack.video import LazyImage, VideoInfo, fps_problem, iter_frames, probe_video
+from wormtrack.video import LazyImage, VideoInfo, fps_problem, iter_frames, probe_video, read_frames
 
 if TYPE_CHECKING:
     from wormtrack.fiducials import TagTrackConfig
@@ -1288,9 +1288,19 @@ def track_targets(
 
 
 def _acquire(path, config: TrackConfig, info: VideoInfo):
-    """The acquisition for a track: required for an ``auto`` colour, a help for a given one."""
+    """The acquisition for a track: required for an ``auto`` colour, a help for a given one.
+
+    With a given colour whose first frame holds exactly the targets asked for, the
+    motion scan could only choose those same blobs (or fail, and then they are taken
+    anyway): it is skipped, which keeps a short clip's tracking at the decoding rate.
+    """
     from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_video
 
+    if not config.color.auto:
+        first = read_frames(path, 1, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
+        blobs = detect_blobs(first[0], config.color, roi=config.roi, min_area_px=config.min_area_px) if first else []
+        if len(blobs) == config.n_targets:
+            return None
     settings = AcquireConfig(n_targets=config.n_targets, color=config.color, roi=config.roi, start_s=config.start_s,
                              end_s=config.end_s, fps=config.fps, min_area_px=config.min_area_px, order=config.order)
     try:
