@@ -45,7 +45,7 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
-from wormtrack.video import LazyImage, VideoInfo, fps_problem, iter_frames, probe_video, read_frames
+from wormtrack.video import Frame, LazyImage, VideoInfo, fps_problem, iter_frames, probe_video
 
 if TYPE_CHECKING:
     from wormtrack.fiducials import TagTrackConfig
@@ -1233,13 +1233,19 @@ def track_targets(
     # exactly the colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion
     # differs by 1-3 grey levels).
     lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
     if acquisition is None:
-        acquisition = _acquire(path, config, info)
+        first = next(frames, None)
+        if first is not None and _given_colour_finds_them(first, config):
+            frames = _prepend(first, frames)
+        else:
+            frames.close()
+            acquisition = _acquire(path, config, info)
+            frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
     color = acquisition.color if acquisition is not None else config.color
     hints = None
     if acquisition is not None:
         hints = [(c.x_px, c.y_px, 0.5 * math.hypot(c.bbox[2], c.bbox[3]) + 8.0, acquisition.frame_index) for c in acquisition.chosen]
-    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
     tracker = _Tracker(config, info, color, hints)
     axis = config.extent_axis
     records: list[tuple] = []
@@ -1287,20 +1293,32 @@ def track_targets(
     return table
 
 
-def _acquire(path, config: TrackConfig, info: VideoInfo):
-    """The acquisition for a track: required for an ``auto`` colour, a help for a given one.
+def _given_colour_finds_them(first: Frame, config: TrackConfig) -> bool:
+    """Whether a given colour's first frame holds exactly the targets asked for.
 
-    With a given colour whose first frame holds exactly the targets asked for, the
-    motion scan could only choose those same blobs (or fail, and then they are taken
-    anyway): it is skipped, which keeps a short clip's tracking at the decoding rate.
+    Then the motion scan of :func:`_acquire` could only choose those same blobs (or
+    fail, and they would be taken anyway), so it is skipped: a short clip keeps its
+    tracking at the decoding rate, with no second decoding of its start.
     """
+    if config.color.auto:
+        return False
+    blobs = detect_blobs(np.asarray(first.image), config.color, roi=config.roi, min_area_px=config.min_area_px)
+    return len(blobs) == config.n_targets
+
+
+def _prepend(first: Frame, rest):
+    """``first``, then the frames of ``rest`` (closed with this generator)."""
+    try:
+        yield first
+        yield from rest
+    finally:
+        rest.close()
+
+
+def _acquire(path, config: TrackConfig, info: VideoInfo):
+    """The acquisition for a track: required for an ``auto`` colour, a help for a given one."""
     from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_video
 
-    if not config.color.auto:
-        first = read_frames(path, 1, start_s=config.start_s, end_s=config.end_s, fps=config.fps)
-        blobs = detect_blobs(first[0], config.color, roi=config.roi, min_area_px=config.min_area_px) if first else []
-        if len(blobs) == config.n_targets:
-            return None
     settings = AcquireConfig(n_targets=config.n_targets, color=config.color, roi=config.roi, start_s=config.start_s,
                              end_s=config.end_s, fps=config.fps, min_area_px=config.min_area_px, order=config.order)
     try:
