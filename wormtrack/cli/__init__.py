@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with _terminate_as_interrupt():
             return _main(argv)
-    except _Terminated:  # while the command modules are still being imported
+    except _Terminated:  # from the imports of the command modules to the last output
         print("wormtrack: terminated; outputs of this run were not published", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
@@ -103,12 +103,6 @@ def _main(argv: Sequence[str] | None) -> int:
             message = " ".join(str(error).split())
             print(f"wormtrack: error: {message}", file=sys.stderr)
             return 2
-        except _Terminated:
-            print("wormtrack: terminated; outputs of this run were not published", file=sys.stderr)
-            return 143
-        except KeyboardInterrupt:
-            print("wormtrack: interrupted; outputs of this run were not published", file=sys.stderr)
-            return 130
         except BrokenPipeError:
             # The reader of our output went away (``wormtrack ... | head``): not an error of ours.
             _silence_stdout()
@@ -165,6 +159,7 @@ def _silence_stdout() -> None:
         os.dup2(devnull, sys.stdout.fileno())
     except (OSError, ValueError):
         pass
+
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
