@@ -33,6 +33,7 @@ from wormtrack.errors import OutputError, WormtrackError
 __all__ = [
     "atomic_write",
     "check_output_dir",
+    "deferred_signals",
     "staged_output",
     "save_text",
     "save_json",
@@ -223,13 +224,35 @@ def _missing_folders(folder: Path) -> list[Path]:
     return missing
 
 
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM for the block, then act on the first that came.
+
+    For steps that must not be cut in half: publishing a run's files, starting a pool
+    worker (an interrupt between its start and its registration leaves a process
+    nothing can stop). Outside the main thread, where handlers cannot be set, a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)
+            elif handler != signal.SIG_IGN:
+                raise KeyboardInterrupt
+
+
 def _publish(stage: Path, final: Path) -> None:
     files = sorted(p for p in stage.rglob("*") if p.is_file())
-    held = {signal.SIGINT, signal.SIGTERM}
-    masked = threading.current_thread() is threading.main_thread()
-    if masked:
-        signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
+    with deferred_signals():
         for source in files:
             target = final / source.relative_to(stage)
             _make_parents(target.parent)
@@ -241,9 +264,6 @@ def _publish(stage: Path, final: Path) -> None:
                 if error.errno != errno.EXDEV:
                     raise OutputError(f"cannot write {target}: {error.strerror or error}") from None
                 shutil.move(source, target)
-    finally:
-        if masked:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
 def save_text(path: str | os.PathLike, text: str) -> Path:

@@ -18,7 +18,6 @@ invalidates it. Failures are not cached: they are retried on the next run.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import inspect
@@ -39,7 +38,7 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError, WormtrackError
-from wormtrack.outputs import file_sha256, provenance, save_csv, save_json, to_jsonable
+from wormtrack.outputs import deferred_signals, file_sha256, provenance, save_csv, save_json, to_jsonable
 from wormtrack.strides import STRIDE_COLUMNS
 
 __all__ = [
@@ -442,35 +441,9 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _new_pool(workers: int) -> ProcessPoolExecutor:
-    with _signals_deferred():
+    with deferred_signals():
         return ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_die_with_parent,
                                    initargs=(os.getpid(),))
-
-
-@contextlib.contextmanager
-def _signals_deferred():
-    """Hold SIGINT/SIGTERM while worker processes are being started, then act on them.
-
-    An interrupt between a worker's start and its registration in the pool would
-    leave a process the pool cannot stop, which then fails to unpickle its start-up
-    state once this process is gone (a traceback from nowhere).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if caught:
-            handler = previous[caught[0]]
-            if callable(handler):
-                handler(caught[0], None)
-            elif handler != signal.SIG_IGN:
-                raise KeyboardInterrupt
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
@@ -498,7 +471,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
                 while pending and len(running) < jobs and not suspects:
                     task = pending.pop()
                     try:
-                        with _signals_deferred():  # submit starts the workers
+                        with deferred_signals():  # submit starts the workers
                             running[pool.submit(_run_task, task)] = task
                     except BrokenProcessPool:  # a worker died since the last wait
                         suspects.append(task)
@@ -524,7 +497,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
         for task in suspects:
             alone = _new_pool(1)
             try:
-                with _signals_deferred():
+                with deferred_signals():
                     future = alone.submit(_run_task, task)
                 yield future.result()
             except BrokenProcessPool:
