@@ -334,7 +334,6 @@ def test_cli_seed_errors_are_one_line(tmp_path, capsys):
         (["--seed", "10,10", "--targets", "3"], "n_targets"),
         (["--seed", "60,50", "--seed-frame", "9"], "seed frame 9"),
         (["--seed", "x"], "bad seeds"),
-        (["--seed", "60,50", "--color", "green"], "--color is for coloured targets"),
         (["--seed", "60,50", "--targets", "tag:36h11"], "not tags"),
     ):
         code = main(["track", str(path), "--out", str(tmp_path / "out"), *argv])
@@ -352,3 +351,10 @@ def test_cli_seeded_track(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     tracks = pd.read_csv(tmp_path / "out" / "tracks.csv")
     assert "score" in tracks.columns and tracks.ok.all()
+    # A --color given beside the seeds is said to be unused, and changes nothing.
+    code = main(["track", str(path), "--seed", f"{x:.3f},{y:.3f}", "--color", "auto", "--out", str(tmp_path / "colour"),
+                 "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 0 and "--color is not used with --seed" in err, err
+    with_colour = pd.read_csv(tmp_path / "colour" / "tracks.csv")
+    pd.testing.assert_frame_equal(with_colour, tracks)

@@ -78,7 +78,9 @@ def _config(args: argparse.Namespace) -> TrackConfig | TagTrackConfig:
         dictionary, ids = parse_tag_spec(spec)
         return TagTrackConfig(dictionary, ids=ids, roi=args.roi, start_s=args.start, end_s=args.end, fps=args.fps)
     if args.seed is not None and args.color is not None:
-        raise InputError("--color is for coloured targets: a --seed object is followed by its appearance")
+        # A colour given out of habit beside the seeds must not stop the run: the seeded
+        # objects are followed by their appearance, and the colour is not used (said).
+        warnings.warn("--color is not used with --seed: the seeded objects are followed by their appearance", stacklevel=2)
     try:
         n_targets = int(spec) if spec is not None else None
     except ValueError:
