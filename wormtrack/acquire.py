@@ -44,7 +44,7 @@ import numpy as np
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import parse_seeds
 from wormtrack.track import ColorModel, detect_blobs, learn_color, parse_roi
-from wormtrack.video import iter_frames, probe_video, read_frames
+from wormtrack.video import decode_lazily, iter_frames, probe_video, read_frames
 
 __all__ = [
     "AcquireConfig",
@@ -302,11 +302,8 @@ def sample_frames(
     wanted = set(np.unique(np.linspace(0, span - 1, n).round().astype(int)).tolist()) | {int(i) for i in include}
     last_wanted = max(wanted)
     frames, indices = [], []
-    # As the tracker decodes (track_targets): large frames stay planar and only the
-    # sampled ones are converted; small ones are converted by FFmpeg, so the colours
-    # learnt are exactly those the tracker will see.
-    lazy = info.width * info.height > 640 * 480
-    stream = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend="pyav", lazy=lazy)
+    # As the tracker decodes, so that the colours learnt are exactly those it will see.
+    stream = iter_frames(path, start_s=start_s, end_s=end_s, fps=fps, backend="pyav", lazy=decode_lazily(info))
     try:
         for position, frame in enumerate(stream):
             if position in wanted:

@@ -40,7 +40,6 @@ import functools
 import math
 import os
 import re
-import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -621,8 +620,7 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
     >>> tracks = track_tags("clip.mp4", TagTrackConfig("36h11", ids=(0, 2)))  # doctest: +SKIP
     >>> tracks.groupby("target").ok.mean()  # doctest: +SKIP
     """
-    from wormtrack.track import _expected_frames, _show_progress
-    from wormtrack.video import iter_frames, probe_video
+    from wormtrack.video import frame_progress, iter_frames, probe_video
 
     info = probe_video(path)
     if config.roi is not None:
@@ -634,11 +632,7 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
     tracker = _TagTracker(config)
     per_frame: list[tuple[int, float, dict[int, TagDetection]]] = []
     first_images: list[np.ndarray] = []
-    bar = None
-    if _show_progress(progress, info):
-        from tqdm import tqdm
-
-        bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
+    bar = frame_progress(info, start_s=config.start_s, end_s=config.end_s, fps=config.fps, progress=progress)
     try:
         for frame in frames:
             grey = _grey(frame.image)

@@ -61,7 +61,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -70,7 +69,7 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.video import VideoInfo, iter_frames
+from wormtrack.video import VideoInfo, decode_lazily, frame_progress, iter_frames
 
 __all__ = [
     "FollowConfig",
@@ -881,16 +880,12 @@ def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: 
         not enough or not unambiguous). ``attrs``: ``video``, ``color`` (None), ``n_frames``,
         ``full_searches`` (0) and ``extents`` (:class:`ObjectExtent` per seed).
     """
-    from wormtrack.track import TRACK_COLUMNS, _LAZY_MIN_PIXELS, _expected_frames, _show_progress
+    from wormtrack.track import TRACK_COLUMNS
 
-    lazy = info.width * info.height > _LAZY_MIN_PIXELS
-    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
+    frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav",
+                         lazy=decode_lazily(info))
     times: dict[int, float] = {}
-    bar = None
-    if _show_progress(progress, info):
-        from tqdm import tqdm
-
-        bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
+    bar = frame_progress(info, start_s=config.start_s, end_s=config.end_s, fps=config.fps, progress=progress)
 
     def indexed():
         for frame in frames:

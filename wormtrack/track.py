@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -45,7 +44,7 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import FollowConfig, parse_seeds, track_seeded
-from wormtrack.video import Frame, LazyImage, VideoInfo, fps_problem, iter_frames, probe_video
+from wormtrack.video import Frame, LazyImage, VideoInfo, decode_lazily, fps_problem, frame_progress, iter_frames, probe_video
 
 if TYPE_CHECKING:
     from wormtrack.fiducials import TagTrackConfig
@@ -1152,12 +1151,6 @@ def _merge_rects(rects: Iterable[tuple[int, int, int, int]]) -> list[tuple[int, 
     return [(x0, y0, x1 - x0, y1 - y0) for x0, y0, x1, y1 in boxes]
 
 
-def _show_progress(progress: bool | None, info: VideoInfo) -> bool:
-    if progress is not None:
-        return bool(progress)
-    return info.duration_s > 5.0 and sys.stderr.isatty()
-
-
 def track_targets(
     path: str | os.PathLike,
     config: TrackConfig | TagTrackConfig = TrackConfig(),
@@ -1227,12 +1220,7 @@ def track_targets(
     config.check_video(info)
     if config.seeds is not None:
         return track_seeded(path, config, info, progress=progress)
-    # Large frames stay in their planes and only the windows searched are converted to
-    # BGR (LazyImage): at 720p that is what keeps tracking at the decoding rate. Small
-    # frames are converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have
-    # exactly the colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion
-    # differs by 1-3 grey levels).
-    lazy = info.width * info.height > _LAZY_MIN_PIXELS
+    lazy = decode_lazily(info)
     frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav", lazy=lazy)
     if acquisition is None:
         first = next(frames, None)
@@ -1249,12 +1237,7 @@ def track_targets(
     tracker = _Tracker(config, info, color, hints)
     axis = config.extent_axis
     records: list[tuple] = []
-    show = _show_progress(progress, info)
-    bar = None
-    if show:
-        from tqdm import tqdm
-
-        bar = tqdm(total=_expected_frames(info, config), unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
+    bar = frame_progress(info, start_s=config.start_s, end_s=config.end_s, fps=config.fps, progress=progress)
     n_frames = 0
     try:
         for frame in frames:
@@ -1328,14 +1311,3 @@ def _acquire(path, config: TrackConfig, info: VideoInfo):
             raise InputError(f"{info.path.name}: could not learn a target colour: {error.detail}; give --seed or --color") from None
         # A colour given by the user: its largest blobs, as asked.
         return None
-
-
-_LAZY_MIN_PIXELS = 640 * 480
-
-
-def _expected_frames(info: VideoInfo, config: TrackConfig) -> int:
-    fps = config.fps or info.fps
-    total_s = info.n_frames / fps
-    start = config.start_s or 0.0
-    end = min(config.end_s, total_s) if config.end_s is not None else total_s
-    return max(0, int(round((end - start) * fps)) + 1)

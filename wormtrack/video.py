@@ -59,6 +59,7 @@ import math
 import os
 import queue
 import re
+import sys
 import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -72,7 +73,7 @@ import numpy as np
 
 from wormtrack.errors import InputError, VideoError, check_all
 
-__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source", "source_sha256"]
+__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source", "source_sha256", "decode_lazily", "frame_progress"]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -532,7 +533,7 @@ def _probe_uncached(path: Path) -> _Probe:
         has_stamps = not raw and any(t is not None for t in ticks) and time_base is not None
         if start_pts is None and has_stamps:
             start_pts = min(t for t in ticks if t is not None)
-        rate, rate_note, timing_name = _frame_rate(stream, container, has_stamps)
+        rate, rate_note, timing_name = _frame_rate(stream, has_stamps)
         timing = _repair_stamps(ticks, time_base, start_pts or 0, rate) if has_stamps else _Timing(None, None, rule="none")
         duration_s = float("nan")
         if stream.duration is not None and time_base is not None:
@@ -588,9 +589,8 @@ def _probe_uncached(path: Path) -> _Probe:
         container.close()
 
 
-def _frame_rate(stream, container, has_stamps: bool) -> tuple[float, str | None, str]:
+def _frame_rate(stream, has_stamps: bool) -> tuple[float, str | None, str]:
     """The nominal rate, a note when it is not backed by timestamps, and the timing's name."""
-    name = container.format.name
     if has_stamps:
         rate = stream.average_rate or stream.guessed_rate or stream.base_rate
         return (float(rate) if rate else float("nan")), None, "timestamps"
@@ -830,6 +830,41 @@ def iter_frames(
     ...     print(frame.index, frame.t_s, frame.image.shape)
     """
     return _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base=True)
+
+
+def decode_lazily(info: VideoInfo) -> bool:
+    """Whether trackers should decode ``info``'s frames as :class:`LazyImage` planes.
+
+    Large frames stay in their planes and only the windows searched are converted to
+    BGR: at 720p that is what keeps tracking at the decoding rate. Small frames are
+    converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have exactly the
+    colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion differs by 1-3
+    grey levels).
+    """
+    return info.width * info.height > _LAZY_MIN_PIXELS
+
+
+_LAZY_MIN_PIXELS = 640 * 480
+
+
+def frame_progress(info: VideoInfo, *, start_s: float | None, end_s: float | None, fps: float | None,
+                   progress: bool | None):
+    """A tqdm bar over the frames of a span, or None.
+
+    ``progress`` None means: only when stderr is a terminal and the video is longer
+    than 5 s.
+    """
+    show = bool(progress) if progress is not None else info.duration_s > 5.0 and sys.stderr.isatty()
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    rate = fps or info.fps
+    total_s = info.n_frames / rate
+    start = start_s or 0.0
+    end = min(end_s, total_s) if end_s is not None else total_s
+    total = max(0, int(round((end - start) * rate)) + 1)
+    return tqdm(total=total, unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
 
 
 MAX_FPS = 1e6
