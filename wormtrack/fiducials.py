@@ -620,13 +620,11 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
     >>> tracks = track_tags("clip.mp4", TagTrackConfig("36h11", ids=(0, 2)))  # doctest: +SKIP
     >>> tracks.groupby("target").ok.mean()  # doctest: +SKIP
     """
+    from wormtrack.track import check_roi_fits
     from wormtrack.video import frame_progress, iter_frames, probe_video
 
     info = probe_video(path)
-    if config.roi is not None:
-        x, y, w, h = config.roi
-        if x + w > info.width or y + h > info.height:
-            raise InputError(f"ROI {x},{y},{w},{h} lies outside the {info.width}x{info.height} frame of {info.path.name}")
+    check_roi_fits(config.roi, info)
     # The colour tracker's decoder and time base, so that both tables share frames and times.
     frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav")
     tracker = _TagTracker(config)

@@ -884,13 +884,18 @@ class TrackConfig:
 
     def check_video(self, info: VideoInfo) -> None:
         """Raise :class:`InputError` if the ROI does not fit ``info``'s frames."""
-        if self.roi is not None:
-            x, y, w, h = self.roi
-            if x + w > info.width or y + h > info.height:
-                raise InputError(
-                    f"ROI {x},{y},{w},{h} lies outside the {info.width}x{info.height} frame of "
-                    f"{info.path.name}: it must end by x={info.width}, y={info.height}"
-                )
+        check_roi_fits(self.roi, info)
+
+
+def check_roi_fits(roi: tuple[int, int, int, int] | None, info: VideoInfo) -> None:
+    """Raise :class:`InputError` if ``roi`` (x, y, w, h; None: no ROI) does not fit ``info``'s frames."""
+    if roi is not None:
+        x, y, w, h = roi
+        if x + w > info.width or y + h > info.height:
+            raise InputError(
+                f"ROI {x},{y},{w},{h} lies outside the {info.width}x{info.height} frame of "
+                f"{info.path.name}: it must end by x={info.width}, y={info.height}"
+            )
 
 
 @dataclass
