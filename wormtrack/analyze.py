@@ -147,7 +147,7 @@ class AnalysisConfig:
         Time span to analyse, s.
     incline_deg : float or "auto", optional
         Board angle (forward uphill positive), recorded for the reports and fits
-        (issue 7: crawling on a slope). Positions are always measured along the
+        (crawling on a slope). Positions are always measured along the
         direction the casings move in, i.e. along the board. ``"auto"`` takes the
         angle of that direction above the calibrated frame's horizontal (meaningful
         with a level marker or a level camera).

@@ -3,13 +3,17 @@
 Each subclasses a built-in as well, so ``except ValueError`` or ``except OSError``
 in a caller's code keeps working. The CLI turns any :class:`WormtrackError` into a
 single line on stderr and exit code 2.
+
+Messages name settings by their field names in backticks (```px_per_m```), the way
+a library caller sets them; the CLI shows the flag that sets the field instead
+(``--px-per-m``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["WormtrackError", "InputError", "VideoError", "OutputError", "check_all"]
+__all__ = ["WormtrackError", "InputError", "VideoError", "OutputError", "TruncatedVideoWarning", "check_all"]
 
 
 class WormtrackError(Exception):
@@ -28,11 +32,26 @@ class OutputError(WormtrackError, OSError):
     """An output folder or file that cannot be written (a file in the way, no permission, disk full)."""
 
 
+class TruncatedVideoWarning(UserWarning):
+    """A video that broke off before its end: the results cover the frames read.
+
+    Code that must know whether a run is complete catches this class (``warnings``'
+    ``record=True``) rather than matching the message.
+    """
+
+
 def check_all(problems: Iterable[str | None], *, context: str = "") -> None:
     """Raise one :class:`InputError` listing every problem that is not ``None``.
 
     Validation code collects all its complaints first, so that a user fixes a bad
     configuration in one go rather than one error at a time.
+
+    Parameters
+    ----------
+    problems : iterable of str or None
+        One entry per check: the complaint, or ``None`` when the check passed.
+    context : str, optional
+        What was checked, put before the complaints (``"TrackConfig"``).
     """
     found = [p for p in problems if p]
     if found:

@@ -74,7 +74,7 @@ __all__ = [
     "save_slide",
 ]
 
-#: Gravitational acceleration used throughout (MODEL.md), m/s².
+#: Gravitational acceleration used throughout (the model's), m/s².
 G_M_S2 = 9.81
 
 

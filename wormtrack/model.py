@@ -10,8 +10,7 @@ References
 ----------
 Ge et al., Bioinspir. Biomim. 14 036004 (2019): eq. (1) actuation force, (2) and (9)
 state space, (3)-(4) controllability and the centre of mass, (5)-(7) friction,
-(8) net non-friction forces, (13)-(14) friction switching. The equations are
-written out in ``shared/MODEL.md``.
+(8) net non-friction forces, (13)-(14) friction switching.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import os
 import platform
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterator, Mapping
@@ -302,14 +303,16 @@ def save_csv(path: str | os.PathLike, frame: pd.DataFrame, *, float_format: str 
 
 def save_figure(path: str | os.PathLike, figure, *, dpi: int = 120) -> Path:
     """Save a matplotlib figure atomically and close it."""
-    import matplotlib.pyplot as plt
-
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     try:
         return atomic_write(path, lambda tmp: figure.savefig(tmp, dpi=dpi, format=fmt, bbox_inches="tight"))
     finally:
-        plt.close(figure)
+        # Only a figure made through pyplot is held by it; importing pyplot here would
+        # choose a backend for a caller that never asked for one.
+        pyplot = sys.modules.get("matplotlib.pyplot")
+        if pyplot is not None:
+            pyplot.close(figure)
 
 
 def file_sha256(path: str | os.PathLike, *, chunk_bytes: int = 1 << 20) -> str:

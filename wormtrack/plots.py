@@ -1,20 +1,19 @@
-"""Plotting functions: each takes data (and ``ax=None``) and returns the Figure.
+"""Every plot wormtrack draws: each takes data (and ``ax=None``) and returns the Figure.
 
-They compute nothing beyond what a plot needs and never call ``plt.show()``;
-result objects' ``.plot()`` methods call them.
+The functions compute nothing beyond what a plot needs. Figures are built with
+:class:`matplotlib.figure.Figure` directly, not through pyplot, so importing this
+module or drawing a plot leaves the caller's backend and pyplot's figure list alone
+(a notebook keeps its inline backend); show one with ``display(fig)`` or save it with
+``fig.savefig``. Result objects' ``.plot()`` methods call these functions.
 """
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg", force=False)
-
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
-__all__ = ["plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
+__all__ = ["new_figure", "plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
 
 BACK_COLOR = "tab:blue"
 FRONT_COLOR = "tab:red"
@@ -30,7 +29,7 @@ def plot_simulation(frame: pd.DataFrame, *, zoom_s: tuple[float, float] | None =
     t = frame["t_s"].to_numpy()
     if zoom_s is None:
         zoom_s = (max(t[0], t[-1] - 3.0), t[-1])
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), gridspec_kw={"width_ratios": [2.2, 1]})
+    fig, axes = new_figure(2, 2, figsize=(11, 6.5), gridspec_kw={"width_ratios": [2.2, 1]})
     window = (t >= zoom_s[0]) & (t <= zoom_s[1])
     for column, (ax_full, ax_zoom) in zip(("x", "v"), axes):
         for ax, mask in ((ax_full, slice(None)), (ax_zoom, window)):
@@ -91,7 +90,7 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
     The contour marks the readings that give ``target_m`` (figure 7(a)'s 2.4 m).
     """
     anchors = list(dict.fromkeys(table["lagging_anchor"]))
-    fig, axes = plt.subplots(1, len(anchors), figsize=(5.5 * len(anchors), 4.2), squeeze=False, sharey=True)
+    fig, axes = new_figure(1, len(anchors), figsize=(5.5 * len(anchors), 4.2), squeeze=False, sharey=True)
     limit = float(np.abs(table["x_cm_final_m"]).max()) or 1.0
     for ax, anchor in zip(axes[0], anchors):
         grid = table[table["lagging_anchor"] == anchor].pivot(index="duty", columns="fa_phase_rad", values="x_cm_final_m")
@@ -106,8 +105,26 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
     return fig
 
 
+def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], layout: str | None = None, **subplots):
+    """A pyplot-free Figure and its axes: ``Figure.subplots(nrows, ncols, **subplots)``.
+
+    Parameters
+    ----------
+    nrows, ncols : int
+        The grid of axes.
+    figsize : (float, float)
+        Width and height in inches.
+    layout : str, optional
+        Matplotlib's layout engine (``"constrained"``, ``"tight"``).
+    **subplots
+        Passed to :meth:`matplotlib.figure.Figure.subplots` (``sharex``, ``squeeze``,
+        ``gridspec_kw``).
+    """
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(nrows, ncols, **subplots)
+
+
 def _figure(ax, size):
     if ax is None:
-        fig, ax = plt.subplots(figsize=size)
-        return fig, ax
+        return new_figure(figsize=size)
     return ax.figure, ax

@@ -14,7 +14,7 @@ The pipeline for one frame is
    targets (a crossing) is given to neither, and a target unseen for a while is looked
    for again over the whole frame.
 
-Speed (see ``NOTES-tracking.md``): decoding is the limit, so frames are decoded in a
+Speed: decoding is the limit, so frames are decoded in a
 background thread (:func:`wormtrack.video.iter_frames`) and kept in their 4:2:0 planes
 (:class:`wormtrack.video.LazyImage`), while this module converts and searches only small
 windows around each target's predicted position; the full frame is searched (and
@@ -653,7 +653,7 @@ def blob_extent(blob: Blob, axis: Sequence[float] = (1.0, 0.0), *, trim_px: int 
 
         hi = s_m - 1/2 + Σ_{c ≥ m} P_c / W,    lo = s_m + 1/2 - Σ_{c ≤ m} P_c / W,
 
-    so each edge is an area, not a threshold crossing: NOTES-tracking.md measured
+    so each edge is an area, not a threshold crossing: it measures
     0.05-0.07 px this way on 4:2:0 video against ≈ 0.3 px for 50 % crossings. It
     assumes the blob is one interval along each line parallel to the axis (a casing,
     a block, a disc).

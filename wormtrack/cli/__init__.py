@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -24,7 +25,7 @@ from collections.abc import Sequence
 
 from wormtrack.errors import WormtrackError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "in_flags"]
 
 # One module per stage of the pipeline, in the order ``--help`` lists them.
 COMMAND_MODULES = (
@@ -65,8 +66,35 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n{self.prog}: see '{self.prog} --help'\n")
 
 
+# Flags of the running command by the library field they set: a library message names
+# ```px_per_m```, the user reads ``--px-per-m``.
+_FLAGS: dict[str, str] = {}
+
+_FIELD = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`")
+
+
+def _flags_of(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> dict[str, str]:
+    """Map each option's destination to its long flag, for the command being run (and its subcommand)."""
+    flags: dict[str, str] = {}
+    words = list(sys.argv[1:] if argv is None else argv)
+    while parser is not None:
+        chosen = None
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                chosen = next((action.choices[w] for w in words if w in action.choices), None)
+            elif action.option_strings and action.dest not in flags:
+                flags[action.dest] = max(action.option_strings, key=len)
+        parser = chosen
+    return flags
+
+
+def in_flags(message: str) -> str:
+    """``message`` with each field it names in backticks shown as the flag that sets it."""
+    return _FIELD.sub(lambda m: _FLAGS.get(m.group(1), m.group(1)), message)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"wormtrack: warning: {message}", file=sys.stderr)
+    print(f"wormtrack: warning: {in_flags(str(message))}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -90,6 +118,8 @@ def _main(argv: Sequence[str] | None) -> int:
     if getattr(args, "handler", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    _FLAGS.clear()
+    _FLAGS.update(_flags_of(parser, argv))
     # Warnings are messages to the user here: printed once each as one line, never
     # turned into exceptions by a caller's warning filters.
     with warnings.catch_warnings():
@@ -101,7 +131,7 @@ def _main(argv: Sequence[str] | None) -> int:
             return _run_handler(args)
         except WormtrackError as error:
             message = " ".join(str(error).split())
-            print(f"wormtrack: error: {message}", file=sys.stderr)
+            print(f"wormtrack: error: {in_flags(message)}", file=sys.stderr)
             return 2
         except BrokenPipeError:
             # The reader of our output went away (``wormtrack ... | head``): not an error of ours.

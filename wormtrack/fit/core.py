@@ -52,8 +52,8 @@ _CHI2_95_1DOF = 3.841458820694124
 
 
 DEFAULT_MAX_REL_CI: dict[str, float] = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "front_mu_s_high": 0.03}
-"""Relative 95 % half-width up to which a parameter is flagged identifiable (issue 6's
-accuracy targets); parameters not named here: :data:`OTHER_MAX_REL_CI`."""
+"""Relative 95 % half-width up to which a parameter is flagged identifiable (the accuracy
+targets of the fit); parameters not named here: :data:`OTHER_MAX_REL_CI`."""
 OTHER_MAX_REL_CI = 0.10
 
 
@@ -142,7 +142,7 @@ class FitOptions:
         Largest relative half-width of the 95 % interval, ``max(hi - v, v - lo) / v``,
         of a parameter flagged identifiable: one number for all, or ``name ->
         number`` with 0.10 for the names left out. The default,
-        :data:`DEFAULT_MAX_REL_CI`, is the accuracy issue 6 asks for (k and c
+        :data:`DEFAULT_MAX_REL_CI`, is the accuracy the fit aims for (k and c
         within 5 %, mu_s_high within 3 %, the rest within 10 %): a flagged
         parameter whose interval covers the truth is within its tolerance.
     max_abs_correlation : float
@@ -196,7 +196,7 @@ class FitOptions:
     2.5 the 95 % intervals covered the truth in 23/26 (k), 26/26 (c), 21/26
     (mu_s_high) and 20/26 (mu_s_low) fits: below the nominal 95 %, because the
     error is not proportional to the curvature. With ``max_rel_ci`` = 0.10, 3 of
-    the 104 estimates broke issue 6's rule (outside the tolerance yet flagged
+    the 104 estimates broke the rule (outside the tolerance yet flagged
     identifiable), all in two 60 s runs of set A (mu_s_low -11.9 % and -21.5 %,
     mu_s_high -4.5 %). The intervals are therefore a calibrated guide, not exact
     95 % intervals. That study predates the guard (``n_guard``); with it those two
@@ -220,7 +220,7 @@ class FitOptions:
     flagged     30/30           30/30           20/30           20/30
     ==========  ==============  ==============  ==============  ==============
 
-    No estimate broke issue 6's rule (the one interval that missed, c +1.59 % with
+    No estimate broke the rule (the one interval that missed, c +1.59 % with
     +-1.1 %, is within tolerance). Read at the plain 95 % threshold (3.84) the walk
     left one break: 60 s set A seed 2006, mu_s_low +14.1 % flagged identifiable
     with +-9.4 %, 11 chi-square units better than the best fit with mu_s_low held at
@@ -348,7 +348,7 @@ class FitResult:
         True when the value can be used as a measurement: the model explains the
         data (residual RMS within ``max_misfit`` noise deviations), the interval
         is defined, does not reach a search bound, its relative half-width
-        ``max(hi - v, v - lo) / v`` is at most ``options.max_rel_ci`` (issue 6's
+        ``max(hi - v, v - lo) / v`` is at most ``options.max_rel_ci`` (the
         tolerance of the parameter: 5 % for k and c, 3 % for mu_s_high, 10 % else), and
         the parameter's correlation with every other free one is at most
         ``options.max_abs_correlation`` in magnitude. False: read the interval,
@@ -1020,7 +1020,7 @@ def _fit_model(trajectory, inputs, *, free, fixed, initial, bounds, time_offset,
             problem.clear_cache()
     # ---- a walk along mu_s_low. The optimum found can be a local one, a few chi-square units above a
     # better one 5-15 % away in mu_s_low, with mu_s_high, the rests and the offsets moved with it
-    # (issue 6's simulation study): a walk in small steps, everything else refitted at each, crosses
+    # (the fit's simulation study): a walk in small steps, everything else refitted at each, crosses
     # the stick/slip ridges between them that a polish from the optimum does not. Its points, each a
     # joint fit, also feed the likelihood-ratio interval below.
     path_points: list[tuple[np.ndarray, float]] = []

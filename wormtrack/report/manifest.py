@@ -202,7 +202,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
     row["skip"] = None
     direction_text = value("direction")
     if isinstance(direction_text, str) and direction_text.strip().lower() in _NOT_CRAWLS:
-        # Tilt and slide tests share manifests with crawls (issue 7); they have no strides.
+        # Tilt and slide tests share manifests with crawls; they have no strides.
         row["skip"] = f"direction {direction_text.strip()!r}: not a crawling run"
         parsers.pop("direction")
     for key, parse in parsers.items():

@@ -104,7 +104,7 @@ SURFACES: dict[str, SurfacePreset] = {
 
 @dataclass(frozen=True)
 class RobotGeometry:
-    """Visible dimensions of the robot, millimetres (MODEL.md: 35 mm actuators).
+    """Visible dimensions of the robot, millimetres (the paper's 35 mm actuators).
 
     The casing length is what a tracker may use for scale (``--casing-length-mm``);
     it is recorded in every sidecar.

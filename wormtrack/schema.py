@@ -1,0 +1,160 @@
+"""The tables wormtrack reads and writes: their columns, one name per quantity.
+
+Every stage that makes a table takes its columns from here and every stage that
+reads one checks them with :func:`require_columns`, so a quantity has one name from
+the simulator through the analysis to the fit (the back casing's position is
+``back_x_m`` wherever it appears) and a file of the wrong kind is refused in one
+line that names what it lacks.
+
+Units are in the names: ``_s`` seconds, ``_m`` metres, ``_px`` pixels, ``_kpa``
+kilopascals, ``_n`` newtons, ``_deg`` degrees. Positions along the travel axis are
+displacements from the start, forward positive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import pandas as pd
+
+from wormtrack.errors import InputError
+
+__all__ = [
+    "TIME",
+    "FRAME",
+    "ANCHORS",
+    "position_column",
+    "ok_column",
+    "TRAJECTORY_COLUMNS",
+    "POSITION_COLUMNS",
+    "SIMULATION_COLUMNS",
+    "TRACK_COLUMNS",
+    "TRACK_FILE_COLUMNS",
+    "CORNER_COLUMNS",
+    "STRIDE_COLUMNS",
+    "EVENT_COLUMNS",
+    "PRESSURE_COLUMNS",
+    "ANGLE_LOG_COLUMNS",
+    "TRUTH_COLUMNS",
+    "MANIFEST_COLUMNS",
+    "MANIFEST_EXTRA_COLUMNS",
+    "SCALE_COLUMNS",
+    "require_columns",
+]
+
+TIME = "t_s"
+"""Time on the video's (or the simulation's) clock, seconds."""
+
+FRAME = "frame"
+"""Index of a video frame, from 0."""
+
+ANCHORS = ("back", "front")
+"""The robot's two anchors (casings; the simulator's blocks 1 and 2), back first."""
+
+
+def position_column(anchor: str) -> str:
+    """The column of an anchor's position along the travel axis: ``back_x_m``.
+
+    Parameters
+    ----------
+    anchor : str
+        An anchor's name (``"back"``, ``"front"``, ``"cm"`` for the centre of mass).
+    """
+    return f"{anchor}_x_m"
+
+
+def ok_column(anchor: str) -> str:
+    """The column saying whether an anchor was measured in a frame: ``back_ok``.
+
+    Parameters
+    ----------
+    anchor : str
+        An anchor's name.
+    """
+    return f"{anchor}_ok"
+
+
+TRAJECTORY_COLUMNS = (FRAME, TIME, "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok")
+"""``trajectory.csv`` of ``analyze``: each casing's position along the travel axis
+(metres on the board plane), their midpoint, and whether each was measured."""
+
+POSITION_COLUMNS = (TIME, "back_x_m", "front_x_m")
+"""What the fit and the stride analysis need of any trajectory (measured or simulated)."""
+
+SIMULATION_COLUMNS = (
+    TIME, "back_x_m", "front_x_m", "back_v_m_s", "front_v_m_s", "cm_x_m",
+    "back_friction_n", "front_friction_n", "actuator_force_n",
+    "back_inflated", "front_inflated", "back_stuck", "front_stuck",
+)
+"""The simulator's time series (:meth:`wormtrack.simulate.SimResult.to_frame`): the
+paper's blocks 1 and 2 are the back and front anchors."""
+
+TRACK_COLUMNS = (FRAME, TIME, "target", "x_px", "y_px", "area_px", "ok", "score")
+"""The one layout of tracking output, long: a row per frame and target. ``ok`` is 0
+where the target was not measured (its position is then a prediction or NaN);
+``score`` (0–1) is how well the detection matched."""
+
+TRACK_FILE_COLUMNS = (FRAME, TIME, "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok", "score")
+"""``tracks.csv`` of ``track``: :data:`TRACK_COLUMNS` with positions on the plane in metres."""
+
+CORNER_COLUMNS = tuple(f"c{k}{axis}_px" for k in range(4) for axis in ("x", "y"))
+"""A fiducial tag's four corners, in the tag's own order, beside :data:`TRACK_COLUMNS`."""
+
+STRIDE_COLUMNS = (
+    "stride", "direction", "t_start_s", "t_end_s", "period_s", "length_m", "speed_m_s",
+    "protrusion_s", "stance_s", "back_slip_m", "front_slip_m",
+)
+"""``strides.csv``: one row per stride (``direction`` +1 forward, -1 backward)."""
+
+EVENT_COLUMNS = (
+    "event", "i_start", "i_end", "t_start_s", "t_end_s", "kind", "direction", "mover", "major",
+    "back_start_m", "front_start_m", "back_end_m", "front_end_m", "onset_s", "settle_s",
+)
+"""The casings' strokes found by :func:`wormtrack.strides.detect_motion_events`."""
+
+PRESSURE_COLUMNS = ("front_kpa", "central_kpa", "back_kpa")
+"""Actuator pressures (gauge, kPa) beside :data:`TIME`."""
+
+ANGLE_LOG_COLUMNS = (TIME, "angle_deg")
+"""A board-angle log of a tilt test (an inclinometer's readings)."""
+
+TRUTH_COLUMNS = (
+    FRAME, TIME, "back_x_m", "front_x_m", "incline_deg", "back_left_px", "front_left_px",
+    "back_occluded", "front_occluded",
+)
+"""``VIDEO_truth.csv`` of a rendered experiment: casing displacements from rest along
+the travel axis (forward positive), the board angle, the image x of each casing's left
+edge at mid-height, and whether the occluding hand overlaps each casing."""
+
+MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "px_per_m", "marker_mm", "front_side", "notes")
+"""A report manifest's columns, in the order ``wormtrack synth`` writes them."""
+
+MANIFEST_EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera")
+"""Optional manifest columns, read when present."""
+
+SCALE_COLUMNS = ("px_per_m", "marker_mm", "casing_length_mm")
+"""The manifest columns that give a video's scale."""
+
+
+def require_columns(frame: pd.DataFrame, columns: Iterable[str], *, context: str) -> None:
+    """Refuse a table that lacks any of ``columns``, naming every missing one.
+
+    Parameters
+    ----------
+    frame : DataFrame
+        The table read.
+    columns : iterable of str
+        The columns it must have.
+    context : str
+        What the table is, for the message (a file's path, "the angle log").
+
+    Raises
+    ------
+    InputError
+        ``"CONTEXT lacks the columns a, b (it has c, d)"``.
+    """
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        have = ", ".join(map(str, frame.columns[:12])) + (", ..." if len(frame.columns) > 12 else "")
+        noun = "column" if len(missing) == 1 else "columns"
+        raise InputError(f"{context} lacks the {noun} {', '.join(missing)} (it has {have or 'no columns'})")
