@@ -39,6 +39,10 @@ __all__ = [
     "MANIFEST_COLUMNS",
     "MANIFEST_EXTRA_COLUMNS",
     "SCALE_COLUMNS",
+    "ANCHOR_POSITION_COLUMNS",
+    "ANCHOR_INTERVAL_COLUMNS",
+    "CYCLE_COLUMNS",
+    "ANCHOR_CYCLE_COLUMNS",
     "require_columns",
 ]
 
@@ -134,6 +138,25 @@ MANIFEST_EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera")
 
 SCALE_COLUMNS = ("px_per_m", "marker_mm", "casing_length_mm")
 """The manifest columns that give a video's scale."""
+
+# --- anchors (any number of them: casings, feet, tags)
+
+ANCHOR_POSITION_COLUMNS = (TIME, "anchor", "along_m", "across_m")
+"""Anchor positions, long: a row per time and anchor, metres along the travel axis
+(forward positive) and across it."""
+
+ANCHOR_INTERVAL_COLUMNS = ("anchor", "interval", "state", "t_start_s", "t_end_s", "travel_m", "slip_m", "complete")
+"""``anchors.csv``: each anchor's stance and swing intervals (``state``), the anchor's
+net displacement over each, the largest excursion of a stance (its slip), and whether
+the interval lies wholly inside the record."""
+
+CYCLE_COLUMNS = ("cycle", "t_start_s", "t_end_s", "period_s", "length_m", "speed_m_s", "regular")
+"""Gait cycles: the centre of the anchors' advance over each; ``regular`` when every
+group of anchors swung once in it."""
+
+ANCHOR_CYCLE_COLUMNS = ("cycle", "anchor", "duty_factor", "phase", "travel_m")
+"""Per cycle and anchor: the fraction of the cycle in stance, the phase at which its
+swing starts, its travel."""
 
 
 def require_columns(frame: pd.DataFrame, columns: Iterable[str], *, context: str) -> None:

@@ -1,0 +1,438 @@
+"""The gait of a crawler that anchors in turn: each anchor's stance and swing, the
+gait cycle, duty factors and phase lags.
+
+Any number of anchors (two casings, four feet, the segments of a peristaltic
+worm) is handled the same way, from each anchor's position along the travel axis:
+
+1. an anchor is in *stance* while it holds its place and in *swing* while it moves
+   (:func:`anchor_intervals`). The noise of the position is measured from the series
+   itself (:func:`wormtrack.strides.estimate_noise_m`), a sample moves when its
+   displacement across a short window stands out of that noise, and each swing's ends
+   are put where the position leaves (and joins) the band of the stances around it, so
+   a boundary is found to the frame on clean footage however slowly the motion starts;
+2. anchors whose swings overlap for most of their duration move *together* (a group:
+   the diagonal feet of a trotting quadruped); the order in which the groups swing is
+   the gait's sequence, and a *cycle* runs from one swing start of the reference group
+   to the next (:func:`gait_cycles`). Its length is the advance of the centre of the
+   anchors over it, which does not depend on where in the cycle one starts counting.
+
+Positions come in the long layout of :data:`wormtrack.schema.ANCHOR_POSITION_COLUMNS`:
+a row per time and anchor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import check_all
+from wormtrack.schema import (
+    ANCHOR_CYCLE_COLUMNS,
+    ANCHOR_INTERVAL_COLUMNS,
+    ANCHOR_POSITION_COLUMNS,
+    CYCLE_COLUMNS,
+    TIME,
+    require_columns,
+)
+from wormtrack.strides import estimate_noise_m
+
+REFINE_FRACTION = 0.6
+"""The band that places a swing's ends, as a fraction of the detection band (3 of 5 deviations)."""
+
+__all__ = ["GaitConfig", "Gait", "anchor_intervals", "gait_cycles", "analyze_gait"]
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """How stance and swing are told apart.
+
+    Attributes
+    ----------
+    noise_m : float, optional
+        Standard deviation of each anchor's position noise, m; default measured per
+        anchor from its own series.
+    threshold_sigma : float
+        A sample moves when its displacement across ``window_frames`` exceeds this
+        many noise deviations (of that displacement); the band around a stance is as
+        many deviations of the position.
+    window_frames : int
+        Span, in frames, over which a sample's displacement is measured (odd; longer
+        finds slower motion in more noise).
+    min_swing_m : float
+        A swing must carry the anchor at least this far (m); shorter excursions are
+        noise or a wobble and stay part of the stance.
+    min_swing_fraction : float
+        A swing must also carry its anchor at least this fraction of the largest swing
+        of any anchor: the wobble of a holding foot stands far out of the noise but is
+        a small part of a stride.
+    min_stance_frames : int
+        A stance shorter than this between two swings is merged into them (one motion
+        that paused for a frame).
+    together : float
+        Anchors move together when each's swings overlap the other's for at least this
+        fraction of their time.
+    reference : str, optional
+        The anchor whose group's swing starts a cycle; default the first anchor.
+    """
+
+    noise_m: float | None = None
+    threshold_sigma: float = 5.0
+    window_frames: int = 5
+    min_swing_m: float = 0.0
+    min_swing_fraction: float = 0.2
+    min_stance_frames: int = 2
+    together: float = 0.5
+    reference: str | None = None
+
+    def __post_init__(self):
+        check_all([
+            None if self.noise_m is None or (math.isfinite(self.noise_m) and self.noise_m >= 0)
+            else "`noise_m` must be >= 0",
+            None if math.isfinite(self.threshold_sigma) and self.threshold_sigma > 0 else "`threshold_sigma` must be > 0",
+            None if isinstance(self.window_frames, int) and self.window_frames >= 3 and self.window_frames % 2
+            else "`window_frames` must be an odd integer >= 3",
+            None if math.isfinite(self.min_swing_m) and self.min_swing_m >= 0 else "`min_swing_m` must be >= 0",
+            None if 0 <= self.min_swing_fraction < 1 else "`min_swing_fraction` must be in [0, 1)",
+            None if isinstance(self.min_stance_frames, int) and self.min_stance_frames >= 1
+            else "`min_stance_frames` must be an integer >= 1",
+            None if 0 < self.together <= 1 else "`together` must be in (0, 1]",
+        ], context="GaitConfig")
+
+
+@dataclass(frozen=True)
+class Gait:
+    """The gait measured from the anchors' positions.
+
+    Attributes
+    ----------
+    intervals : DataFrame
+        Each anchor's stance and swing intervals (:data:`~wormtrack.schema.ANCHOR_INTERVAL_COLUMNS`).
+    cycles : DataFrame
+        One row per gait cycle (:data:`~wormtrack.schema.CYCLE_COLUMNS`).
+    anchor_cycles : DataFrame
+        Per cycle and anchor: duty factor, phase lag, travel (:data:`~wormtrack.schema.ANCHOR_CYCLE_COLUMNS`).
+    groups : list of tuple of str
+        The anchors that move together, in the order the groups swing within a cycle.
+    noise_m : dict
+        The position noise used per anchor, m.
+    """
+
+    intervals: pd.DataFrame
+    cycles: pd.DataFrame
+    anchor_cycles: pd.DataFrame
+    groups: list[tuple[str, ...]] = field(default_factory=list)
+    noise_m: dict[str, float] = field(default_factory=dict)
+
+
+def analyze_gait(positions: pd.DataFrame, config: GaitConfig | None = None) -> Gait:
+    """Stance and swing of every anchor, and the gait cycles they make.
+
+    Parameters
+    ----------
+    positions : DataFrame
+        The long layout of :data:`~wormtrack.schema.ANCHOR_POSITION_COLUMNS`: ``t_s``,
+        ``anchor``, ``along_m`` (forward positive) and ``across_m``; NaN where an anchor
+        was not measured.
+    config : GaitConfig, optional
+        Thresholds; the defaults suit footage whose noise is measured from itself.
+    """
+    config = config or GaitConfig()
+    intervals = anchor_intervals(positions, config)
+    cycles, anchor_cycles, groups = gait_cycles(intervals, positions, config)
+    return Gait(intervals=intervals, cycles=cycles, anchor_cycles=anchor_cycles, groups=groups,
+                noise_m=dict(intervals.attrs.get("noise_m", {})))
+
+
+def anchor_intervals(positions: pd.DataFrame, config: GaitConfig | None = None) -> pd.DataFrame:
+    """Each anchor's stance (holding) and swing (moving) intervals.
+
+    Parameters
+    ----------
+    positions : DataFrame
+        Anchor positions, long layout (see :func:`analyze_gait`).
+    config : GaitConfig, optional
+        Thresholds.
+
+    Returns
+    -------
+    DataFrame
+        :data:`~wormtrack.schema.ANCHOR_INTERVAL_COLUMNS`, one row per interval, the
+        intervals of an anchor covering its measured span without gaps. ``travel_m``
+        is the anchor's net displacement over the interval; ``slip_m``, for a stance,
+        its largest excursion from where the stance began (NaN for a swing);
+        ``complete`` is False for an interval cut by the start or end of the record.
+        ``attrs["noise_m"]`` holds each anchor's noise level.
+    """
+    config = config or GaitConfig()
+    require_columns(positions, ANCHOR_POSITION_COLUMNS, context="anchor positions")
+    series, noise, candidates = {}, {}, {}
+    for anchor in _anchor_names(positions):
+        t, x = _series(positions, anchor)
+        if len(t) < config.window_frames + 2:
+            continue
+        sigma = estimate_noise_m(x) if config.noise_m is None else float(config.noise_m)
+        series[anchor], noise[anchor] = (t, x), sigma
+        candidates[anchor] = _candidate_swings(x, sigma, config)
+    # Real anchors wobble while they hold (a suction cup flexes, a body bends): motions far
+    # out of the noise yet a small part of the gait's strides. They stay in the stance, as slip.
+    largest = max((abs(x[hi] - x[lo]) for a, (_, x) in series.items() for lo, hi in candidates[a]), default=0.0)
+    floor = max(config.min_swing_m, config.min_swing_fraction * largest)
+    rows = []
+    for anchor, (t, x) in series.items():
+        swings = _join_close([[lo, hi] for lo, hi in candidates[anchor] if abs(x[hi] - x[lo]) >= floor],
+                             config.min_stance_frames)
+        for number, (state, lo, hi, complete) in enumerate(_tile(swings, len(x))):
+            rows.append(_interval_row(anchor, number, state, t, x, lo, hi, complete, config.window_frames))
+    table = pd.DataFrame(rows, columns=list(ANCHOR_INTERVAL_COLUMNS))
+    table.attrs["noise_m"] = noise
+    return table
+
+
+def gait_cycles(intervals: pd.DataFrame, positions: pd.DataFrame,
+                config: GaitConfig | None = None) -> tuple[pd.DataFrame, pd.DataFrame, list[tuple[str, ...]]]:
+    """Gait cycles from the anchors' swings.
+
+    Parameters
+    ----------
+    intervals : DataFrame
+        From :func:`anchor_intervals`.
+    positions : DataFrame
+        The anchor positions the intervals were found in.
+    config : GaitConfig, optional
+        ``together`` (which anchors form a group) and ``reference`` (whose group's swing
+        starts a cycle).
+
+    Returns
+    -------
+    cycles : DataFrame
+        :data:`~wormtrack.schema.CYCLE_COLUMNS`: a cycle from one swing start of the
+        reference group to the next, the centre of the anchors' advance over it, its
+        period and speed; ``regular`` is False when some group did not swing exactly
+        once in it.
+    anchor_cycles : DataFrame
+        :data:`~wormtrack.schema.ANCHOR_CYCLE_COLUMNS`: per cycle and anchor, the
+        fraction of the cycle in stance (duty factor), the phase at which its swing
+        starts (0 = the cycle's start, 1 = its end) and its travel.
+    groups : list of tuple of str
+        Anchors that move together, in the order their swings follow the reference's.
+    """
+    config = config or GaitConfig()
+    require_columns(intervals, ANCHOR_INTERVAL_COLUMNS, context="anchor intervals")
+    names = [a for a in _anchor_names(positions) if a in set(intervals["anchor"])]
+    empty = (pd.DataFrame(columns=list(CYCLE_COLUMNS)), pd.DataFrame(columns=list(ANCHOR_CYCLE_COLUMNS)), [])
+    if not names:
+        return empty
+    swings = {a: _swings(intervals, a) for a in names}
+    groups = _groups(names, swings, config.together)
+    reference = config.reference if config.reference is not None else names[0]
+    check_all([None if reference in names else f"`reference` anchor {reference!r} is not among {', '.join(names)}"],
+              context="gait cycles")
+    home = next(g for g in groups if reference in g)
+    starts = [s for s, _ in _merged([iv for a in home for iv in swings[a]])]
+    if len(starts) < 2:
+        return empty[0], empty[1], groups
+    group_starts = {g: [s for s, _ in _merged([iv for a in g for iv in swings[a]])] for g in groups}
+    groups = sorted(groups, key=lambda g: _first_lag(group_starts[g], starts))
+    centre = _centre(positions, names)
+    cycle_rows, anchor_rows = [], []
+    for number, (t0, t1) in enumerate(zip(starts[:-1], starts[1:])):
+        regular = all(sum(t0 <= s < t1 for s in group_starts[g]) == 1 for g in groups)
+        advance = float(np.interp(t1, *centre) - np.interp(t0, *centre))
+        period = t1 - t0
+        cycle_rows.append({"cycle": number, "t_start_s": t0, "t_end_s": t1, "period_s": period, "length_m": advance,
+                           "speed_m_s": advance / period, "regular": regular})
+        for anchor in names:
+            anchor_rows.append(_anchor_cycle_row(number, anchor, t0, t1, intervals, positions))
+    return (pd.DataFrame(cycle_rows, columns=list(CYCLE_COLUMNS)),
+            pd.DataFrame(anchor_rows, columns=list(ANCHOR_CYCLE_COLUMNS)), groups)
+
+
+# ---------------------------------------------------------------------------------
+# One anchor's intervals
+
+
+def _anchor_names(positions: pd.DataFrame) -> list[str]:
+    return list(dict.fromkeys(positions["anchor"].astype(str)))
+
+
+def _series(positions: pd.DataFrame, anchor: str) -> tuple[np.ndarray, np.ndarray]:
+    rows = positions[positions["anchor"].astype(str) == anchor].sort_values(TIME)
+    t = rows[TIME].to_numpy(float)
+    x = rows["along_m"].to_numpy(float)
+    keep = np.isfinite(t) & np.isfinite(x)
+    return t[keep], x[keep]
+
+
+def _candidate_swings(x: np.ndarray, sigma: float, config: GaitConfig) -> list[tuple[int, int]]:
+    """(first, last) sample of each motion that stands out of the noise, ends at rest."""
+    n = len(x)
+    half = config.window_frames // 2
+    # The smallest motion worth the name: a floor keeps noise-free (simulated) series from
+    # calling rounding errors a swing.
+    band = max(config.threshold_sigma * sigma, 1e-9 * max(1.0, float(np.ptp(x))))
+    padded = np.concatenate([np.full(half, x[0]), x, np.full(half, x[-1])])
+    displacement = np.abs(padded[2 * half:] - padded[:n])
+    moving = displacement > band * math.sqrt(2.0)
+    swings = _join_close([[max(0, lo - half), min(n - 1, hi + half)] for lo, hi in _runs(moving)],
+                         config.min_stance_frames)
+    # Ends are placed with a tighter band than detection uses: only samples next to a
+    # detected motion are tested, so a noise excursion can shift an end by a frame at most.
+    edge_band = band * REFINE_FRACTION
+    swings = [_refine(x, lo, hi, edge_band, previous_end=(swings[k - 1][1] if k else -1),
+                      next_start=(swings[k + 1][0] if k + 1 < len(swings) else n))
+              for k, (lo, hi) in enumerate(swings)]
+    return [(lo, hi) for lo, hi in swings if hi > lo and abs(x[hi] - x[lo]) >= band]
+
+
+def _tile(swings: list[list[int]], n: int) -> list[tuple[str, int, int, bool]]:
+    """(state, first, last, complete) of each interval: the swings and the stances between them."""
+    intervals, cursor = [], 0
+    for lo, hi in swings:
+        if lo > cursor:
+            intervals.append(("stance", cursor, lo))
+        intervals.append(("swing", lo, hi))
+        cursor = hi
+    if cursor < n - 1:
+        intervals.append(("stance", cursor, n - 1))
+    # Consecutive intervals share their boundary sample: the last at rest is the first of the swing.
+    return [(state, lo, hi, bool(lo > 0 and hi < n - 1)) for state, lo, hi in intervals]
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive (first, last) index of each run of True."""
+    padded = np.concatenate([[False], mask, [False]])
+    change = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return [(int(a), int(b) - 1) for a, b in zip(change[::2], change[1::2])]
+
+
+def _join_close(spans: list[list[int]], min_gap: int) -> list[list[int]]:
+    joined: list[list[int]] = []
+    for lo, hi in spans:
+        if joined and lo - joined[-1][1] < min_gap:
+            joined[-1][1] = max(joined[-1][1], hi)
+        else:
+            joined.append([lo, hi])
+    return joined
+
+
+def _refine(x: np.ndarray, lo: int, hi: int, band: float, *, previous_end: int, next_start: int) -> tuple[int, int]:
+    """Put a swing's ends where the position leaves the stance before and joins the stance after.
+
+    The stances' levels are their medians (noise averages out at rest); the swing
+    starts at the last sample still within ``band`` of the level before and ends at the
+    first sample within ``band`` of the level after, so a slow start or end is not cut.
+    """
+    before = x[max(previous_end, 0):lo + 1]
+    after = x[hi:next_start]
+    level_before = float(np.median(before)) if len(before) else x[lo]
+    level_after = float(np.median(after)) if len(after) else x[hi]
+    inside = np.abs(x[lo:hi + 1] - level_before) <= band
+    start = lo + (int(np.flatnonzero(~inside)[0]) - 1 if (~inside).any() else 0)
+    settled = np.abs(x[start:hi + 1] - level_after) <= band
+    unsettled = np.flatnonzero(~settled)
+    end = start + (int(unsettled[-1]) + 1 if len(unsettled) else 0)
+    return max(start, lo), min(end, hi)
+
+
+def _interval_row(anchor, number, state, t, x, lo, hi, complete, window) -> dict:
+    first, last = _rest_levels(x, lo, hi, window, state)
+    travel = last - first
+    return {"anchor": anchor, "interval": number, "state": state, "t_start_s": float(t[lo]), "t_end_s": float(t[hi]),
+            "travel_m": travel, "slip_m": travel if state == "stance" else math.nan, "complete": complete}
+
+
+def _rest_levels(x: np.ndarray, lo: int, hi: int, window: int, state: str) -> tuple[float, float]:
+    """The positions at rest at an interval's two ends: medians of ``window`` resting samples.
+
+    A swing's ends are samples at rest, so its travel is the difference of the stance
+    levels beside it; a stance's slip is the difference of its own levels at either
+    end. Neither carries one sample's noise.
+    """
+    if state == "stance":
+        width = max(1, min(window, (hi - lo + 1) // 3))
+        before, after = x[lo:lo + width], x[hi - width + 1:hi + 1]
+    else:
+        before, after = x[max(0, lo - window + 1):lo + 1], x[hi:hi + window]
+    return float(np.median(before)), float(np.median(after))
+
+
+# ---------------------------------------------------------------------------------
+# Cycles
+
+
+def _swings(intervals: pd.DataFrame, anchor: str) -> list[tuple[float, float]]:
+    rows = intervals[(intervals["anchor"] == anchor) & (intervals["state"] == "swing")]
+    return list(zip(rows["t_start_s"].astype(float), rows["t_end_s"].astype(float)))
+
+
+def _overlap(a: list[tuple[float, float]], b: list[tuple[float, float]]) -> float:
+    """Fraction of the time of swings ``a`` that some swing of ``b`` covers."""
+    total = sum(e - s for s, e in a)
+    if total <= 0:
+        return 0.0
+    shared = sum(max(0.0, min(e, f) - max(s, g)) for s, e in a for g, f in b)
+    return shared / total
+
+
+def _groups(names: list[str], swings: dict[str, list[tuple[float, float]]], together: float) -> list[tuple[str, ...]]:
+    parent = {a: a for a in names}
+
+    def root(a):
+        while parent[a] != a:
+            a = parent[a]
+        return a
+
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if min(_overlap(swings[a], swings[b]), _overlap(swings[b], swings[a])) >= together:
+                parent[root(b)] = root(a)
+    members: dict[str, list[str]] = {}
+    for a in names:
+        members.setdefault(root(a), []).append(a)
+    return [tuple(m) for m in members.values()]
+
+
+def _merged(spans: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    out: list[list[float]] = []
+    for s, e in sorted(spans):
+        if out and s <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], e)
+        else:
+            out.append([s, e])
+    return [(s, e) for s, e in out]
+
+
+def _first_lag(group_starts: list[float], reference_starts: list[float]) -> float:
+    """Where, in the reference's first full cycle, a group first starts to swing (0-1)."""
+    t0, t1 = reference_starts[0], reference_starts[1]
+    inside = [s for s in group_starts if t0 <= s < t1]
+    return (inside[0] - t0) / (t1 - t0) if inside else math.inf
+
+
+def _centre(positions: pd.DataFrame, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Time and mean position of the anchors (each interpolated over its gaps)."""
+    wide = positions.pivot_table(index=TIME, columns="anchor", values="along_m", aggfunc="mean")
+    wide = wide[[a for a in names if a in wide.columns]].interpolate(limit_area="inside")
+    centre = wide.mean(axis=1, skipna=False).dropna()
+    return centre.index.to_numpy(float), centre.to_numpy(float)
+
+
+def _anchor_cycle_row(cycle: int, anchor: str, t0: float, t1: float, intervals: pd.DataFrame,
+                      positions: pd.DataFrame) -> dict:
+    rows = intervals[intervals["anchor"] == anchor]
+    period = t1 - t0
+    stance = 0.0
+    swing_starts = []
+    for state, s, e in zip(rows["state"], rows["t_start_s"].astype(float), rows["t_end_s"].astype(float)):
+        shared = max(0.0, min(e, t1) - max(s, t0))
+        if state == "stance":
+            stance += shared
+        elif t0 <= s < t1:
+            swing_starts.append(s)
+    t, x = _series(positions, anchor)
+    travel = float(np.interp(t1, t, x) - np.interp(t0, t, x)) if len(t) else math.nan
+    phase = (swing_starts[0] - t0) / period if swing_starts else math.nan
+    return {"cycle": cycle, "anchor": anchor, "duty_factor": stance / period, "phase": phase, "travel_m": travel}
