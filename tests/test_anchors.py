@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wormtrack.anchors import GaitConfig, analyze_gait, anchor_intervals
+from wormtrack.anchors import GaitConfig, analyze_gait, anchor_intervals, anchor_positions, travel_direction
 from wormtrack.errors import InputError
 
 FPS = 30.0
@@ -143,3 +143,54 @@ def test_bad_settings_and_tables_are_refused():
     positions, _ = _crawl(_worm(), duration_s=5.0)
     with pytest.raises(InputError, match="reference"):
         analyze_gait(positions, GaitConfig(reference="middle"))
+
+
+def _tracks_from(positions, *, angle_deg, lateral, origin=(0.3, 0.2)):
+    """Lay anchor positions (along, plus a fixed lateral offset per anchor) on the plane at ``angle_deg`` on screen."""
+    a = math.radians(angle_deg)
+    direction = np.array([math.cos(a), -math.sin(a)])
+    left = np.array([direction[1], -direction[0]])
+    rows = []
+    for (anchor, along_offset, across), target in zip(lateral, range(len(lateral))):
+        p = positions[positions["anchor"] == anchor]
+        xy = np.outer(p["along_m"].to_numpy() + along_offset, direction) + across * left + origin
+        rows.append(pd.DataFrame({"frame": np.arange(len(p)), "t_s": p["t_s"].to_numpy(), "target": target,
+                                  "x_m": xy[:, 0], "y_m": xy[:, 1], "ok": 1}))
+    return pd.concat(rows, ignore_index=True)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 37.0, 90.0, -140.0])
+def test_four_feet_travelling_any_direction_are_named_and_measured(angle_deg):
+    period = 2.0
+    names = ["rear_left", "rear_right", "front_left", "front_right"]
+    schedule = {n: [] for n in names}
+    for k in range(3):
+        for n in ("front_left", "rear_right"):
+            schedule[n].append((0.2 + k * period, 0.7, 0.02))
+        for n in ("front_right", "rear_left"):
+            schedule[n].append((1.2 + k * period, 0.7, 0.02))
+    positions, _ = _crawl(schedule, duration_s=6.6, noise_m=1e-5, seed=2)
+    # Shuffle the target ids: the order must come from where the feet are, not from the ids.
+    layout = [("front_right", 0.05, -0.03), ("rear_left", -0.05, 0.03), ("front_left", 0.05, 0.03),
+              ("rear_right", -0.05, -0.03)]
+    tracks = _tracks_from(positions, angle_deg=angle_deg, lateral=layout)
+    placed = anchor_positions(tracks, names=names)
+    assert placed.attrs["angle_deg"] == pytest.approx(angle_deg if angle_deg > -180 else angle_deg + 360, abs=0.5)
+    assert placed.attrs["order"] == {"rear_left": 1, "rear_right": 3, "front_left": 2, "front_right": 0}
+    ref = analyze_gait(positions, GaitConfig(reference="front_left")).cycles
+    got = analyze_gait(placed, GaitConfig(reference="front_left")).cycles
+    np.testing.assert_allclose(got["length_m"], ref["length_m"], atol=1e-6)
+    np.testing.assert_allclose(got["period_s"], ref["period_s"], atol=1e-9)
+    across = placed.groupby("anchor")["across_m"].mean()
+    assert across["front_left"] > 0 > across["front_right"]  # left of the travel direction is positive
+
+
+def test_travel_direction_from_axis_and_front():
+    path = np.column_stack([np.linspace(0, 0.1, 20), np.zeros(20)])
+    np.testing.assert_allclose(travel_direction(path), [1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(travel_direction(path, "x", front="left"), [-1.0, 0.0])
+    np.testing.assert_allclose(travel_direction(path, 90.0), [0.0, -1.0], atol=1e-12)  # up on screen
+    with pytest.raises(InputError, match="across the travel axis"):
+        travel_direction(path, "x", front="up")
+    with pytest.raises(InputError, match="did not move"):
+        travel_direction(np.zeros((5, 2)))

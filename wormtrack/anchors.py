@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from wormtrack.errors import check_all
+from wormtrack.errors import InputError, check_all
 from wormtrack.schema import (
+    FRAME,
     ANCHOR_CYCLE_COLUMNS,
     ANCHOR_INTERVAL_COLUMNS,
     ANCHOR_POSITION_COLUMNS,
@@ -42,7 +43,9 @@ from wormtrack.strides import estimate_noise_m
 REFINE_FRACTION = 0.6
 """The band that places a swing's ends, as a fraction of the detection band (3 of 5 deviations)."""
 
-__all__ = ["GaitConfig", "Gait", "anchor_intervals", "gait_cycles", "analyze_gait"]
+__all__ = ["GaitConfig", "Gait", "anchor_positions", "travel_direction", "anchor_intervals", "gait_cycles", "analyze_gait"]
+
+_SCREEN_DIRECTIONS = {"right": (1.0, 0.0), "left": (-1.0, 0.0), "down": (0.0, 1.0), "up": (0.0, -1.0)}
 
 
 @dataclass(frozen=True)
@@ -248,6 +251,135 @@ def gait_cycles(intervals: pd.DataFrame, positions: pd.DataFrame,
             anchor_rows.append(_anchor_cycle_row(number, anchor, t0, t1, intervals, positions))
     return (pd.DataFrame(cycle_rows, columns=list(CYCLE_COLUMNS)),
             pd.DataFrame(anchor_rows, columns=list(ANCHOR_CYCLE_COLUMNS)), groups)
+
+
+# ---------------------------------------------------------------------------------
+# Tracks on the plane -> anchor positions along the travel direction
+
+
+def travel_direction(centre_xy: np.ndarray, axis: str | float = "auto", front: str | None = None) -> np.ndarray:
+    """The unit vector of travel on the plane, in the plane's x/y (x right, y down, as in the image).
+
+    Parameters
+    ----------
+    centre_xy : ndarray, shape (n, 2)
+        The centre of the anchors over time (NaN rows ignored).
+    axis : {"auto", "x", "y"} or float
+        ``"auto"``: the line the centre moves along (its principal direction, signed by
+        its net motion); ``"x"``, ``"y"``: the image axes; a number: that angle in
+        degrees, counter-clockwise on screen from the image's +x.
+    front : {"right", "left", "up", "down"}, optional
+        Which way along the axis is forward (as seen on screen); default the way the
+        centre went.
+    """
+    path = centre_xy[np.isfinite(centre_xy).all(axis=1)]
+    if isinstance(axis, str) and axis.lower() in ("x", "y"):
+        direction = np.array([1.0, 0.0]) if axis.lower() == "x" else np.array([0.0, 1.0])
+    elif isinstance(axis, str) and axis.lower() != "auto":
+        try:
+            axis = float(axis)
+        except ValueError:
+            raise InputError(f"`axis` {axis!r} is not auto, x, y or an angle in degrees") from None
+    if not isinstance(axis, str):
+        angle = math.radians(float(axis))
+        direction = np.array([math.cos(angle), -math.sin(angle)])  # y points down on screen
+    elif axis.lower() == "auto":
+        if len(path) < 2:
+            raise InputError("the anchors were not seen in two frames: no travel direction")
+        centred = path - path.mean(axis=0)
+        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+        net = path[-1] - path[0]
+        if float(np.hypot(*net)) == 0.0:
+            raise InputError("the anchors did not move: no travel direction (give `axis`)")
+    if front is not None:
+        if front not in _SCREEN_DIRECTIONS:
+            raise InputError(f"`front` {front!r} is not one of {', '.join(_SCREEN_DIRECTIONS)}")
+        wanted = np.array(_SCREEN_DIRECTIONS[front])
+        if abs(float(direction @ wanted)) < 0.2:
+            raise InputError(f"`front` {front} is across the travel axis ({_angle_deg(direction):.0f}°), not along it")
+        return direction * (1.0 if direction @ wanted > 0 else -1.0)
+    if len(path) >= 2 and float((path[-1] - path[0]) @ direction) < 0:
+        direction = -direction
+    return direction
+
+
+def anchor_positions(tracks: pd.DataFrame, *, names: list[str] | None = None, axis: str | float = "auto",
+                     front: str | None = None) -> pd.DataFrame:
+    """Each tracked anchor's position along and across the travel direction.
+
+    Parameters
+    ----------
+    tracks : DataFrame
+        Tracking output on the plane (:data:`~wormtrack.schema.TRACK_FILE_COLUMNS`: one
+        row per frame and target, ``x_m``/``y_m`` in metres, ``ok``).
+    names : list of str, optional
+        Anchor names in the default order: rows of anchors from the rearmost forward,
+        each row from left to right as seen facing forward (``back, front`` for a worm
+        seen from the side; ``rear_left, rear_right, front_left, front_right`` for four
+        feet seen from above). Default: the target ids.
+    axis, front
+        The travel direction (:func:`travel_direction`).
+
+    Returns
+    -------
+    DataFrame
+        :data:`~wormtrack.schema.ANCHOR_POSITION_COLUMNS`, plus ``frame``; positions
+        from where the centre of the anchors started. ``attrs``: ``direction`` (the unit
+        vector), ``angle_deg`` (counter-clockwise on screen from +x) and ``order`` (the
+        target of each name).
+    """
+    require_columns(tracks, (FRAME, TIME, "target", "x_m", "y_m", "ok"), context="tracks")
+    seen = tracks[tracks["ok"].astype(bool)]
+    x = seen.pivot_table(index=[FRAME, TIME], columns="target", values="x_m", aggfunc="first")
+    y = seen.pivot_table(index=[FRAME, TIME], columns="target", values="y_m", aggfunc="first")
+    targets = list(x.columns)
+    if names is not None and len(names) != len(targets):
+        raise InputError(f"{len(names)} anchor names for {len(targets)} tracked anchors")
+    centre = np.column_stack([x.mean(axis=1, skipna=False), y.mean(axis=1, skipna=False)])
+    direction = travel_direction(centre, axis, front)
+    left = np.array([direction[1], -direction[0]])  # to the left of travel on screen (y down)
+    start = centre[np.isfinite(centre).all(axis=1)][0]
+    order = _row_order(x, y, centre, direction, left)
+    labels = dict(zip(order, names if names is not None else [str(t) for t in order]))
+    frames = []
+    for target in order:
+        px, py = x[target].to_numpy() - start[0], y[target].to_numpy() - start[1]
+        frames.append(pd.DataFrame({FRAME: x.index.get_level_values(FRAME), TIME: x.index.get_level_values(TIME),
+                                    "anchor": labels[target], "along_m": px * direction[0] + py * direction[1],
+                                    "across_m": px * left[0] + py * left[1]}))
+    out = pd.concat(frames, ignore_index=True)[[FRAME, *ANCHOR_POSITION_COLUMNS]]
+    out.attrs.update(direction=direction.tolist(), angle_deg=_angle_deg(direction),
+                     order={labels[t]: t for t in order})
+    return out
+
+
+def _angle_deg(direction: np.ndarray) -> float:
+    return float(math.degrees(math.atan2(-direction[1], direction[0])))
+
+
+def _row_order(x: pd.DataFrame, y: pd.DataFrame, centre: np.ndarray, direction: np.ndarray, left: np.ndarray) -> list:
+    """Targets from the rearmost row forward, each row from left to right.
+
+    Positions are taken in the body's frame (relative to the centre at the same time,
+    averaged over the record), so a moving foot is placed where it is on average. Two
+    anchors are in one row when they are further apart across the travel axis than
+    along it (the left and right feet of a pair).
+    """
+    body = {}
+    for target in x.columns:
+        rel = np.column_stack([x[target].to_numpy(), y[target].to_numpy()]) - centre
+        rel = rel[np.isfinite(rel).all(axis=1)]
+        body[target] = (float(np.mean(rel @ direction)), float(np.mean(rel @ left))) if len(rel) else (0.0, 0.0)
+    by_along = sorted(body, key=lambda t: body[t][0])
+    rows: list[list] = []
+    for target in by_along:
+        if rows:
+            last = rows[-1][-1]
+            if abs(body[target][0] - body[last][0]) < abs(body[target][1] - body[last][1]):
+                rows[-1].append(target)
+                continue
+        rows.append([target])
+    return [t for row in rows for t in sorted(row, key=lambda t: -body[t][1])]
 
 
 # ---------------------------------------------------------------------------------
