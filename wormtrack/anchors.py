@@ -41,7 +41,13 @@ from wormtrack.schema import (
 from wormtrack.strides import estimate_noise_m
 
 REFINE_FRACTION = 0.6
-"""The band that places a swing's ends, as a fraction of the detection band (3 of 5 deviations)."""
+"""The band that places a swing's ends, as a fraction of the noise band (3 of 5 deviations)."""
+
+DETECT_FRACTION = 0.02
+"""A swing is detected where its anchor has moved at least this fraction of the largest swing."""
+
+PLACE_FRACTION = 0.002
+"""And its ends are placed where the anchor is within this fraction of it from rest."""
 
 __all__ = ["GaitConfig", "Gait", "anchor_positions", "travel_direction", "anchor_intervals", "gait_cycles", "analyze_gait"]
 
@@ -178,15 +184,19 @@ def anchor_intervals(positions: pd.DataFrame, config: GaitConfig | None = None) 
             continue
         sigma = estimate_noise_m(x) if config.noise_m is None else float(config.noise_m)
         series[anchor], noise[anchor] = (t, x), sigma
-        candidates[anchor] = _candidate_swings(x, sigma, config)
-    # Real anchors wobble while they hold (a suction cup flexes, a body bends): motions far
-    # out of the noise yet a small part of the gait's strides. They stay in the stance, as slip.
+        candidates[anchor] = _find_swings(x, *_bands(sigma, 0.0, config), config)
+    # Trackers have errors that the noise of one frame to the next does not show (a tag's
+    # fit pulled by what moves beside it, a slow drift); bands at least a small fraction of
+    # the gait's largest swing keep them out of it. Real anchors also wobble while they hold
+    # (a suction cup flexes, a body bends): motions far out of the noise yet a small part of
+    # a stride. They stay in the stance, as slip.
     largest = max((abs(x[hi] - x[lo]) for a, (_, x) in series.items() for lo, hi in candidates[a]), default=0.0)
     floor = max(config.min_swing_m, config.min_swing_fraction * largest)
     rows = []
     for anchor, (t, x) in series.items():
-        swings = _join_close([[lo, hi] for lo, hi in candidates[anchor] if abs(x[hi] - x[lo]) >= floor],
-                             config.min_stance_frames)
+        swings = [[lo, hi] for lo, hi in _find_swings(x, *_bands(noise[anchor], largest, config), config)
+                  if abs(x[hi] - x[lo]) >= floor]
+        swings = _join_close(swings, config.min_stance_frames)
         for number, (state, lo, hi, complete) in enumerate(_tile(swings, len(x))):
             rows.append(_interval_row(anchor, number, state, t, x, lo, hi, complete, config.window_frames))
     table = pd.DataFrame(rows, columns=list(ANCHOR_INTERVAL_COLUMNS))
@@ -398,25 +408,29 @@ def _series(positions: pd.DataFrame, anchor: str) -> tuple[np.ndarray, np.ndarra
     return t[keep], x[keep]
 
 
-def _candidate_swings(x: np.ndarray, sigma: float, config: GaitConfig) -> list[tuple[int, int]]:
-    """(first, last) sample of each motion that stands out of the noise, ends at rest."""
+def _bands(sigma: float, largest: float, config: GaitConfig) -> tuple[float, float]:
+    """(detect, place): how far from rest an anchor must be to be moving, and to be placed off rest."""
+    tiny = 1e-9  # keeps a noise-free (simulated) series from calling rounding errors a swing
+    detect = max(config.threshold_sigma * sigma, DETECT_FRACTION * largest, tiny)
+    place = max(REFINE_FRACTION * config.threshold_sigma * sigma, PLACE_FRACTION * largest, tiny)
+    return detect, place
+
+
+def _find_swings(x: np.ndarray, detect: float, place: float, config: GaitConfig) -> list[tuple[int, int]]:
+    """(first, last) sample of each motion beyond ``detect``, its ends at rest within ``place``."""
     n = len(x)
     half = config.window_frames // 2
-    # The smallest motion worth the name: a floor keeps noise-free (simulated) series from
-    # calling rounding errors a swing.
-    band = max(config.threshold_sigma * sigma, 1e-9 * max(1.0, float(np.ptp(x))))
     padded = np.concatenate([np.full(half, x[0]), x, np.full(half, x[-1])])
-    displacement = np.abs(padded[2 * half:] - padded[:n])
-    moving = displacement > band * math.sqrt(2.0)
-    swings = _join_close([[max(0, lo - half), min(n - 1, hi + half)] for lo, hi in _runs(moving)],
-                         config.min_stance_frames)
-    # Ends are placed with a tighter band than detection uses: only samples next to a
-    # detected motion are tested, so a noise excursion can shift an end by a frame at most.
-    edge_band = band * REFINE_FRACTION
-    swings = [_refine(x, lo, hi, edge_band, previous_end=(swings[k - 1][1] if k else -1),
-                      next_start=(swings[k + 1][0] if k + 1 < len(swings) else n))
-              for k, (lo, hi) in enumerate(swings)]
-    return [(lo, hi) for lo, hi in swings if hi > lo and abs(x[hi] - x[lo]) >= band]
+    moving = np.abs(padded[2 * half:] - padded[:n]) > detect * math.sqrt(2.0)
+    runs = _join_close([[max(0, lo - half), min(n - 1, hi + half)] for lo, hi in _runs(moving)], config.min_stance_frames)
+    swings, previous_end = [], 0
+    for k, (lo, hi) in enumerate(runs):
+        next_start = runs[k + 1][0] if k + 1 < len(runs) else n
+        ends = _place(x, lo, hi, detect, place, previous_end=previous_end, next_start=next_start)
+        if ends is not None:
+            swings.append(ends)
+            previous_end = ends[1]
+    return swings
 
 
 def _tile(swings: list[list[int]], n: int) -> list[tuple[str, int, int, bool]]:
@@ -450,23 +464,32 @@ def _join_close(spans: list[list[int]], min_gap: int) -> list[list[int]]:
     return joined
 
 
-def _refine(x: np.ndarray, lo: int, hi: int, band: float, *, previous_end: int, next_start: int) -> tuple[int, int]:
-    """Put a swing's ends where the position leaves the stance before and joins the stance after.
+def _place(x: np.ndarray, lo: int, hi: int, detect: float, place: float, *, previous_end: int,
+           next_start: int) -> tuple[int, int] | None:
+    """A swing's ends: the last sample at rest before it and the first at rest after it.
 
-    The stances' levels are their medians (noise averages out at rest); the swing
-    starts at the last sample still within ``band`` of the level before and ends at the
-    first sample within ``band`` of the level after, so a slow start or end is not cut.
+    The stances' levels are their medians (noise averages out at rest). From the first
+    sample clearly off the level before (beyond ``detect``) the search goes back to the
+    nearest sample within ``place`` of it, and from the last sample clearly off the level
+    after, forward to the nearest within ``place`` of that: a slow start or end is not
+    cut, and a wobble earlier in the stance does not pull the start back to it.
     """
-    before = x[max(previous_end, 0):lo + 1]
+    before = x[previous_end:lo + 1]
     after = x[hi:next_start]
-    level_before = float(np.median(before)) if len(before) else x[lo]
-    level_after = float(np.median(after)) if len(after) else x[hi]
-    inside = np.abs(x[lo:hi + 1] - level_before) <= band
-    start = lo + (int(np.flatnonzero(~inside)[0]) - 1 if (~inside).any() else 0)
-    settled = np.abs(x[start:hi + 1] - level_after) <= band
-    unsettled = np.flatnonzero(~settled)
-    end = start + (int(unsettled[-1]) + 1 if len(unsettled) else 0)
-    return max(start, lo), min(end, hi)
+    level_before = float(np.median(before)) if len(before) else float(x[lo])
+    level_after = float(np.median(after)) if len(after) else float(x[hi])
+    off_before = np.flatnonzero(np.abs(x[lo:hi + 1] - level_before) > detect)
+    off_after = np.flatnonzero(np.abs(x[lo:hi + 1] - level_after) > detect)
+    if not len(off_before) or not len(off_after):
+        return None  # out and back within the noise: no net motion
+    first_off, last_off = lo + int(off_before[0]), lo + int(off_after[-1])
+    start = first_off
+    while start > previous_end and abs(x[start] - level_before) > place:
+        start -= 1
+    end = last_off
+    while end < len(x) - 1 and end < next_start and abs(x[end] - level_after) > place:
+        end += 1
+    return (start, end) if end > start else None
 
 
 def _interval_row(anchor, number, state, t, x, lo, hi, complete, window) -> dict:
