@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-__all__ = ["new_figure", "plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
+__all__ = ["new_figure", "plot_anchor_positions", "plot_gait_diagram", "plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
 
 BACK_COLOR = "tab:blue"
 FRONT_COLOR = "tab:red"
@@ -128,3 +128,85 @@ def _figure(ax, size):
     if ax is None:
         return new_figure(figsize=size)
     return ax.figure, ax
+
+
+# --- anchors
+
+
+def plot_anchor_positions(positions: pd.DataFrame, intervals: pd.DataFrame | None = None, *, ax=None,
+                          title: str | None = None):
+    """Figure 11 for any number of anchors: each anchor's position along the travel axis over time, stances thick.
+
+    Parameters
+    ----------
+    positions : DataFrame
+        Anchor positions (:data:`wormtrack.schema.ANCHOR_POSITION_COLUMNS`).
+    intervals : DataFrame, optional
+        Stance and swing intervals (:func:`wormtrack.anchors.anchor_intervals`); the
+        stances are drawn thick.
+    ax : matplotlib Axes, optional
+        Draw into these axes instead of a new figure.
+    title : str, optional
+        Figure title.
+    """
+    fig, ax = _figure(ax, (10, 4.5))
+    names = list(dict.fromkeys(positions["anchor"].astype(str)))
+    colors = _anchor_colors(names)
+    for name in names:
+        rows = positions[positions["anchor"].astype(str) == name]
+        t, x = rows["t_s"].to_numpy(), rows["along_m"].to_numpy() * 1e3
+        ax.plot(t, x, color=colors[name], lw=0.8, label=name)
+        if intervals is not None:
+            # Shading would pile up over several anchors; a stance is the line drawn thick.
+            stance = intervals[(intervals["anchor"] == name) & (intervals["state"] == "stance")]
+            for t0, t1 in zip(stance["t_start_s"], stance["t_end_s"]):
+                inside = (t >= t0) & (t <= t1)
+                ax.plot(t[inside], x[inside], color=colors[name], lw=3.0, alpha=0.6, solid_capstyle="butt")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position along the travel axis (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=min(4, len(names)))
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def plot_gait_diagram(intervals: pd.DataFrame, *, cycles: pd.DataFrame | None = None, ax=None, title: str | None = None):
+    """The gait diagram biologists draw: one row per anchor, a bar where it is in stance.
+
+    Parameters
+    ----------
+    intervals : DataFrame
+        Stance and swing intervals (:func:`wormtrack.anchors.anchor_intervals`).
+    cycles : DataFrame, optional
+        Gait cycles (:func:`wormtrack.anchors.gait_cycles`): their starts are marked.
+    ax : matplotlib Axes, optional
+        Draw into these axes instead of a new figure.
+    title : str, optional
+        Figure title.
+    """
+    names = list(dict.fromkeys(intervals["anchor"].astype(str)))
+    fig, ax = _figure(ax, (10, 0.9 + 0.45 * max(1, len(names))))
+    colors = _anchor_colors(names)
+    for row, name in enumerate(names):
+        stance = intervals[(intervals["anchor"] == name) & (intervals["state"] == "stance")]
+        spans = list(zip(stance["t_start_s"], stance["t_end_s"] - stance["t_start_s"]))
+        ax.broken_barh(spans, (row - 0.35, 0.7), facecolors=colors[name])
+    if cycles is not None and len(cycles):
+        for t0 in list(cycles["t_start_s"]) + [cycles["t_end_s"].iloc[-1]]:
+            ax.axvline(t0, color="0.3", lw=0.8, ls="--")
+    ax.set_yticks(range(len(names)), names)
+    ax.invert_yaxis()
+    ax.set_xlabel("time (s); bars: stance, gaps: swing" + ("; dashed: cycle starts" if cycles is not None else ""))
+    ax.grid(axis="x", alpha=0.3)
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def _anchor_colors(names: list[str]) -> dict[str, str]:
+    """Back blue and front red as in every other figure; more anchors take tab10's other colours."""
+    if names == ["back", "front"]:
+        return {"back": BACK_COLOR, "front": FRONT_COLOR}
+    palette = ["tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive", "tab:cyan"]
+    return {name: palette[i % len(palette)] for i, name in enumerate(names)}
