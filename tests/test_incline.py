@@ -23,6 +23,8 @@ from wormtrack.cli import main
 from wormtrack.errors import InputError
 from wormtrack.incline import (
     G_M_S2,
+    SlideConfig,
+    TiltConfig,
     analyze_slide,
     analyze_tilt,
     detect_board_angle,
@@ -98,7 +100,7 @@ def tilt_result(rendered):
 
 @pytest.fixture(scope="session")
 def slide_result(rendered):
-    return analyze_slide(rendered["slide"][0], color="yellow", px_per_m=CAMERA["px_per_m"])
+    return analyze_slide(rendered["slide"][0], SlideConfig(color="yellow", px_per_m=CAMERA["px_per_m"]))
 
 
 # ---------------------------------------------------------------------------------
@@ -303,20 +305,18 @@ def test_tilt_slip_at_an_implausible_angle_fails(rig_tilts, tmp_path, capsys):
 def test_tilt_motion_before_the_board_rises_fails(rig_tilts, monkeypatch):
     # The robot is pushed 30 px towards the hinge (downhill, image left) while the board is
     # still level, and stays there: a knock, not a slip.
-    import wormtrack.incline as incline
+    import wormtrack.incline.tilt as tilt
 
     video, side = rig_tilts["slip20"]
-    track = incline._track
+    track = tilt.track
     knock_s = 1.0
 
     def knocked(*args, **kwargs):
-        wide = track(*args, **kwargs)
-        later = wide["t_s"] >= knock_s
-        for column in [c for c in wide.columns if c.startswith("x") and c.endswith("_px")]:
-            wide.loc[later, column] -= 30.0
-        return wide
+        tracks = track(*args, **kwargs)
+        tracks.loc[tracks["t_s"] >= knock_s, "x_px"] -= 30.0
+        return tracks
 
-    monkeypatch.setattr(incline, "_track", knocked)
+    monkeypatch.setattr(tilt, "track", knocked)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         r = analyze_tilt(video)
@@ -354,7 +354,7 @@ def test_tilt_outputs(rendered, tilt_result, tmp_path):
 def test_tilt_without_slip_gives_a_lower_bound(rendered):
     video, side, truth = rendered["tilt"]
     end_s = side["t_slip_s"] - 0.5
-    r = analyze_tilt(video, end_s=end_s)
+    r = analyze_tilt(video, TiltConfig(end_s=end_s))
     assert not r.slipped
     assert math.isnan(r.theta_star_deg) and math.isnan(r.mu_s)
     reached = float(np.interp(end_s, truth["t_s"], truth["incline_deg"]))
@@ -369,19 +369,19 @@ def test_tilt_with_angle_log(rendered, tmp_path, tilt_result):
     video, side, truth = rendered["tilt"]
     log = tmp_path / "angles.csv"
     truth[["t_s", "incline_deg"]].rename(columns={"incline_deg": "angle_deg"}).to_csv(log, index=False)
-    r = analyze_tilt(video, angle_log=log)
+    r = analyze_tilt(video, TiltConfig(angle_log=log))
     assert r.angle_source == "angles.csv"
     assert r.angle_log_check_deg < 0.15
     assert abs(r.theta_star_deg - side["theta_star_deg"]) < 0.5
     # A log off by 3 degrees is used, but the cross-check says so.
     bad = truth[["t_s"]].assign(angle_deg=truth["incline_deg"] + 3.0)
     with pytest.warns(UserWarning, match="differs from the board angle"):
-        r_bad = analyze_tilt(video, angle_log=bad)
+        r_bad = analyze_tilt(video, TiltConfig(angle_log=bad))
     assert r_bad.theta_star_deg == pytest.approx(r.theta_star_deg + 3.0, abs=0.1)
     # A log that covers only the first half second says nothing about the rest of the test.
     short = truth[truth["t_s"] <= 0.5][["t_s", "incline_deg"]].rename(columns={"incline_deg": "angle_deg"})
     with pytest.raises(InputError, match=r"the angle log \(angle log\) covers t = 0.00-0.50 s"):
-        analyze_tilt(video, angle_log=short)
+        analyze_tilt(video, TiltConfig(angle_log=short))
 
 
 def test_summarize_trials(tilt_result):
@@ -466,6 +466,64 @@ def test_cli_tilt_several_videos_with_mcap_and_csv_logs(rendered, tmp_path, caps
     assert "2 of 2 trials slipped" in capsys.readouterr().out
 
 
+@pytest.fixture(scope="session")
+def distorted_tilt(rendered, tmp_path_factory):
+    """The rendered tilt test seen through a known barrel lens, and that lens's camera.json.
+
+    Each recorded pixel shows what the ideal (pinhole) camera saw where the pixel
+    undistorts to, as in tests/test_lens.py.
+    """
+    from wormtrack.lens import CameraModel, save_camera
+    from wormtrack.video import iter_frames, write_video
+
+    video, side, truth = rendered["tilt"]
+    w, h = CAMERA["size"]
+    matrix = np.array([[320.0, 0.0, w / 2 - 0.5], [0.0, 320.0, h / 2 - 0.5], [0.0, 0.0, 1.0]])
+    dist = np.array([-0.3, 0.1, 0.0, 0.0, 0.0])
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    src = cv2.undistortPoints(np.column_stack([xs.ravel(), ys.ravel()]).reshape(-1, 1, 2), matrix, dist, P=matrix,
+                              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-8)).reshape(h, w, 2)
+    map_x, map_y = src[..., 0].astype(np.float32), src[..., 1].astype(np.float32)
+    out = tmp_path_factory.mktemp("lens")
+    frames = (cv2.remap(np.asarray(f.image), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+              for f in iter_frames(video))
+    bent = write_video(out / "tilt_lens.mp4", frames, fps=side["fps"])
+    camera = save_camera(out / "camera.json", CameraModel(matrix, dist, "standard", (w, h), 0.0))
+    return bent, camera, side
+
+
+def test_tilt_through_a_lens_with_camera(distorted_tilt, tmp_path):
+    """--camera undistorts the tracked points and the board's edge points: θ* as the pinhole camera's."""
+    video, camera, side = distorted_tilt
+    assert main(["incline", "tilt", str(video), "--camera", str(camera), "--out", str(tmp_path / "lens")]) == 0
+    record = json.loads((tmp_path / "lens" / "tilt.json").read_text())
+    assert record["status"] == "slipped"
+    assert abs(record["theta_star_deg"] - side["theta_star_deg"]) < 0.5
+    assert record["provenance"]["settings"]["camera"] == str(camera)
+    # The sidecar's camera is the same lens (a path relative to the sidecar).
+    video.with_suffix(".json").write_text(json.dumps({"camera": camera.name}))
+    try:
+        assert main(["incline", "tilt", str(video), "--out", str(tmp_path / "sidecar")]) == 0
+    finally:
+        video.with_suffix(".json").unlink()
+    again = json.loads((tmp_path / "sidecar" / "tilt.json").read_text())
+    assert again["theta_star_deg"] == record["theta_star_deg"]
+    # Without the lens model the same video reads differently.
+    plain = analyze_tilt(video)
+    assert abs(plain.theta_star_deg - record["theta_star_deg"]) > 0.0
+
+
+def test_camera_of_another_size_is_refused(distorted_tilt, tmp_path):
+    from wormtrack.lens import CameraModel
+
+    video, _, _ = distorted_tilt
+    other = CameraModel(np.array([[300.0, 0, 320], [0, 300.0, 240], [0, 0, 1]]), np.zeros(5), "standard", (640, 480), 0.0)
+    with pytest.raises(InputError, match="calibrated on 640x480"):
+        analyze_tilt(video, TiltConfig(camera=other))
+    with pytest.raises(InputError, match="`camera` must be"):
+        TiltConfig(camera=3)
+
+
 def test_cli_tilt_needs_one_log_per_video(rendered, tmp_path, capsys):
     video = str(rendered["tilt"][0])
     assert main(["incline", "tilt", video, video, "--angle-log", "a.csv", "--out", str(tmp_path)]) == 2
@@ -498,7 +556,7 @@ def test_slide_outputs(slide_result, tmp_path):
 
 def test_multi_tilt_on_rendered_slides(rendered, slide_result):
     """Two rendered tilts without a scale give back the renderer's px/m and μk."""
-    steep = analyze_slide(rendered["slide_steep"][0], color="yellow")
+    steep = analyze_slide(rendered["slide_steep"][0], SlideConfig(color="yellow"))
     assert math.isnan(steep.mu_k) and steep.to_dict()["accel_units"] == "px/s^2"
     shallow = dataclasses.replace(slide_result)
     fit = fit_multi_tilt([shallow, steep])
@@ -521,7 +579,7 @@ def phystrack_slides():
         pytest.fail(f"real recordings expected at {folder}")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        return [analyze_slide(folder / f"SlidingFriction_R{k}.mp4", color="green", fps=240.0) for k in (1, 2, 3, 4)]
+        return [analyze_slide(folder / f"SlidingFriction_R{k}.mp4", SlideConfig(color="green", fps=240.0)) for k in (1, 2, 3, 4)]
 
 
 def test_phystrack_slides_physics(phystrack_slides):
@@ -546,7 +604,7 @@ def test_phystrack_slides_physics(phystrack_slides):
 
 def test_sliding_path_ignores_a_static_object_and_stray_blobs(rng):
     """Target 1 follows the block, then latches onto stray blobs once it has left."""
-    from wormtrack.incline import _sliding_path
+    from wormtrack.incline.slide import _sliding_path
 
     n = 400
     frames = np.arange(n)
@@ -561,8 +619,10 @@ def test_sliding_path_ignores_a_static_object_and_stray_blobs(rng):
     stray[300::7] = True
     x1[stray], y1[stray] = 2.0 + rng.normal(0, 1, stray.sum()), 193.0 + rng.normal(0, 5, stray.sum())
     x1[320], y1[320] = 48.6, 2.2
-    wide = pd.DataFrame({"frame": frames, "t_s": t, "x0_px": 5.0 + rng.normal(0, 0.3, n), "y0_px": 230.0 + rng.normal(0, 0.3, n), "x1_px": x1, "y1_px": y1})
-    x, y, travel = _sliding_path(wide, max_jump_px=6.0, max_gap_frames=5)
+    static = {"x_px": 5.0 + rng.normal(0, 0.3, n), "y_px": 230.0 + rng.normal(0, 0.3, n)}
+    tracks = pd.concat([pd.DataFrame({"frame": frames, "t_s": t, "target": 0, **static}),
+                        pd.DataFrame({"frame": frames, "t_s": t, "target": 1, "x_px": x1, "y_px": y1})]).sort_values(["frame", "target"])
+    _, _, x, y, travel = _sliding_path(tracks, max_jump_px=6.0, max_gap_frames=5)
     seen = np.isfinite(x)
     assert np.array_equal(np.nonzero(seen)[0], np.arange(250))  # the block's run, strays left out
     assert travel == pytest.approx(float(np.hypot(np.ptp(x1[:250]), np.ptp(y1[:250]))))
@@ -570,7 +630,7 @@ def test_sliding_path_ignores_a_static_object_and_stray_blobs(rng):
 
 
 def _motion_angle_of(x, y):
-    from wormtrack.incline import _motion_angle
+    from wormtrack.incline.slide import _motion_angle
 
     return _motion_angle(x, y)[0]
 
@@ -604,7 +664,7 @@ def test_phystrack_slide_is_stable_under_small_colour_changes(phystrack_slides, 
     backends = _shifted_frames(monkeypatch, shift_bgr)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        r = analyze_slide(reference.video, color="green", fps=240.0)
+        r = analyze_slide(reference.video, SlideConfig(color="green", fps=240.0))
     assert {"pyav", "opencv"} <= set(backends)  # tracker and board frames both shifted
     assert abs(r.theta_deg - reference.theta_deg) < 0.05
     assert abs(r.theta_motion_deg - r.theta_deg) < 0.5
@@ -665,7 +725,7 @@ def test_cli_kinetic(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["incline", "kinetic", "--force-n", "1", "--mass-kg", "-1"], "mass_kg must be positive"),
+        (["incline", "kinetic", "--force-n", "1", "--mass-kg", "-1"], "--mass-kg must be positive"),
         (["incline", "slide", "missing.mp4", "--color", "green", "--out", "x"], "video not found"),
         (["incline", "tilt", "missing.mp4", "--out", "x"], "video not found"),
     ],

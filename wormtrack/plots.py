@@ -210,3 +210,121 @@ def _anchor_colors(names: list[str]) -> dict[str, str]:
         return {"back": BACK_COLOR, "front": FRONT_COLOR}
     palette = ["tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive", "tab:cyan"]
     return {name: palette[i % len(palette)] for i, name in enumerate(names)}
+
+
+# --- incline
+
+
+def plot_tilt(result, ax=None):
+    """Board angle and displacement along the board against time, θ* marked.
+
+    Parameters
+    ----------
+    result : wormtrack.incline.TiltResult
+        The tilt test.
+    ax : matplotlib Axes, optional
+        The angle goes on it and the displacement on a twin axis; otherwise a new
+        figure with two panels.
+    """
+    from pathlib import Path
+
+    from wormtrack.schema import displacement_column
+
+    series = result.series
+    column = displacement_column(result.units)
+    if ax is None:
+        fig, (ax_angle, ax_disp) = new_figure(2, 1, sharex=True, figsize=(8, 5.5))
+    else:
+        fig, ax_angle = ax.figure, ax
+        ax_disp = ax.twinx()
+    ax_angle.plot(series["t_s"], series["angle_deg"], color="tab:blue", lw=1.2, label=f"board angle ({result.angle_source})")
+    if result.angle_source != "video":
+        ax_angle.plot(series["t_s"], series["angle_video_deg"], color="tab:cyan", lw=0.8, ls="--", label="board angle (video)")
+    ax_angle.set_ylabel("board angle (°)")
+    ax_disp.plot(series["t_s"], series[column], color="tab:red", lw=1.0, label="displacement along the board")
+    ax_disp.set_ylabel(f"displacement downhill ({result.units})")
+    for axis in {ax_angle, ax_disp}:
+        if result.slipped:
+            axis.axvline(result.onset_t_s, color="k", lw=0.8, ls=":")
+    if result.slipped:
+        ax_angle.axhline(result.theta_star_deg, color="k", lw=0.8, ls=":")
+        ax_angle.plot([result.onset_t_s], [result.theta_star_deg], "ko")
+        ax_angle.annotate(
+            f"θ* = {result.theta_star_deg:.2f}°, μs = {result.mu_s:.3f}",
+            (result.onset_t_s, result.theta_star_deg),
+            xytext=(-10, 10),
+            textcoords="offset points",
+            ha="right",
+        )
+    else:
+        ax_angle.set_title(result.message)
+    ax_angle.legend(loc="upper left", fontsize="small")
+    if ax is None:
+        ax_disp.set_xlabel("time (s)")
+        ax_angle.set_title(Path(result.video).name + ": " + result.message, fontsize="medium")
+    return fig
+
+
+def plot_slide(result, ax=None):
+    """Position along the board with the constant-acceleration fit, and its residuals.
+
+    Parameters
+    ----------
+    result : wormtrack.incline.SlideResult
+        The slide test.
+    ax : matplotlib Axes, optional
+        Draw the position on it (no residual panel); otherwise a new figure with both.
+    """
+    from pathlib import Path
+
+    tr = result.trajectory
+    fit = tr["in_fit"].to_numpy()
+    if ax is None:
+        fig, (ax_pos, ax_res) = new_figure(2, 1, sharex=True, figsize=(8, 6), gridspec_kw={"height_ratios": [2.2, 1]})
+    else:
+        fig, ax_pos, ax_res = ax.figure, ax, None
+    ax_pos.plot(tr["t_s"], tr["s_px"], ".", ms=2.5, color="0.6", label="tracked")
+    ax_pos.plot(tr["t_s"][fit], tr["s_px"][fit], ".", ms=2.5, color="tab:green", label="fitted span")
+    span = (tr["t_s"] >= result.fit.t_start_s - 0.15 * (result.fit.t_end_s - result.fit.t_start_s)) & (
+        tr["t_s"] <= result.fit.t_end_s + 0.15 * (result.fit.t_end_s - result.fit.t_start_s)
+    )
+    ax_pos.plot(tr["t_s"][span], tr["s_fit_px"][span], "-", color="k", lw=1, label=f"a = {result.accel_px_s2:.1f} px/s²")
+    ax_pos.set_ylabel("position down the board (px)")
+    ax_pos.legend(loc="upper left", fontsize="small")
+    if ax_res is not None:
+        ax_res.plot(tr["t_s"][fit], tr["residual_px"][fit], ".", ms=3, color="tab:green")
+        ax_res.axhline(0, color="k", lw=0.6)
+        ax_res.set_ylabel("residual (px)")
+        ax_res.set_xlabel("time (s)")
+        ax_pos.set_title(Path(result.video).name + ": " + result.message, fontsize="medium")
+    return fig
+
+
+def plot_multi_tilt(fit, ax=None):
+    """``a / cos θ`` against ``tan θ`` with the fitted line (slope s g, root at μk).
+
+    Parameters
+    ----------
+    fit : wormtrack.incline.MultiTiltFit
+        The fit over several tilts.
+    ax : matplotlib Axes, optional
+        Draw on it instead of a new figure.
+    """
+    fig, ax = _figure(ax, (6.5, 4.5))
+    pts = fit.points
+    sigma = pts["sigma_px_s2"].to_numpy(float)
+    ax.errorbar(pts["tan_theta"], pts["accel_over_cos_px_s2"], yerr=np.where(np.isfinite(sigma), sigma, 0), fmt="o", capsize=3)
+    x = np.linspace(min(fit.mu_k, pts["tan_theta"].min()), pts["tan_theta"].max() * 1.02, 50)
+    ax.plot(x, fit.slope * x + fit.intercept, "k-", lw=1)
+    ax.axhline(0, color="0.5", lw=0.6)
+    ax.set_xlabel("tan θ")
+    ax.set_ylabel("a / cos θ (px/s²)")
+    ax.set_title(
+        f"scale = {fit.scale_px_per_m:.0f} ± {fit.scale_uncertainty_px_per_m:.0f} px/m, "
+        f"μk = {fit.mu_k:.3f} ± {fit.mu_k_uncertainty:.3f}",
+        fontsize="medium",
+    )
+    return fig
+
+
+__all__ += ["plot_tilt", "plot_slide", "plot_multi_tilt"]

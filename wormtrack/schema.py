@@ -181,3 +181,56 @@ def require_columns(frame: pd.DataFrame, columns: Iterable[str], *, context: str
         have = ", ".join(map(str, frame.columns[:12])) + (", ..." if len(frame.columns) > 12 else "")
         noun = "column" if len(missing) == 1 else "columns"
         raise InputError(f"{context} lacks the {noun} {', '.join(missing)} (it has {have or 'no columns'})")
+
+
+# --- incline
+
+BOARD_ANGLE_COLUMNS = (FRAME, TIME, "angle_deg", "angle_uncertainty_deg", "point_x_px", "point_y_px", "n_points", "rms_px")
+"""The board's top edge per frame (:func:`wormtrack.incline.measure_board_angles`): its
+image angle and standard error, a point on it, the edge points fitted and their RMS
+distance from the line; NaN where no edge was found."""
+
+
+def displacement_column(units: str) -> str:
+    """The column of a tilt test's displacement down the board: ``displacement_m`` or ``displacement_px``.
+
+    Parameters
+    ----------
+    units : {"m", "px"}
+        Metres with a scale, else pixels.
+    """
+    return f"displacement_{units}"
+
+
+def tilt_columns(units: str) -> tuple[str, ...]:
+    """``tilt.csv`` of ``incline tilt``: time, the board angle used, the displacement, the video's angle.
+
+    Parameters
+    ----------
+    units : {"m", "px"}
+        Unit of the displacement (see :func:`displacement_column`).
+    """
+    return (TIME, "angle_deg", displacement_column(units), "angle_video_deg")
+
+
+TRIAL_COLUMNS = (
+    "video", "status", "slipped", "theta_star_deg", "theta_star_uncertainty_deg", "mu_s", "mu_s_uncertainty", "max_angle_deg",
+)
+"""One row per tilt trial in :func:`wormtrack.incline.summarize_trials`."""
+
+SLIDE_COLUMNS = (FRAME, TIME, "x_px", "y_px", "s_px", "s_fit_px", "residual_px", "in_fit")
+"""``slide.csv`` of ``incline slide``: the sliding object's image position, its position
+down the board ``s_px``, the constant-acceleration fit and its residual, and which
+frames were fitted."""
+
+TILT_POINT_COLUMNS = ("theta_deg", "accel_px_s2", "theta_uncertainty_deg", "accel_uncertainty_px_s2", "video")
+"""One slide per row, the input of :func:`wormtrack.incline.fit_multi_tilt`."""
+
+MULTI_TILT_COLUMNS = TILT_POINT_COLUMNS + ("tan_theta", "accel_over_cos_px_s2", "sigma_px_s2", "residual_px_s2", "mu_k")
+"""The points of a multi-tilt fit (``multi_tilt.json``): each slide, its coordinates on
+the fitted line ``a / cos θ`` against ``tan θ``, its weight's σ, residual and μk."""
+
+__all__ += [
+    "BOARD_ANGLE_COLUMNS", "displacement_column", "tilt_columns", "TRIAL_COLUMNS", "SLIDE_COLUMNS",
+    "TILT_POINT_COLUMNS", "MULTI_TILT_COLUMNS",
+]

@@ -38,9 +38,11 @@ def register(subparsers) -> None:
     )
     tilt.add_argument("--angle-topic", metavar="TOPIC", help="MCAP topic of the angle (with an MCAP log)")
     tilt.add_argument("--angle-field", metavar="PATH", help="field of the angle in each MCAP message (degrees)")
-    tilt.add_argument("--angle-offset", type=float, default=0.0, metavar="S", help="log time of the video's first frame, s")
+    tilt.add_argument("--angle-offset", dest="angle_log_offset_s", type=float, default=0.0, metavar="S",
+                      help="log time of the video's first frame, s")
     tilt.add_argument("--color", default="yellow", help="colour of the robot's markers (default: yellow)")
-    tilt.add_argument("--targets", type=int, default=2, metavar="N", help="markers of that colour on the robot (default: 2)")
+    tilt.add_argument("--targets", dest="n_targets", type=int, default=2, metavar="N",
+                      help="markers of that colour on the robot (default: 2)")
     _common(tilt)
     tilt.set_defaults(handler=_tilt, output_dir=_output_dir)
 
@@ -76,29 +78,42 @@ def _output_dir(args) -> Path | None:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, metavar="F", help="true frame rate (slow-motion footage, e.g. 240)")
-    add_scale_arguments(parser, camera=False)
-    parser.add_argument("--start", type=float, metavar="S", help="analyse from this time, s")
-    parser.add_argument("--end", type=float, metavar="S", help="analyse up to this time, s")
+    add_scale_arguments(parser)
+    parser.add_argument("--start", dest="start_s", type=float, metavar="S", help="analyse from this time, s")
+    parser.add_argument("--end", dest="end_s", type=float, metavar="S", help="analyse up to this time, s")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="track only inside this rectangle")
     parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
 
 
-def _common_options(args) -> dict:
-    """The library keywords of the options :func:`_common` adds."""
+def _video_settings(video: str, args) -> dict:
+    """The config fields of the options :func:`_common` adds, for one video.
+
+    The scale by the one scale rule (the flags, else the video's sidecar), and the lens
+    (``--camera``, else the sidecar's ``camera``), which the scale's marker or points
+    are undistorted with too.
+    """
+    from wormtrack.calibrate import resolve_calibration
+
     roi = None
     if args.roi is not None:
         from wormtrack.track import parse_roi
 
         roi = parse_roi(args.roi)
-    return {"fps": args.fps, "start_s": args.start, "end_s": args.end, "roi": roi}
+    camera = args.camera
+    if camera is None:
+        from wormtrack.analyze import load_sidecar
 
+        camera = (load_sidecar(video) or {}).get("camera")
+    lens = None
+    if camera is not None:
+        from wormtrack.incline._common import load_lens
 
-def _scale_of(video: str, args) -> float | None:
-    """The video's scale (px/m) by the one scale rule: the flags, else its sidecar's scale."""
-    from wormtrack.calibrate import resolve_calibration
-
-    calibration = resolve_calibration(video, sources=scale_sources(args))
-    return None if calibration is None else calibration.px_per_m
+        lens = load_lens(camera, video)
+    calibration = resolve_calibration(video, sources=scale_sources(args), camera=lens)
+    return {
+        "fps": args.fps, "start_s": args.start_s, "end_s": args.end_s, "roi": roi,
+        "px_per_m": None if calibration is None else calibration.px_per_m, "camera": camera,
+    }
 
 
 def _inputs(videos: list[str]) -> dict[str, str]:
@@ -123,17 +138,17 @@ def _check_videos(videos: list[str]) -> None:
         raise InputError("video not found: " + ", ".join(missing))
 
 
-def _each_video(args, analyze, save, options) -> list:
+def _each_video(args, analyze, save, configs) -> list:
     """Analyse and save every video (one folder each when several), printing each message.
 
-    ``options`` gives the keyword arguments of ``analyze`` per video, as a list of
-    mappings in the order of ``args.videos``.
+    ``configs(k, settings)`` gives the config of ``analyze`` for the ``k``-th
+    video from the common settings (:func:`_video_settings`), in the order of
+    ``args.videos``.
     """
     _check_videos(args.videos)
-    common = _common_options(args)
     results = []
-    for video, folder, kwargs in zip(args.videos, _folders(Path(args.out), args.videos), options):
-        result = analyze(video, **common, px_per_m=_scale_of(video, args), **kwargs)
+    for k, (video, folder) in enumerate(zip(args.videos, _folders(Path(args.out), args.videos))):
+        result = analyze(video, configs(k, _video_settings(video, args)))
         save(result, folder)
         results.append(result)
         print(f"{Path(video).name}: {result.message}")
@@ -147,7 +162,7 @@ def _save_summary(path: Path, record: dict, videos: list[str]) -> None:
 
 
 def _tilt(args) -> int:
-    from wormtrack.incline import analyze_tilt, save_tilt, summarize_trials
+    from wormtrack.incline import TiltConfig, analyze_tilt, save_tilt, summarize_trials
 
     logs = args.angle_log or [None] * len(args.videos)
     if len(logs) != len(args.videos):
@@ -155,11 +170,12 @@ def _tilt(args) -> int:
     common = {
         "angle_topic": args.angle_topic,
         "angle_field": args.angle_field,
-        "angle_log_offset_s": args.angle_offset,
+        "angle_log_offset_s": args.angle_log_offset_s,
         "color": args.color,
-        "n_targets": args.targets,
+        "n_targets": args.n_targets,
     }
-    results = _each_video(args, analyze_tilt, save_tilt, [common | {"angle_log": log} for log in logs])
+    results = _each_video(args, analyze_tilt, save_tilt,
+                          lambda k, settings: TiltConfig(angle_log=logs[k], **common, **settings))
     if len(results) > 1:
         summary = summarize_trials(results)
         _save_summary(Path(args.out) / "tilt_summary.json", summary.to_dict(), args.videos)
@@ -175,10 +191,10 @@ def _tilt(args) -> int:
 
 
 def _slide(args) -> int:
-    from wormtrack.incline import analyze_slide, fit_multi_tilt, save_slide
+    from wormtrack.incline import SlideConfig, analyze_slide, fit_multi_tilt, save_slide
     from wormtrack.outputs import save_figure
 
-    results = _each_video(args, analyze_slide, save_slide, [{"color": args.color}] * len(args.videos))
+    results = _each_video(args, analyze_slide, save_slide, lambda k, settings: SlideConfig(color=args.color, **settings))
     if len(results) > 1:
         try:
             fit = fit_multi_tilt(results)
