@@ -267,7 +267,8 @@ def test_tilt_theta_star_and_mu_s(rendered, tilt_result):
     # Per-frame board angle from the video against the rendered angle.
     angle = r.series["angle_video_deg"].to_numpy()
     assert np.all(np.isfinite(angle))
-    assert np.max(np.abs(angle - truth["incline_deg"].to_numpy()[: len(angle)])) < 0.2
+    assert np.isnan(angle).sum() <= 2  # frames excluded as one-frame jumps
+    assert np.nanmax(np.abs(angle - truth["incline_deg"].to_numpy()[: len(angle)])) < 0.2
 
 
 def test_tilt_after_a_level_hold_with_a_glitch_rig_and_roll(rig_tilts):
@@ -489,12 +490,12 @@ def distorted_tilt(rendered, tmp_path_factory):
               for f in iter_frames(video))
     bent = write_video(out / "tilt_lens.mp4", frames, fps=side["fps"])
     camera = save_camera(out / "camera.json", CameraModel(matrix, dist, "standard", (w, h), 0.0))
-    return bent, camera, side
+    return bent, camera, side, truth
 
 
 def test_tilt_through_a_lens_with_camera(distorted_tilt, tmp_path):
     """--camera undistorts the tracked points and the board's edge points: θ* as the pinhole camera's."""
-    video, camera, side = distorted_tilt
+    video, camera, side, truth = distorted_tilt
     assert main(["incline", "tilt", str(video), "--camera", str(camera), "--out", str(tmp_path / "lens")]) == 0
     record = json.loads((tmp_path / "lens" / "tilt.json").read_text())
     assert record["status"] == "slipped"
@@ -508,15 +509,21 @@ def test_tilt_through_a_lens_with_camera(distorted_tilt, tmp_path):
         video.with_suffix(".json").unlink()
     again = json.loads((tmp_path / "sidecar" / "tilt.json").read_text())
     assert again["theta_star_deg"] == record["theta_star_deg"]
-    # Without the lens model the same video reads differently.
-    plain = analyze_tilt(video)
-    assert abs(plain.theta_star_deg - record["theta_star_deg"]) > 0.0
+    # Every frame's board angle is the pinhole camera's; without the lens model the
+    # bent edge reads up to degrees off.
+    angle = pd.read_csv(tmp_path / "lens" / "tilt.csv")["angle_video_deg"].to_numpy()
+    assert np.isnan(angle).sum() <= 2  # frames excluded as one-frame jumps
+    assert np.nanmax(np.abs(angle - truth["incline_deg"].to_numpy()[: len(angle)])) < 0.2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the bent edge's jumps, excluded as faults
+        plain = analyze_tilt(video)
+    assert np.nanmax(np.abs(plain.series["angle_video_deg"].to_numpy() - truth["incline_deg"].to_numpy()[: len(angle)])) > 1.0
 
 
 def test_camera_of_another_size_is_refused(distorted_tilt, tmp_path):
     from wormtrack.lens import CameraModel
 
-    video, _, _ = distorted_tilt
+    video = distorted_tilt[0]
     other = CameraModel(np.array([[300.0, 0, 320], [0, 300.0, 240], [0, 0, 1]]), np.zeros(5), "standard", (640, 480), 0.0)
     with pytest.raises(InputError, match="calibrated on 640x480"):
         analyze_tilt(video, TiltConfig(camera=other))
