@@ -137,6 +137,21 @@ def target_arrays(tracks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, list[in
     return times.index.to_numpy(), times.to_numpy(float), targets, xs, ys
 
 
+def save_result(result: Any, out_dir: str | os.PathLike, stem: str, table: pd.DataFrame, plot, inputs: dict[str, Any]) -> dict[str, Any]:
+    """Write ``STEM.json`` (the result and its provenance), ``STEM.csv`` (``table``) and ``STEM.png`` (``plot(result)``)."""
+    from pathlib import Path
+
+    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+
+    out = Path(out_dir)
+    record = result.to_dict() | {"provenance": provenance(settings=result.settings, inputs=inputs)}
+    return {
+        "json": save_json(out / f"{stem}.json", record),
+        "csv": save_csv(out / f"{stem}.csv", table),
+        "png": save_figure(out / f"{stem}.png", plot(result)),
+    }
+
+
 # ---------------------------------------------------------------------------------
 # The lens
 

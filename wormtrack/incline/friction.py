@@ -307,7 +307,7 @@ def kinetic_from_force(
     )
     mu = float(force_n) / (float(mass_kg) * g_m_s2)
     if not math.isfinite(mu):
-        raise InputError(f"kinetic friction: force_n {force_n} N over mass_kg {mass_kg} kg gives no finite mu_k; check the units")
+        raise InputError(f"kinetic friction: `force_n` {force_n} N over `mass_kg` {mass_kg} kg gives no finite mu_k; check the units")
     rel = math.hypot(force_uncertainty_n / force_n if force_n else 0.0, mass_uncertainty_kg / mass_kg)
     u_mu = mu * rel if force_n else force_uncertainty_n / (mass_kg * g_m_s2)
     ratio = u_ratio = math.nan

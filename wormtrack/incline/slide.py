@@ -29,6 +29,7 @@ from wormtrack.incline._common import (
     opt,
     problems,
     robust_sigma,
+    save_result,
     settings_of,
     target_arrays,
     track,
@@ -754,13 +755,6 @@ def save_slide(result: SlideResult, out_dir: str | os.PathLike) -> dict[str, Pat
     dict
         The paths written, by kind (``json``, ``csv``, ``png``).
     """
-    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
     from wormtrack.plots import plot_slide
 
-    out = Path(out_dir)
-    record = result.to_dict() | {"provenance": provenance(settings=result.settings, inputs={"video": result.video})}
-    return {
-        "json": save_json(out / "slide.json", record),
-        "csv": save_csv(out / "slide.csv", result.trajectory),
-        "png": save_figure(out / "slide.png", plot_slide(result)),
-    }
+    return save_result(result, out_dir, "slide", result.trajectory, plot_slide, {"video": result.video})

@@ -28,6 +28,7 @@ from wormtrack.incline._common import (
     opt,
     problems,
     robust_sigma,
+    save_result,
     settings_of,
     target_arrays,
     track,
@@ -863,18 +864,11 @@ def save_tilt(result: TiltResult, out_dir: str | os.PathLike) -> dict[str, Path]
     dict
         The paths written, by kind (``json``, ``csv``, ``png``).
     """
-    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
     from wormtrack.plots import plot_tilt
 
-    out = Path(out_dir)
     inputs = {"video": result.video}
     if result.angle_source not in ("video", "angle log"):
         log = result.settings.get("angle_log")
         if log:
             inputs["angle_log"] = log
-    record = result.to_dict() | {"provenance": provenance(settings=result.settings, inputs=inputs)}
-    return {
-        "json": save_json(out / "tilt.json", record),
-        "csv": save_csv(out / "tilt.csv", result.series[list(tilt_columns(result.units))]),
-        "png": save_figure(out / "tilt.png", plot_tilt(result)),
-    }
+    return save_result(result, out_dir, "tilt", result.series[list(tilt_columns(result.units))], plot_tilt, inputs)
