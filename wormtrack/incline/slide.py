@@ -37,6 +37,7 @@ from wormtrack.incline._common import (
 )
 from wormtrack.incline.board import BoardLine, detect_board_line
 from wormtrack.incline.tilt import find_slip_onset
+from wormtrack.lens import CameraModel
 from wormtrack.schema import SLIDE_COLUMNS
 
 __all__ = [
@@ -583,7 +584,7 @@ class SlideConfig:
     g_m_s2: float = G_M_S2
     max_jump_px: float = 6.0
     max_gap_frames: int = 5
-    camera: str | os.PathLike | Any | None = None
+    camera: str | os.PathLike | CameraModel | None = None
 
     def __post_init__(self) -> None:
         check_all(

@@ -35,6 +35,7 @@ from wormtrack.incline._common import (
     undistort,
 )
 from wormtrack.incline.board import load_angle_log, measure_board_angles
+from wormtrack.lens import CameraModel
 from wormtrack.schema import ANGLE_LOG_COLUMNS, FRAME, TIME, TRIAL_COLUMNS, displacement_column, require_columns, tilt_columns
 
 __all__ = [
@@ -241,7 +242,7 @@ class TiltConfig:
     sustain_frames: int = 5
     angle_window_s: float | None = None
     log_tolerance_deg: float = 1.0
-    camera: str | os.PathLike | Any | None = None
+    camera: str | os.PathLike | CameraModel | None = None
 
     def __post_init__(self) -> None:
         log = self.angle_log
