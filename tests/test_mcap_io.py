@@ -27,11 +27,11 @@ from wormtrack.mcap_io import (
     export_pressures,
     load_pressure_log,
     mcap_info,
-    plot_pressures,
     read_channel,
     save_pressure_log,
     save_results_mcap,
 )
+from wormtrack.plots import plot_pressures
 
 BAGS = {"talker": "talker/talker.mcap", "cdr_test": "cdr_test/cdr_test_0.mcap"}
 FLOAT64_MSGDEF = "float64 data\n"
@@ -343,12 +343,12 @@ def test_csv_pressure_log(tmp_path):
     pd.testing.assert_frame_equal(back.drop(columns="t_ns"), log, check_exact=False, rtol=1e-15)
     assert back["t_ns"].tolist() == (np.arange(40) * 10_000_000).tolist()
     (tmp_path / "bad.csv").write_text("t_s,front_kpa\n0,1\n")
-    with pytest.raises(InputError, match="missing column"):
+    with pytest.raises(InputError, match="lacks the columns central_kpa, back_kpa"):
         load_pressure_log(tmp_path / "bad.csv")
 
 
 def test_writer_rejects_bad_tables(tmp_path):
-    with pytest.raises(InputError, match="missing column.*back_kpa"):
+    with pytest.raises(InputError, match="pressures lacks the column back_kpa"):
         save_pressure_log(tmp_path / "a.mcap", pd.DataFrame({"t_s": [0.0], "front_kpa": [1.0], "central_kpa": [1.0]}))
     bad_t = _gait_log(3).assign(t_s=[0.0, np.nan, 1.0])
     with pytest.raises(InputError, match="non-finite"):
@@ -416,7 +416,7 @@ def test_results_mcap_reads_back_with_the_plain_reader(tmp_path):
 
 
 def test_results_mcap_rejects_untimed_rows(tmp_path):
-    with pytest.raises(InputError, match="trajectory lacks column.*t_s"):
+    with pytest.raises(InputError, match="trajectory lacks the column t_s"):
         save_results_mcap(tmp_path / "r.mcap", trajectory=pd.DataFrame({"frame": [0]}))
     with pytest.raises(InputError, match="strides.t_start_s has non-finite"):
         save_results_mcap(tmp_path / "r.mcap", trajectory=pd.DataFrame({"t_s": [0.0]}), strides=pd.DataFrame({"t_start_s": [np.nan]}))

@@ -904,7 +904,7 @@ def test_legends_sit_outside_the_data(page_report):
     axis = scatter.axes[0]
     assert not _boxes_overlap(axis.get_legend().get_window_extent(), axis.get_window_extent())
     # The pressure plot (export_pressures' figure 9): the legend above the panels, none on the traces.
-    from wormtrack.mcap_io import plot_pressures
+    from wormtrack.plots import plot_pressures
 
     t = np.linspace(0, 6, 200)
     steps = np.where((t % 3) < 1.5, 40.0, 0.0)

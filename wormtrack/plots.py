@@ -328,3 +328,57 @@ def plot_multi_tilt(fit, ax=None):
 
 
 __all__ += ["plot_tilt", "plot_slide", "plot_multi_tilt"]
+
+
+# --- mcap
+
+
+def plot_pressures(pressures: pd.DataFrame, ax=None):
+    """Figure-9-style plot: one panel per actuator, reference dashed, measured solid.
+
+    Parameters
+    ----------
+    pressures : DataFrame
+        As :func:`wormtrack.mcap_io.load_pressure_log` returns (``t_s`` and ``*_kpa``
+        columns of :data:`~wormtrack.schema.PRESSURE_COLUMNS` and
+        :data:`~wormtrack.schema.REFERENCE_PRESSURE_COLUMNS`).
+    ax : sequence of matplotlib Axes, optional
+        One panel per actuator in the table (front, central, back, those present); new
+        ones sharing the time axis by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from wormtrack.errors import check_all
+    from wormtrack.schema import PRESSURE_COLUMNS, REFERENCE_PRESSURE_COLUMNS, TIME
+
+    columns = list(getattr(pressures, "columns", []))
+    panels = [(measured.removesuffix("_kpa"), measured, reference)
+              for measured, reference in zip(PRESSURE_COLUMNS, REFERENCE_PRESSURE_COLUMNS) if measured in columns]
+    names = [name for name, _, _ in panels]
+    check_all([None if TIME in columns else f"missing column {TIME}",
+               None if names else f"no pressure column ({', '.join(PRESSURE_COLUMNS)})"], context="plot_pressures")
+    if ax is None:
+        figure, axes = new_figure(len(names), 1, sharex=True, figsize=(7.0, 2.0 * len(names)), squeeze=False)
+        axes = list(axes[:, 0])
+    else:
+        axes = list(ax)
+        check_all([None if len(axes) == len(names) else f"`ax` must hold {len(names)} Axes ({', '.join(names)})"],
+                  context="plot_pressures")
+        figure = axes[0].figure
+    t = pressures[TIME].to_numpy(float)
+    for axis, (name, measured, reference) in zip(axes, panels):
+        if reference in columns:
+            # set-points are steps: draw them as steps rather than ramps between samples
+            axis.step(t, pressures[reference].to_numpy(float), where="post", linestyle="--", color="0.35", label="reference")
+        axis.plot(t, pressures[measured].to_numpy(float), linestyle="-", color="C0", label="measured")
+        axis.set_ylabel(f"{name} (kPa)")
+        axis.grid(True, alpha=0.3)
+    # Above the top panel: a step signal fills every corner of its axes.
+    axes[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize="small", frameon=False)
+    axes[-1].set_xlabel("time (s)")
+    return figure
+
+
+__all__ += ["plot_pressures"]

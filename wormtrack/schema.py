@@ -234,3 +234,31 @@ __all__ += [
     "BOARD_ANGLE_COLUMNS", "displacement_column", "tilt_columns", "TRIAL_COLUMNS", "SLIDE_COLUMNS",
     "TILT_POINT_COLUMNS", "MULTI_TILT_COLUMNS",
 ]
+
+
+# --- mcap
+
+LOG_TIME = "t_ns"
+"""Absolute time of a recording's message, integer ns since the recorder's epoch (the
+MCAP log time, or the stamp inside the message)."""
+
+REFERENCE_PRESSURE_COLUMNS = ("front_ref_kpa", "central_ref_kpa", "back_ref_kpa")
+"""The actuators' reference (commanded) pressures, gauge kPa, in the order of
+:data:`PRESSURE_COLUMNS`. A pressure log (:func:`wormtrack.mcap_io.load_pressure_log`)
+is :data:`TIME`, :data:`PRESSURE_COLUMNS`, those of these that were logged, and
+:data:`LOG_TIME`."""
+
+CHANNEL_COLUMNS = (LOG_TIME, TIME, "value")
+"""One numeric series of a recording (:func:`wormtrack.mcap_io.read_channel`): ``t_s``
+counts from its first message, ``value`` is as stored."""
+
+__all__ += ["LOG_TIME", "REFERENCE_PRESSURE_COLUMNS", "CHANNEL_COLUMNS"]
+
+
+# --- strides
+
+SCHEDULE_COLUMNS = ("stride", "direction", "t_start_s", "t_end_s", "protrusion_start_s", "protrusion_end_s")
+"""A gait's commanded strides (:meth:`wormtrack.gait.Table1Gait.references`), from which
+:func:`wormtrack.strides.stride_table_from_schedule` measures the true stride table."""
+
+__all__ += ["SCHEDULE_COLUMNS"]
