@@ -13,13 +13,26 @@ section 6 and table 2.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.schema import (
+    EVENT_COLUMNS,
+    FRAME,
+    POSITION_COLUMNS,
+    SCHEDULE_COLUMNS,
+    STRIDE_COLUMNS,
+    TIME,
+    ok_column,
+    position_column,
+    require_columns,
+)
 
 __all__ = [
     "STRIDE_COLUMNS",
@@ -32,19 +45,18 @@ __all__ = [
     "summarize_strides",
 ]
 
-STRIDE_COLUMNS = (
-    "stride", "direction", "t_start_s", "t_end_s", "period_s", "length_m", "speed_m_s",
-    "protrusion_s", "stance_s", "back_slip_m", "front_slip_m",
-)
+_BACK, _FRONT = position_column("back"), position_column("front")
+_POSITIONS = (_BACK, _FRONT)
 
 
 def empty_stride_table() -> pd.DataFrame:
+    """A stride table without strides: the columns :data:`STRIDE_COLUMNS`, typed."""
     return pd.DataFrame({c: pd.Series(dtype="int64" if c in ("stride", "direction") else "float64") for c in STRIDE_COLUMNS})
 
 
 def _interp(trajectory: pd.DataFrame, column: str, t: np.ndarray) -> np.ndarray:
     valid = trajectory[column].notna().to_numpy()
-    return np.interp(t, trajectory["t_s"].to_numpy()[valid], trajectory[column].to_numpy()[valid])
+    return np.interp(t, trajectory[TIME].to_numpy()[valid], trajectory[column].to_numpy()[valid])
 
 
 def stride_table_from_schedule(
@@ -73,18 +85,14 @@ def stride_table_from_schedule(
     of travel) during protrusion, the leading one from the end of protrusion to
     the end of the stride.
     """
-    needed = {"t_s", "back_x_m", "front_x_m"} - set(trajectory.columns)
-    needed_s = {"stride", "direction", "t_start_s", "t_end_s", "protrusion_start_s", "protrusion_end_s"} - set(schedule.columns)
-    check_all(
-        [f"trajectory lacks column {c!r}" for c in sorted(needed)] + [f"schedule lacks column {c!r}" for c in sorted(needed_s)],
-        context="stride_table_from_schedule",
-    )
-    t_last = float(trajectory["t_s"].iloc[-1])
+    require_columns(trajectory, POSITION_COLUMNS, context="stride_table_from_schedule: trajectory")
+    require_columns(schedule, SCHEDULE_COLUMNS, context="stride_table_from_schedule: schedule")
+    t_last = float(trajectory[TIME].iloc[-1])
     done = schedule[schedule["t_end_s"] <= t_last + 1e-9].reset_index(drop=True)
     if done.empty:
         return empty_stride_table()
-    back = lambda t: _interp(trajectory, "back_x_m", np.asarray(t, dtype=float))  # noqa: E731
-    front = lambda t: _interp(trajectory, "front_x_m", np.asarray(t, dtype=float))  # noqa: E731
+    back = lambda t: _interp(trajectory, _BACK, np.asarray(t, dtype=float))  # noqa: E731
+    front = lambda t: _interp(trajectory, _FRONT, np.asarray(t, dtype=float))  # noqa: E731
     t0, t1 = done["t_start_s"].to_numpy(), done["t_end_s"].to_numpy()
     p0, p1 = done["protrusion_start_s"].to_numpy(), done["protrusion_end_s"].to_numpy()
     cm = lambda t: (m_back * back(t) + m_front * front(t)) / (m_back + m_front)  # noqa: E731
@@ -115,24 +123,6 @@ def stride_table_from_schedule(
 # ---------------------------------------------------------------------------------
 # Segmentation from the casings' motion alone
 
-EVENT_COLUMNS = (
-    "event", "i_start", "i_end", "t_start_s", "t_end_s", "kind", "direction", "mover", "major",
-    "back_start_m", "front_start_m", "back_end_m", "front_end_m", "onset_s", "settle_s",
-)
-"""Columns of :func:`detect_motion_events`.
-
-``i_start``/``i_end``: row positions (inclusive) of the stroke; ``kind``:
-``"extension"`` (the casings move apart: a protrusion), ``"contraction"``, or ``""``
-when it cannot be measured (no rest seen on one side, or a long data gap inside);
-``mover``: the casing that moves more (``"back"``/``"front"``); ``direction``: the
-sign of its displacement; ``major``: a stroke rather than a slip or creep;
-``*_start_m``/``*_end_m``: each casing's level before and after (rest medians, or
-the positions where one stroke turns into the next); ``onset_s``/``settle_s``: the
-interpolated times at which the mover leaves its start level and reaches its end
-level (NaN when a data gap hides them).
-"""
-
-
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Inclusive (start, end) index pairs of the True runs of a boolean array."""
     if mask.size == 0:
@@ -148,6 +138,16 @@ def estimate_noise_m(x: np.ndarray) -> float:
     Uses the median absolute deviation of the second differences (whose variance is
     6 σ² for white noise); motion, being brief, barely moves the median. NaN samples
     are skipped; returns 0.0 when the series is exactly constant at rest.
+
+    Parameters
+    ----------
+    x : array of float
+        Positions at a steady frame rate, m (NaN where unseen).
+
+    Returns
+    -------
+    float
+        The noise's standard deviation, m.
     """
     x = np.asarray(x, dtype=float)
     d2 = x[2:] - 2 * x[1:-1] + x[:-2]
@@ -234,22 +234,23 @@ def _turning_points(y: np.ndarray, idx: np.ndarray, swing: float) -> list[int]:
 
 def _positions(trajectory: pd.DataFrame, fps: float | None, context: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     if not isinstance(trajectory, pd.DataFrame):
-        raise InputError(f"{context}: trajectory must be a DataFrame, got {type(trajectory).__name__}")
+        raise InputError(f"{context}: `trajectory` must be a DataFrame, got {type(trajectory).__name__}")
+    require_columns(trajectory, _POSITIONS, context=f"{context}: trajectory")
     columns = set(trajectory.columns)
-    problems = [f"trajectory lacks column {c!r}" for c in ("back_x_m", "front_x_m") if c not in columns]
-    if "t_s" not in columns and ("frame" not in columns or fps is None):
-        problems.append("trajectory needs a 't_s' column (or 'frame' and fps)")
-    problems.append(None if fps is None or (math.isfinite(fps) and fps > 0) else f"fps must be positive, got {fps}")
+    problems = []
+    if TIME not in columns and (FRAME not in columns or fps is None):
+        problems.append("trajectory needs a 't_s' column (or 'frame' and `fps`)")
+    problems.append(None if fps is None or (math.isfinite(fps) and fps > 0) else f"`fps` must be positive, got {fps}")
     check_all(problems, context=context)
-    t = trajectory["t_s"].to_numpy(dtype=float) if "t_s" in columns else trajectory["frame"].to_numpy(dtype=float) / fps
+    t = trajectory[TIME].to_numpy(dtype=float) if TIME in columns else trajectory[FRAME].to_numpy(dtype=float) / fps
     check_all(
         [None if np.isfinite(t).all() and (t.size < 2 or np.all(np.diff(t) > 0)) else "t_s must be finite and increasing"],
         context=context,
     )
-    back = trajectory["back_x_m"].to_numpy(dtype=float).copy()
-    front = trajectory["front_x_m"].to_numpy(dtype=float).copy()
+    back = trajectory[_BACK].to_numpy(dtype=float).copy()
+    front = trajectory[_FRONT].to_numpy(dtype=float).copy()
     # Rows the tracker flagged as not seen are missing, whatever value they carry.
-    for column, x in (("back_ok", back), ("front_ok", front)):
+    for column, x in ((ok_column("back"), back), (ok_column("front"), front)):
         if column in columns:
             x[~trajectory[column].fillna(0).to_numpy().astype(bool)] = np.nan
     if fps is None:
@@ -257,10 +258,12 @@ def _positions(trajectory: pd.DataFrame, fps: float | None, context: str) -> tup
     return t, back, front, float(fps)
 
 
-def _empty_events() -> pd.DataFrame:
+def _empty_events(noise_m: float, threshold_m: float) -> pd.DataFrame:
     kinds = {"kind": object, "mover": object, "major": bool}
-    return pd.DataFrame({c: pd.Series(dtype=kinds.get(c, "int64" if c in ("event", "i_start", "i_end", "direction") else "float64"))
-                         for c in EVENT_COLUMNS})
+    table = pd.DataFrame({c: pd.Series(dtype=kinds.get(c, "int64" if c in ("event", "i_start", "i_end", "direction") else "float64"))
+                          for c in EVENT_COLUMNS})
+    table.attrs.update(noise_m=noise_m, threshold_m=threshold_m)
+    return table
 
 
 def detect_motion_events(
@@ -279,6 +282,14 @@ def detect_motion_events(
     turn_window_s: float = 0.3,
 ) -> pd.DataFrame:
     """Find the strokes of the two casings: when they move, apart or together.
+
+    The steps, each a function below: the rows where a casing moves
+    (:func:`_moving_rows`), grouped into intervals of activity
+    (:func:`_activity_intervals`); the data gaps that may hide motion
+    (:func:`_hidden_rows`); each interval cut into strokes where the casings'
+    separation turns back (:func:`_strokes`); each stroke classified and the major
+    ones of one kind in a row joined (:func:`_major_strokes`); onset and settling
+    times measured (:func:`_event_table`).
 
     A casing moves at row n when ``|x[n+h] - x[n-h]|`` (h = ``half_window``) exceeds
     a threshold set from the noise level: ``threshold_sigma`` standard deviations
@@ -312,65 +323,127 @@ def detect_motion_events(
     noise_m : float, optional
         Position noise (standard deviation), m; default the larger of the two
         casings' :func:`estimate_noise_m`.
+    half_window : int
+        Rows on each side of the difference that detects motion (h above).
+    threshold_sigma : float
+        The motion threshold in standard deviations of that difference.
+    min_motion_m : float
+        The least motion threshold, m (for a noiseless series).
+    merge_gap_s : float
+        Rests shorter than this, s, do not split an interval of activity.
+    rest_window_s : float
+        The longest span, s, over which a rest level is a median.
+    minor_fraction : float
+        Strokes moving less than this fraction of a large stroke are minor, in [0, 1).
+    onset_fraction : float
+        The fraction of the amplitude, in (0, 0.5), that marks onset and settling.
+    max_gap_s : float
+        A data gap longer than this, s, hides what happens inside it.
+    turn_window_s : float
+        The averaging window, s, of the separation whose turns cut strokes.
 
     Returns
     -------
-    DataFrame with columns :data:`EVENT_COLUMNS`, in time order; ``attrs`` holds
-    ``noise_m`` and ``threshold_m``.
+    DataFrame
+        Columns :data:`EVENT_COLUMNS`, in time order; ``attrs`` holds ``noise_m`` and
+        ``threshold_m``. ``i_start``/``i_end``: row positions (inclusive) of the stroke;
+        ``kind``: ``"extension"`` (the casings move apart: a protrusion),
+        ``"contraction"``, or ``""`` when it cannot be measured (no rest seen on one
+        side, or a long data gap inside); ``mover``: the casing that moves more
+        (``"back"``/``"front"``); ``direction``: the sign of its displacement;
+        ``major``: a stroke rather than a slip or creep; ``*_start_m``/``*_end_m``:
+        each casing's level before and after (rest medians, or the positions where one
+        stroke turns into the next); ``onset_s``/``settle_s``: the interpolated times at
+        which the mover leaves its start level and reaches its end level (NaN when a
+        data gap hides them).
     """
     t, back, front, fps = _positions(trajectory, fps, "detect_motion_events")
     check_all(
         [
-            None if isinstance(half_window, (int, np.integer)) and half_window >= 1 else "half_window must be an int >= 1",
-            None if threshold_sigma > 0 else "threshold_sigma must be positive",
-            None if min_motion_m >= 0 else "min_motion_m must be >= 0",
-            None if noise_m is None or noise_m >= 0 else "noise_m must be >= 0",
-            None if 0 < onset_fraction < 0.5 else "onset_fraction must lie in (0, 0.5)",
-            None if 0 <= minor_fraction < 1 else "minor_fraction must lie in [0, 1)",
-            None if merge_gap_s >= 0 and rest_window_s > 0 and max_gap_s >= 0 else "time windows must be >= 0",
+            None if isinstance(half_window, (int, np.integer)) and half_window >= 1 else "`half_window` must be an int >= 1",
+            None if threshold_sigma > 0 else "`threshold_sigma` must be positive",
+            None if min_motion_m >= 0 else "`min_motion_m` must be >= 0",
+            None if noise_m is None or noise_m >= 0 else "`noise_m` must be >= 0",
+            None if 0 < onset_fraction < 0.5 else "`onset_fraction` must lie in (0, 0.5)",
+            None if 0 <= minor_fraction < 1 else "`minor_fraction` must lie in [0, 1)",
+            None if merge_gap_s >= 0 and rest_window_s > 0 and max_gap_s >= 0
+            else "time windows (`merge_gap_s`, `rest_window_s`, `max_gap_s`) must be >= 0",
         ],
         context="detect_motion_events",
     )
-    n = t.size
     h = int(half_window)
     sigma = max(estimate_noise_m(back), estimate_noise_m(front)) if noise_m is None else float(noise_m)
     thr = max(threshold_sigma * sigma * math.sqrt(2.0), min_motion_m)
-    if n < 2 * h + 2:
-        table = _empty_events()
-        table.attrs.update(noise_m=sigma, threshold_m=thr)
-        return table
+    if t.size < 2 * h + 2:
+        return _empty_events(sigma, thr)
+    motion = _Motion(t, back, front, h, thr, _moving_rows(back, front, h, thr))
+    rest_n = max(int(round(rest_window_s * fps)), 1)
+    max_gap = int(round(max_gap_s * fps))
+    intervals = _activity_intervals(motion, rest_n, int(round(merge_gap_s * fps)))
+    # Strokes are cut where the casings' separation turns back on a time scale of
+    # turn_window_s: faster swings are the actuator ringing inside one stroke.
+    separation = _moving_average(front - back, max(int(round(turn_window_s * fps)) | 1, 3))
+    pieces = _strokes(motion, intervals, separation, rest_n)
+    events = _major_strokes(pieces, _hidden_rows(motion, max_gap), thr, minor_fraction)
+    return _event_table(events, motion, sigma, onset_fraction, max_gap)
+
+
+def _moving_rows(back: np.ndarray, front: np.ndarray, h: int, thr: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each casing's rows of motion: ``|x[n+h] - x[n-h]| > thr`` (False where unseen)."""
+    n = back.size
     moves = []
     for x in (back, front):
         d = np.full(n, np.nan)
         d[h:n - h] = x[2 * h:] - x[:n - 2 * h]
         with np.errstate(invalid="ignore"):
             moves.append(np.abs(d) > thr)
-    moving = moves[0] | moves[1]
-    valid = np.isfinite(back) & np.isfinite(front)
-    merge_gap = int(round(merge_gap_s * fps))
-    rest_n = max(int(round(rest_window_s * fps)), 1)
-    max_gap = int(round(max_gap_s * fps))
-    # Gaps of each casing: (start, end, that casing's moving mask, its positions).
-    gaps = [(gs, ge, moves[c], x) for c, x in enumerate((back, front)) for gs, ge in _runs(~np.isfinite(x))]
+    return moves[0], moves[1]
 
-    def touches(gs: int, ge: int, mask: np.ndarray) -> bool:
+
+@dataclass(frozen=True)
+class _Motion:
+    """The casings' positions and where they move, with the data gaps of each."""
+
+    t: np.ndarray
+    back: np.ndarray
+    front: np.ndarray
+    h: int
+    thr: float
+    moves: tuple[np.ndarray, np.ndarray]
+
+    @property
+    def n(self) -> int:
+        return self.t.size
+
+    @functools.cached_property
+    def gaps(self) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
+        """Gaps of each casing: (start, end, that casing's moving mask, its positions)."""
+        return [(gs, ge, self.moves[c], x) for c, x in enumerate((self.back, self.front)) for gs, ge in _runs(~np.isfinite(x))]
+
+    def touches(self, gs: int, ge: int, mask: np.ndarray) -> bool:
         """Whether the casing moves right next to its own gap (its motion may go on inside)."""
-        return bool(mask[max(gs - h - 1, 0):min(ge + h + 2, n)].any())
+        return bool(mask[max(gs - self.h - 1, 0):min(ge + self.h + 2, self.n)].any())
 
+    @staticmethod
     def jump(x: np.ndarray, gs: int, ge: int, width: int) -> float:
+        """How far a casing's level moved across its gap (medians over ``width`` rows each side)."""
         return abs(_median(x, ge + 1, ge + 1 + width) - _median(x, gs - width, gs))
 
-    intervals = _runs(moving)
-    for gs, ge, mask, x in gaps:
-        if not touches(gs, ge, mask):
+
+def _activity_intervals(motion: _Motion, rest_n: int, merge_gap: int) -> list[list[int]]:
+    """Inclusive [start, end] rows of activity: motion, the gaps it touches or that hide it, merged."""
+    h = motion.h
+    intervals = _runs(motion.moves[0] | motion.moves[1])
+    for gs, ge, mask, x in motion.gaps:
+        if not motion.touches(gs, ge, mask):
             # A gap in a rest: its own interval if the casing's rest level changed across it.
-            j = jump(x, gs, ge, rest_n)
-            if np.isfinite(j) and j > thr:
+            j = motion.jump(x, gs, ge, rest_n)
+            if np.isfinite(j) and j > motion.thr:
                 intervals.append((gs, ge))
     grown = []
     for s, e in sorted(intervals):
-        for gs, ge, mask, _ in gaps:
-            if s - h - 1 <= ge and gs <= e + h + 1 and touches(gs, ge, mask):
+        for gs, ge, mask, _ in motion.gaps:
+            if s - h - 1 <= ge and gs <= e + h + 1 and motion.touches(gs, ge, mask):
                 s, e = min(s, gs), max(e, ge)
         grown.append((s, e))
     merged: list[list[int]] = []
@@ -379,27 +452,41 @@ def detect_motion_events(
             merged[-1][1] = max(merged[-1][1], e)
         else:
             merged.append([s, e])
-    # A gap longer than max_gap_s across which its casing moved may hide whole strokes:
-    # what contains one stays unclassified. One over a casing at rest hides nothing.
-    long_gap = np.zeros(n, dtype=bool)
-    for gs, ge, mask, x in gaps:
-        j = jump(x, gs, ge, 3)
+    return merged
+
+
+def _hidden_rows(motion: _Motion, max_gap: int) -> np.ndarray:
+    """Rows of the gaps longer than ``max_gap`` rows across which their casing moved.
+
+    Such a gap may hide whole strokes: what contains one stays unclassified. One over a
+    casing at rest hides nothing.
+    """
+    long_gap = np.zeros(motion.n, dtype=bool)
+    for gs, ge, mask, x in motion.gaps:
+        j = motion.jump(x, gs, ge, 3)
         # 3 thresholds: a casing seen next to an occluder is often off by about one.
-        if ge - gs + 1 > max_gap and not (np.isfinite(j) and j <= 3 * thr and not touches(gs, ge, mask)):
+        if ge - gs + 1 > max_gap and not (np.isfinite(j) and j <= 3 * motion.thr and not motion.touches(gs, ge, mask)):
             long_gap[gs:ge + 1] = True
+    return long_gap
+
+
+def _strokes(motion: _Motion, intervals: list[list[int]], separation: np.ndarray, rest_n: int) -> list[dict]:
+    """Each interval cut at the turns of the separation; each piece with the casings' levels before and after.
+
+    A level is a rest median next to the interval, or the position at a turn.
+    """
+    back, front, n = motion.back, motion.front, motion.n
+    valid = np.isfinite(back) & np.isfinite(front)
 
     def at_turn(x: np.ndarray, i: int) -> float:
         return _median(x, i - 1, i + 2)
 
-    # Strokes are cut where the casings' separation turns back on a time scale of
-    # turn_window_s: faster swings are the actuator ringing inside one stroke.
-    separation = _moving_average(front - back, max(int(round(turn_window_s * fps)) | 1, 3))
     pieces = []
-    for k, (s, e) in enumerate(merged):
-        lo = merged[k - 1][1] + 1 if k > 0 else 0
-        hi = merged[k + 1][0] if k + 1 < len(merged) else n
+    for k, (s, e) in enumerate(intervals):
+        lo = intervals[k - 1][1] + 1 if k > 0 else 0
+        hi = intervals[k + 1][0] if k + 1 < len(intervals) else n
         rows = np.arange(s, e + 1)
-        turns = [p for p in _turning_points(separation, rows[valid[rows]], 3 * thr) if s < p < e]
+        turns = [p for p in _turning_points(separation, rows[valid[rows]], 3 * motion.thr) if s < p < e]
         cuts = [s, *turns, e]
         for j in range(len(cuts) - 1):
             a, b = cuts[j], cuts[j + 1]
@@ -407,22 +494,28 @@ def detect_motion_events(
             start = [(_median(x, max(lo, s - rest_n), s) if first else at_turn(x, a)) for x in (back, front)]
             end = [(_median(x, e + 1, min(hi, e + 1 + rest_n)) if last else at_turn(x, b)) for x in (back, front)]
             pieces.append({"i_start": a, "i_end": b, "start": start, "end": end})
+    return pieces
 
-    def classify(piece: dict) -> dict:
-        db = piece["end"][0] - piece["start"][0]
-        df = piece["end"][1] - piece["start"][1]
-        a, b = piece["i_start"], piece["i_end"]
-        if not (np.isfinite(db) and np.isfinite(df)):
-            return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": float("inf")}
-        if long_gap[a:b + 1].any():
-            # Its net motion is known, not its course: unclassified, unless nothing moved.
-            return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": max(abs(db), abs(df))}
-        mover = "front" if abs(df) >= abs(db) else "back"
-        dm = df if mover == "front" else db
-        kind = "extension" if df - db > 0 else "contraction"
-        return {**piece, "kind": kind, "direction": int(np.sign(dm)) or 1, "mover": mover, "amp": abs(dm)}
 
-    pieces = [classify(p) for p in pieces]
+def _classify(piece: dict, long_gap: np.ndarray) -> dict:
+    """A piece with its kind, direction, mover and amplitude (unclassified where a level or its course is unknown)."""
+    db = piece["end"][0] - piece["start"][0]
+    df = piece["end"][1] - piece["start"][1]
+    a, b = piece["i_start"], piece["i_end"]
+    if not (np.isfinite(db) and np.isfinite(df)):
+        return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": float("inf")}
+    if long_gap[a:b + 1].any():
+        # Its net motion is known, not its course: unclassified, unless nothing moved.
+        return {**piece, "kind": "", "direction": 0, "mover": "", "amp": float("nan"), "hidden": max(abs(db), abs(df))}
+    mover = "front" if abs(df) >= abs(db) else "back"
+    dm = df if mover == "front" else db
+    kind = "extension" if df - db > 0 else "contraction"
+    return {**piece, "kind": kind, "direction": int(np.sign(dm)) or 1, "mover": mover, "amp": abs(dm)}
+
+
+def _major_strokes(pieces: list[dict], long_gap: np.ndarray, thr: float, minor_fraction: float) -> list[dict]:
+    """The pieces classified and marked major or minor; consecutive major strokes of one kind joined."""
+    pieces = [_classify(p, long_gap) for p in pieces]
     amps = np.array([p["amp"] for p in pieces], dtype=float)
     # A high percentile, not the median: slips and creeps may outnumber the strokes.
     typical = float(np.nanpercentile(amps, 90)) if np.isfinite(amps).any() else float("nan")
@@ -433,19 +526,24 @@ def detect_motion_events(
         last = next((ev for ev in reversed(events) if ev["major"]), None) if p["major"] else None
         if last is not None and p["kind"] and last["kind"] == p["kind"]:
             # One stroke in several bursts: the minor motions between them fold in.
-            joined = classify({"i_start": last["i_start"], "i_end": p["i_end"], "start": last["start"], "end": p["end"]})
+            joined = _classify({"i_start": last["i_start"], "i_end": p["i_end"], "start": last["start"], "end": p["end"]}, long_gap)
             joined["major"] = True
             events = [ev for ev in events if ev["i_start"] < last["i_start"]]
             events.append(joined)
         else:
             events.append(p)
+    return events
 
+
+def _event_table(events: list[dict], motion: _Motion, sigma: float, onset_fraction: float, max_gap: int) -> pd.DataFrame:
+    """The strokes as the :data:`EVENT_COLUMNS` table, with the mover's onset and settling times."""
+    t, n = motion.t, motion.n
     out = []
     for j, ev in enumerate(events):
         onset = settle = float("nan")
         if ev["kind"]:
             which = 1 if ev["mover"] == "front" else 0
-            x = (back, front)[which]
+            x = (motion.back, motion.front)[which]
             sign = ev["direction"]
             level = max(onset_fraction * ev["amp"], 5 * sigma)
             lo, hi = max(ev["i_start"] - 1, 0), min(ev["i_end"] + 1, n - 1)
@@ -457,8 +555,10 @@ def detect_motion_events(
             "major": ev["major"], "back_start_m": ev["start"][0], "front_start_m": ev["start"][1],
             "back_end_m": ev["end"][0], "front_end_m": ev["end"][1], "onset_s": onset, "settle_s": settle,
         })
-    table = pd.DataFrame(out, columns=list(EVENT_COLUMNS)) if out else _empty_events()
-    table.attrs.update(noise_m=sigma, threshold_m=thr)
+    if not out:
+        return _empty_events(sigma, motion.thr)
+    table = pd.DataFrame(out, columns=list(EVENT_COLUMNS))
+    table.attrs.update(noise_m=sigma, threshold_m=motion.thr)
     return table
 
 
@@ -502,23 +602,24 @@ def segment_strides(
 
     Returns
     -------
-    DataFrame with the columns :data:`STRIDE_COLUMNS`:
+    DataFrame
+        The columns :data:`STRIDE_COLUMNS`:
 
-    * ``length_m``: advance of the centre of mass from the rest before the
-      stride's protrusion to the rest before the next one, positive in the
-      stride's direction;
-    * ``protrusion_s``: the time the leading casing is seen moving (onset to
-      settling); the commanded protrusion phase can be longer, since the casing
-      may reach its new rest before the central actuator stops extending;
-      ``stance_s = period_s - protrusion_s``;
-    * ``back_slip_m``, ``front_slip_m``: distance moved by the casing that should
-      hold still: the rear one (in the direction of travel) during the protrusion,
-      the leading one from the end of the protrusion to the end of the stride (as
-      in :func:`stride_table_from_schedule`).
+        * ``length_m``: advance of the centre of mass from the rest before the
+          stride's protrusion to the rest before the next one, positive in the
+          stride's direction;
+        * ``protrusion_s``: the time the leading casing is seen moving (onset to
+          settling); the commanded protrusion phase can be longer, since the casing
+          may reach its new rest before the central actuator stops extending;
+          ``stance_s = period_s - protrusion_s``;
+        * ``back_slip_m``, ``front_slip_m``: distance moved by the casing that should
+          hold still: the rear one (in the direction of travel) during the protrusion,
+          the leading one from the end of the protrusion to the end of the stride (as
+          in :func:`stride_table_from_schedule`).
 
-    Strides whose start, end or levels fall in a data gap longer than
-    ``max_gap_s`` are left out rather than guessed; ``attrs`` holds the noise
-    level and motion threshold used.
+        Strides whose start, end or levels fall in a data gap longer than
+        ``max_gap_s`` are left out rather than guessed; ``attrs`` holds the noise
+        level and motion threshold used.
 
     Warns
     -----
@@ -533,15 +634,44 @@ def segment_strides(
     >>> strides.groupby("direction")["length_m"].mean()  # doctest: +SKIP
     """
     check_all(
-        [None if m_back > 0 and m_front > 0 else f"masses must be positive, got {m_back}, {m_front}"],
+        [None if m_back > 0 and m_front > 0 else f"masses (`m_back`, `m_front`) must be positive, got {m_back}, {m_front}"],
         context="segment_strides",
     )
     t, _, _, fps = _positions(trajectory, fps, "segment_strides")
     if events is None:
         events = detect_motion_events(trajectory, fps=fps, **detect)
     major = events[events["major"].astype(bool)].reset_index(drop=True)
-    total = m_back + m_front
     threshold = float(events.attrs.get("threshold_m") or 0.0)
+    found = _stride_candidates(major, m_back, m_front, threshold)
+    rows, unmeasured = _measured_strides(found, t, fps)
+    hidden = int((major["kind"] == "").sum()) + unmeasured  # strokes a long data gap made unreadable, and strides
+    if not rows:
+        warnings.warn(
+            f"no complete stride found in {t.size} samples ({len(major)} strokes detected): "
+            "is the robot crawling, and are both casings tracked?",
+            stacklevel=2,
+        )
+        table = empty_stride_table()
+    else:
+        table = pd.DataFrame(rows)
+        table.insert(0, "stride", np.arange(len(table), dtype="int64"))
+        table["direction"] = table["direction"].astype("int64")
+        table = table[list(STRIDE_COLUMNS)]
+    if rows and hidden:
+        # Otherwise a clip whose casing was hidden for a while reads as one with fewer strides.
+        warnings.warn(
+            f"{hidden} stride(s) or stroke(s) not measured: a casing was hidden (a data gap) at their start, end "
+            f"or rest levels; {len(rows)} stride(s) measured",
+            stacklevel=2,
+        )
+    table.attrs.update(noise_m=events.attrs.get("noise_m"), threshold_m=events.attrs.get("threshold_m"),
+                       not_measured=hidden)
+    return table
+
+
+def _stride_candidates(major: pd.DataFrame, m_back: float, m_front: float, threshold: float) -> list[dict]:
+    """Each protrusion followed by a contraction (and then a protrusion, or the end of the data), as a stride to measure."""
+    total = m_back + m_front
 
     def cm(ev: pd.Series, which: str) -> float:
         return (m_back * ev[f"back_{which}_m"] + m_front * ev[f"front_{which}_m"]) / total
@@ -577,10 +707,19 @@ def segment_strides(
             "lead_slip": end_ev[f"{lead}_{end_which}_m"] - ext[f"{lead}_end_m"],
             "rear": rear,
         })
+    return found
+
+
+def _measured_strides(found: list[dict], t: np.ndarray, fps: float) -> tuple[list[dict], int]:
+    """The stride table's rows, and how many candidates a data gap left unmeasured.
+
+    The last stride of the data ends one median period after its start, and is kept
+    only when the data reach that far.
+    """
     periods = np.array([r["t_end_s"] - r["t_start_s"] for r in found if not r["final"]], dtype=float)
     median_period = float(np.nanmedian(periods)) if np.isfinite(periods).any() else float("nan")
     rows = []
-    hidden = int((major["kind"] == "").sum())  # strokes a long data gap made unreadable
+    unmeasured = 0
     for r in found:
         if r["final"]:
             end = r["t_start_s"] + median_period
@@ -589,7 +728,7 @@ def segment_strides(
             r["t_end_s"] = end
         values = [r["t_start_s"], r["t_end_s"], r["cm0"], r["cm2"], r["rear_slip"], r["lead_slip"]]
         if not np.all(np.isfinite(values)):
-            hidden += 1
+            unmeasured += 1
             continue
         period = r["t_end_s"] - r["t_start_s"]
         length = r["direction"] * (r["cm2"] - r["cm0"])
@@ -600,28 +739,7 @@ def segment_strides(
             "length_m": length, "speed_m_s": length / period, "protrusion_s": protrusion,
             "stance_s": period - protrusion, "back_slip_m": slips["back"], "front_slip_m": slips["front"],
         })
-    if not rows:
-        warnings.warn(
-            f"no complete stride found in {t.size} samples ({len(major)} strokes detected): "
-            "is the robot crawling, and are both casings tracked?",
-            stacklevel=2,
-        )
-        table = empty_stride_table()
-    else:
-        table = pd.DataFrame(rows)
-        table.insert(0, "stride", np.arange(len(table), dtype="int64"))
-        table["direction"] = table["direction"].astype("int64")
-        table = table[list(STRIDE_COLUMNS)]
-    if rows and hidden:
-        # Otherwise a clip whose casing was hidden for a while reads as one with fewer strides.
-        warnings.warn(
-            f"{hidden} stride(s) or stroke(s) not measured: a casing was hidden (a data gap) at their start, end "
-            f"or rest levels; {len(rows)} stride(s) measured",
-            stacklevel=2,
-        )
-    table.attrs.update(noise_m=events.attrs.get("noise_m"), threshold_m=events.attrs.get("threshold_m"),
-                       not_measured=hidden)
-    return table
+    return rows, unmeasured
 
 
 def summarize_strides(strides: pd.DataFrame) -> dict[str, dict[str, float]]:
@@ -631,6 +749,11 @@ def summarize_strides(strides: pd.DataFrame) -> dict[str, dict[str, float]]:
     "length_m_mean": ..., ...}, "backward": {...}}`` for period, length, speed,
     protrusion time and both slips; std is the sample standard deviation (NaN for
     one stride); directions without strides have ``n_strides = 0`` and NaN means.
+
+    Parameters
+    ----------
+    strides : DataFrame
+        A stride table (:data:`STRIDE_COLUMNS`), as :func:`segment_strides` makes.
     """
     out: dict[str, dict[str, float]] = {}
     for name, sign in (("forward", 1), ("backward", -1)):
