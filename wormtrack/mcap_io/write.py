@@ -403,7 +403,7 @@ def export_pressures(
 ) -> dict[str, Path]:
     """Read a pressure log and write ``pressures.csv`` and ``pressures.png`` to ``out_dir``.
 
-    The figure is :func:`wormtrack.plots.plot_pressures`'. Warns when the log has no
+    The figure is drawn by :func:`wormtrack.plots.plot_pressures`. Warns when the log has no
     reference pressures (the plot then shows measured only).
 
     Parameters
