@@ -28,7 +28,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Header, Message, Schema, Statistics
+from mcap.stream_reader import breakup_chunk
 
 from wormtrack.errors import InputError
 
@@ -45,6 +48,8 @@ _DEFINED = frozenset(int(opcode) for opcode in Opcode)
 # whether anything was lost silently.
 _DATA_RECORDS = frozenset({Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK})
 _SUMMARY_RECORDS = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS})
+# The parsers of the records read whole (a Message needs its length, a Chunk is broken up).
+_READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.STATISTICS: Statistics.read}
 # Field names tried, in order, when no field path is given.
 _DEFAULT_FIELDS = ("fluid_pressure", "data", "pressure_kpa", "value")
 # Where a message may carry its own time: ROS headers, rcl Log/ParameterEvent, Foxglove.
@@ -177,8 +182,6 @@ class _FileWalk:
 
     def records(self, buffer, size: int) -> None:
         """Frame the records one by one from the magic to the Footer (or the cut)."""
-        from mcap.records import Channel, Statistics
-
         position = len(_MAGIC)
         while position < size:
             opcode = buffer[position]
@@ -210,8 +213,6 @@ class _FileWalk:
                     self.on_record(record)
 
     def on_record(self, record) -> None:
-        from mcap.records import Channel, Header, Message, Schema
-
         if isinstance(record, Header):
             self.result.profile = self.result.profile or record.profile
             self.result.library = self.result.library or record.library
@@ -288,10 +289,6 @@ def _framing_problem(buffer, position: int, size: int) -> str | None:
 
 def _parse(opcode: int, body: bytes, length: int) -> list[Any]:
     """The records in one top-level record's body: itself, or a chunk's content (CRC checked)."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Chunk, Header, Message, Schema, Statistics
-    from mcap.stream_reader import breakup_chunk
-
     stream = ReadDataStream(io.BytesIO(body))
     if opcode == Opcode.CHUNK:
         chunk = Chunk.read(stream)
@@ -300,9 +297,7 @@ def _parse(opcode: int, body: bytes, length: int) -> list[Any]:
         return breakup_chunk(chunk, validate_crc=True)
     if opcode == Opcode.MESSAGE:
         return [Message.read(stream, length)]
-    readers = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
-               Opcode.STATISTICS: Statistics.read}
-    return [readers[opcode](stream)]
+    return [_READERS[opcode](stream)]
 
 
 # ----------------------------------------------------------------------------- messages
