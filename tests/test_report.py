@@ -33,8 +33,8 @@ from wormtrack.errors import InputError, VideoError
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
 from wormtrack.report import (
-    PAPER_TABLE2, TABLE_COLUMNS, bootstrap_mean_difference, load_manifest, run_report, surface_table, welch_test,
-    with_paper_values,
+    PAPER_TABLE2, TABLE_COLUMNS, ReportConfig, bootstrap_mean_difference, load_manifest, run_report, save_report,
+    surface_table, welch_test, with_paper_values,
 )
 from wormtrack.report.aggregate import group_label
 from wormtrack.report.render import format_mean_spread
@@ -43,6 +43,13 @@ from wormtrack.strides import STRIDE_COLUMNS, stride_table_from_schedule
 
 # Report settings for runs that check numbers, not the figure files.
 FAST = {"progress": False, "n_resamples": 50, "figure_formats": ("png",)}
+
+
+def make_report(manifest, out, **settings):
+    """A report into ``out`` as ``wormtrack report`` makes it: ``out/videos`` is the cache."""
+    report = run_report(manifest, ReportConfig(**settings), cache_dir=Path(out) / "videos")
+    save_report(report, out)
+    return report
 
 # --------------------------------------------------------------------------- fake analysis
 
@@ -191,7 +198,7 @@ def test_manifest_bad_rows_get_their_own_errors(tmp_path):
     assert "direction must be forward, backward, auto" in errors[3] and "'sideways'" in errors[3]
     assert "px_per_m must be positive" in errors[4] and "front_side must be 'right' or 'left'" in errors[4]
     assert "no surface given" in errors[5]
-    assert "sidecar sidecar.json is not readable JSON" in errors[6]
+    assert "unreadable sidecar sidecar.json" in errors[6]
     assert "no video given" in errors[7]
     assert errors[8] is None  # several scales are allowed: the analysis tries them in turn
     assert table.iloc[7][["px_per_m", "marker_mm"]].tolist() == [2000.0, 40.0]
@@ -343,7 +350,7 @@ def assert_self_contained(page: str) -> None:
 
 def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
     out = tmp_path / "report"
-    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, with_paper=True, progress=False, n_resamples=200)
+    report = make_report(sim_set, out, jobs=1, analyze=fake_analysis, with_paper=True, progress=False, n_resamples=200)
     assert sorted(calls(sim_set.parent)) == ["hdpe_bwd.mp4", "hdpe_fwd_1.mp4", "hdpe_fwd_2.mp4", "wood_fwd.mp4"]
     assert report.failures.empty and set(report.experiments["status"]) == {"analysed"}
     truth = {name: simulated_experiment(spec)[0] for name, spec in (
@@ -382,9 +389,9 @@ def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
 def test_cache_hit_and_invalidation(sim_set, tmp_path):
     out = tmp_path / "report"
     options = dict(jobs=1, analyze=fake_analysis, **FAST)
-    first = run_report(sim_set, out, **options)
+    first = make_report(sim_set, out, **options)
     assert len(calls(sim_set.parent)) == 4
-    second = run_report(sim_set, out, **options)
+    second = make_report(sim_set, out, **options)
     assert len(calls(sim_set.parent)) == 4  # nothing re-analysed
     assert second.n_cached == 4 and set(second.experiments["status"]) == {"cached"}
     pd.testing.assert_frame_equal(first.table, second.table)
@@ -395,21 +402,21 @@ def test_cache_hit_and_invalidation(sim_set, tmp_path):
     video = sim_set.parent / "hdpe_bwd.mp4"
     video.write_text(video.read_text().replace("9.0", "6.0"))
     (sim_set.parent / "hdpe_fwd_2.json").write_text('{"front_side": "right"}')
-    changed = run_report(sim_set, out, **options)
+    changed = make_report(sim_set, out, **options)
     assert sorted(calls(sim_set.parent)[4:]) == ["hdpe_bwd.mp4", "hdpe_fwd_2.mp4", "wood_fwd.mp4"]
     assert changed.n_cached == 1 and changed.table.loc[1, "strides"] == 2
     # A global setting changes: everything runs again, and the results follow it.
-    scaled = run_report(sim_set, out, config={"scale": 2.0}, **options)
+    scaled = make_report(sim_set, out, analysis_config={"scale": 2.0}, **options)
     assert len(calls(sim_set.parent)) == 11
     assert scaled.table.loc[0, "length_m_mean"] == pytest.approx(2 * first.table.loc[0, "length_m_mean"])
     # A renamed surface only regroups, and a damaged cache folder is a miss, not an error.
     sim_set.write_text(sim_set.read_text().replace(",Wood,", ",Oak,"))
     (out / "videos" / "hdpe_fwd_1" / "strides.csv").write_text("garbage\n")
-    regrouped = run_report(sim_set, out, config={"scale": 2.0}, **options)
+    regrouped = make_report(sim_set, out, analysis_config={"scale": 2.0}, **options)
     assert calls(sim_set.parent)[11:] == ["hdpe_fwd_1.mp4"]
     assert "Oak" in set(regrouped.table["surface"]) and regrouped.n_cached == 3
     # cache=False runs everything.
-    run_report(sim_set, out, config={"scale": 2.0}, cache=False, **options)
+    make_report(sim_set, out, analysis_config={"scale": 2.0}, cache=False, **options)
     assert len(calls(sim_set.parent)) == 16
 
 
@@ -423,11 +430,11 @@ def test_cache_follows_the_analysis_code(sim_set, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     lab = importlib.import_module("lab_analysis")
     options = dict(jobs=1, **FAST)
-    run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options)
-    assert run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 4
+    make_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options)
+    assert make_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 4
     module.write_text(module.read_text() + "# scale fixed\n")
     lab = importlib.reload(lab)
-    assert run_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 0
+    assert make_report(sim_set, tmp_path / "o", analyze=lab.analyse, **options).n_cached == 0
     assert len(calls(sim_set.parent)) == 8
 
 
@@ -438,7 +445,7 @@ def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
     sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\nmissing.mp4,Foam,forward,2000,\n"
                        "noisy.mp4,HDPE,sideways,2000,\nnoisy.mp4,HDPE,backward,2000,\n")
     out = tmp_path / "report"
-    report = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    report = make_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
     assert "missing.mp4" not in calls(data) and calls(data).count("noisy.mp4") == 1
     failed = dict(zip(report.failures["row"], report.failures["error"]))
     assert failed == {
@@ -461,7 +468,7 @@ def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
 def test_every_video_failing_gives_an_empty_report(tmp_path):
     write_video(tmp_path, "a.mp4", fail="unreadable")
     (tmp_path / "m.csv").write_text("video,surface\na.mp4,HDPE\n")
-    report = run_report(tmp_path / "m.csv", tmp_path / "out", jobs=1, analyze=fake_analysis, progress=False,
+    report = make_report(tmp_path / "m.csv", tmp_path / "out", jobs=1, analyze=fake_analysis, progress=False,
                         figure_formats=("png",))
     assert report.table.empty and len(report.failures) == 1
     assert list(pd.read_csv(tmp_path / "out" / "table.csv").columns[: len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
@@ -469,10 +476,10 @@ def test_every_video_failing_gives_an_empty_report(tmp_path):
 
 
 def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
-    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
+    serial = make_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "crash.mp4", crash=True)
     sim_set.write_text(sim_set.read_text() + "crash.mp4,Foam,forward,2000,\n")
-    pooled = run_report(sim_set, tmp_path / "pool", jobs=2, analyze=fake_analysis, **FAST)
+    pooled = make_report(sim_set, tmp_path / "pool", jobs=2, analyze=fake_analysis, **FAST)
     pd.testing.assert_frame_equal(serial.table, pooled.table)
     assert list(pooled.failures["name"]) == ["crash"]
     assert "worker process died" in pooled.failures.loc[0, "error"]
@@ -493,7 +500,7 @@ def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set
             manifest.write_text(sim_set.read_text().replace("".join(f"segv{i}.mp4,Foam,forward,2000,\n" for i in range(3)), ""))
         else:
             manifest = sim_set
-        report = run_report(manifest, tmp_path / f"out{jobs}", jobs=jobs, analyze=fake_analysis, **FAST)
+        report = make_report(manifest, tmp_path / f"out{jobs}", jobs=jobs, analyze=fake_analysis, **FAST)
         failed = dict(zip(report.failures["name"], report.failures["error"]))
         assert "sys.exit(0)" in failed.pop("quits")
         assert set(failed) == ({f"segv{i}" for i in range(3)} if jobs == 2 else set())
@@ -504,8 +511,8 @@ def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set
 
 def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_path):
     out = tmp_path / "out"
-    first = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
-    again = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    first = make_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    again = make_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
     assert (again.experiments["status"] == "cached").all()
     pd.testing.assert_frame_equal(first.table, again.table, check_exact=True)  # to the last digit
 
@@ -514,7 +521,7 @@ def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_p
     table = pd.read_csv(edited)
     table.loc[0, "length_m"] *= 2
     table.to_csv(edited, index=False)
-    third = run_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
+    third = make_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
     status = dict(zip(third.experiments["name"], third.experiments["status"]))
     assert status["hdpe_fwd_1"] == "analysed" and status["hdpe_bwd"] == "cached"
     pd.testing.assert_frame_equal(first.table, third.table, check_exact=True)
@@ -523,7 +530,7 @@ def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_p
     copy = sim_set.parent / "copy_of_fwd_1.mp4"
     copy.write_bytes((sim_set.parent / "hdpe_fwd_1.mp4").read_bytes())
     sim_set.write_text(sim_set.read_text() + "copy_of_fwd_1.mp4,HDPE,forward,2000,\n")
-    doubled = run_report(sim_set, tmp_path / "out2", jobs=1, analyze=fake_analysis, **FAST)
+    doubled = make_report(sim_set, tmp_path / "out2", jobs=1, analyze=fake_analysis, **FAST)
     failed = dict(zip(doubled.failures["name"], doubled.failures["error"]))
     assert "listed twice" in failed["copy_of_fwd_1"]
     pd.testing.assert_frame_equal(first.table, doubled.table, check_exact=True)
@@ -543,8 +550,9 @@ def test_workers_die_with_a_killed_report(tmp_path):
     for i in range(2):
         (data / f"v{i}.mp4").write_text(f"video {i}")
     (data / "manifest.csv").write_text("video,surface,px_per_m\nv0.mp4,HDPE,2000\nv1.mp4,HDPE,2000\n")
-    script = ("import sys; from wormtrack.report import run_report; import slow_analysis; "
-              "run_report(sys.argv[1], sys.argv[2], jobs=2, analyze=slow_analysis.analyse, progress=False)")
+    script = ("import sys; from wormtrack.report import ReportConfig, run_report; import slow_analysis; "
+              "run_report(sys.argv[1], ReportConfig(jobs=2, analyze=slow_analysis.analyse, progress=False), "
+              "cache_dir=sys.argv[2])")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[1])])}
     parent = subprocess.Popen([sys.executable, "-c", script, str(data / "manifest.csv"), str(tmp_path / "out")], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -584,32 +592,52 @@ def dask_cluster():
 
 
 def test_dask_scheduler_matches_local_and_reports_failures(sim_set, tmp_path, dask_cluster):
-    serial = run_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
+    serial = make_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "broken.mp4", fail="decoder error at frame 12")
     sim_set.write_text(sim_set.read_text() + "broken.mp4,Foam,forward,2000,\n")
     assert dask_cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-    on_dask = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
+    on_dask = make_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
                          **FAST)
     pd.testing.assert_frame_equal(serial.table, on_dask.table)
     assert dict(zip(on_dask.failures["name"], on_dask.failures["error"])) == {"broken": "decoder error at frame 12"}
     record = json.loads((tmp_path / "dask" / "report.json").read_text())
     assert record["provenance"]["settings"]["scheduler"] == dask_cluster.scheduler_address
     # Results computed on the cluster are cached like local ones.
-    again = run_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
+    again = make_report(sim_set, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, analyze=fake_analysis,
                        **FAST)
     assert again.n_cached == 4
 
 
+def test_run_report_returns_data_and_save_report_writes(sim_set, tmp_path):
+    config = ReportConfig(jobs=1, analyze=fake_analysis, **FAST)
+    report = run_report(sim_set, config)  # no cache folder: nothing written
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file() and p.suffix != ".log") == sorted(
+        p.name for p in sim_set.parent.iterdir() if p.suffix != ".log")
+    assert report.config is config and set(report.experiments["status"]) == {"analysed"}
+    files = save_report(report, tmp_path / "out")
+    assert {"table.csv", "strides.csv", "table.md", "report.html", "report.json", "figures/surfaces.png"} <= set(files)
+    assert not (tmp_path / "out" / "videos" / "hdpe_bwd" / "cache.json").exists()
+    # The same numbers as a report that keeps its cache (the tables pass through the same files).
+    cached = make_report(sim_set, tmp_path / "cached", **config.__dict__)
+    pd.testing.assert_frame_equal(report.table, cached.table, check_exact=True)
+    assert (tmp_path / "out" / "table.csv").read_bytes() == (tmp_path / "cached" / "table.csv").read_bytes()
+    assert (tmp_path / "out" / "strides.csv").read_bytes() == (tmp_path / "cached" / "strides.csv").read_bytes()
+
+
 def test_run_report_argument_errors(sim_set, tmp_path):
-    with pytest.raises(InputError, match="jobs must be a whole number >= 1"):
-        run_report(sim_set, tmp_path / "o", jobs=0)
-    with pytest.raises(InputError, match="scheduler must be a Dask scheduler address"):
-        run_report(sim_set, tmp_path / "o", scheduler=3)
+    with pytest.raises(InputError, match="`jobs` must be a whole number >= 1"):
+        make_report(sim_set, tmp_path / "o", jobs=0)
+    with pytest.raises(InputError, match="`scheduler` must be a Dask scheduler address"):
+        make_report(sim_set, tmp_path / "o", scheduler=3)
     with pytest.raises(InputError, match="cannot connect to the Dask scheduler at nonsense://x"):
-        run_report(sim_set, tmp_path / "o", scheduler="nonsense://x", analyze=fake_analysis, progress=False)
+        make_report(sim_set, tmp_path / "o", scheduler="nonsense://x", analyze=fake_analysis, progress=False)
     (tmp_path / "file").write_text("x")
-    with pytest.raises(InputError, match="is a file"):
-        run_report(sim_set, tmp_path / "file")
+    with pytest.raises(InputError, match="lies below the file"):
+        make_report(sim_set, tmp_path / "file")
+    with pytest.raises(InputError, match="output folder .* is a file"):
+        save_report(make_report(sim_set, tmp_path / "o", jobs=1, analyze=fake_analysis, **FAST), tmp_path / "file")
+    with pytest.raises(InputError, match="`analysis_config` must be a wormtrack.analyze.AnalysisConfig, not dict"):
+        ReportConfig(analysis_config={"edge": "rear"})
 
 
 # --------------------------------------------------------------------------- CLI
@@ -671,7 +699,8 @@ def test_cli_config_for_the_default_analysis_is_checked(sim_set, tmp_path, capsy
     [
         (["absent.csv"], "manifest absent.csv does not exist"),
         (["MANIFEST", "--config", "absent.toml"], "config file absent.toml does not exist"),
-        (["MANIFEST", "--jobs", "0"], "--jobs must be at least 1"),
+        (["MANIFEST", "--jobs", "0"], "--jobs must be a whole number >= 1, got 0"),
+        (["MANIFEST", "--bootstrap", "5"], "--bootstrap must be >= 10, got 5"),
         (["MANIFEST", "--analysis", "nomodule_xyz:run"], "cannot import the analysis nomodule_xyz:run"),
         (["MANIFEST", "--analysis", "wormtrack"], "--analysis must be MODULE:FUNCTION"),
     ],
@@ -690,7 +719,7 @@ def test_incline_and_non_crawl_rows(sim_set, tmp_path):
     manifest = sim_set.read_text().replace("video,surface,direction,px_per_m,notes", "video,surface,direction,px_per_m,notes,incline_deg")
     manifest = manifest.replace("\n", ",\n").replace("notes,incline_deg,", "notes,incline_deg")
     sim_set.write_text(manifest + "slope.mp4,HDPE,forward,2000,crawl uphill,7.5\ntilt.mp4,HDPE,none,2000,tilt test,\n")
-    report = run_report(sim_set, tmp_path / "o", jobs=1, analyze=fake_analysis, with_paper=True, progress=False,
+    report = make_report(sim_set, tmp_path / "o", jobs=1, analyze=fake_analysis, with_paper=True, progress=False,
                         n_resamples=50, figure_formats=("png",))
     assert "tilt.mp4" not in calls(sim_set.parent)
     assert list(report.experiments["status"][-2:]) == ["analysed", "skipped"]
@@ -725,6 +754,7 @@ def test_default_analysis_passes_the_row_settings_and_scales(tmp_path, monkeypat
     # One analysis with all the row's scales (the scale rule inside picks and cross-checks);
     # the row's scales replace the config's.
     (config,) = seen
+    assert config == experiment.to_config(AnalysisConfig(casing_length_mm=32.0, edge="rear"))  # the one settings object
     assert (config.marker_mm, config.px_per_m, config.casing_length_mm) == (30.0, 2000.0, None)
     assert config.front_side == "left" and config.fps == 60.0 and config.edge == "rear" and config.progress is False
     # With one scale that fails, the error is the analysis' own.
@@ -750,7 +780,7 @@ def rendered_set(tmp_path_factory):
 
 
 def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
-    report = run_report(rendered_set, tmp_path / "report", jobs=2, with_paper=True, progress=False, n_resamples=200,
+    report = make_report(rendered_set, tmp_path / "report", jobs=2, with_paper=True, progress=False, n_resamples=200,
                         figure_formats=("png",))
     assert report.failures.empty, report.failures["error"].tolist()
     for row, name in ((0, "hdpe_clip"), (1, "wood_clip")):
@@ -811,7 +841,7 @@ def test_incline_labels_are_rounded_to_a_tenth_of_a_degree(incline, label):
 @pytest.fixture(scope="module")
 def page_report(tmp_path_factory):
     """A report of five simulated videos (one on a 10.4069° board), and the figures run_report drew."""
-    import wormtrack.report.run as run_module
+    import wormtrack.report.save as save_module
 
     data = tmp_path_factory.mktemp("page")
     write_video(data, "hdpe_fwd.mp4", direction="forward", duration_s=9.0)
@@ -833,9 +863,12 @@ def page_report(tmp_path_factory):
 
     with pytest.MonkeyPatch.context() as patch:
         for name in ("plot_surface_bars", "plot_speed_vs_length", "plot_trajectory_grid"):
-            patch.setattr(run_module, name, keep(name, getattr(run_module, name)))
-        report = run_report(manifest, data / "report", jobs=1, analyze=fake_analysis, with_paper=True, **FAST)
-    return SimpleNamespace(report=report, out=data / "report", drawn=drawn, page=(data / "report" / "report.html").read_text())
+            patch.setattr(save_module, name, keep(name, getattr(save_module, name)))
+        report = run_report(manifest, ReportConfig(jobs=1, analyze=fake_analysis, with_paper=True, **FAST),
+                            cache_dir=data / "report" / "videos")
+        files = save_report(report, data / "report")
+    return SimpleNamespace(report=report, files=files, out=data / "report", drawn=drawn,
+                           page=(data / "report" / "report.html").read_text())
 
 
 def test_page_numbers_use_one_minus_sign_and_rounded_incline_labels(page_report):
@@ -858,7 +891,7 @@ def test_one_colour_per_group_in_every_figure_and_table_swatch(page_report):
     from matplotlib.colors import to_hex
 
     from wormtrack.plots import BACK_COLOR, CM_COLOR, FRONT_COLOR
-    from wormtrack.report.figures import group_colors
+    from wormtrack.report.style import group_colors
 
     table, drawn = page_report.report.table, page_report.drawn
     groups = list(zip(table["surface"], table["direction"]))
@@ -921,7 +954,7 @@ def test_thumbnail_labels_are_at_least_10_px_tall_in_a_900_px_window(page_report
     from matplotlib.textpath import TextPath
 
     from wormtrack.report import render
-    from wormtrack.report.figures import FIGURE_DPI
+    from wormtrack.report.style import FIGURE_DPI
 
     padding_px = int(re.search(r"body \{[^}]*padding: 0 (\d+)px", render._STYLE).group(1))
     column_px = 900 - 2 * padding_px
@@ -939,14 +972,14 @@ def test_trajectory_png_per_analysed_video_kept_when_cached(page_report, tmp_pat
     for name in names:
         png = page_report.out / "videos" / name / "trajectory.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
-        assert page_report.report.files[f"videos/{name}/trajectory.png"] == png
+        assert page_report.files[f"videos/{name}/trajectory.png"] == png
     out = tmp_path / "again"
     manifest = page_report.out.parent / "manifest.csv"
-    first = run_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
+    first = make_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
     assert set(first.experiments["status"]) == {"analysed"}
     stamps = {n: (out / "videos" / n / "trajectory.png").stat().st_mtime_ns for n in names}
     (out / "videos" / "wood_fwd" / "trajectory.png").unlink()
-    second = run_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
+    second = make_report(manifest, out, jobs=1, analyze=fake_analysis, **FAST)
     assert set(second.experiments["status"]) == {"cached"}
     assert (out / "videos" / "wood_fwd" / "trajectory.png").is_file()
     assert {n: (out / "videos" / n / "trajectory.png").stat().st_mtime_ns for n in names if n != "wood_fwd"} == {

@@ -103,8 +103,8 @@ TRAJECTORY_COLUMNS = ("frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_o
 """The columns of ``trajectory.csv`` every consumer can rely on (extra ones follow them)."""
 
 SIDECAR_KEYS = ("fps", "px_per_m", "front_side", "surface", "marker", "checkerboard", "known", "casing_length_mm", "incline_deg",
-                "camera")
-"""Keys of ``VIDEO.json`` the analysis uses; any other key is ignored."""
+                "camera", "direction")
+"""Keys of ``VIDEO.json`` the analysis (and a report's manifest: ``direction``) uses; any other key is ignored."""
 
 Edge = Literal["centre", "rear", "front", "left", "right", "centroid"]
 
@@ -325,7 +325,8 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
     or left, ``marker`` an object with a positive ``side_mm`` (and optionally ``id``),
     ``checkerboard`` an object with ``pattern`` ("COLSxROWS" inner corners) and ``square_mm``,
     ``known`` "X1,Y1;X2,Y2;MM", ``camera`` the path of a ``camera.json`` (relative to
-    the sidecar; an object there is a description and ignored), ``incline_deg`` a number, ``surface`` a string. Other keys are ignored.
+    the sidecar; an object there is a description and ignored), ``incline_deg`` a number, ``surface`` a string,
+    ``direction`` as given (the run's direction, for reports). Other keys are ignored.
 
     Raises
     ------
@@ -366,6 +367,8 @@ def load_sidecar(video: str | os.PathLike) -> dict[str, Any] | None:
             out[key] = value
         elif key == "surface":
             out[key] = str(value)
+        elif key == "direction":
+            out[key] = value  # a label for reports (checked by wormtrack.report.manifest.parse_direction)
         elif key == "checkerboard":
             try:
                 if not isinstance(value, dict):

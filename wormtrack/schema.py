@@ -262,3 +262,35 @@ SCHEDULE_COLUMNS = ("stride", "direction", "t_start_s", "t_end_s", "protrusion_s
 :func:`wormtrack.strides.stride_table_from_schedule` measures the true stride table."""
 
 __all__ += ["SCHEDULE_COLUMNS"]
+
+
+# --- report
+
+REPORT_TABLE_COLUMNS = (
+    "surface", "direction", "videos", "strides", "period_s_mean", "period_s_std", "length_m_mean",
+    "length_m_std", "speed_m_s_mean", "speed_m_s_std", "slip_m_mean",
+)
+"""``table.csv`` of ``report``: the columns every report has, in order, one row per
+surface and direction (means and sample standard deviations over strides)."""
+
+COMPARISON_COLUMNS = (
+    "back_slip_m_mean", "front_slip_m_mean", "reference", "speed_diff_m_s", "speed_diff_ci_low_m_s",
+    "speed_diff_ci_high_m_s", "welch_t", "welch_df", "welch_p",
+)
+"""``table.csv``'s columns after :data:`REPORT_TABLE_COLUMNS`: slip per anchor and the
+speed comparison with the reference row (difference, bootstrap interval, Welch's test)."""
+
+PAPER_COLUMNS = ("paper_period_s", "paper_length_m", "paper_speed_m_s")
+"""The paper's table 2 beside the measured values (``report --paper``)."""
+
+REPORT_STRIDE_COLUMNS = ("name", "surface", *STRIDE_COLUMNS)
+"""``strides.csv`` of ``report``: every stride of every analysed video, labelled by the
+video's name and its surface (with the incline when the board is not level)."""
+
+EXPERIMENT_COLUMNS = ("row", "name", "video", "surface", "direction", "status", "strides", "elapsed_s", "error",
+                      "warnings", "note")
+"""One row per manifest row of a report; ``status`` is ``analysed``, ``cached``, ``failed``
+or ``skipped`` (not a crawl: ``note`` says why); ``surface`` is the table's label (with
+the incline when the board is not level)."""
+
+__all__ += ["REPORT_TABLE_COLUMNS", "COMPARISON_COLUMNS", "PAPER_COLUMNS", "REPORT_STRIDE_COLUMNS", "EXPERIMENT_COLUMNS"]

@@ -18,13 +18,13 @@ def _analysis_function(spec: str | None):
         return None
     module_name, sep, function_name = spec.partition(":")
     if not sep or not module_name or not function_name:
-        raise InputError(f"--analysis must be MODULE:FUNCTION, got {spec!r}")
+        raise InputError(f"`analyze` must be MODULE:FUNCTION, got {spec!r}")
     try:
         function = getattr(importlib.import_module(module_name), function_name)
     except (ImportError, AttributeError) as error:
         raise InputError(f"cannot import the analysis {spec}: {error}") from None
     if not callable(function):
-        raise InputError(f"--analysis {spec} is not a function")
+        raise InputError(f"`analyze` {spec} is not a function")
     return function
 
 
@@ -54,18 +54,19 @@ def _analysis_settings(path: Path | None, custom: bool):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from wormtrack.report import run_report
+    from wormtrack.report import ReportConfig, run_report, save_report
 
-    if args.jobs is not None and args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    analyze = _analysis_function(args.analysis)
-    report = run_report(
-        args.manifest, args.out, jobs=args.jobs, scheduler=args.scheduler, cache=not args.no_cache,
-        with_paper=args.paper, progress=not args.quiet, analyze=analyze,
-        config=_analysis_settings(args.config, custom=analyze is not None),
-        reference=None if args.reference.lower() == "none" else args.reference, n_resamples=args.bootstrap,
-        seed=args.seed, title=args.title, figure_formats=tuple(f.strip().lower() for f in args.figures.split(",") if f.strip()),
+    analyze = _analysis_function(args.analyze)
+    config = ReportConfig(
+        jobs=args.jobs, scheduler=args.scheduler, cache=not args.no_cache, with_paper=args.with_paper,
+        progress=not args.quiet, analyze=analyze,
+        analysis_config=_analysis_settings(args.analysis_config, custom=analyze is not None),
+        reference=None if args.reference.lower() == "none" else args.reference, n_resamples=args.n_resamples,
+        seed=args.seed, title=args.title,
+        figure_formats=tuple(f.strip().lower() for f in args.figure_formats.split(",") if f.strip()),
     )
+    report = run_report(args.manifest, config, cache_dir=args.out / "videos")
+    save_report(report, args.out)
     experiments = report.experiments
     failed = report.failures
     skipped = int((experiments["status"] == "skipped").sum())
@@ -97,18 +98,20 @@ def register(subparsers) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="Dask distributed scheduler address (tcp://host:8786) instead of local processes")
     parser.add_argument("--no-cache", action="store_true", help="re-analyse every video even if its results are current")
-    parser.add_argument("--paper", action="store_true", help="show the paper's table 2 beside the measured values")
+    parser.add_argument("--paper", dest="with_paper", action="store_true",
+                        help="show the paper's table 2 beside the measured values")
     parser.add_argument("--reference", default="HDPE:forward", metavar="SURFACE[:DIRECTION]",
                         help="row the speeds are compared with (default HDPE:forward; 'none' for no comparison)")
-    parser.add_argument("--bootstrap", type=int, default=2000, metavar="N", help="bootstrap resamples (default 2000)")
+    parser.add_argument("--bootstrap", dest="n_resamples", type=int, default=2000, metavar="N",
+                        help="bootstrap resamples (default 2000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     parser.add_argument("--title", default=None, help="heading of report.html")
-    parser.add_argument("--config", type=Path, default=None, metavar="TOML",
+    parser.add_argument("--config", dest="analysis_config", type=Path, default=None, metavar="TOML",
                         help="analysis settings shared by all videos: an [analysis] table of AnalysisConfig fields "
                              "(edge, color, max_length_change, ...); a manifest row's own values win")
-    parser.add_argument("--analysis", metavar="MODULE:FUNCTION", default=None,
+    parser.add_argument("--analysis", dest="analyze", metavar="MODULE:FUNCTION", default=None,
                         help="analyse each video with this function fn(experiment, config) instead of wormtrack's")
-    parser.add_argument("--figures", default="png,svg", metavar="FORMATS",
+    parser.add_argument("--figures", dest="figure_formats", default="png,svg", metavar="FORMATS",
                         help="files written per figure in figures/ (png, svg, pdf; default png,svg)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     # videos/ is the cache: what an interrupted report has analysed is kept.

@@ -29,12 +29,9 @@ import pandas as pd
 from scipy import stats
 
 from wormtrack.errors import check_all
-from wormtrack.strides import STRIDE_COLUMNS
+from wormtrack.schema import COMPARISON_COLUMNS, PAPER_COLUMNS, REPORT_TABLE_COLUMNS, STRIDE_COLUMNS, require_columns
 
 __all__ = [
-    "TABLE_COLUMNS",
-    "COMPARISON_COLUMNS",
-    "PAPER_COLUMNS",
     "PAPER_TABLE2",
     "surface_table",
     "welch_test",
@@ -43,20 +40,6 @@ __all__ = [
     "group_label",
     "with_paper_values",
 ]
-
-TABLE_COLUMNS = (
-    "surface", "direction", "videos", "strides", "period_s_mean", "period_s_std", "length_m_mean",
-    "length_m_std", "speed_m_s_mean", "speed_m_s_std", "slip_m_mean",
-)
-"""Columns of ``table.csv`` every report has, in order."""
-
-COMPARISON_COLUMNS = (
-    "back_slip_m_mean", "front_slip_m_mean", "reference", "speed_diff_m_s", "speed_diff_ci_low_m_s",
-    "speed_diff_ci_high_m_s", "welch_t", "welch_df", "welch_p",
-)
-"""Extra columns: slip per anchor and the speed comparison with the reference row."""
-
-PAPER_COLUMNS = ("paper_period_s", "paper_length_m", "paper_speed_m_s")
 
 PAPER_TABLE2 = pd.DataFrame(
     [
@@ -80,7 +63,13 @@ _ALIASES = {"aluminium": "aluminum", "alu": "aluminum", "hdpefoam": "foamhdpe", 
 
 
 def paper_key(surface: str) -> str:
-    """Normalised surface name for matching ('Foam + HDPE' -> 'foamhdpe', 'HDPE @ 7.5°' -> 'hdpe@7.5')."""
+    """Normalised surface name for matching ('Foam + HDPE' -> 'foamhdpe', 'HDPE @ 7.5°' -> 'hdpe@7.5').
+
+    Parameters
+    ----------
+    surface : str
+        A surface label (a manifest's or the paper's), with its incline after ``@``.
+    """
     name, at, incline = str(surface).partition("@")
     key = re.sub(r"[^a-z0-9]+", "", name.lower().replace("→", "to").replace("->", "to"))
     key = _ALIASES.get(key, key)
@@ -115,6 +104,11 @@ def welch_test(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, fl
 
     NaN when a group has fewer than two values. When both groups have zero
     variance the test is degenerate: p is 1 for equal means and 0 otherwise.
+
+    Parameters
+    ----------
+    a, b : sequence of float
+        The two samples (non-finite values are left out).
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -205,7 +199,7 @@ def surface_table(
     Parameters
     ----------
     strides : DataFrame
-        The strides of many videos: :data:`~wormtrack.strides.STRIDE_COLUMNS` plus
+        The strides of many videos: :data:`~wormtrack.schema.STRIDE_COLUMNS` plus
         ``surface`` and ``video`` (any label that tells videos apart).
     reference : (surface, direction) or None
         Row every other row's mean speed is compared with. The surface matches
@@ -218,15 +212,15 @@ def surface_table(
 
     Returns
     -------
-    DataFrame with :data:`TABLE_COLUMNS` then :data:`COMPARISON_COLUMNS`. Direction
+    DataFrame with :data:`~wormtrack.schema.REPORT_TABLE_COLUMNS` then
+    :data:`~wormtrack.schema.COMPARISON_COLUMNS`. Direction
     +1 comes before -1 within a surface. ``slip_m_mean`` is the mean slip of the
     anchor that should hold, over both anchors of every stride (the mean of the
     back and front columns, which are also given). Standard deviations need two
     strides (NaN otherwise). The reference row has a zero difference and no test.
     """
-    needed = ({"surface", "video"} | set(STRIDE_COLUMNS)) - set(strides.columns)
-    check_all([f"strides lack column {c!r}" for c in sorted(needed)], context="surface_table")
-    columns = list(TABLE_COLUMNS) + list(COMPARISON_COLUMNS)
+    require_columns(strides, ("surface", "video", *STRIDE_COLUMNS), context="surface_table's strides")
+    columns = list(REPORT_TABLE_COLUMNS) + list(COMPARISON_COLUMNS)
     if strides.empty:
         return pd.DataFrame({c: pd.Series(dtype=object if c in ("surface", "reference") else "float64") for c in columns})
     order = list(dict.fromkeys(list(surfaces or []) + list(strides["surface"])))
@@ -283,7 +277,15 @@ def surface_table(
 
 
 def with_paper_values(table: pd.DataFrame) -> pd.DataFrame:
-    """``table`` with the paper's table-2 values of each row's surface and direction (NaN when it has none)."""
+    """``table`` with the paper's table-2 values of each row's surface and direction (NaN when it has none).
+
+    Parameters
+    ----------
+    table : DataFrame
+        A report's table (:func:`surface_table`): its ``surface`` and ``direction``
+        are matched with :data:`PAPER_TABLE2` by :func:`paper_key`; the
+        :data:`~wormtrack.schema.PAPER_COLUMNS` are added.
+    """
     paper = PAPER_TABLE2.assign(_key=PAPER_TABLE2["surface"].map(paper_key)).drop(columns="surface")
     out = table.assign(_key=table["surface"].map(paper_key))
     merged = out.merge(paper, on=["_key", "direction"], how="left")

@@ -39,7 +39,7 @@ import pandas as pd
 
 from wormtrack.errors import InputError, WormtrackError
 from wormtrack.outputs import deferred_signals, file_sha256, provenance, save_csv, save_json, to_jsonable
-from wormtrack.strides import STRIDE_COLUMNS
+from wormtrack.schema import SCALE_COLUMNS, STRIDE_COLUMNS, require_columns
 
 __all__ = [
     "Experiment",
@@ -51,29 +51,55 @@ __all__ = [
     "code_fingerprint",
     "load_cached",
     "save_result",
+    "display_path",
     "execute",
     "default_jobs",
 ]
 
 AnalyzeFn = Callable[["Experiment", Any], Any]
 """``fn(experiment, config)`` returning an object with ``strides`` (DataFrame with
-:data:`~wormtrack.strides.STRIDE_COLUMNS`), ``trajectory`` (DataFrame or None) and
+:data:`~wormtrack.schema.STRIDE_COLUMNS`), ``trajectory`` (DataFrame or None) and
 ``summary`` (dict) attributes, a mapping with those keys, or a tuple
 ``(strides, trajectory, summary)``."""
 
 CACHE_FILE = "cache.json"
-_SCALES = ("px_per_m", "marker_mm", "casing_length_mm")
 # Every scale field of AnalysisConfig: a row's scales replace all of the config's.
 _ALL_SCALES = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "board", "square_mm", "known")
-_OUTPUT_FILES = ("strides.csv", "summary.json")
 
 
 @dataclass(frozen=True)
 class Experiment:
     """One usable manifest row: a video and what is known about it.
 
-    ``direction`` is +1 (forward), -1 (backward) or 0 (auto). Settings that are not
-    known are None (NaN in the manifest table).
+    Settings that are not known are None (NaN in the manifest table).
+
+    Attributes
+    ----------
+    name : str
+        The row's unique name (its folder in the report, ``videos/NAME``).
+    video : str
+        The video's path.
+    surface : str
+        The surface it was filmed on.
+    direction : int
+        +1 (forward), -1 (backward) or 0 (auto: the analysis finds each stride's).
+    incline_deg : float, optional
+        The board's incline, degrees (forward uphill positive).
+    repeat : int, optional
+        Repeat number of the run.
+    px_per_m, marker_mm, casing_length_mm : float, optional
+        The row's scales (:class:`wormtrack.analyze.AnalysisConfig`'s fields of the
+        same names); they replace every scale of the shared settings.
+    front_side : {"right", "left"}, optional
+        Image side of the front casing.
+    fps : float, optional
+        True frame rate (slow-motion footage).
+    camera : str, optional
+        A lens model's path (``wormtrack calibrate camera``).
+    notes : str
+        Free text.
+    marker_dict : str, optional
+        Dictionary of the ``marker_mm`` marker.
     """
 
     name: str
@@ -93,7 +119,13 @@ class Experiment:
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "Experiment":
-        """An experiment from a row of :func:`~wormtrack.report.load_manifest`."""
+        """An experiment from a row of :func:`~wormtrack.report.load_manifest`.
+
+        Parameters
+        ----------
+        row : mapping
+            The row (NaN, None and ``pd.NA`` are "not known").
+        """
 
         def known(value):
             if value is None or value is pd.NA:
@@ -121,10 +153,68 @@ class Experiment:
         keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg", "camera")
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
+    def to_config(self, base: Any = None) -> Any:
+        """The :class:`~wormtrack.analyze.AnalysisConfig` this video is analysed with.
+
+        The experiment's own settings (front side, fps, incline, lens, scale) replace
+        the fields of the same name of ``base``; scales given for the experiment
+        replace every scale of ``base`` (the marker's dictionary goes with the
+        marker). Which of several scales is used, and the fallback when one cannot be
+        (a marker not found), is the analysis' own scale rule
+        (:func:`wormtrack.calibrate.choose_scale`), the same as for ``wormtrack
+        analyze`` with those flags: a video gets the same calibration through either
+        command. What the row gives no scale for, the analysis takes from the video's
+        sidecar. No progress bar of its own unless ``base`` asks for one.
+
+        Parameters
+        ----------
+        base : AnalysisConfig, optional
+            The settings shared by every video of a report (default ``AnalysisConfig()``).
+
+        Returns
+        -------
+        AnalysisConfig
+        """
+        from wormtrack.analyze import AnalysisConfig
+
+        base = AnalysisConfig() if base is None else base
+        settings = self.analysis_settings()
+        changes = {k: v for k, v in settings.items() if k not in SCALE_COLUMNS and k != "marker_dict"}
+        if base.progress is None:
+            changes["progress"] = False
+        row_scales = {k: settings[k] for k in SCALE_COLUMNS if k in settings}
+        if row_scales:
+            changes.update({k: None for k in _ALL_SCALES})
+            changes.update(row_scales)
+            if "marker_mm" in row_scales:
+                # The marker's dictionary goes with the marker (alone it means nothing).
+                changes["marker_dict"] = settings.get("marker_dict")
+        return dataclasses.replace(base, **changes)
+
 
 @dataclass(frozen=True)
 class ExperimentResult:
-    """Outcome of one experiment: its tables, or the error that stopped the analysis."""
+    """Outcome of one experiment: its tables, or the error that stopped the analysis.
+
+    Attributes
+    ----------
+    name : str
+        The experiment's name.
+    strides : DataFrame or None
+        Its stride table (:data:`~wormtrack.schema.STRIDE_COLUMNS`); None when it failed.
+    trajectory : DataFrame or None
+        Its trajectory (``trajectory.csv``), when the analysis gives one.
+    summary : dict
+        The analysis' summary (``summary.json`` less provenance).
+    error : str or None
+        Why the analysis failed; None when it did not.
+    warnings : tuple of str
+        Warnings the analysis emitted.
+    elapsed_s : float
+        Wall time of the analysis, s.
+    cached : bool
+        Loaded from the cache, not analysed in this run.
+    """
 
     name: str
     strides: pd.DataFrame | None = None
@@ -137,40 +227,28 @@ class ExperimentResult:
 
     @property
     def ok(self) -> bool:
+        """The analysis succeeded."""
         return self.error is None
 
 
 def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
     """The default analysis: :func:`wormtrack.analyze.analyze_video` on the experiment's video.
 
-    ``config`` is a :class:`wormtrack.analyze.AnalysisConfig` (None: its defaults).
-    The experiment's own settings (front side, fps, incline, scale) replace the
-    fields of the same name; scales given for the experiment replace every scale of
-    ``config``. Which of several scales is used, and the fallback when one cannot
-    be (a marker not found), is the analysis' own scale rule
-    (:func:`wormtrack.calibrate.choose_scale`), the same as for ``wormtrack analyze``
-    with those flags: a video gets the same calibration through either command.
-    What the row gives no scale for, the analysis takes from the video's sidecar.
-    The analysis draws no progress bar of its own unless ``config`` asks for one.
-    """
-    from wormtrack.analyze import AnalysisConfig, analyze_video
+    Parameters
+    ----------
+    experiment : Experiment
+        The video and its row's settings.
+    config : AnalysisConfig, optional
+        The settings shared by every video (None: the defaults); the video is
+        analysed with ``experiment.to_config(config)`` (:meth:`Experiment.to_config`).
 
-    base = AnalysisConfig() if config is None else config
-    names = {f.name for f in dataclasses.fields(base)}
-    settings = experiment.analysis_settings()
-    common = {k: v for k, v in settings.items() if k in names and k not in _SCALES and k != "marker_dict"}
-    if "progress" in names and getattr(base, "progress", None) is None:
-        common["progress"] = False
-    row_scales = {k: settings[k] for k in _SCALES if k in settings and k in names}
-    if row_scales:
-        common.update({k: None for k in _ALL_SCALES if k in names})
-        common.update(row_scales)
-        if "marker_mm" in row_scales and "marker_dict" in names:
-            # The marker's dictionary goes with the marker (alone it means nothing).
-            common["marker_dict"] = settings.get("marker_dict")
-    if experiment.camera is not None and "camera" in names:
-        common["camera"] = experiment.camera
-    return analyze_video(experiment.video, dataclasses.replace(base, **common))
+    Returns
+    -------
+    Analysis
+    """
+    from wormtrack.analyze import analyze_video
+
+    return analyze_video(experiment.video, experiment.to_config(config))
 
 
 def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:
@@ -190,9 +268,7 @@ def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:
         trajectory = trajectory.to_frame()
     if not isinstance(strides, pd.DataFrame):
         raise TypeError(f"the analysis returned {type(strides).__name__} instead of a stride table")
-    missing = [c for c in STRIDE_COLUMNS if c not in strides.columns]
-    if missing:
-        raise ValueError(f"the analysis' stride table lacks the columns {', '.join(missing)}")
+    require_columns(strides, STRIDE_COLUMNS, context="the analysis' stride table")
     return strides[list(STRIDE_COLUMNS)].reset_index(drop=True), trajectory, dict(summary or {})
 
 
@@ -218,6 +294,19 @@ def run_experiment(experiment: Experiment, config: Any = None, analyze: AnalyzeF
     process-wide: on a Dask worker running several threads, a warning may be
     recorded against a neighbouring task; with one thread per worker, or processes,
     it is not.)
+
+    Parameters
+    ----------
+    experiment : Experiment
+        The video and its row's settings.
+    config : AnalysisConfig or any, optional
+        The settings shared by every video, passed to ``analyze``.
+    analyze : callable, optional
+        ``fn(experiment, config)`` (:data:`AnalyzeFn`); default :func:`analyze_experiment`.
+
+    Returns
+    -------
+    ExperimentResult
     """
     analyze = analyze_experiment if analyze is None else analyze
     start = time.perf_counter()
@@ -261,6 +350,12 @@ def code_fingerprint(analyze: AnalyzeFn) -> str:
 
     The version alone would keep stale results across edits of a development tree
     or a patched install; hashing the sources costs a few milliseconds per run.
+
+    Parameters
+    ----------
+    analyze : callable
+        The analysis function (:data:`AnalyzeFn`); its source file counts when it
+        lies outside wormtrack.
     """
     source_file = _source_file(analyze)
     package = Path(__file__).resolve().parents[1]
@@ -284,9 +379,19 @@ def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: 
               code: str | None = None) -> str:
     """SHA-256 of everything an analysis result depends on (see the module docstring).
 
-    ``inputs`` maps input names (``video``, ``sidecar``) to their files' SHA-256
-    (None for an absent file); ``code`` is :func:`code_fingerprint` of ``analyze``
-    (computed when not given).
+    Parameters
+    ----------
+    inputs : mapping
+        Input names (``video``, ``sidecar``) -> their files' SHA-256 (None for an
+        absent file).
+    experiment : Experiment
+        The row; its :meth:`~Experiment.analysis_settings` count.
+    config : AnalysisConfig or any
+        The settings shared by every video.
+    analyze : callable
+        The analysis function (its qualified name counts).
+    code : str, optional
+        :func:`code_fingerprint` of ``analyze`` (computed when not given).
     """
     from wormtrack import __version__
 
@@ -303,15 +408,25 @@ def cache_key(inputs: Mapping[str, str | None], experiment: Experiment, config: 
 
 def _read_strides(path: Path) -> pd.DataFrame:
     strides = pd.read_csv(path)
-    missing = [c for c in STRIDE_COLUMNS if c not in strides.columns]
-    if missing:
-        raise ValueError(f"{path} lacks {missing}")
+    require_columns(strides, STRIDE_COLUMNS, context=str(path))
     strides = strides[list(STRIDE_COLUMNS)]
     return strides.astype({"stride": "int64", "direction": "int64"})
 
 
 def load_cached(folder: str | os.PathLike, key: str, name: str) -> ExperimentResult | None:
-    """The result saved in ``folder`` if its cache key is ``key``, else None."""
+    """The result saved in ``folder`` if its cache key is ``key``, else None.
+
+    A damaged, partial or edited folder is a miss (None), never an error.
+
+    Parameters
+    ----------
+    folder : path-like
+        The video's cache folder (``videos/NAME``).
+    key : str
+        The cache key the result must have (:func:`cache_key`).
+    name : str
+        The experiment's name, for the result.
+    """
     folder = Path(folder)
     try:
         record = json.loads((folder / CACHE_FILE).read_text(encoding="utf-8"))
@@ -341,6 +456,21 @@ def save_result(folder: str | os.PathLike, result: ExperimentResult, *, key: str
 
     The key is removed first and written last, so an interrupted write is a cache
     miss next time.
+
+    Parameters
+    ----------
+    folder : path-like
+        The video's cache folder (created).
+    result : ExperimentResult
+        A successful result.
+    key : str
+        Its cache key (:func:`cache_key`).
+    experiment : Experiment
+        The row, recorded in the provenance.
+    inputs : mapping
+        Input names -> SHA-256, as for :func:`cache_key`.
+    config : AnalysisConfig or any
+        The shared settings, recorded in the provenance.
     """
     folder = Path(folder)
     (folder / CACHE_FILE).unlink(missing_ok=True)
@@ -366,6 +496,11 @@ def display_path(path: str | os.PathLike) -> str:
 
     Recorded paths then read ``datasets/samples/x.mp4`` in a report made from the
     repository, not the absolute path of one machine.
+
+    Parameters
+    ----------
+    path : path-like
+        A file's path.
     """
     path = Path(path).absolute()
     try:
@@ -551,8 +686,14 @@ def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResu
 def execute(tasks: Iterable[_Task], *, jobs: int, scheduler: Any = None) -> Iterator[ExperimentResult]:
     """Run tasks and yield their results as they complete (in no fixed order).
 
-    ``scheduler`` (a Dask scheduler address or ``distributed.Client``) wins over
-    ``jobs``; ``jobs == 1`` runs in this process, more on a local process pool.
+    Parameters
+    ----------
+    tasks : iterable of _Task
+        The experiments with their settings and analysis.
+    jobs : int
+        Local worker processes; 1 runs in this process, more on a local process pool.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler address or client; wins over ``jobs``.
     """
     tasks = list(tasks)
     if not tasks:

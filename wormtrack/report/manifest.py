@@ -1,6 +1,6 @@
 """Experiment manifests: which videos a report analyses and what is known about each.
 
-A manifest is a CSV file with the columns :data:`MANIFEST_COLUMNS` (only ``video`` and
+A manifest is a CSV file with the columns :data:`~wormtrack.schema.MANIFEST_COLUMNS` (only ``video`` and
 ``surface`` are required), or the same as TOML, one ``[[experiment]]`` table per
 video. Paths are relative to the manifest's folder. A sidecar ``VIDEO.json`` next to
 a video (same stem, as the renderer of :mod:`wormtrack.synth` writes and
@@ -24,7 +24,6 @@ analyses every other row and lists the bad one with its reason.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import re
@@ -37,20 +36,13 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError
+from wormtrack.schema import MANIFEST_COLUMNS, MANIFEST_EXTRA_COLUMNS
 from wormtrack.video import is_video_source
 
-__all__ = ["MANIFEST_COLUMNS", "load_manifest", "parse_direction"]
-
-MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "px_per_m", "marker_mm", "front_side", "notes")
-"""Columns of a manifest; only ``video`` and ``surface`` are required."""
-
-# Optional columns beyond the documented ones: analysis settings a lab may need per video.
-EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera")
+__all__ = ["load_manifest", "parse_direction"]
 
 SIDECAR_FILLS = ("surface", "direction", "incline_deg", "front_side", "fps")
 """Fields a sidecar ``VIDEO.json`` fills when the row leaves them empty."""
-
-SCALE_COLUMNS = ("px_per_m", "marker_mm", "casing_length_mm")
 
 _DIRECTIONS = {
     "forward": 1, "fwd": 1, "+1": 1, "1": 1, "+": 1,
@@ -67,6 +59,11 @@ def parse_direction(value: Any) -> int:
     ``+1``/``-1`` and the numbers 1 and -1. Raises :class:`InputError` for anything
     else (``none``, which marks a run that is not a crawl, is handled by
     :func:`load_manifest`).
+
+    Parameters
+    ----------
+    value : str, int, float or None
+        A manifest's direction cell (None or NaN: auto).
     """
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return 0
@@ -124,31 +121,19 @@ def _front_side(value: Any) -> str | None:
     return side
 
 
-def _sidecar_path(video: Path) -> Path:
-    return video.with_suffix(".json")
-
-
-def _read_sidecar(video: Path) -> dict[str, Any]:
+def _sidecar_fills(video: Path) -> dict[str, Any]:
     """The labelling fields of the sidecar JSON of ``video`` ({} when there is none).
 
-    Only :data:`SIDECAR_FILLS` are taken. The scale (px_per_m, marker,
+    The sidecar is read by the one reader, :func:`wormtrack.analyze.load_sidecar`, and
+    only :data:`SIDECAR_FILLS` are taken. The scale (px_per_m, marker,
     casing_length_mm) is left to the analysis, which reads the sidecar itself and
     chooses among the scales it holds; the report puts the sidecar's hash in the
     cache key instead.
     """
-    path = _sidecar_path(video)
-    if not path.is_file():
-        return {}
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"sidecar {path.name} is not readable JSON ({error})") from None
-    if not isinstance(data, Mapping):
-        raise ValueError(f"sidecar {path.name} must hold a JSON object")
-    found = {k: data[k] for k in SIDECAR_FILLS if k in data and not isinstance(data[k], (Mapping, list))}
-    if isinstance(found.get("surface"), str):
-        found["surface"] = found["surface"].strip()
-    return found
+    from wormtrack.analyze import load_sidecar
+
+    sidecar = load_sidecar(video) or {}
+    return {k: sidecar[k] for k in SIDECAR_FILLS if k in sidecar}
 
 
 def _marker_dict(value: Any) -> str | None:
@@ -180,7 +165,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
     sidecar: dict[str, Any] = {}
     if video is not None and is_video_source(video):
         try:
-            sidecar = _read_sidecar(video)
+            sidecar = _sidecar_fills(video)
         except ValueError as error:
             problems.append(str(error))
 
@@ -293,7 +278,7 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
     Parameters
     ----------
     path : path-like
-        A ``.csv`` file with the header :data:`MANIFEST_COLUMNS` (any order, only
+        A ``.csv`` file with the header :data:`~wormtrack.schema.MANIFEST_COLUMNS` (any order, only
         ``video`` and ``surface`` required; lines starting with ``#`` are comments),
         or a ``.toml`` file with one ``[[experiment]]`` table per video holding the
         same keys. Video paths are relative to the manifest's folder.
@@ -337,7 +322,7 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
         raise InputError(f"manifest {path} must be a .csv or .toml file")
     if not rows:
         raise InputError(f"manifest {path} lists no experiments")
-    known = set(MANIFEST_COLUMNS) | set(EXTRA_COLUMNS)
+    known = set(MANIFEST_COLUMNS) | set(MANIFEST_EXTRA_COLUMNS)
     unknown = sorted({k for r in rows for k in r if k not in known and k != "_extra"})
     if unknown:
         warnings.warn(f"manifest {path.name}: ignoring unknown columns {', '.join(unknown)}", stacklevel=2)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wormtrack.report.figures import display_minus, group_colors
+from wormtrack.report.style import display_minus, group_colors
 
 __all__ = ["markdown_table", "render_html", "format_mean_spread", "spread_decimals"]
 
@@ -130,7 +130,17 @@ def _display_rows(table: pd.DataFrame, with_paper: bool) -> tuple[list[str], lis
 
 
 def markdown_table(table: pd.DataFrame, *, with_paper: bool = False, failures: Sequence[tuple[str, str]] = ()) -> str:
-    """The report's table as GitHub-flavoured Markdown (means ± std over strides)."""
+    """The report's table as GitHub-flavoured Markdown (means ± std over strides).
+
+    Parameters
+    ----------
+    table : DataFrame
+        The report's table (:func:`wormtrack.report.surface_table`).
+    with_paper : bool
+        Add the paper's table-2 columns (``table`` has them).
+    failures : sequence of (name, error)
+        Videos that could not be analysed, listed under the table.
+    """
     header, rows = _display_rows(table, with_paper)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows]
@@ -220,7 +230,7 @@ def render_html(
         Provenance shown at the top: manifest, created, version, counts, settings.
     colors : mapping, optional
         ``(surface, direction) -> colour`` of the figures
-        (:func:`~wormtrack.report.figures.group_colors`): each table row gets its
+        (:func:`~wormtrack.report.style.group_colors`): each table row gets its
         group's swatch. Default: made from ``table``.
 
     Returns

@@ -1,13 +1,22 @@
-"""``run_report``: a manifest of experiments in, a surface-comparison report out."""
+"""``run_report``: a manifest of experiments and a :class:`ReportConfig` in, a :class:`Report` out.
+
+The run is a short sequence of named steps: read the manifest, plan each row (a
+cached result, a task, or the reason it cannot be analysed), analyse the tasks,
+lay the outcomes out in manifest order, and compare the surfaces. Writing the
+report's files is :func:`wormtrack.report.save_report`'s; the run itself writes only
+the per-video cache folders it is given (``cache_dir``), each as soon as its video
+is done, so that an interrupted report keeps what it has analysed.
+"""
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import sys
+import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -15,168 +24,35 @@ from typing import Any
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.outputs import atomic_write, file_sha256, provenance, save_csv, save_figure, save_json, save_text
-from wormtrack.video import source_sha256
-from wormtrack.report.aggregate import PAPER_COLUMNS, group_label, surface_table, with_paper_values
+from wormtrack.outputs import file_sha256
+from wormtrack.report.aggregate import group_label, surface_table, with_paper_values
 from wormtrack.report.batch import (
     AnalyzeFn, Experiment, ExperimentResult, _config_record, _function_name, _Task, analyze_experiment, cache_key,
-    code_fingerprint, default_jobs, display_path, execute, load_cached, save_result,
+    code_fingerprint, default_jobs, execute, load_cached, save_result,
 )
-from wormtrack.report.figures import (
-    FIGURE_DPI, group_colors, plot_speed_vs_length, plot_surface_bars, plot_trajectory_grid, row_label,
-)
-from wormtrack.report.manifest import load_manifest
-from wormtrack.report.render import markdown_table, render_html
-from wormtrack.strides import STRIDE_COLUMNS
+from wormtrack.report.manifest import load_manifest, parse_direction
+from wormtrack.schema import EXPERIMENT_COLUMNS, REPORT_STRIDE_COLUMNS, require_columns
+from wormtrack.video import source_sha256
 
-__all__ = ["Report", "run_report", "EXPERIMENT_COLUMNS"]
-
-EXPERIMENT_COLUMNS = ("row", "name", "video", "surface", "direction", "status", "strides", "elapsed_s", "error", "warnings",
-                      "note")
-"""Columns of :attr:`Report.experiments`; ``status`` is ``analysed``, ``cached``, ``failed`` or
-``skipped`` (not a crawl: ``note`` says why); ``surface`` is the table's label (with the
-incline when the board is not level)."""
-
-
-@dataclass(frozen=True)
-class Report:
-    """What :func:`run_report` produced.
-
-    Attributes
-    ----------
-    table : DataFrame
-        One row per surface and direction (``table.csv``).
-    strides : DataFrame
-        Every stride of every analysed video: ``name, surface`` and the stride columns.
-    experiments : DataFrame
-        One row per manifest row, :data:`EXPERIMENT_COLUMNS`.
-    out_dir : Path
-        The report folder.
-    files : dict
-        Output name -> path.
-    """
-
-    table: pd.DataFrame
-    strides: pd.DataFrame
-    experiments: pd.DataFrame
-    out_dir: Path
-    files: dict = field(default_factory=dict)
-
-    @property
-    def failures(self) -> pd.DataFrame:
-        """Rows of :attr:`experiments` that could not be analysed, with their errors."""
-        return self.experiments[self.experiments["status"] == "failed"].reset_index(drop=True)
-
-    @property
-    def n_cached(self) -> int:
-        return int((self.experiments["status"] == "cached").sum())
+__all__ = ["ReportConfig", "Report", "run_report"]
 
 
 def _parse_reference(reference: Any) -> tuple[str, int] | None:
     if reference is None:
         return None
     if isinstance(reference, str):
-        from wormtrack.report.manifest import parse_direction
-
         surface, _, direction = reference.partition(":")
         return surface.strip(), (parse_direction(direction) or 1) if direction else 1
     surface, direction = reference
     return str(surface), int(direction)
 
 
-def _progress(total: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc="videos", unit="video", disable=not enabled or total == 0, file=sys.stderr,
-                dynamic_ncols=True, leave=False)
-
-
-def _save_figures(out_dir: Path, name: str, figure, formats: tuple[str, ...]) -> bytes:
-    """Write ``figures/NAME.<format>`` for each format; return PNG bytes for the page."""
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    try:
-        # The figures lay themselves out (tight_layout): no bbox_inches="tight", which draws twice.
-        figure.savefig(buffer, format="png", dpi=FIGURE_DPI)
-        png = buffer.getvalue()
-        for fmt in formats:
-            path = out_dir / "figures" / f"{name}.{fmt}"
-            if fmt == "png":
-                atomic_write(path, lambda tmp: tmp.write_bytes(png))
-            else:
-                atomic_write(path, lambda tmp: figure.savefig(tmp, format=fmt, metadata={"Date": None} if fmt == "svg" else None))
-    finally:
-        plt.close(figure)
-    return png
-
-
-def _write_trajectory_figure(folder: Path, name: str, trajectory: pd.DataFrame, strides: pd.DataFrame | None, *,
-                             cached: bool) -> Path:
-    """``folder/trajectory.png``, the figure-11 view ``wormtrack analyze`` writes; kept when still current.
-
-    A cached video's figure is drawn again only when it is missing or older than the
-    tables it shows (the cache has already checked that those are the saved ones).
-    """
-    from wormtrack.analyze import plot_trajectory
-
-    path = folder / "trajectory.png"
-    sources = [folder / f for f in ("trajectory.csv", "strides.csv") if (folder / f).is_file()]
-    if cached and path.is_file() and all(path.stat().st_mtime_ns >= s.stat().st_mtime_ns for s in sources):
-        return path
-    return save_figure(path, plot_trajectory(trajectory, strides, title=name))
-
-
-def _scheduler_label(scheduler: Any) -> str | None:
-    if scheduler is None or isinstance(scheduler, str):
-        return scheduler
-    return getattr(getattr(scheduler, "scheduler", None), "address", None) or repr(scheduler)
-
-
-def _check_arguments(jobs, scheduler, n_resamples, confidence, figure_formats) -> None:
-    check_all(
-        [
-            None if jobs is None or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1)
-            else f"jobs must be a whole number >= 1, got {jobs!r}",
-            None if scheduler is None or isinstance(scheduler, str) and scheduler.strip() or hasattr(scheduler, "submit")
-            else f"scheduler must be a Dask scheduler address or a distributed.Client, got {scheduler!r}",
-            None if isinstance(n_resamples, int) and n_resamples >= 10 else f"n_resamples must be >= 10, got {n_resamples!r}",
-            None if 0 < confidence < 1 else f"confidence must lie in (0, 1), got {confidence!r}",
-            None if set(figure_formats) <= {"png", "svg", "pdf"} else f"figure_formats must be png, svg or pdf, got {figure_formats!r}",
-        ],
-        context="run_report",
-    )
-
-
-def run_report(
-    manifest: str | os.PathLike | pd.DataFrame,
-    out_dir: str | os.PathLike,
-    *,
-    jobs: int | None = None,
-    scheduler: Any = None,
-    cache: bool = True,
-    with_paper: bool = False,
-    progress: bool = True,
-    config: Any = None,
-    analyze: AnalyzeFn | None = None,
-    reference: str | tuple[str, int] | None = ("HDPE", 1),
-    n_resamples: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
-    title: str | None = None,
-    figure_formats: tuple[str, ...] = ("png", "svg"),
-) -> Report:
-    """Analyse every experiment of a manifest and compare the surfaces.
+@dataclass(frozen=True, kw_only=True)
+class ReportConfig:
+    """Settings of :func:`run_report` and :func:`~wormtrack.report.save_report`, checked when made.
 
     Parameters
     ----------
-    manifest : path-like or DataFrame
-        A manifest file (:func:`~wormtrack.report.load_manifest`) or its table.
-    out_dir : path-like
-        Report folder; created. Holds ``table.csv``, ``table.md``, ``report.html``,
-        ``report.json``, ``figures/*.png|svg`` and ``videos/NAME/`` per experiment
-        (``strides.csv``, ``trajectory.csv``, ``summary.json``, ``cache.json`` and the
-        figure-11 view ``trajectory.png``).
     jobs : int, optional
         Local worker processes (default: the cores available); 1 runs in this
         process. Ignored when ``scheduler`` is given.
@@ -192,17 +68,19 @@ def run_report(
         Add the paper's table 2 (columns ``paper_*``) beside the measured values.
     progress : bool
         Progress bar over videos on stderr.
-    config : AnalysisConfig, optional
-        Settings of the analysis shared by all videos; the manifest's per-video
-        values replace fields of the same name.
+    analysis_config : AnalysisConfig, optional
+        Settings of the analysis shared by all videos (default
+        ``AnalysisConfig()``); each manifest row's own values replace fields of the
+        same name (:meth:`wormtrack.report.Experiment.to_config`). Anything picklable
+        for a custom ``analyze``.
     analyze : callable, optional
-        The analysis of one experiment, ``fn(experiment, config)``
+        The analysis of one experiment, ``fn(experiment, analysis_config)``
         (:data:`~wormtrack.report.batch.AnalyzeFn`); default
         :func:`~wormtrack.report.batch.analyze_experiment`. It must be picklable
         (a module-level function) for the process pool and Dask.
     reference : "SURFACE[:DIRECTION]" or (surface, direction) or None
         Row the speeds are compared with (default HDPE forward; the first row when
-        that is absent; None: no comparison).
+        that is absent; None: no comparison). Kept as a ``(surface, direction)`` pair.
     n_resamples, confidence, seed
         Bootstrap settings (:func:`~wormtrack.report.bootstrap_mean_difference`).
     title : str, optional
@@ -211,230 +89,332 @@ def run_report(
         Files written for each figure in ``figures/`` (``png``, ``svg``, ``pdf``);
         the page embeds PNG whatever this says.
 
+    Raises
+    ------
+    InputError
+        Every unusable setting, in one message.
+    """
+
+    jobs: int | None = None
+    scheduler: Any = None
+    cache: bool = True
+    with_paper: bool = False
+    progress: bool = True
+    analysis_config: Any = None
+    analyze: AnalyzeFn | None = None
+    reference: str | tuple[str, int] | None = ("HDPE", 1)
+    n_resamples: int = 2000
+    confidence: float = 0.95
+    seed: int = 0
+    title: str | None = None
+    figure_formats: tuple[str, ...] = ("png", "svg")
+
+    def __post_init__(self) -> None:
+        jobs, scheduler, formats = self.jobs, self.scheduler, tuple(self.figure_formats)
+        check_all(
+            [
+                None if jobs is None or (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1)
+                else f"`jobs` must be a whole number >= 1, got {jobs!r}",
+                None if scheduler is None or isinstance(scheduler, str) and scheduler.strip() or hasattr(scheduler, "submit")
+                else f"`scheduler` must be a Dask scheduler address or a distributed.Client, got {scheduler!r}",
+                None if isinstance(self.n_resamples, int) and self.n_resamples >= 10
+                else f"`n_resamples` must be >= 10, got {self.n_resamples!r}",
+                None if 0 < self.confidence < 1 else f"`confidence` must lie in (0, 1), got {self.confidence!r}",
+                None if set(formats) <= {"png", "svg", "pdf"} else f"`figure_formats` must be png, svg or pdf, got {formats!r}",
+            ],
+            context="report settings",
+        )
+        object.__setattr__(self, "figure_formats", formats)
+        object.__setattr__(self, "reference", _parse_reference(self.reference))
+        if self.analyze is None:
+            if self.analysis_config is None:
+                from wormtrack.analyze import AnalysisConfig
+
+                # The same settings spelled two ways (None, or the defaults) share a cache key.
+                object.__setattr__(self, "analysis_config", AnalysisConfig())
+            elif type(self.analysis_config).__name__ != "AnalysisConfig":
+                raise InputError("`analysis_config` must be a wormtrack.analyze.AnalysisConfig, "
+                                 f"not {type(self.analysis_config).__name__}")
+
+    @property
+    def analysis(self) -> AnalyzeFn:
+        """The analysis of one experiment: ``analyze`` or the default."""
+        return analyze_experiment if self.analyze is None else self.analyze
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`run_report` found; :func:`~wormtrack.report.save_report` writes it.
+
+    Attributes
+    ----------
+    table : DataFrame
+        One row per surface and direction (``table.csv``).
+    strides : DataFrame
+        Every stride of every analysed video,
+        :data:`~wormtrack.schema.REPORT_STRIDE_COLUMNS` (``strides.csv``).
+    experiments : DataFrame
+        One row per manifest row, :data:`~wormtrack.schema.EXPERIMENT_COLUMNS`.
+    results : dict
+        A video's name -> its :class:`~wormtrack.report.ExperimentResult` (the
+        analysed and cached ones; their trajectories make the figures).
+    config : ReportConfig
+        The settings of the run.
+    manifest : Path or None
+        The manifest file (None for a table given directly).
+    settings : dict
+        The settings as recorded in ``report.json`` (jobs resolved, the analysis'
+        name, the analysis settings).
+    wall_s : float
+        Wall time of the run, s.
+    """
+
+    table: pd.DataFrame
+    strides: pd.DataFrame
+    experiments: pd.DataFrame
+    results: dict = field(default_factory=dict, repr=False)
+    config: ReportConfig = field(default_factory=ReportConfig, repr=False)
+    manifest: Path | None = None
+    settings: dict = field(default_factory=dict, repr=False)
+    wall_s: float = 0.0
+
+    @property
+    def failures(self) -> pd.DataFrame:
+        """Rows of :attr:`experiments` that could not be analysed, with their errors."""
+        return self.experiments[self.experiments["status"] == "failed"].reset_index(drop=True)
+
+    @property
+    def n_cached(self) -> int:
+        """How many videos came from the cache."""
+        return int((self.experiments["status"] == "cached").sum())
+
+
+@dataclass
+class _Batch:
+    """The state of one run, filled step by step: what each manifest row became."""
+
+    config: ReportConfig
+    cache_dir: Path
+    analyze: AnalyzeFn
+    code: str
+    results: dict[str, ExperimentResult] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)
+    experiments: dict[str, Experiment] = field(default_factory=dict)
+    hashes: dict[str, dict[str, str | None]] = field(default_factory=dict)
+    keys: dict[str, str] = field(default_factory=dict)
+    tasks: list[_Task] = field(default_factory=list)
+
+    def plan(self, row: dict[str, Any]) -> bool:
+        """A usable row's cached result or its task; an unusable one's error. True when a task is queued."""
+        name = row["name"]
+        if row.get("error"):
+            self.errors[name] = str(row["error"])
+            return False
+        if row.get("skip"):
+            return False
+        experiment = Experiment.from_row(row)
+        sidecar = Path(experiment.video).with_suffix(".json")
+        try:
+            hashes = {"video": source_sha256(experiment.video),
+                      "sidecar": file_sha256(sidecar) if sidecar.is_file() else None}
+        except OSError as error:
+            self.errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
+            return False
+        twin = next((other for other, seen in self.hashes.items() if seen["video"] == hashes["video"]), None)
+        if twin is not None:
+            # The same footage twice would count its strides twice in every statistic.
+            self.errors[name] = f"the same video as {twin} (listed twice in the manifest); not counted again"
+            return False
+        self.experiments[name], self.hashes[name] = experiment, hashes
+        config = self.config.analysis_config
+        self.keys[name] = cache_key(hashes, experiment, config, self.analyze, code=self.code)
+        hit = load_cached(self.cache_dir / name, self.keys[name], name) if self.config.cache else None
+        if hit is not None:
+            self.results[name] = hit
+            return False
+        self.tasks.append(_Task(experiment, config, self.analyze))
+        return True
+
+    def keep(self, result: ExperimentResult) -> None:
+        """Save a fresh result in its cache folder and keep it as saved."""
+        name = result.name
+        self.results[name] = result
+        if result.ok:
+            folder = self.cache_dir / name
+            save_result(folder, result, key=self.keys[name], experiment=self.experiments[name], inputs=self.hashes[name],
+                        config=self.config.analysis_config)
+            # The statistics use the tables as saved (9 significant digits), so that a
+            # re-run from the cache gives the same report to the last digit.
+            saved = load_cached(folder, self.keys[name], name)
+            if saved is not None:
+                self.results[name] = replace(saved, cached=False, elapsed_s=result.elapsed_s)
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="videos", unit="video", disable=not enabled or total == 0, file=sys.stderr,
+                dynamic_ncols=True, leave=False)
+
+
+def _scheduler_label(scheduler: Any) -> str | None:
+    if scheduler is None or isinstance(scheduler, str):
+        return scheduler
+    return getattr(getattr(scheduler, "scheduler", None), "address", None) or repr(scheduler)
+
+
+def check_folder(folder: Path, what: str) -> None:
+    """Refuse a folder that is a file (or lies below one) before any work starts.
+
+    Parameters
+    ----------
+    folder : Path
+        The folder outputs go to (it may not exist yet).
+    what : str
+        What it is, for the message ("output folder").
+    """
+    for existing in (folder, *folder.parents):
+        if existing.exists():
+            if not existing.is_dir():
+                raise InputError(f"{what} {folder} is a file" if existing == folder else f"{what} {folder} lies below the file {existing}")
+            return
+
+
+def _read_manifest(manifest: str | os.PathLike | pd.DataFrame) -> tuple[pd.DataFrame, Path | None]:
+    if isinstance(manifest, pd.DataFrame):
+        require_columns(manifest, ("row", "name", "video", "surface", "error"),
+                        context="the manifest table (make it with load_manifest)")
+        return manifest.reset_index(drop=True), None
+    return load_manifest(manifest), Path(manifest)
+
+
+@contextmanager
+def _cache_folder(cache_dir: str | os.PathLike | None) -> Iterator[Path]:
+    """``cache_dir``, or a temporary folder the run's results pass through (the same digits either way)."""
+    if cache_dir is not None:
+        yield Path(cache_dir)
+        return
+    with tempfile.TemporaryDirectory(prefix="wormtrack-report-") as folder:
+        yield Path(folder)
+
+
+def _outcome(row: dict[str, Any], batch: _Batch) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """A manifest row's line of :attr:`Report.experiments`, and its strides labelled when it was analysed."""
+    name = row["name"]
+    result = batch.results.get(name)
+    error = batch.errors.get(name) or (result.error if result is not None else None)
+    skipped = row.get("skip") if error is None else None
+    if result is None and error is None and not skipped:
+        error = "not analysed (interrupted)"
+    ok = error is None and not skipped
+    label = group_label(row["surface"], row.get("incline_deg")) if row["surface"] else row["surface"]
+    strides = result.strides if ok else None
+    status = {
+        "row": int(row["row"]), "name": name, "video": row["video"], "surface": label,
+        "direction": int(row["direction"]) if row.get("direction") is not None else 0,
+        "status": "skipped" if skipped else "failed" if not ok else ("cached" if result.cached else "analysed"),
+        "strides": int(len(strides)) if ok else None,
+        "elapsed_s": float(result.elapsed_s) if result is not None else math.nan,
+        "error": error,
+        "warnings": list(result.warnings) if result is not None else [],
+        "note": skipped or "",
+    }
+    if ok and row.get("direction") in (1, -1) and len(strides) and not (strides["direction"] == row["direction"]).any():
+        status["warnings"].append(
+            f"the manifest says {'forward' if row['direction'] > 0 else 'backward'} but no stride went that way")
+    return status, strides.assign(name=name, surface=label) if ok and len(strides) else None
+
+
+def _lay_out(table_in: pd.DataFrame, batch: _Batch) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per-experiment status in manifest order, and every stride labelled by video and surface."""
+    outcomes = [_outcome(row, batch) for row in table_in.to_dict("records")]
+    experiments = pd.DataFrame([status for status, _ in outcomes], columns=list(EXPERIMENT_COLUMNS))
+    experiments["strides"] = experiments["strides"].astype("Int64")
+    parts = [strides for _, strides in outcomes if strides is not None]
+    strides = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(REPORT_STRIDE_COLUMNS))
+    return experiments, strides[list(REPORT_STRIDE_COLUMNS)]
+
+
+def _compare(strides: pd.DataFrame, experiments: pd.DataFrame, config: ReportConfig) -> pd.DataFrame:
+    """The surface table (and the paper's values) of the labelled strides."""
+    surfaces = list(dict.fromkeys(s for s in experiments["surface"] if isinstance(s, str)))
+    table = surface_table(strides.rename(columns={"name": "video"}), reference=config.reference,
+                          n_resamples=config.n_resamples, confidence=config.confidence, seed=config.seed, surfaces=surfaces)
+    if config.with_paper:
+        table = with_paper_values(table)
+    table["direction"] = table["direction"].astype("int64")
+    return table
+
+
+def run_report(
+    manifest: str | os.PathLike | pd.DataFrame,
+    config: ReportConfig | None = None,
+    *,
+    cache_dir: str | os.PathLike | None = None,
+) -> Report:
+    """Analyse every experiment of a manifest and compare the surfaces.
+
+    Parameters
+    ----------
+    manifest : path-like or DataFrame
+        A manifest file (:func:`~wormtrack.report.load_manifest`) or its table.
+    config : ReportConfig, optional
+        The run's settings (default ``ReportConfig()``).
+    cache_dir : path-like, optional
+        Folder of the per-video results, ``NAME/`` per experiment (``strides.csv``,
+        ``trajectory.csv``, ``summary.json``, ``cache.json``): read when a video's
+        cache key is unchanged (and ``config.cache``), written as each video is
+        done. A report folder's ``videos/`` (what ``wormtrack report`` uses). None:
+        no cache, every video is analysed.
+
     Returns
     -------
     Report
+        Write it with :func:`~wormtrack.report.save_report`.
 
     Raises
     ------
     InputError
-        For an unusable manifest file or argument, or an unreachable scheduler.
-        A video that cannot be analysed never raises: it is listed as failed.
+        For an unusable manifest file, a cache folder that is a file, or an
+        unreachable scheduler. A video that cannot be analysed never raises: it is
+        listed as failed.
 
     Examples
     --------
-    >>> report = run_report("datasets/samples/manifest.csv", "reports/samples", with_paper=True)  # doctest: +SKIP
+    >>> from wormtrack.report import ReportConfig, save_report
+    >>> report = run_report("datasets/samples/manifest.csv", ReportConfig(with_paper=True),
+    ...                     cache_dir="reports/samples/videos")  # doctest: +SKIP
+    >>> save_report(report, "reports/samples")  # doctest: +SKIP
     >>> report.table[["surface", "direction", "speed_m_s_mean"]]  # doctest: +SKIP
     """
-    _check_arguments(jobs, scheduler, n_resamples, confidence, figure_formats)
-    ref = _parse_reference(reference)
-    manifest_path = None
-    if isinstance(manifest, pd.DataFrame):
-        missing = {"row", "name", "video", "surface", "error"} - set(manifest.columns)
-        check_all([f"manifest table lacks column {c!r} (make it with load_manifest)" for c in sorted(missing)],
-                  context="run_report")
-        table_in = manifest.reset_index(drop=True)
-    else:
-        manifest_path = Path(manifest)
-        table_in = load_manifest(manifest_path)
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"output folder {out_dir} is a file")
-    if analyze is None:
-        analyze = analyze_experiment
-        if config is None:
-            from wormtrack.analyze import AnalysisConfig
-
-            # The same settings spelled two ways (None, or the defaults) share a cache key.
-            config = AnalysisConfig()
-        elif type(config).__name__ != "AnalysisConfig":
-            raise InputError(f"config must be a wormtrack.analyze.AnalysisConfig, not {type(config).__name__}")
-    jobs = default_jobs() if jobs is None else jobs
+    config = ReportConfig() if config is None else config
+    if cache_dir is not None:
+        check_folder(Path(cache_dir), "cache folder")
+    table_in, manifest_path = _read_manifest(manifest)
+    jobs = default_jobs() if config.jobs is None else config.jobs
     started = time.perf_counter()
-
-    results: dict[str, ExperimentResult] = {}
-    errors: dict[str, str] = {}
-    experiments: dict[str, Experiment] = {}
-    hashes: dict[str, dict[str, str | None]] = {}
-    keys: dict[str, str] = {}
-    tasks: list[_Task] = []
-    code = code_fingerprint(analyze)
-    bar = _progress(len(table_in), progress)
-    try:
-        for row in table_in.to_dict("records"):
-            name = row["name"]
-            if row.get("error"):
-                errors[name] = str(row["error"])
+    analyze = config.analysis
+    with _cache_folder(cache_dir) as folder:
+        batch = _Batch(config, folder, analyze, code_fingerprint(analyze))
+        bar = _progress(len(table_in), config.progress)
+        try:
+            for row in table_in.to_dict("records"):
+                if not batch.plan(row):
+                    bar.update()  # a queued video's step comes when it is done
+            for result in execute(batch.tasks, jobs=jobs, scheduler=config.scheduler):
+                batch.keep(result)
                 bar.update()
-                continue
-            if row.get("skip"):
-                bar.update()
-                continue
-            experiment = Experiment.from_row(row)
-            experiments[name] = experiment
-            sidecar = Path(experiment.video).with_suffix(".json")
-            try:
-                hashes[name] = {"video": source_sha256(experiment.video),
-                                "sidecar": file_sha256(sidecar) if sidecar.is_file() else None}
-            except OSError as error:
-                errors[name] = f"cannot read {error.filename or experiment.video}: {error.strerror or error}"
-                bar.update()
-                continue
-            twin = next((other for other, seen in hashes.items() if other != name and seen["video"] == hashes[name]["video"]), None)
-            if twin is not None:
-                # The same footage twice would count its strides twice in every statistic.
-                errors[name] = f"the same video as {twin} (listed twice in the manifest); not counted again"
-                del experiments[name], hashes[name]
-                bar.update()
-                continue
-            keys[name] = cache_key(hashes[name], experiment, config, analyze, code=code)
-            hit = load_cached(out_dir / "videos" / name, keys[name], name) if cache else None
-            if hit is not None:
-                results[name] = hit
-                bar.update()
-            else:
-                tasks.append(_Task(experiment, config, analyze))
-        for result in execute(tasks, jobs=jobs, scheduler=scheduler):
-            name = result.name
-            results[name] = result
-            if result.ok:
-                folder = out_dir / "videos" / name
-                save_result(folder, result, key=keys[name], experiment=experiments[name], inputs=hashes[name], config=config)
-                # The statistics use the tables as saved (9 significant digits), so that a
-                # re-run from the cache gives the same report to the last digit.
-                saved = load_cached(folder, keys[name], name)
-                if saved is not None:
-                    results[name] = replace(saved, cached=False, elapsed_s=result.elapsed_s)
-            bar.update()
-    finally:
-        bar.close()
-
-    # Per-experiment status in manifest order, and every stride labelled by video and surface.
-    status_rows, stride_parts = [], []
-    for row in table_in.to_dict("records"):
-        name = row["name"]
-        result = results.get(name)
-        error = errors.get(name) or (result.error if result is not None else None)
-        skipped = row.get("skip") if error is None else None
-        if result is None and error is None and not skipped:
-            error = "not analysed (interrupted)"
-        ok = error is None and not skipped
-        label = group_label(row["surface"], row.get("incline_deg")) if row["surface"] else row["surface"]
-        strides = result.strides if ok else None
-        if ok and len(strides):
-            stride_parts.append(strides.assign(name=name, surface=label))
-        status_rows.append({
-            "row": int(row["row"]), "name": name, "video": row["video"], "surface": label,
-            "direction": int(row["direction"]) if row.get("direction") is not None else 0,
-            "status": "skipped" if skipped else "failed" if not ok else ("cached" if result.cached else "analysed"),
-            "strides": int(len(strides)) if ok else None,
-            "elapsed_s": float(result.elapsed_s) if result is not None else math.nan,
-            "error": error,
-            "warnings": list(result.warnings) if result is not None else [],
-            "note": skipped or "",
-        })
-        if ok and row.get("direction") in (1, -1) and len(strides) and not (strides["direction"] == row["direction"]).any():
-            status_rows[-1]["warnings"].append(
-                f"the manifest says {'forward' if row['direction'] > 0 else 'backward'} but no stride went that way")
-    experiment_table = pd.DataFrame(status_rows, columns=list(EXPERIMENT_COLUMNS))
-    experiment_table["strides"] = experiment_table["strides"].astype("Int64")
-    all_strides = (pd.concat(stride_parts, ignore_index=True) if stride_parts
-                   else pd.DataFrame(columns=["name", "surface", *STRIDE_COLUMNS]))
-    all_strides = all_strides[["name", "surface", *STRIDE_COLUMNS]]
-
-    surfaces = list(dict.fromkeys(s for s in experiment_table["surface"] if isinstance(s, str)))
-    table = surface_table(all_strides.rename(columns={"name": "video"}), reference=ref, n_resamples=n_resamples,
-                          confidence=confidence, seed=seed, surfaces=surfaces)
-    if with_paper:
-        table = with_paper_values(table)
-    table["direction"] = table["direction"].astype("int64")
-
-    files = _write_outputs(
-        out_dir, table=table, strides=all_strides, experiments=experiment_table, results=results,
-        with_paper=with_paper, manifest_path=manifest_path, title=title, figure_formats=tuple(figure_formats),
-        settings={
-            "jobs": jobs if scheduler is None else None,
-            "scheduler": _scheduler_label(scheduler),
-            "cache": cache, "with_paper": with_paper, "reference": list(ref) if ref else None,
-            "n_resamples": n_resamples, "confidence": confidence, "seed": seed,
-            "analysis": _function_name(analyze), "config": _config_record(config),
-        },
-        wall_s=time.perf_counter() - started,
-    )
-    return Report(table=table, strides=all_strides, experiments=experiment_table, out_dir=out_dir, files=files)
-
-
-def _write_outputs(out_dir: Path, *, table: pd.DataFrame, strides: pd.DataFrame, experiments: pd.DataFrame,
-                   results: Mapping[str, ExperimentResult], with_paper: bool, manifest_path: Path | None,
-                   title: str | None, settings: dict, wall_s: float, figure_formats: tuple[str, ...]) -> dict[str, Path]:
-    from wormtrack import __version__
-
-    files: dict[str, Path] = {}
-    files["table.csv"] = save_csv(out_dir / "table.csv", table)
-    files["strides.csv"] = save_csv(out_dir / "strides.csv", strides)
-    failures = [(r["name"], r["error"]) for r in experiments.to_dict("records") if r["status"] == "failed"]
-    files["table.md"] = save_text(out_dir / "table.md", markdown_table(table, with_paper=with_paper, failures=failures))
-
-    ok_names = [n for n in experiments["name"] if n in results and results[n].ok]
-    trajectories = {n: results[n].trajectory for n in ok_names if results[n].trajectory is not None}
-    status_of = dict(zip(experiments["name"], experiments["status"]))
-    for name, trajectory in trajectories.items():
-        files[f"videos/{name}/trajectory.png"] = _write_trajectory_figure(
-            out_dir / "videos" / name, name, trajectory, results[name].strides, cached=status_of[name] == "cached")
-    surface_of = dict(zip(experiments["name"], experiments["surface"]))
-    direction_of = dict(zip(experiments["name"], experiments["direction"]))
-    titles = {n: f"{n} ({surface_of[n]})" for n in trajectories}
-    # One colour per surface and direction, made once: every figure and table swatch uses it.
-    colors = group_colors(table)
-    groups = {n: (surface_of[n], int(direction_of[n])) for n in trajectories if (surface_of[n], direction_of[n]) in colors}
-    figures = {
-        "Stride period, length and speed per surface": (
-            "Means ± one standard deviation over strides" + ("; black diamonds: the paper's table 2." if with_paper else "."),
-            _save_figures(out_dir, "surfaces", plot_surface_bars(table, colors=colors), figure_formats),
-        ),
-        "Speed against stride length": (
-            "Every stride, in its surface and direction's colour; circles forward, triangles backward.",
-            _save_figures(out_dir, "speed_vs_length", plot_speed_vs_length(strides, colors=colors), figure_formats),
-        ),
-        "Trajectories": (
-            "Back (blue) and front (red) casings and the centre of mass (magenta) of every analysed video; a panel's "
-            "top edge has its surface and direction's colour (none for a video that changes direction).",
-            _save_figures(out_dir, "trajectories",
-                          plot_trajectory_grid(trajectories, titles=titles, groups=groups, colors=colors), figure_formats),
-        ),
+        finally:
+            bar.close()
+    experiments, strides = _lay_out(table_in, batch)
+    table = _compare(strides, experiments, config)
+    ref = config.reference
+    settings = {
+        "jobs": jobs if config.scheduler is None else None,
+        "scheduler": _scheduler_label(config.scheduler),
+        "cache": config.cache, "with_paper": config.with_paper, "reference": list(ref) if ref else None,
+        "n_resamples": config.n_resamples, "confidence": config.confidence, "seed": config.seed,
+        "analysis": _function_name(analyze), "config": _config_record(config.analysis_config),
     }
-    for stem in ("surfaces", "speed_vs_length", "trajectories"):
-        for fmt in figure_formats:
-            files[f"figures/{stem}.{fmt}"] = out_dir / "figures" / f"{stem}.{fmt}"
-
-    record = provenance(settings=settings, inputs={"manifest": display_path(manifest_path)} if manifest_path else None)
-    n_failed = len(failures)
-    meta = {
-        "manifest": display_path(manifest_path) if manifest_path else "(table)",
-        "created (UTC)": record["created_utc"],
-        "wormtrack": __version__,
-        "videos": f"{len(experiments)} ({int((experiments['status'] == 'cached').sum())} from cache, {n_failed} failed"
-                  + (f", {int((experiments['status'] == 'skipped').sum())} skipped" if (experiments["status"] == "skipped").any() else "")
-                  + ")",
-        "strides": len(strides),
-        "reference": row_label(*settings["reference"]) if settings["reference"] else "none",
-    }
-    page = render_html(title=title or f"wormtrack report: {out_dir.resolve().name}", table=table,
-                       experiments=experiments, figures=figures, with_paper=with_paper, meta=meta, colors=colors)
-    files["report.html"] = save_text(out_dir / "report.html", page)
-    files["report.json"] = out_dir / "report.json"
-    save_json(files["report.json"], {
-        "provenance": record,
-        "wall_s": wall_s,
-        "videos": [
-            {**{k: r[k] for k in ("row", "name", "video", "surface", "status", "strides", "elapsed_s", "error", "warnings", "note")},
-             "video": display_path(r["video"]) if r["video"] else None,
-             "strides": None if pd.isna(r["strides"]) else int(r["strides"]),
-             "folder": f"videos/{r['name']}" if r["status"] in ("analysed", "cached") else None}
-            for r in experiments.to_dict("records")
-        ],
-        "table": table.to_dict("records"),
-        "paper_columns": list(PAPER_COLUMNS) if with_paper else [],
-        "files": sorted(files),
-    })
-    return files
+    return Report(table=table, strides=strides, experiments=experiments, results=batch.results, config=config,
+                  manifest=manifest_path, settings=settings, wall_s=time.perf_counter() - started)
