@@ -13,6 +13,7 @@ import pytest
 
 from wormtrack.cli import main
 from wormtrack.errors import InputError
+from wormtrack.schema import TRUTH_COLUMNS
 from wormtrack.synth import (
     SURFACES,
     CameraConfig,
@@ -20,6 +21,7 @@ from wormtrack.synth import (
     Pose,
     RenderConfig,
     Scene,
+    SceneMotion,
     render_experiment,
     simulate_crawl,
     simulate_slide,
@@ -90,6 +92,7 @@ def test_h264_frames_keep_edges_within_a_third_of_a_pixel(crawl_clip):
 def test_truth_follows_the_simulation_and_sidecar_has_the_keys(crawl_clip):
     rendered, experiment = crawl_clip
     truth = pd.read_csv(rendered.truth)
+    assert isinstance(experiment, SceneMotion) and tuple(truth.columns) == TRUTH_COLUMNS
     assert list(truth.columns[:4]) == ["frame", "t_s", "back_x_m", "front_x_m"]
     m = experiment.motion
     np.testing.assert_allclose(truth["back_x_m"], np.interp(truth["t_s"], m["t_s"], m["back_x_m"]), atol=1e-12)
@@ -198,6 +201,13 @@ def test_cli_crawl_writes_video_and_truth(tmp_path, capsys):
     assert sidecar["front_side"] == "left" and sidecar["surface"] == "wood"
     for suffix in ("_truth.csv", "_strides.csv", "_pressures.csv", "_pressures.mcap"):
         assert (tmp_path / f"v{suffix}").is_file()
+
+
+def test_cli_view_refusal_names_the_flags(tmp_path, capsys):
+    code = main(["synth", "crawl", "--duration-s", "30", "--size", "320x240", "--px-per-m", "1500",
+                 "--out", str(tmp_path / "v.mp4"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "lower --px-per-m, enlarge --size or shorten the run" in err
 
 
 def test_cli_bad_surface_is_one_line_error(tmp_path, capsys):

@@ -2,7 +2,7 @@
 
 scene        SurfacePreset / SURFACES, RobotGeometry, Scene, CameraConfig, RenderConfig
 render       FrameRenderer (analytic box-filter coverage in the board frame), Pose
-experiments  simulate_crawl / simulate_tilt / simulate_slide -> Experiment;
+experiments  simulate_crawl / simulate_tilt / simulate_slide -> SceneMotion;
              render_experiment -> VIDEO.mp4 + VIDEO.json, _truth.csv, _strides.csv,
              _pressures.csv, _pressures.mcap; SAMPLES / make_samples (datasets/samples)
 

@@ -1,6 +1,7 @@
 """Simulated experiments and their rendering into ground-truthed videos.
 
-Three kinds of experiment, each driven by :func:`wormtrack.simulate.simulate`:
+Three kinds of experiment, each driven by :func:`wormtrack.simulate.simulate` and
+returned as a :class:`SceneMotion` (the scene and the robot's motion in it):
 
 * :func:`simulate_crawl` — the table-1 gait on a surface preset (forward, backward or
   reversing every N s), optionally on a fixed slope or across a joint between two
@@ -11,6 +12,7 @@ Three kinds of experiment, each driven by :func:`wormtrack.simulate.simulate`:
   its static limit: it slides with a = g (sin θ − μk cos θ).
 
 :func:`render_experiment` turns one into ``VIDEO.mp4`` plus its ground truth.
+(A report's experiment, a manifest row, is :class:`wormtrack.report.Experiment`.)
 """
 
 from __future__ import annotations
@@ -31,15 +33,15 @@ from wormtrack.errors import InputError, check_all
 from wormtrack.gait import ActuationInputs, Table1Gait, sampled_inputs
 from wormtrack.model import RobotParams
 from wormtrack.outputs import provenance, save_csv, save_json
+from wormtrack.schema import MANIFEST_COLUMNS
 from wormtrack.simulate import SimOptions, simulate
 from wormtrack.synth.render import FrameRenderer, Pose
 from wormtrack.synth.scene import SURFACES, CameraConfig, RenderConfig, Scene
 from wormtrack.video import write_video
 
 __all__ = [
-    "Experiment",
+    "SceneMotion",
     "RenderedVideo",
-    "TRUTH_COLUMNS",
     "robot_params",
     "simulate_crawl",
     "simulate_tilt",
@@ -48,30 +50,23 @@ __all__ = [
     "tune_surface_friction",
     "surface_speeds",
     "SAMPLES",
-    "MANIFEST_COLUMNS",
     "experiment_from_recipe",
     "make_samples",
 ]
-
-TRUTH_COLUMNS = (
-    "frame", "t_s", "back_x_m", "front_x_m", "incline_deg", "back_left_px", "front_left_px",
-    "back_occluded", "front_occluded",
-)
-"""Columns of ``VIDEO_truth.csv``: casing displacements from rest along the travel axis
-(forward positive), the board angle, the image x of each casing's left edge at
-mid-height, and whether the occluding hand overlaps each casing."""
 
 _PRESSURE_RATE_HZ = 100.0
 
 
 @dataclass(frozen=True)
-class Experiment:
-    """A simulated motion ready to render.
+class SceneMotion:
+    """A simulated experiment ready to render: the scene and the robot's motion in it.
 
     Attributes
     ----------
     kind : {"crawl", "tilt", "slide"}
+        What was simulated.
     scene : Scene
+        Surface, robot, marker and board angle.
     motion : DataFrame
         At the simulator rate: ``t_s, back_x_m, front_x_m, back_inflation,
         front_inflation, board_deg``.
@@ -83,6 +78,9 @@ class Experiment:
         Ground-truth stride table (crawls).
     info : dict
         Settings and results recorded in the sidecar (gait, θ*, μk, segments...).
+    renderer_options : dict
+        Keywords for :class:`~wormtrack.synth.render.FrameRenderer` the experiment
+        needs (a tilt test's ``pivot``, ``rig`` and ``glitch_s``).
     """
 
     kind: str
@@ -96,12 +94,31 @@ class Experiment:
 
     @property
     def duration_s(self) -> float:
+        """Length of the motion, s."""
         return float(self.motion["t_s"].iloc[-1])
 
 
 @dataclass(frozen=True)
 class RenderedVideo:
-    """Files written by :func:`render_experiment`."""
+    """Files written by :func:`render_experiment`.
+
+    Attributes
+    ----------
+    video : Path
+        ``VIDEO.mp4``.
+    sidecar : Path
+        ``VIDEO.json``: the settings and results of the simulation and the render.
+    truth : Path
+        ``VIDEO_truth.csv`` (:data:`~wormtrack.schema.TRUTH_COLUMNS`).
+    strides : Path
+        ``VIDEO_strides.csv``, the ground-truth stride table.
+    pressures_csv, pressures_mcap : Path
+        The actuator pressures as CSV and MCAP (None when MCAP is unavailable).
+    n_frames : int
+        Frames written.
+    render_ms_per_frame : float
+        Rendering time per frame, ms.
+    """
 
     video: Path
     sidecar: Path
@@ -114,7 +131,15 @@ class RenderedVideo:
 
 
 def robot_params(surface: str, **overrides: Any) -> RobotParams:
-    """Model parameters of the paper with the friction of a surface preset."""
+    """Model parameters of the paper with the friction of a surface preset.
+
+    Parameters
+    ----------
+    surface : str
+        Key of :data:`~wormtrack.synth.scene.SURFACES`.
+    **overrides
+        :class:`~wormtrack.model.RobotParams` fields replacing the preset's.
+    """
     check_all([None if surface in SURFACES else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}"])
     return RobotParams(**{**SURFACES[surface].friction(), **overrides})
 
@@ -160,7 +185,7 @@ def simulate_crawl(
     marker_mm: float | None = 30.0,
     friction: dict[str, float | None] | None = None,
     sim_options: SimOptions | None = None,
-) -> Experiment:
+) -> SceneMotion:
     """The table-1 gait on a surface preset.
 
     Parameters
@@ -173,6 +198,8 @@ def simulate_crawl(
         (default 32.5 s, the paper's run).
     duration_s : float
         Length of the run, s.
+    reverse_every_s : float, optional
+        Period of the reversals of a ``bidirectional`` run, s.
     incline_deg : float
         Fixed slope, degrees (forward uphill when positive; the paper's 7.5°).
     surface_after, transition_m : str or None, float
@@ -180,12 +207,18 @@ def simulate_crawl(
         each anchor takes that surface's friction once its casing's centre crosses.
     stride_period_s : float, optional
         Default: the preset's table-2 period.
+    front_side : {"right", "left"}
+        Image side the robot faces.
+    marker_mm : float or None
+        ArUco marker side, mm (None: no marker).
     friction : dict, optional
         :class:`~wormtrack.model.RobotParams` friction fields overriding the preset's.
+    sim_options : SimOptions, optional
+        Simulator settings (default ``SimOptions()``).
 
     Returns
     -------
-    Experiment
+    SceneMotion
     """
     check_all(
         [
@@ -252,7 +285,7 @@ def simulate_crawl(
         "mean_stride_speed_m_s": float(strides["speed_m_s"].mean()) if len(strides) else float("nan"),
         "paper_speed_m_s": _paper_speed(surface, surface_after, direction, incline_deg),
     }
-    return Experiment("crawl", scene, motion, params, _pressure_log(p, duration), strides, info)
+    return SceneMotion("crawl", scene, motion, params, _pressure_log(p, duration), strides, info)
 
 
 def _paper_speed(surface: str, surface_after: str | None, direction: str, incline_deg: float) -> float:
@@ -290,7 +323,7 @@ def simulate_tilt(
     mu_s: float | None = None,
     rig: bool = False,
     glitch_s: Sequence[tuple[float, str]] = (),
-) -> Experiment:
+) -> SceneMotion:
     """Tilt test: both anchors deflated, the board angle ramps up until the robot slides.
 
     The board stays level for ``hold_s``, then its angle rises at ``rate_deg_s`` (front
@@ -321,7 +354,8 @@ def simulate_tilt(
 
     Returns
     -------
-    Experiment with ``info["theta_star_deg"]`` (simulated onset of sliding),
+    SceneMotion
+        With ``info["theta_star_deg"]`` (simulated onset of sliding),
     ``info["theta_star_model_deg"]`` (atan μs) and ``info["mu_s"]``.
     """
     check_all(
@@ -391,7 +425,7 @@ def simulate_tilt(
     if glitch_s:
         options["glitch_s"] = [(float(t), kind) for t, kind in glitch_s]
         info["glitches"] = [{"t_s": float(t), "kind": kind} for t, kind in glitch_s]
-    return Experiment("tilt", scene, motion, params, _pressure_log(None, float(motion["t_s"].iloc[-1])), None, info,
+    return SceneMotion("tilt", scene, motion, params, _pressure_log(None, float(motion["t_s"].iloc[-1])), None, info,
                       renderer_options=options)
 
 
@@ -403,15 +437,31 @@ def simulate_slide(
     slide_m: float = 0.2,
     front_side: Literal["right", "left"] = "right",
     marker_mm: float | None = 30.0,
-) -> Experiment:
+) -> SceneMotion:
     """Slide test: both anchors deflated, released on a slope steeper than the static limit.
 
     The robot is held still for ``hold_s``, then released; the clip ends once it has
     slid ``slide_m``. Default slope: atan(μs) + 3°.
 
+    Parameters
+    ----------
+    surface : str
+        Surface preset (its deflated μs and μk).
+    incline_deg : float, optional
+        The slope, degrees; above the static limit atan(μs) and below 45.
+    hold_s : float
+        Time held still before the release, s.
+    slide_m : float
+        Slide distance that ends the clip, m.
+    front_side : {"right", "left"}
+        Image side the robot faces.
+    marker_mm : float or None
+        ArUco marker side, mm.
+
     Returns
     -------
-    Experiment with ``info["mu_k"]`` and ``info["accel_m_s2"]`` = g (sin θ − μk cos θ).
+    SceneMotion
+        With ``info["mu_k"]`` and ``info["accel_m_s2"]`` = g (sin θ − μk cos θ).
     """
     check_all([None if surface in SURFACES else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}"])
     preset = SURFACES[surface]
@@ -452,14 +502,14 @@ def simulate_slide(
         "accel_m_s2": accel,
         "direction_of_slide": "backward (downhill)",
     }
-    return Experiment("slide", scene, motion, params, _pressure_log(None, float(motion["t_s"].iloc[-1])), None, info)
+    return SceneMotion("slide", scene, motion, params, _pressure_log(None, float(motion["t_s"].iloc[-1])), None, info)
 
 
 # ---------------------------------------------------------------------------------
 # Rendering
 
 
-def _renderer_for(experiment: Experiment, camera: CameraConfig, render: RenderConfig) -> FrameRenderer:
+def _renderer_for(experiment: SceneMotion, camera: CameraConfig, render: RenderConfig) -> FrameRenderer:
     """A renderer with the robot placed so that its whole motion stays in view."""
     scene = experiment.scene
     geo = scene.geometry
@@ -484,7 +534,7 @@ def _renderer_for(experiment: Experiment, camera: CameraConfig, render: RenderCo
     if need_hi - need_lo > room:
         raise InputError(
             f"the robot spans {need_hi - need_lo:.3f} m of board during the run but only {max(room, 0):.3f} m is in view: "
-            "lower --px-per-m, enlarge --size or shorten the run"
+            "lower `px_per_m`, enlarge `size` or shorten the run"
         )
     start = (lo + hi) / 2 - (need_lo + need_hi) / 2
     if pivot is not None:
@@ -508,7 +558,7 @@ def _frame_poses(motion: pd.DataFrame, t: np.ndarray) -> list[Pose]:
 
 def render_experiment(
     path: str | os.PathLike,
-    experiment: Experiment,
+    experiment: SceneMotion,
     camera: CameraConfig | None = None,
     render: RenderConfig | None = None,
     *,
@@ -518,8 +568,27 @@ def render_experiment(
     """Render an experiment to ``path`` (.mp4, H.264) with its ground truth beside it.
 
     Writes ``VIDEO.mp4``, ``VIDEO.json`` (sidecar), ``VIDEO_truth.csv``
-    (:data:`TRUTH_COLUMNS`), ``VIDEO_strides.csv``, ``VIDEO_pressures.csv`` and
+    (:data:`~wormtrack.schema.TRUTH_COLUMNS`), ``VIDEO_strides.csv``, ``VIDEO_pressures.csv`` and
     ``VIDEO_pressures.mcap``, each atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The video, ``.mp4``.
+    experiment : SceneMotion
+        What to render (:func:`simulate_crawl`, :func:`simulate_tilt`, :func:`simulate_slide`).
+    camera : CameraConfig, optional
+        Frame size, rate, scale and pose (default ``CameraConfig()``).
+    render : RenderConfig, optional
+        Noise, blur, flicker, occlusion, encoding and seed (default ``RenderConfig()``).
+    progress : bool
+        Progress bar over frames.
+    notes : str
+        Recorded in the sidecar.
+
+    Returns
+    -------
+    RenderedVideo
 
     Raises
     ------
@@ -653,7 +722,17 @@ def render_experiment(
 def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 10) -> pd.DataFrame:
     """Simulated crawling speed of each preset against table 2 (forward; HDPE both ways).
 
-    Returns a table ``surface, direction, stride_period_s, speed_m_s, paper_speed_m_s, ratio``.
+    Parameters
+    ----------
+    surfaces : list of str, optional
+        Presets to simulate (default all of :data:`~wormtrack.synth.scene.SURFACES`).
+    n_strides : int
+        Strides per run.
+
+    Returns
+    -------
+    DataFrame
+        ``surface, direction, stride_period_s, speed_m_s, paper_speed_m_s, ratio``.
     """
     from wormtrack.simulate import simulate_batch
 
@@ -680,6 +759,19 @@ def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float | None = 
     Give one of ``mu_s_high`` / ``mu_s_low``; the other is swept on a grid of ``step``
     (kinetic = 0.75 x static) and ``(value, speed_m_s)`` of the closest grid point is
     returned. This is how the presets of :data:`SURFACES` were chosen.
+
+    Parameters
+    ----------
+    target_speed_m_s : float
+        The crawling speed to reach, m/s.
+    mu_s_high, mu_s_low : float, optional
+        The inflated or the deflated static coefficient held fixed (give one).
+    stride_period_s : float
+        Stride period of the gait, s.
+    n_strides : int
+        Strides per simulated run.
+    step : float
+        Grid step of the swept coefficient.
     """
     from wormtrack.simulate import simulate_batch
 
@@ -701,9 +793,6 @@ def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float | None = 
 
 # ---------------------------------------------------------------------------------
 # The shipped sample set
-
-MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "px_per_m", "marker_mm", "front_side", "notes")
-"""Columns of ``datasets/samples/manifest.csv`` (read by ``wormtrack report``)."""
 
 _SMALL = {"size": (854, 480), "px_per_m": 1600.0}
 
@@ -741,8 +830,18 @@ SAMPLES: tuple[dict[str, Any], ...] = (
 """Recipes of ``datasets/samples`` (``wormtrack synth samples``)."""
 
 
-def experiment_from_recipe(recipe: dict[str, Any]) -> Experiment:
-    """Simulate one sample recipe (an entry of :data:`SAMPLES`)."""
+def experiment_from_recipe(recipe: dict[str, Any]) -> SceneMotion:
+    """Simulate one sample recipe (an entry of :data:`SAMPLES`).
+
+    Parameters
+    ----------
+    recipe : dict
+        ``kind`` (crawl, tilt, slide), ``surface`` and that kind's settings.
+
+    Returns
+    -------
+    SceneMotion
+    """
     kind = recipe["kind"]
     common = {"surface": recipe["surface"], "front_side": recipe.get("front_side", "right"), "marker_mm": recipe.get("marker_mm", 30.0)}
     if kind == "crawl":
@@ -765,7 +864,23 @@ def make_samples(out_dir: str | os.PathLike, *, only: list[str] | None = None, p
     """Render the shipped sample set into ``out_dir`` with ``manifest.csv``.
 
     Deterministic: each video's seed is ``seed`` plus its position in :data:`SAMPLES`.
-    ``only`` renders a subset (the manifest then lists just those).
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The folder (created).
+    only : list of str, optional
+        Names of the samples to render (the manifest then lists just those).
+    progress : bool
+        Progress bars.
+    seed : int
+        Seed of the first sample.
+
+    Returns
+    -------
+    DataFrame
+        The manifest (:data:`~wormtrack.schema.MANIFEST_COLUMNS`), also written as
+        ``manifest.csv``.
     """
     from tqdm import tqdm
 

@@ -69,7 +69,15 @@ class Pose:
 
 @dataclass(frozen=True)
 class FrameInfo:
-    """What a rendered frame contains besides the pixels."""
+    """What a rendered frame contains besides the pixels.
+
+    Attributes
+    ----------
+    back_occluded, front_occluded : bool
+        The occluding hand overlaps the back / front casing.
+    gain : float
+        The frame's exposure gain (auto-exposure drift and flicker).
+    """
 
     back_occluded: bool = False
     front_occluded: bool = False

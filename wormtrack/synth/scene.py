@@ -56,6 +56,9 @@ class SurfacePreset:
         Stride period of the gait on this surface (table 2: 3.0 or 3.5 s).
     paper_stride_m, paper_speed_m_s : float
         Table 2 stride length and speed, for comparison.
+    front_mu_s_high, front_mu_s_low : float, optional
+        The front anchor's own coefficients where they differ from the back's
+        (default: the same).
     """
 
     name: str
@@ -106,12 +109,30 @@ SURFACES: dict[str, SurfacePreset] = {
 class RobotGeometry:
     """Visible dimensions of the robot, millimetres (the paper's 35 mm actuators).
 
-    The casing length is what a tracker may use for scale (``--casing-length-mm``);
-    it is recorded in every sidecar.
+    The casing length is what a tracker may use for scale (``casing_length_mm`` of
+    :class:`wormtrack.analyze.AnalysisConfig`); it is recorded in every sidecar.
+
+    Attributes
+    ----------
+    casing_length_mm : float
+        Outer length of each yellow casing along the travel axis (26 mm actuator + walls).
+    casing_height_mm : float
+        Height of a casing.
+    plate_length_mm, plate_thickness_mm : float
+        The end plates beside each casing.
+    central_rest_mm, central_diameter_mm : float
+        Rest length and diameter of the central (axial) actuator.
+    oring_width_mm : float
+        Width of each O-ring on the central actuator.
+    n_orings : int
+        O-rings on the central actuator.
+    anchor_lift_mm : float
+        How far an inflated anchor's silicone lifts its casing off the ground.
+    tube_diameter_mm : float
+        Diameter of the air tubes.
     """
 
     casing_length_mm: float = 32.0
-    """Outer length of each yellow casing along the travel axis (26 mm actuator + walls)."""
     casing_height_mm: float = 41.0
     plate_length_mm: float = 30.0
     plate_thickness_mm: float = 10.0
@@ -120,7 +141,6 @@ class RobotGeometry:
     oring_width_mm: float = 2.5
     n_orings: int = 3
     anchor_lift_mm: float = 1.5
-    """How far an inflated anchor's silicone lifts its casing off the ground."""
     tube_diameter_mm: float = 4.0
 
     def __post_init__(self) -> None:
