@@ -1,4 +1,4 @@
-"""Report speed: wall time of ``run_report`` on the sample set with 1 and 2 jobs, and the speed-up.
+"""Report speed: wall time of ``run_report`` + ``save_report`` on the sample set with 1 and 2 jobs, and the speed-up.
 
 Each run re-analyses every video (``cache=False``) into a fresh temporary folder, so
 the figures include the analysis, the statistics and the writing of the report. One
@@ -33,7 +33,12 @@ def main() -> int:
     args = parser.parse_args()
 
     from wormtrack.outputs import save_json
-    from wormtrack.report import load_manifest, run_report
+    from wormtrack.report import ReportConfig, load_manifest, run_report, save_report
+
+    def report_into(table, folder: Path, **settings):
+        report = run_report(table, ReportConfig(cache=False, progress=False, **settings), cache_dir=folder / "videos")
+        save_report(report, folder)
+        return report
 
     if not args.manifest.is_file():
         print(f"bench_report: no manifest at {args.manifest}; render the samples first (see README)", file=sys.stderr)
@@ -43,7 +48,7 @@ def main() -> int:
     jobs_list = [int(j) for j in args.jobs.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench_report_") as tmp:
         warm = time.perf_counter()
-        run_report(usable.head(1), Path(tmp) / "warm-up", jobs=1, cache=False, progress=False, figure_formats=("png",))
+        report_into(usable.head(1), Path(tmp) / "warm-up", jobs=1, figure_formats=("png",))
         warm_s = time.perf_counter() - warm
         runs: dict[int, dict] = {}
         # Job counts alternate within each repeat, so that a neighbour's load on a shared
@@ -52,7 +57,7 @@ def main() -> int:
             for jobs in jobs_list:
                 load_before = os.getloadavg()[0]
                 start = time.perf_counter()
-                report = run_report(manifest, Path(tmp) / f"jobs{jobs}-{repeat}", jobs=jobs, cache=False, progress=False)
+                report = report_into(manifest, Path(tmp) / f"jobs{jobs}-{repeat}", jobs=jobs)
                 wall = time.perf_counter() - start
                 if jobs not in runs or wall < runs[jobs]["wall_s"]:
                     done = report.experiments[report.experiments["status"] == "analysed"]

@@ -173,7 +173,7 @@ def test_tilt_test_slides_at_atan_mu_s_and_slide_test_has_the_textbook_accelerat
     "make, text",
     [
         (lambda: Scene(surface="plastic"), "unknown surface 'plastic'"),
-        (lambda: CameraConfig(fps=0), "fps must lie in (0, 1000]"),
+        (lambda: CameraConfig(fps=0), "`fps` must lie in (0, 1000]"),
         (lambda: CameraConfig(size=(321, 240)), "even"),
         (lambda: RenderConfig(blur=2.0, crf=99), "crf"),
         (lambda: simulate_crawl("hdpe", "sideways"), "direction"),

@@ -147,7 +147,7 @@ def robot_params(surface: str, **overrides: Any) -> RobotParams:
 def _gait(surface: str, direction: str, reverse_every_s: float | None, stride_period_s: float | None) -> Table1Gait:
     period = stride_period_s or SURFACES[surface].stride_period_s
     protrusion = 1.2
-    check_all([None if period > protrusion else f"stride_period_s must exceed the 1.2 s protrusion, got {period}"])
+    check_all([None if period > protrusion else f"`stride_period_s` must exceed the 1.2 s protrusion, got {period}"])
     return Table1Gait(direction=direction, protrusion_s=protrusion, stance_s=period - protrusion, reverse_every_s=reverse_every_s)
 
 
@@ -222,10 +222,10 @@ def simulate_crawl(
     """
     check_all(
         [
-            None if direction in ("forward", "backward", "bidirectional") else f"direction must be forward, backward or bidirectional, got {direction!r}",
-            None if math.isfinite(duration_s) and 0 < duration_s <= 3600 else f"duration_s must lie in (0, 3600], got {duration_s!r}",
-            None if reverse_every_s is None or reverse_every_s > 0 else "reverse_every_s must be positive",
-            None if direction == "bidirectional" or reverse_every_s is None else "reverse_every_s needs direction='bidirectional'",
+            None if direction in ("forward", "backward", "bidirectional") else f"`direction` must be forward, backward or bidirectional, got {direction!r}",
+            None if math.isfinite(duration_s) and 0 < duration_s <= 3600 else f"`duration_s` must lie in (0, 3600], got {duration_s!r}",
+            None if reverse_every_s is None or reverse_every_s > 0 else "`reverse_every_s` must be positive",
+            None if direction == "bidirectional" or reverse_every_s is None else "`reverse_every_s` needs direction='bidirectional'",
         ],
         context="simulate_crawl",
     )
@@ -360,18 +360,18 @@ def simulate_tilt(
     """
     check_all(
         [
-            None if math.isfinite(rate_deg_s) and 0.05 <= rate_deg_s <= 20 else f"rate_deg_s must lie in [0.05, 20], got {rate_deg_s!r}",
-            None if math.isfinite(hold_s) and 0 <= hold_s <= 60 else "hold_s must lie in [0, 60]",
-            None if math.isfinite(slide_m) and 0.01 <= slide_m <= 1 else "slide_m must lie in [0.01, 1] m",
-            None if 0.001 <= segment_s <= 0.5 else "segment_s must lie in [0.001, 0.5]",
+            None if math.isfinite(rate_deg_s) and 0.05 <= rate_deg_s <= 20 else f"`rate_deg_s` must lie in [0.05, 20], got {rate_deg_s!r}",
+            None if math.isfinite(hold_s) and 0 <= hold_s <= 60 else "`hold_s` must lie in [0, 60]",
+            None if math.isfinite(slide_m) and 0.01 <= slide_m <= 1 else "`slide_m` must lie in [0.01, 1] m",
+            None if 0.001 <= segment_s <= 0.5 else "`segment_s` must lie in [0.001, 0.5]",
         ],
         context="simulate_tilt",
     )
     preset = SURFACES[surface] if surface in SURFACES else None
     check_all([None if preset else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}",
-               None if mu_s is None or (isinstance(mu_s, (int, float)) and 0 < mu_s < 1) else f"mu_s must lie in (0, 1), got {mu_s!r}",
+               None if mu_s is None or (isinstance(mu_s, (int, float)) and 0 < mu_s < 1) else f"`mu_s` must lie in (0, 1), got {mu_s!r}",
                *(None if len(g) == 2 and math.isfinite(g[0]) and g[0] >= 0 and g[1] in ("flash", "object")
-                 else f"glitch_s entries must be (time >= 0, 'flash' or 'object'), got {g!r}" for g in glitch_s)])
+                 else f"`glitch_s` entries must be (time >= 0, 'flash' or 'object'), got {g!r}" for g in glitch_s)])
     mu_s = preset.mu_s_low if mu_s is None else float(mu_s)
     params = RobotParams(mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio)
     theta_model = math.degrees(math.atan(mu_s))
@@ -470,9 +470,9 @@ def simulate_slide(
     theta = limit + 3.0 if incline_deg is None else float(incline_deg)
     check_all(
         [
-            None if math.isfinite(theta) and limit < theta < 45 else f"incline_deg must exceed the static limit atan({mu_s}) = {limit:.2f} deg and stay below 45, got {theta!r}",
-            None if math.isfinite(hold_s) and 0 <= hold_s <= 30 else "hold_s must lie in [0, 30]",
-            None if math.isfinite(slide_m) and 0.01 <= slide_m <= 1 else "slide_m must lie in [0.01, 1] m",
+            None if math.isfinite(theta) and limit < theta < 45 else f"`incline_deg` must exceed the static limit atan({mu_s}) = {limit:.2f} deg and stay below 45, got {theta!r}",
+            None if math.isfinite(hold_s) and 0 <= hold_s <= 30 else "`hold_s` must lie in [0, 30]",
+            None if math.isfinite(slide_m) and 0.01 <= slide_m <= 1 else "`slide_m` must lie in [0.01, 1] m",
         ],
         context="simulate_slide",
     )
@@ -775,7 +775,7 @@ def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float | None = 
     """
     from wormtrack.simulate import simulate_batch
 
-    check_all([None if (mu_s_high is None) != (mu_s_low is None) else "give exactly one of mu_s_high, mu_s_low"],
+    check_all([None if (mu_s_high is None) != (mu_s_low is None) else "give exactly one of `mu_s_high`, `mu_s_low`"],
               context="tune_surface_friction")
     if mu_s_low is None:
         grid = np.round(np.arange(0.05, mu_s_high, step), 4)

@@ -240,11 +240,11 @@ class FrameRenderer:
                    for kind in self.glitches.values()], context="FrameRenderer")
         check_all(
             [
-                None if isinstance(scene, Scene) else "scene must be a Scene",
-                None if isinstance(camera, CameraConfig) else "camera must be a CameraConfig",
-                None if isinstance(render, RenderConfig) else "render must be a RenderConfig",
-                None if start_u_m is None or math.isfinite(start_u_m) else "start_u_m must be finite",
-                None if pivot_x_m is None or math.isfinite(pivot_x_m) else "pivot_x_m must be finite",
+                None if isinstance(scene, Scene) else "`scene` must be a Scene",
+                None if isinstance(camera, CameraConfig) else "`camera` must be a CameraConfig",
+                None if isinstance(render, RenderConfig) else "`render` must be a RenderConfig",
+                None if start_u_m is None or math.isfinite(start_u_m) else "`start_u_m` must be finite",
+                None if pivot_x_m is None or math.isfinite(pivot_x_m) else "`pivot_x_m` must be finite",
             ],
             context="FrameRenderer",
         )

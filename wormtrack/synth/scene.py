@@ -148,9 +148,9 @@ class RobotGeometry:
         check_all(
             [None if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else f"{k} must be positive, got {v!r}"
              for k, v in values.items() if k != "n_orings"]
-            + [None if isinstance(self.n_orings, int) and self.n_orings >= 0 else "n_orings must be an int >= 0",
-               None if self.plate_length_mm <= self.casing_length_mm else "plate_length_mm must not exceed casing_length_mm",
-               None if self.central_diameter_mm < self.casing_height_mm else "central_diameter_mm must be below casing_height_mm"],
+            + [None if isinstance(self.n_orings, int) and self.n_orings >= 0 else "`n_orings` must be an int >= 0",
+               None if self.plate_length_mm <= self.casing_length_mm else "`plate_length_mm` must not exceed casing_length_mm",
+               None if self.central_diameter_mm < self.casing_height_mm else "`central_diameter_mm` must be below casing_height_mm"],
             context="RobotGeometry",
         )
 
@@ -191,11 +191,11 @@ class StaticProp:
         box_ok = len(self.box) == 4 and all(_finite(v) and 0 <= v <= 1 for v in self.box)
         check_all(
             [
-                None if len(self.rgb) == 3 and all(_finite(v) and 0 <= v <= 255 for v in self.rgb) else f"rgb must be 3 values in 0-255, got {self.rgb!r}",
-                None if self.kind in ("box", "frame") else f"kind must be 'box' or 'frame', got {self.kind!r}",
+                None if len(self.rgb) == 3 and all(_finite(v) and 0 <= v <= 255 for v in self.rgb) else f"`rgb` must be 3 values in 0-255, got {self.rgb!r}",
+                None if self.kind in ("box", "frame") else f"`kind` must be 'box' or 'frame', got {self.kind!r}",
                 None if box_ok and (self.kind == "frame" or (self.box[0] < self.box[2] and self.box[1] < self.box[3]))
-                else f"box must be (x0, y0, x1, y1) fractions with x0 < x1 and y0 < y1, got {self.box!r}",
-                None if _finite(self.width_px) and self.width_px > 0 else f"width_px must be positive, got {self.width_px!r}",
+                else f"`box` must be (x0, y0, x1, y1) fractions with x0 < x1 and y0 < y1, got {self.box!r}",
+                None if _finite(self.width_px) and self.width_px > 0 else f"`width_px` must be positive, got {self.width_px!r}",
             ],
             context="StaticProp",
         )
@@ -253,17 +253,17 @@ class Scene:
                 None if self.surface in SURFACES else f"unknown surface {self.surface!r}; choose one of {names}",
                 None if self.surface_after is None or self.surface_after in SURFACES
                 else f"unknown surface_after {self.surface_after!r}; choose one of {names}",
-                None if self.front_side in ("right", "left") else f"front_side must be 'right' or 'left', got {self.front_side!r}",
-                None if _finite(self.incline_deg) and -45 <= self.incline_deg <= 45 else f"incline_deg must lie in [-45, 45], got {self.incline_deg!r}",
-                None if _finite(self.transition_m) and self.transition_m >= 0 else "transition_m must be >= 0",
+                None if self.front_side in ("right", "left") else f"`front_side` must be 'right' or 'left', got {self.front_side!r}",
+                None if _finite(self.incline_deg) and -45 <= self.incline_deg <= 45 else f"`incline_deg` must lie in [-45, 45], got {self.incline_deg!r}",
+                None if _finite(self.transition_m) and self.transition_m >= 0 else "`transition_m` must be >= 0",
                 None if self.marker_mm is None or (_finite(self.marker_mm) and 5 <= self.marker_mm <= 200)
-                else f"marker_mm must lie in [5, 200] mm, got {self.marker_mm!r}",
-                None if isinstance(self.marker_id, int) and 0 <= self.marker_id < 50 else f"marker_id must be 0-49 (DICT_4X4_50), got {self.marker_id!r}",
-                None if isinstance(self.geometry, RobotGeometry) else "geometry must be a RobotGeometry",
-                None if _finite(self.board_thickness_mm) and self.board_thickness_mm > 0 else "board_thickness_mm must be positive",
+                else f"`marker_mm` must lie in [5, 200] mm, got {self.marker_mm!r}",
+                None if isinstance(self.marker_id, int) and 0 <= self.marker_id < 50 else f"`marker_id` must be 0-49 (DICT_4X4_50), got {self.marker_id!r}",
+                None if isinstance(self.geometry, RobotGeometry) else "`geometry` must be a RobotGeometry",
+                None if _finite(self.board_thickness_mm) and self.board_thickness_mm > 0 else "`board_thickness_mm` must be positive",
                 None if self.surface_rgb is None or (len(self.surface_rgb) == 3 and all(_finite(v) and 0 <= v <= 255 for v in self.surface_rgb))
-                else f"surface_rgb must be 3 values in 0-255, got {self.surface_rgb!r}",
-                None if all(isinstance(p, StaticProp) for p in self.props) else "props must be StaticProp objects",
+                else f"`surface_rgb` must be 3 values in 0-255, got {self.surface_rgb!r}",
+                None if all(isinstance(p, StaticProp) for p in self.props) else "`props` must be StaticProp objects",
             ],
             context="Scene",
         )
@@ -327,16 +327,16 @@ class CameraConfig:
         check_all(
             [
                 None if size_ok and 64 <= self.size[0] <= 7680 and 64 <= self.size[1] <= 4320
-                else f"size must be (width, height) integers in 64-7680 x 64-4320, got {self.size!r}",
+                else f"`size` must be (width, height) integers in 64-7680 x 64-4320, got {self.size!r}",
                 None if not size_ok or (self.size[0] % 2 == 0 and self.size[1] % 2 == 0)
-                else f"size must be even in both dimensions for yuv420p video, got {self.size[0]}x{self.size[1]}",
-                None if _finite(self.fps) and 0 < self.fps <= 1000 else f"fps must lie in (0, 1000], got {self.fps!r}",
-                None if _finite(self.px_per_m) and 100 <= self.px_per_m <= 1e5 else f"px_per_m must lie in [100, 1e5], got {self.px_per_m!r}",
-                None if _finite(self.roll_deg) and abs(self.roll_deg) <= 30 else f"roll_deg must lie in [-30, 30], got {self.roll_deg!r}",
-                None if _finite(self.perspective_deg) and abs(self.perspective_deg) <= 30 else f"perspective_deg must lie in [-30, 30], got {self.perspective_deg!r}",
-                None if _finite(self.pitch_deg) and abs(self.pitch_deg) <= 30 else f"pitch_deg must lie in [-30, 30], got {self.pitch_deg!r}",
-                None if self.focal_px is None or (_finite(self.focal_px) and self.focal_px > 0) else "focal_px must be positive",
-                None if _finite(self.board_row) and 0.3 <= self.board_row <= 0.9 else "board_row must lie in [0.3, 0.9]",
+                else f"`size` must be even in both dimensions for yuv420p video, got {self.size[0]}x{self.size[1]}",
+                None if _finite(self.fps) and 0 < self.fps <= 1000 else f"`fps` must lie in (0, 1000], got {self.fps!r}",
+                None if _finite(self.px_per_m) and 100 <= self.px_per_m <= 1e5 else f"`px_per_m` must lie in [100, 1e5], got {self.px_per_m!r}",
+                None if _finite(self.roll_deg) and abs(self.roll_deg) <= 30 else f"`roll_deg` must lie in [-30, 30], got {self.roll_deg!r}",
+                None if _finite(self.perspective_deg) and abs(self.perspective_deg) <= 30 else f"`perspective_deg` must lie in [-30, 30], got {self.perspective_deg!r}",
+                None if _finite(self.pitch_deg) and abs(self.pitch_deg) <= 30 else f"`pitch_deg` must lie in [-30, 30], got {self.pitch_deg!r}",
+                None if self.focal_px is None or (_finite(self.focal_px) and self.focal_px > 0) else "`focal_px` must be positive",
+                None if _finite(self.board_row) and 0.3 <= self.board_row <= 0.9 else "`board_row` must lie in [0.3, 0.9]",
             ],
             context="CameraConfig",
         )
@@ -433,17 +433,17 @@ class RenderConfig:
         )
         check_all(
             [
-                None if _finite(self.noise_sigma) and 0 <= self.noise_sigma <= 50 else f"noise_sigma must lie in [0, 50], got {self.noise_sigma!r}",
+                None if _finite(self.noise_sigma) and 0 <= self.noise_sigma <= 50 else f"`noise_sigma` must lie in [0, 50], got {self.noise_sigma!r}",
                 None if _finite(self.blur) and 0 <= self.blur <= 1 else f"blur (exposure fraction) must lie in [0, 1], got {self.blur!r}",
-                None if isinstance(self.blur_samples, int) and 2 <= self.blur_samples <= 64 else f"blur_samples must be an int in [2, 64], got {self.blur_samples!r}",
-                None if _finite(self.flicker) and 0 <= self.flicker <= 0.5 else f"flicker must lie in [0, 0.5], got {self.flicker!r}",
-                None if occ_ok else f"occlusion_s must be (start, end) with 0 <= start < end, got {occ!r}",
-                None if isinstance(self.crf, int) and 0 <= self.crf <= 51 else f"crf must be an int in [0, 51], got {self.crf!r}",
-                None if self.preset in _X264_PRESETS else f"preset must be one of {list(_X264_PRESETS)}, got {self.preset!r}",
-                None if isinstance(self.seed, int) and self.seed >= 0 else f"seed must be an int >= 0, got {self.seed!r}",
+                None if isinstance(self.blur_samples, int) and 2 <= self.blur_samples <= 64 else f"`blur_samples` must be an int in [2, 64], got {self.blur_samples!r}",
+                None if _finite(self.flicker) and 0 <= self.flicker <= 0.5 else f"`flicker` must lie in [0, 0.5], got {self.flicker!r}",
+                None if occ_ok else f"`occlusion_s` must be (start, end) with 0 <= start < end, got {occ!r}",
+                None if isinstance(self.crf, int) and 0 <= self.crf <= 51 else f"`crf` must be an int in [0, 51], got {self.crf!r}",
+                None if self.preset in _X264_PRESETS else f"`preset` must be one of {list(_X264_PRESETS)}, got {self.preset!r}",
+                None if isinstance(self.seed, int) and self.seed >= 0 else f"`seed` must be an int >= 0, got {self.seed!r}",
                 None if len(self.white_balance) == 3 and all(_finite(v) and 0.2 <= v <= 3 for v in self.white_balance)
-                else f"white_balance must be 3 gains in [0.2, 3], got {self.white_balance!r}",
-                None if _finite(self.auto_exposure) and 0 <= self.auto_exposure <= 0.5 else f"auto_exposure must lie in [0, 0.5], got {self.auto_exposure!r}",
+                else f"`white_balance` must be 3 gains in [0.2, 3], got {self.white_balance!r}",
+                None if _finite(self.auto_exposure) and 0 <= self.auto_exposure <= 0.5 else f"`auto_exposure` must lie in [0, 0.5], got {self.auto_exposure!r}",
             ],
             context="RenderConfig",
         )
