@@ -33,7 +33,7 @@ from wormtrack.errors import InputError, VideoError
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
 from wormtrack.report import (
-    PAPER_TABLE2, TABLE_COLUMNS, ReportConfig, bootstrap_mean_difference, load_manifest, run_report, save_report,
+    PAPER_TABLE2, TABLE_COLUMNS, Experiment, ReportConfig, bootstrap_mean_difference, load_manifest, run_report, save_report,
     surface_table, welch_test, with_paper_values,
 )
 from wormtrack.report.aggregate import group_label
@@ -762,6 +762,20 @@ def test_default_analysis_passes_the_row_settings_and_scales(tmp_path, monkeypat
     only_marker = Experiment(name="b", video=str(tmp_path / "b.mp4"), surface="HDPE", marker_mm=30.0)
     failed = run_experiment(only_marker, None, analyze_experiment)
     assert failed.error == "no ArUco marker found in b.mp4" and len(seen) == 1
+
+
+def test_a_tilt_or_slide_row_gives_the_incline_settings(tmp_path):
+    from wormtrack.incline import SlideConfig, TiltConfig
+
+    (tmp_path / "t.mp4").write_bytes(b"x")
+    (tmp_path / "m.csv").write_text("video,surface,direction,px_per_m,marker_mm,fps\nt.mp4,HDPE,tilt,2000,30,60\n")
+    row = load_manifest(tmp_path / "m.csv").iloc[0]
+    assert row["skip"] and row["error"] is None
+    experiment = Experiment.from_row(row)
+    tilt = experiment.to_config(TiltConfig(k_sigma=5.0))
+    assert (tilt.px_per_m, tilt.fps, tilt.k_sigma, tilt.camera) == (2000.0, 60.0, 5.0, None)
+    slide = experiment.to_config(SlideConfig(color="green"))
+    assert (slide.px_per_m, slide.fps) == (2000.0, 60.0)
 
 
 @pytest.fixture(scope="module")

@@ -154,7 +154,7 @@ class Experiment:
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
     def to_config(self, base: Any = None) -> Any:
-        """The :class:`~wormtrack.analyze.AnalysisConfig` this video is analysed with.
+        """The settings this video is analysed with: an :class:`~wormtrack.analyze.AnalysisConfig`.
 
         The experiment's own settings (front side, fps, incline, lens, scale) replace
         the fields of the same name of ``base``; scales given for the experiment
@@ -166,19 +166,29 @@ class Experiment:
         command. What the row gives no scale for, the analysis takes from the video's
         sidecar. No progress bar of its own unless ``base`` asks for one.
 
+        A tilt or slide row (a manifest's direction ``tilt``, ``slide``, ``none``) is
+        analysed by :mod:`wormtrack.incline`: with a
+        :class:`~wormtrack.incline.TiltConfig` or :class:`~wormtrack.incline.SlideConfig`
+        as ``base``, the row's values of that config's fields (``fps``,
+        ``px_per_m``, ``camera``) replace them.
+
         Parameters
         ----------
-        base : AnalysisConfig, optional
-            The settings shared by every video of a report (default ``AnalysisConfig()``).
+        base : AnalysisConfig, TiltConfig or SlideConfig, optional
+            The settings shared by every video (default ``AnalysisConfig()``).
 
         Returns
         -------
-        AnalysisConfig
+        AnalysisConfig, TiltConfig or SlideConfig
+            ``base`` with the row's settings.
         """
         from wormtrack.analyze import AnalysisConfig
 
         base = AnalysisConfig() if base is None else base
         settings = self.analysis_settings()
+        if not isinstance(base, AnalysisConfig):
+            names = {f.name for f in dataclasses.fields(base)}
+            return dataclasses.replace(base, **{k: v for k, v in settings.items() if k in names})
         changes = {k: v for k, v in settings.items() if k not in SCALE_COLUMNS and k != "marker_dict"}
         if base.progress is None:
             changes["progress"] = False
