@@ -12,11 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_targets, acquire_video, plot_acquisition
+from wormtrack.acquire import AcquireConfig, AcquisitionError, acquire_targets, acquire_video
 from wormtrack.follow import parse_seeds
 from wormtrack.analyze import AnalysisConfig, analyze_video
 from wormtrack.cli import main
 from wormtrack.errors import InputError
+from wormtrack.plots import plot_acquisition
 from wormtrack.synth import CameraConfig, RenderConfig, StaticProp, render_experiment, simulate_crawl
 from wormtrack.track import TrackConfig, track_targets
 

@@ -30,31 +30,23 @@ MAX_FUNCTION_CODE_LINES = 150
 # Modules still being brought to shape; each entry is removed as its module passes.
 # The list must end empty (then it and its uses go).
 NOT_YET_DOCUMENTED: set[str] = {
-    "wormtrack.acquire",
     "wormtrack.analyze",
     "wormtrack.calibrate",
-    "wormtrack.fiducials",
     "wormtrack.fit.io",
     "wormtrack.fit.plot",
     "wormtrack.fit.rests",
     "wormtrack.fit.search",
-    "wormtrack.follow",
     "wormtrack.gait",
     "wormtrack.lens",
     "wormtrack.model",
     "wormtrack.outputs",
     "wormtrack.plots",
     "wormtrack.simulate",
-    "wormtrack.track",
-    "wormtrack.video",
 }
 NOT_YET_SHAPED: set[str] = {
-    "wormtrack/acquire.py",
     "wormtrack/analyze.py",
     "wormtrack/calibrate.py",
     "wormtrack/fit/core.py",
-    "wormtrack/track.py",
-    "wormtrack/video.py",
 }
 
 _SECTION = re.compile(r"^(Parameters|Attributes|Other Parameters)\s*$")

@@ -17,9 +17,8 @@ import pytest
 
 from wormtrack.calibrate import Calibration
 from wormtrack.cli import main
-from wormtrack.errors import InputError
+from wormtrack.errors import InputError, TruncatedVideoWarning
 from wormtrack.fiducials import (
-    CORNER_COLUMNS,
     TagTrackConfig,
     detect_tags,
     dictionary_names,
@@ -29,6 +28,7 @@ from wormtrack.fiducials import (
     tag_centre,
     track_tags,
 )
+from wormtrack.schema import CORNER_COLUMNS
 from wormtrack.video import write_video
 
 GECKOBOT = "geckobot/geckobot_frontiers2019_v40_std_incl00.mp4"
@@ -354,7 +354,7 @@ def test_truncated_video_gives_the_frames_read_with_a_warning(tmp_path, rng):
     full = write_video(tmp_path / "full.mp4", frames, fps=25.0)  # faststart: the index survives the cut
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
-    with pytest.warns(UserWarning, match="cut.mp4: the video broke off after"):
+    with pytest.warns(TruncatedVideoWarning, match="cut.mp4: the video broke off after"):
         tracks = track_tags(cut, TagTrackConfig("4x4_50"), progress=False)
     assert 5 < len(tracks) < 40 and tracks.ok.all() and tracks.attrs["n_frames"] == len(tracks)
     assert np.allclose(np.diff(tracks.x_px), 1.0, atol=0.05)

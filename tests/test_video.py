@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from wormtrack.errors import InputError, VideoError
+from wormtrack.errors import InputError, TruncatedVideoWarning, VideoError
 from wormtrack.video import LazyImage, VideoInfo, iter_frames, probe_video, read_frame, read_frames, write_video
 
 W, H = 64, 48
@@ -147,7 +147,7 @@ def test_truncated_video_warns_with_the_frame_count(tmp_path, backend):
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(data[: len(data) // 2])
     assert probe_video(cut).n_frames == 60
-    with pytest.warns(UserWarning, match=r"cut\.mp4: the video broke off after \d+ frames") as record:
+    with pytest.warns(TruncatedVideoWarning, match=r"cut\.mp4: the video broke off after \d+ frames") as record:
         frames = list(iter_frames(cut, backend=backend))
     assert 5 < len(frames) < 60
     n_said = int(str(record[0].message).split("after ")[1].split()[0])
@@ -347,7 +347,7 @@ def test_permuted_stamps_are_re_sorted(tmp_path, plain_25fps, backend):
     frames, said = _times_and_warnings(path, backend=backend)
     assert _which_frames(frames) == list(range(30))  # decoding order kept
     np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-9)  # the truth
-    assert len(said) == 1 and "6 frames out of order" in said[0] and "re-sorted" in said[0] and "--fps" in said[0]
+    assert len(said) == 1 and "6 frames out of order" in said[0] and "re-sorted" in said[0] and "`fps`" in said[0]
 
 
 @pytest.mark.parametrize("backend", ["pyav", "opencv"])
@@ -406,7 +406,7 @@ def test_useless_stamps_give_index_over_fps(tmp_path, plain_25fps, backend):
     frames, said = _times_and_warnings(path, backend=backend)
     assert _which_frames(frames) == list(range(30))
     np.testing.assert_allclose([f.t_s for f in frames], np.arange(30) / 25, atol=1e-12)
-    assert len(said) == 1 and "unusable" in said[0] and "frame index / 25 fps" in said[0] and "--fps" in said[0]
+    assert len(said) == 1 and "unusable" in said[0] and "frame index / 25 fps" in said[0] and "`fps`" in said[0]
 
 
 def test_fps_overrides_broken_stamps_without_a_warning(tmp_path, plain_25fps):
@@ -432,7 +432,7 @@ def test_real_clip_with_out_of_order_stamps(realdata):
         frames, said = _times_and_warnings(path, backend=backend, end_s=end_s)
         t = np.array([f.t_s for f in frames])
         assert len(t) == (1188 if end_s is None else (stamps <= end_s).sum()) and np.all(np.diff(t) > 0)
-        assert len(said) == 1 and "repaired" in said[0] and "--fps" in said[0]
+        assert len(said) == 1 and "repaired" in said[0] and "`fps`" in said[0]
         # Away from the broken stretch the times are the container's own.
         np.testing.assert_array_equal(t[:59], stamps[:59])
         np.testing.assert_array_equal(t[71:], stamps[71 : len(t)])
@@ -519,7 +519,7 @@ def test_image_sequences_are_videos_that_need_fps(tmp_path, image_folder, spec):
     path = tmp_path / spec
     info = probe_video(path)
     assert (info.n_frames, info.width, info.height, info.timing) == (12, W, H, "fps required")
-    with pytest.raises(InputError, match=r"no frame rate: give fps \(--fps\)") as error:
+    with pytest.raises(InputError, match=r"no frame rate: give `fps`") as error:
         iter_frames(path)
     assert "\n" not in str(error.value)
     mp4 = write_video(tmp_path / "same.mp4", (_exact_pattern(i) for i in range(12)), fps=20)
@@ -618,7 +618,7 @@ def test_display_matrix_gives_every_reader_the_same_upright_frames(tmp_path, rot
         # x264 writes its rate into the stream header (VUI): stated, but not a timestamp.
         ("raw.h264", "h264", "libx264", "yuv420p", 30, "frame rate 30 fps taken from the H264 stream header"),
         # Motion JPEG states none: FFmpeg's demuxer stamps frames at its default guess.
-        ("raw.mjpeg", "mjpeg", "mjpeg", "yuvj420p", 25, "frame rate guessed as 25 fps (no timestamps in the file); give --fps"),
+        ("raw.mjpeg", "mjpeg", "mjpeg", "yuvj420p", 25, "frame rate guessed as 25 fps (no timestamps in the file); give `fps`"),
     ],
 )
 def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, pix_fmt, rate, said):
@@ -627,7 +627,7 @@ def test_raw_streams_say_their_rate_is_not_measured(tmp_path, name, fmt, codec, 
     assert not info.has_timestamps and info.fps == rate and info.n_frames == 12
     for backend in ("pyav", "opencv"):
         frames, warned = _times_and_warnings(path, backend=backend)
-        assert len(warned) == 1 and said in warned[0] and "--fps" in warned[0]
+        assert len(warned) == 1 and said in warned[0] and "`fps`" in warned[0]
         np.testing.assert_allclose([f.t_s for f in frames], np.arange(12) / rate)
         assert _which_frames(frames) == list(range(12))
     frames, warned = _times_and_warnings(path, fps=30)
@@ -684,5 +684,5 @@ def test_commands_track_image_folders_and_gifs_like_the_mp4(tmp_path, capsys):
     # Without a rate the command stops with one line.
     assert main(["track", str(folder), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["wormtrack: error: frames: a sequence of 16 images has no frame rate: give fps (--fps)"]
+    assert err == ["wormtrack: error: frames: a sequence of 16 images has no frame rate: give --fps"]
     assert main(["track", str(tmp_path / "frames/f*.png"), "--fps", "10", "--out", str(tmp_path / "out"), "--no-progress"]) == 0

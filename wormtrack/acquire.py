@@ -43,8 +43,8 @@ import numpy as np
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import parse_seeds
-from wormtrack.track import ColorModel, detect_blobs, learn_color, parse_roi
-from wormtrack.video import decode_lazily, iter_frames, probe_video, read_frames
+from wormtrack.blobs import ColorModel, detect_blobs, learn_color
+from wormtrack.video import decode_lazily, iter_frames, parse_roi, probe_video, read_frames
 
 __all__ = [
     "AcquireConfig",
@@ -54,18 +54,26 @@ __all__ = [
     "sample_frames",
     "acquire_targets",
     "acquire_video",
-    "plot_acquisition",
 ]
 
 
 class AcquisitionError(InputError):
     """The targets asked for could not be told apart from what else is in view.
 
-    ``detail`` is what was seen, without the video's name or the advice; ``n_found`` is how many
-    acceptable objects were seen (more than asked for when the refusal is an ambiguity).
+    Parameters
+    ----------
+    name : str
+        The video's name, at the head of the message.
+    detail : str
+        What was seen, without the video's name or the advice (kept as ``detail``).
+    n_found : int
+        How many acceptable objects were seen (more than asked for when the refusal
+        is an ambiguity; kept as ``n_found``).
+    advice : str
+        What to give instead, naming the settings in backticks.
     """
 
-    def __init__(self, name: str, detail: str, n_found: int, advice: str = "give --seed or --color"):
+    def __init__(self, name: str, detail: str, n_found: int, advice: str = "give `seeds` or `color`"):
         super().__init__(f"{name}: {detail}; {advice}")
         self.detail = detail
         self.n_found = n_found
@@ -239,6 +247,12 @@ class Acquisition:
         """A copy whose chosen targets carry these labels (same order)."""
         chosen = tuple(dataclasses.replace(c, label=str(name)) for c, name in zip(self.chosen, labels))
         return dataclasses.replace(self, chosen=chosen)
+
+    def plot(self, *, title: str | None = None):
+        """``targets.png``'s figure (:func:`wormtrack.plots.plot_acquisition`)."""
+        from wormtrack.plots import plot_acquisition
+
+        return plot_acquisition(self, title=title)
 
     def to_dict(self) -> dict:
         """The record for ``summary.json`` / ``tracks.json``."""
@@ -555,6 +569,49 @@ def acquire_targets(
     """
     if not frames:
         raise InputError("acquire_targets needs at least one frame")
+    scan = _scan(frames, config, indices, name)
+    color = config.color
+    prior = None if not color.auto or color.name == "auto" else color
+    best = None  # (quality, box, reference sample, chosen comps, candidates, rejected, sightings)
+    tally = _Tally()
+    for box in _boxes(scan, color, prior):
+        found = _try_box(scan, box, config, tally)
+        if found is not None and (best is None or found[0] > best[0]):
+            best = found
+    if best is None:
+        _refuse(scan, config, prior, tally, name)
+    return _finish(scan, config, best, prior, head, name)
+
+
+@dataclass(frozen=True, eq=False)
+class _Scan:
+    """The samples shrunk for the search (to the ROI, about 320 x 240 pixels), and what
+    every colour box is tried on: their HSV images, the moving pixels, the size limits."""
+
+    frames: Sequence[np.ndarray]
+    indices: list[int]
+    hsvs: list[np.ndarray]
+    moving: list[np.ndarray]
+    any_motion: bool
+    limits: tuple[float, float]
+    bounds: tuple[int, int, int, int]
+    diag: float
+    k: int
+    roi: tuple[int, int, int, int]
+    seeds_small: list[tuple[float, float]] | None
+    seed_sample: int
+
+
+@dataclass
+class _Tally:
+    """What the boxes that failed saw, for the refusal's message."""
+
+    most_found: int = 0
+    ambiguous: tuple[int, ColorModel] | None = None
+    diffuse: int = 0
+
+
+def _scan(frames: Sequence[np.ndarray], config: AcquireConfig, indices: Sequence[int] | None, name: str) -> _Scan:
     indices = list(indices) if indices is not None else list(range(len(frames)))
     full_h, full_w = frames[0].shape[:2]
     rx, ry, rw, rh = config.roi if config.roi is not None else (0, 0, full_w, full_h)
@@ -564,11 +621,7 @@ def acquire_targets(
     hsvs = [cv2.cvtColor(s, cv2.COLOR_BGR2HSV) for s in small]
     sh, sw = small[0].shape[:2]
     limits = (max(2, config.min_area_px / (k * k)), config.max_area_fraction * sh * sw)
-    bounds = (0, 0, sw, sh)
-    background, moving, any_motion = _background_and_motion(small)
-    diag = math.hypot(sw, sh)
-    color = config.color
-    prior = None if not color.auto or color.name == "auto" else color
+    _, moving, any_motion = _background_and_motion(small)
 
     seeds_small = None
     seed_sample = 0
@@ -581,110 +634,145 @@ def acquire_targets(
             if not (rx <= x < rx + rw and ry <= y < ry + rh):
                 raise InputError(f"{name}: seed {x:g},{y:g} lies outside the frame (or the ROI)")
         seeds_small = [((x - rx) / k, (y - ry) / k) for x, y in config.seeds]
+    return _Scan(frames, indices, hsvs, moving, any_motion, limits, (0, 0, sw, sh), math.hypot(sw, sh), k,
+                 (rx, ry, rw, rh), seeds_small, seed_sample)
 
-    if color.auto:
-        centres = _hue_centres(hsvs, moving, prior, any_motion, (seed_sample, seeds_small) if seeds_small else None)
-        boxes = []
-        floors = _S_FLOORS if (any_motion or seeds_small) else (80,)
-        for centre in centres:
-            for s_floor in floors:
-                boxes.append(ColorModel(((centre - 8) % 180, s_floor, 50), ((centre + 8) % 180, 255, 255), name="probe"))
-    else:
-        boxes = [color]
 
+def _boxes(scan: _Scan, color: ColorModel, prior: ColorModel | None) -> list[ColorModel]:
+    """The colour boxes to try: the one given, or for a colour to learn each likely hue
+    window with several saturation floors."""
+    if not color.auto:
+        return [color]
+    seeds = (scan.seed_sample, scan.seeds_small) if scan.seeds_small else None
+    centres = _hue_centres(scan.hsvs, scan.moving, prior, scan.any_motion, seeds)
+    boxes = []
+    floors = _S_FLOORS if (scan.any_motion or scan.seeds_small) else (80,)
+    for centre in centres:
+        for s_floor in floors:
+            boxes.append(ColorModel(((centre - 8) % 180, s_floor, 50), ((centre + 8) % 180, 255, 255), name="probe"))
+    return boxes
+
+
+def _try_box(scan: _Scan, box: ColorModel, config: AcquireConfig, tally: _Tally):
+    """The targets ``box`` yields in the first reference sample where it yields them, or None."""
+    hsvs, moving = scan.hsvs, scan.moving
+    references = [scan.seed_sample] if scan.seeds_small else [i for i in range(min(3, len(hsvs)))]
+    found: list = [None] * len(hsvs)
+    for r in references:
+        found[r] = _components(hsvs[r], box, moving[r] if scan.any_motion else None, scan.limits, scan.bounds)
+        if not any(c.fill >= 0.45 and not c.border for c in found[r][0]):
+            continue  # nothing in this frame could be a target: the other samples need no labelling
+        for i in range(len(hsvs)):
+            if found[i] is None:
+                found[i] = _components(hsvs[i], box, moving[i] if scan.any_motion else None, scan.limits, scan.bounds)
+        per_sample = [f[0] for f in found]
+        reference = per_sample[r]
+        chains = _link(reference, per_sample, scan.diag)
+        judged = [_judge(c, chain, scan.any_motion, scan.k) for c, chain in zip(reference, chains)]
+        if scan.seeds_small:
+            chosen_ids = _at_seeds(scan.seeds_small, reference, judged)
+            if chosen_ids is None:
+                continue
+            quality = float(np.mean([judged[i][0].score for i in chosen_ids]))
+        else:
+            picked = _unseeded(reference, judged, found[r][1], box, config, tally)
+            if picked is None:
+                continue
+            chosen_ids, quality = picked
+        rejected = [judged[i][0] for i in range(len(judged)) if i not in chosen_ids]
+        # The chosen objects' components in every sample they were seen in, with
+        # that sample's labels: the refit takes their pixels over the whole clip.
+        seen = [(hsvs[s_i], found[s_i][2], d) for i in chosen_ids for s_i, d in enumerate(chains[i]) if d is not None]
+        return quality, box, r, [reference[i] for i in chosen_ids], [judged[i][0] for i in chosen_ids], rejected, seen
+    return None
+
+
+def _at_seeds(seeds_small, reference: list[_Component], judged) -> list[int] | None:
+    """The compact component under each seed (the nearest, when several), or None if a
+    seed hits none or two seeds the same one."""
+    picked = []
+    for sx, sy in seeds_small:
+        hit = [i for i, c in enumerate(reference)
+               if c.bbox[0] - 1 <= sx <= c.bbox[0] + c.bbox[2] and c.bbox[1] - 1 <= sy <= c.bbox[1] + c.bbox[3]]
+        hit = [i for i in hit if "not compact" not in (judged[i][0].reason or "") and "touches" not in (judged[i][0].reason or "")]
+        picked.append(min(hit, key=lambda i: math.hypot(reference[i].x - sx, reference[i].y - sy)) if hit else None)
+    if any(p is None for p in picked) or len(set(picked)) < len(picked):
+        return None
+    return picked
+
+
+def _unseeded(reference: list[_Component], judged, box_mask: np.ndarray, box: ColorModel, config: AcquireConfig,
+              tally: _Tally) -> tuple[list[int], float] | None:
+    """The best ``n_targets`` acceptable components and their quality, or None when there
+    are too few, a rejected one is about as good (``tally.ambiguous``) or the colour is
+    everywhere in view (``tally.diffuse``)."""
+    good = sorted((i for i, (_, ok) in enumerate(judged) if ok), key=lambda i: judged[i][0].score, reverse=True)
+    tally.most_found = max(tally.most_found, len(good))
+    if len(good) < config.n_targets:
+        return None
+    chosen_ids = _pick(good, judged, reference, config)
+    if chosen_ids is None:
+        return None
+    rest = [i for i in good if i not in chosen_ids]
+    weakest = min(judged[i][0].score for i in chosen_ids)
+    if rest and judged[rest[0]][0].score >= config.similar_ratio * weakest:
+        if tally.ambiguous is None or len(good) > tally.ambiguous[0]:
+            tally.ambiguous = (len(good), box)
+        return None
+    # Purity: the chosen objects' share of all the frame's pixels in the box. A
+    # colour that is everywhere in view (browns, greys) does not make a target
+    # distinct, however well one patch of it moves.
+    purity = sum(reference[i].area for i in chosen_ids) / max(1, cv2.countNonZero(box_mask))
+    if purity < _MIN_PURITY:
+        tally.diffuse = max(tally.diffuse, len(chosen_ids))
+        return None
+    return chosen_ids, float(np.mean([judged[i][0].score for i in chosen_ids])) * math.sqrt(purity)
+
+
+def _refuse(scan: _Scan, config: AcquireConfig, prior: ColorModel | None, tally: _Tally, name: str) -> None:
+    """Raise the :class:`AcquisitionError` that says what was seen instead of the targets."""
+    color = config.color
     what = (prior.name.split(":")[-1] + " " if prior is not None else (color.name + " " if not color.auto else ""))
-    best = None  # (quality, box, reference sample, chosen comps, candidates, rejected)
-    most_found, ambiguous, diffuse = 0, None, 0
-    for box in boxes:
-        references = [seed_sample] if seeds_small else [i for i in range(min(3, len(hsvs)))]
-        found: list = [None] * len(hsvs)
-        for r in references:
-            found[r] = _components(hsvs[r], box, moving[r] if any_motion else None, limits, bounds)
-            if not any(c.fill >= 0.45 and not c.border for c in found[r][0]):
-                continue  # nothing in this frame could be a target: the other samples need no labelling
-            for i in range(len(hsvs)):
-                if found[i] is None:
-                    found[i] = _components(hsvs[i], box, moving[i] if any_motion else None, limits, bounds)
-            per_sample = [f[0] for f in found]
-            reference = per_sample[r]
-            chains = _link(reference, per_sample, diag)
-            judged = [_judge(c, chain, any_motion, k) for c, chain in zip(reference, chains)]
-            if seeds_small:
-                picked = []
-                for sx, sy in seeds_small:
-                    hit = [i for i, c in enumerate(reference)
-                           if c.bbox[0] - 1 <= sx <= c.bbox[0] + c.bbox[2] and c.bbox[1] - 1 <= sy <= c.bbox[1] + c.bbox[3]]
-                    hit = [i for i in hit if "not compact" not in (judged[i][0].reason or "") and "touches" not in (judged[i][0].reason or "")]
-                    picked.append(min(hit, key=lambda i: math.hypot(reference[i].x - sx, reference[i].y - sy)) if hit else None)
-                if any(p is None for p in picked) or len(set(picked)) < len(picked):
-                    continue
-                quality = float(np.mean([judged[i][0].score for i in picked]))
-                chosen_ids = picked
-            else:
-                good = sorted((i for i, (_, ok) in enumerate(judged) if ok), key=lambda i: judged[i][0].score, reverse=True)
-                most_found = max(most_found, len(good))
-                if len(good) < config.n_targets:
-                    continue
-                chosen_ids = _pick(good, judged, reference, config)
-                if chosen_ids is None:
-                    continue
-                rest = [i for i in good if i not in chosen_ids]
-                weakest = min(judged[i][0].score for i in chosen_ids)
-                if rest and judged[rest[0]][0].score >= config.similar_ratio * weakest:
-                    if ambiguous is None or len(good) > ambiguous[0]:
-                        ambiguous = (len(good), box)
-                    continue
-                # Purity: the chosen objects' share of all the frame's pixels in the box. A
-                # colour that is everywhere in view (browns, greys) does not make a target
-                # distinct, however well one patch of it moves.
-                purity = sum(reference[i].area for i in chosen_ids) / max(1, cv2.countNonZero(found[r][1]))
-                if purity < _MIN_PURITY:
-                    diffuse = max(diffuse, len(chosen_ids))
-                    continue
-                quality = float(np.mean([judged[i][0].score for i in chosen_ids])) * math.sqrt(purity)
-            if best is None or quality > best[0]:
-                rejected = [judged[i][0] for i in range(len(judged)) if i not in chosen_ids]
-                # The chosen objects' components in every sample they were seen in, with
-                # that sample's labels: the refit takes their pixels over the whole clip.
-                seen = [(hsvs[s_i], found[s_i][2], d) for i in chosen_ids for s_i, d in enumerate(chains[i]) if d is not None]
-                best = (quality, box, r, [reference[i] for i in chosen_ids], [judged[i][0] for i in chosen_ids], rejected, seen)
-            break
-
-    if best is None:
-        if seeds_small:
-            raise AcquisitionError(name,
-                f"no compact blob of one colour at the seeds {_format_points(config.seeds)}", 0,
-                "check the seeds (X,Y in pixels, in the seed frame), or give --color")
-        if ambiguous is not None:
-            raise AcquisitionError(name,
-                f"found {ambiguous[0]} moving {what}objects of similar colour and look where {config.n_targets} "
-                f"{'were' if config.n_targets > 1 else 'was'} asked for", ambiguous[0], "give --seed or --roi")
-        moving_word = "moving " if any_motion else ""
-        if diffuse >= config.n_targets and most_found >= config.n_targets:
-            raise AcquisitionError(name,
-                f"found {most_found} {moving_word}object{'s' if most_found != 1 else ''}, but of a colour that fills much "
-                f"more of the view than {'they do' if most_found != 1 else 'it does'} (not distinct from the surroundings)",
-                0)
+    if scan.seeds_small:
         raise AcquisitionError(name,
-            f"found {most_found} {moving_word}{what}object{'s' if most_found != 1 else ''} where {config.n_targets} "
-            f"{'were' if config.n_targets > 1 else 'was'} asked for", most_found)
+            f"no compact blob of one colour at the seeds {_format_points(config.seeds)}", 0,
+            "check the seeds (X,Y in pixels, in the seed frame), or give `color`")
+    if tally.ambiguous is not None:
+        raise AcquisitionError(name,
+            f"found {tally.ambiguous[0]} moving {what}objects of similar colour and look where {config.n_targets} "
+            f"{'were' if config.n_targets > 1 else 'was'} asked for", tally.ambiguous[0], "give `seeds` or `roi`")
+    most_found = tally.most_found
+    moving_word = "moving " if scan.any_motion else ""
+    if tally.diffuse >= config.n_targets and most_found >= config.n_targets:
+        raise AcquisitionError(name,
+            f"found {most_found} {moving_word}object{'s' if most_found != 1 else ''}, but of a colour that fills much "
+            f"more of the view than {'they do' if most_found != 1 else 'it does'} (not distinct from the surroundings)",
+            0)
+    raise AcquisitionError(name,
+        f"found {most_found} {moving_word}{what}object{'s' if most_found != 1 else ''} where {config.n_targets} "
+        f"{'were' if config.n_targets > 1 else 'was'} asked for", most_found)
 
+
+def _finish(scan: _Scan, config: AcquireConfig, best, prior: ColorModel | None, head, name: str) -> Acquisition:
+    """The chosen targets measured at full resolution in their frame, with the final colour box."""
     _, box, r, comps, chosen, rejected, seen = best
+    hsvs, limits, bounds = scan.hsvs, scan.limits, scan.bounds
+    rx, ry, rw, rh = scan.roi
     final = box
-    if color.auto:
+    if config.color.auto:
         # Without a prior, the first-frame fit looks only at hues near the targets' (a
         # fit over every hue costs seconds and may settle on other objects).
         near = prior or ColorModel((box.lo[0], 0, 0), (box.hi[0], 255, 255), name="near")
         final = _head_fit(head, config, near, seen, hsvs[r], limits, bounds) or _refit(box, seen, hsvs[r], limits, bounds)
-    frame = frames[r]
-    positions = _measure(frame, final, chosen, config, k)
+    frame = scan.frames[r]
+    positions = _measure(frame, final, chosen, config, scan.k)
     if positions is None and final is not box:
         final = box
-        positions = _measure(frame, final, chosen, config, k)
+        positions = _measure(frame, final, chosen, config, scan.k)
     if positions is None:
-        raise AcquisitionError(name, f"the targets found could not be measured in frame {indices[r]}", 0, "give --color")
+        raise AcquisitionError(name, f"the targets found could not be measured in frame {scan.indices[r]}", 0, "give `color`")
     chosen = [dataclasses.replace(c, x_px=p[0], y_px=p[1], area_px=p[2], bbox=p[3]) for c, p in zip(chosen, positions)]
-    if not seeds_small:
+    if not scan.seeds_small:
         axis = 0 if config.order == "x" else 1
         chosen.sort(key=lambda c: (c.x_px, c.y_px)[axis])
     shift = lambda c: dataclasses.replace(c, x_px=c.x_px + rx, y_px=c.y_px + ry, bbox=(c.bbox[0] + rx, c.bbox[1] + ry, *c.bbox[2:]))
@@ -693,8 +781,9 @@ def acquire_targets(
     hsv_full = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
     mask = np.zeros(frame.shape[:2], np.uint8)
     mask[ry : ry + rh, rx : rx + rw] = final.mask(hsv_full[ry : ry + rh, rx : rx + rw])
-    evidence = "seeds" if seeds_small else ("motion" if any_motion else "colour only")
-    return Acquisition(tuple(chosen), tuple(rejected), final, mask, frame, int(indices[r]), tuple(int(i) for i in indices), evidence)
+    evidence = "seeds" if scan.seeds_small else ("motion" if scan.any_motion else "colour only")
+    return Acquisition(tuple(chosen), tuple(rejected), final, mask, frame, int(scan.indices[r]),
+                       tuple(int(i) for i in scan.indices), evidence)
 
 
 def _pick(good: list[int], judged, reference, config: AcquireConfig) -> list[int] | None:
@@ -881,55 +970,11 @@ def acquire_video(path: str | os.PathLike, config: AcquireConfig = AcquireConfig
     return acquire_targets(frames, config, indices=indices, name=os.path.basename(os.fspath(path)), head=head)
 
 
-# ---------------------------------------------------------------------------------
-# The picture
+def __getattr__(name: str):
+    # The picture of an acquisition is drawn in wormtrack.plots with the other plots;
+    # the name stays importable from here without importing matplotlib with this module.
+    if name == "plot_acquisition":
+        from wormtrack.plots import plot_acquisition
 
-
-def plot_acquisition(acquisition: Acquisition, *, title: str | None = None):
-    """``targets.png``: the chosen frame with the targets labelled, rejected objects faint, and the mask.
-
-    Parameters
-    ----------
-    acquisition : Acquisition
-        What :func:`acquire_targets` found.
-    title : str, optional
-        Heading (e.g. the video's name).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Built without pyplot (the caller's backend is left alone).
-    """
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Rectangle
-
-    frame = acquisition.frame[..., ::-1]
-    h, w = frame.shape[:2]
-    fig = Figure(figsize=(11, 4.2 * h / w + 0.8))
-    axes = fig.subplots(1, 2)
-    axes[0].imshow(frame)
-    axes[1].imshow(acquisition.mask, cmap="gray", vmin=0, vmax=255)
-    for candidate in acquisition.rejected:
-        x, y, bw, bh = candidate.bbox
-        for ax in axes:
-            ax.add_patch(Rectangle((x - 0.5, y - 0.5), bw, bh, fill=False, ec="tab:red", lw=0.8, alpha=0.45, ls="--"))
-        axes[0].text(x, y + bh + 2, candidate.reason or "", color="tab:red", alpha=0.7, fontsize=6, va="top")
-    for candidate in acquisition.chosen:
-        x, y, bw, bh = candidate.bbox
-        for ax in axes:
-            ax.add_patch(Rectangle((x - 0.5, y - 0.5), bw, bh, fill=False, ec="lime", lw=1.6))
-            ax.plot([candidate.x_px], [candidate.y_px], "+", color="lime", ms=8)
-        axes[0].text(x, y - 3, candidate.label, color="black", fontsize=9, weight="bold",
-                     bbox={"facecolor": "lime", "alpha": 0.8, "pad": 1, "lw": 0})
-    for ax in axes:
-        ax.set_xlim(-0.5, w - 0.5)
-        ax.set_ylim(h - 0.5, -0.5)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    axes[0].set_title(f"frame {acquisition.frame_index}: {len(acquisition.chosen)} chosen, {len(acquisition.rejected)} rejected "
-                      f"({acquisition.evidence})", fontsize=9)
-    axes[1].set_title(f"mask, HSV {acquisition.color.spec}", fontsize=9)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+        return plot_acquisition
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -50,12 +50,11 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.video import fps_problem
+from wormtrack.schema import CORNER_COLUMNS, TRACK_COLUMNS
+from wormtrack.video import check_roi_fits, fps_problem, frame_progress, iter_frames, parse_roi, probe_video
 
 __all__ = [
     "DEFAULT_DICTIONARY",
-    "TAG_COLUMNS",
-    "CORNER_COLUMNS",
     "TagDetection",
     "TagTrackConfig",
     "dictionary_names",
@@ -72,11 +71,6 @@ __all__ = [
 ]
 
 DEFAULT_DICTIONARY = "DICT_4X4_50"
-
-#: Columns of :func:`track_tags`'s table before the corners (the colour tracker's, plus ``score``).
-TAG_COLUMNS = ("frame", "t_s", "target", "x_px", "y_px", "area_px", "ok", "score")
-#: The four corners, in the tag's own order (top-left, top-right, bottom-right, bottom-left as printed).
-CORNER_COLUMNS = tuple(f"c{k}{axis}_px" for k in range(4) for axis in ("x", "y"))
 
 Refinement = Literal["template", "contour", "none"]
 
@@ -154,13 +148,25 @@ def resolve_dictionary(name: str) -> str:
 
 
 def short_name(name: str) -> str:
-    """The short form of a dictionary name: ``"36h11"``, ``"4X4_50"``, ``"ARUCO_ORIGINAL"``."""
+    """The short form of a dictionary name: ``"36h11"``, ``"4X4_50"``, ``"ARUCO_ORIGINAL"``.
+
+    Parameters
+    ----------
+    name : str
+        Any name :func:`resolve_dictionary` accepts.
+    """
     canonical = resolve_dictionary(name)
     return canonical.removeprefix("DICT_").removeprefix("APRILTAG_")
 
 
 def display_name(name: str) -> str:
-    """The family and name for messages: ``"AprilTag 36h11"``, ``"ArUco DICT_4X4_50"``."""
+    """The family and name for messages: ``"AprilTag 36h11"``, ``"ArUco DICT_4X4_50"``.
+
+    Parameters
+    ----------
+    name : str
+        Any name :func:`resolve_dictionary` accepts.
+    """
     canonical = resolve_dictionary(name)
     return f"AprilTag {short_name(canonical)}" if "APRILTAG" in canonical else f"ArUco {canonical}"
 
@@ -171,12 +177,24 @@ def _dictionary(canonical: str) -> cv2.aruco.Dictionary:
 
 
 def get_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """OpenCV's predefined dictionary of that name (any name :func:`resolve_dictionary` accepts)."""
+    """OpenCV's predefined dictionary of that name.
+
+    Parameters
+    ----------
+    name : str
+        Any name :func:`resolve_dictionary` accepts.
+    """
     return _dictionary(resolve_dictionary(name))
 
 
 def dictionary_size(name: str) -> int:
-    """How many ids the dictionary has (ids run from 0 to this minus one)."""
+    """How many ids the dictionary has (ids run from 0 to this minus one).
+
+    Parameters
+    ----------
+    name : str
+        Any name :func:`resolve_dictionary` accepts.
+    """
     return int(_dictionary(resolve_dictionary(name)).bytesList.shape[0])
 
 
@@ -186,7 +204,12 @@ def _bits(canonical: str) -> int:
 
 
 def parse_tag_spec(spec: str) -> tuple[str, tuple[int, ...] | None]:
-    """Read a ``--targets`` tag spec: ``tag:36h11`` (every id seen) or ``tag:36h11:0,2,3``.
+    """Read a tag targets spec: ``tag:36h11`` (every id seen) or ``tag:36h11:0,2,3``.
+
+    Parameters
+    ----------
+    spec : str
+        ``tag:DICTIONARY`` or ``tag:DICTIONARY:ID,ID,...``.
 
     Returns
     -------
@@ -269,6 +292,11 @@ def tag_centre(corners: np.ndarray) -> np.ndarray:
 
     A homography maps the square's centre to the crossing of the imaged diagonals, so
     this is right under perspective, where the mean of the corners is not.
+
+    Parameters
+    ----------
+    corners : ndarray, shape (4, 2)
+        The tag's corners in its own order (image pixels).
 
     Examples
     --------
@@ -434,6 +462,11 @@ def dictionaries_seen(images: Sequence[np.ndarray]) -> dict[str, list[int]]:
 
     Small dictionaries (AprilTag 16h5 above all) also "find" tags in plain texture;
     the result says what a detector reports, not that the tags are really there.
+
+    Parameters
+    ----------
+    images : sequence of ndarray
+        BGR or grey frames.
     """
     seen: dict[str, set[int]] = {}
     greys = [_grey(image) for image in images]
@@ -490,8 +523,6 @@ class TagTrackConfig:
     redetect_frames: int = 25
 
     def __post_init__(self) -> None:
-        from wormtrack.track import parse_roi
-
         object.__setattr__(self, "dictionary", resolve_dictionary(self.dictionary))
         object.__setattr__(self, "roi", parse_roi(self.roi))
         if self.ids is not None:
@@ -603,7 +634,7 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
 
     Warns
     -----
-    UserWarning
+    TruncatedVideoWarning
         The video broke off mid-way: the frames read so far are returned.
 
     Raises
@@ -620,9 +651,6 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
     >>> tracks = track_tags("clip.mp4", TagTrackConfig("36h11", ids=(0, 2)))  # doctest: +SKIP
     >>> tracks.groupby("target").ok.mean()  # doctest: +SKIP
     """
-    from wormtrack.track import check_roi_fits
-    from wormtrack.video import frame_progress, iter_frames, probe_video
-
     info = probe_video(path)
     check_roi_fits(config.roi, info)
     # The colour tracker's decoder and time base, so that both tables share frames and times.
@@ -670,7 +698,7 @@ def track_tags(path: str | os.PathLike, config: TagTrackConfig = TagTrackConfig(
 
 def _table(per_frame: list[tuple[int, float, dict[int, TagDetection]]], targets: list[int]) -> pd.DataFrame:
     n = len(per_frame) * len(targets)
-    values = np.full((n, len(TAG_COLUMNS) + len(CORNER_COLUMNS)), np.nan)
+    values = np.full((n, len(TRACK_COLUMNS) + len(CORNER_COLUMNS)), np.nan)
     row = 0
     for index, t_s, found in per_frame:
         for tag_id in targets:
@@ -684,7 +712,7 @@ def _table(per_frame: list[tuple[int, float, dict[int, TagDetection]]], targets:
                 values[row, 7] = detection.score
                 values[row, 8:] = detection.corners.ravel()
             row += 1
-    table = pd.DataFrame(values, columns=list(TAG_COLUMNS) + list(CORNER_COLUMNS))
+    table = pd.DataFrame(values, columns=list(TRACK_COLUMNS) + list(CORNER_COLUMNS))
     return table.astype({"frame": "int64", "target": "int64", "ok": "int64"})
 
 

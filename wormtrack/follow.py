@@ -69,6 +69,8 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.linking import assign_min_cost
+from wormtrack.schema import TRACK_COLUMNS, require_columns
 from wormtrack.video import VideoInfo, decode_lazily, frame_progress, iter_frames
 
 __all__ = [
@@ -178,6 +180,11 @@ class FollowConfig:
 
 def parse_seeds(text: str | Sequence[Sequence[float]] | None) -> tuple[tuple[float, float], ...] | None:
     """Read ``"X,Y;X,Y"`` (pixels, OpenCV pixel centres) or a sequence of pairs.
+
+    Parameters
+    ----------
+    text : str, sequence of (x, y), or None
+        The seed points; None stays None.
 
     Raises
     ------
@@ -713,8 +720,6 @@ def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[
                 break
         else:
             objects.append([(k, c)])
-    from wormtrack.track import assign_min_cost  # track imports this module
-
     cost = np.full((len(followers), len(objects)), np.inf)
     choice: dict[tuple[int, int], _Candidate] = {}
     for j, group in enumerate(objects):
@@ -827,7 +832,7 @@ def follow_seeds(
                 if held > _MAX_HELD_BYTES:
                     raise InputError(
                         f"seed frame {seed_frame} is too far from the start to track backward in memory "
-                        f"({len(before)} frames held): start closer to it (--start)"
+                        f"({len(before)} frames held): start closer to it (`start_s`)"
                     )
                 continue
             if seed_frame is not None and index != seed_frame:
@@ -880,8 +885,6 @@ def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: 
         not enough or not unambiguous). ``attrs``: ``video``, ``color`` (None), ``n_frames``,
         ``full_searches`` (0) and ``extents`` (:class:`ObjectExtent` per seed).
     """
-    from wormtrack.track import TRACK_COLUMNS
-
     frames = iter_frames(path, start_s=config.start_s, end_s=config.end_s, fps=config.fps, backend="pyav",
                          lazy=decode_lazily(info))
     times: dict[int, float] = {}
@@ -939,9 +942,7 @@ def read_tracker_marks(path: str | os.PathLike, *, x_column: str = "x_px", y_col
         marks = pd.read_csv(path)
     except (OSError, pd.errors.ParserError) as error:
         raise InputError(f"cannot read hand marks {path}: {error}") from None
-    missing = [c for c in ("track", "video_frame", x_column, y_column) if c not in marks.columns]
-    if missing:
-        raise InputError(f"hand marks {path} lack column(s) {', '.join(missing)}")
+    require_columns(marks, ("track", "video_frame", x_column, y_column), context=f"hand marks {path}")
     return pd.DataFrame(
         {
             "track": marks["track"].astype(str),

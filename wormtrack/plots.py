@@ -566,3 +566,57 @@ def plot_speed_vs_length(strides: pd.DataFrame, *, colors: Mapping[tuple[str, in
     ax.grid(alpha=0.3)
     ax.legend(fontsize=_FONT_PT, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
+
+
+# --- acquire
+
+
+def plot_acquisition(acquisition, *, title: str | None = None):
+    """``targets.png``: the chosen frame with the targets labelled, rejected objects faint, and the mask.
+
+    Parameters
+    ----------
+    acquisition : wormtrack.acquire.Acquisition
+        What :func:`wormtrack.acquire.acquire_targets` found.
+    title : str, optional
+        Heading (e.g. the video's name).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Built without pyplot (the caller's backend is left alone).
+    """
+    from matplotlib.patches import Rectangle
+
+    frame = acquisition.frame[..., ::-1]
+    h, w = frame.shape[:2]
+    fig, axes = new_figure(1, 2, figsize=(11, 4.2 * h / w + 0.8))
+    axes[0].imshow(frame)
+    axes[1].imshow(acquisition.mask, cmap="gray", vmin=0, vmax=255)
+    for candidate in acquisition.rejected:
+        x, y, bw, bh = candidate.bbox
+        for ax in axes:
+            ax.add_patch(Rectangle((x - 0.5, y - 0.5), bw, bh, fill=False, ec="tab:red", lw=0.8, alpha=0.45, ls="--"))
+        axes[0].text(x, y + bh + 2, candidate.reason or "", color="tab:red", alpha=0.7, fontsize=6, va="top")
+    for candidate in acquisition.chosen:
+        x, y, bw, bh = candidate.bbox
+        for ax in axes:
+            ax.add_patch(Rectangle((x - 0.5, y - 0.5), bw, bh, fill=False, ec="lime", lw=1.6))
+            ax.plot([candidate.x_px], [candidate.y_px], "+", color="lime", ms=8)
+        axes[0].text(x, y - 3, candidate.label, color="black", fontsize=9, weight="bold",
+                     bbox={"facecolor": "lime", "alpha": 0.8, "pad": 1, "lw": 0})
+    for ax in axes:
+        ax.set_xlim(-0.5, w - 0.5)
+        ax.set_ylim(h - 0.5, -0.5)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0].set_title(f"frame {acquisition.frame_index}: {len(acquisition.chosen)} chosen, {len(acquisition.rejected)} rejected "
+                      f"({acquisition.evidence})", fontsize=9)
+    axes[1].set_title(f"mask, HSV {acquisition.color.spec}", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+__all__ += ["plot_acquisition"]

@@ -294,3 +294,12 @@ or ``skipped`` (not a crawl: ``note`` says why); ``surface`` is the table's labe
 the incline when the board is not level)."""
 
 __all__ += ["REPORT_TABLE_COLUMNS", "COMPARISON_COLUMNS", "PAPER_COLUMNS", "REPORT_STRIDE_COLUMNS", "EXPERIMENT_COLUMNS"]
+
+
+# --- track
+
+EXTENT_COLUMNS = ("lo_px", "hi_px")
+"""A target's extent along an axis beside :data:`TRACK_COLUMNS` (``extent_axis`` of
+:class:`wormtrack.track.TrackConfig`): where it starts and ends, pixels along the axis."""
+
+__all__ += ["EXTENT_COLUMNS"]

@@ -7,7 +7,7 @@ decoded in a background thread that overlaps the caller's work. Two decoders:
     ``cv2.VideoCapture``: one call per frame that decodes *and* converts to BGR with
     the GIL released, so the decoding thread hardly ever waits for the caller's thread.
     Times come from ``CAP_PROP_POS_MSEC``, which is the frame's presentation timestamp
-    (checked against PyAV on every real clip in ``shared/realdata`` and on a
+    (checked against PyAV on every real clip at hand and on a
     variable-frame-rate clip: same frames, same times to 1e-6 s).
 ``"pyav"``
     PyAV (FFmpeg). Faster alone (≈ 1.1-1.3x ``read()`` on 720p H.264 here) but each
@@ -24,20 +24,17 @@ in windows run *faster* than a bare ``read()`` loop (``benchmarks/bench_track.py
 Metadata (:func:`probe_video`: frame count, rate, timestamps, sample aspect ratio,
 rotation) and writing (:func:`write_video`, H.264 through PyAV's libx264, the same bytes
 for the same frames by default; OpenCV's wheel writes only MPEG-4 part 2) always use
-PyAV. A stream that ends before the container's frame count is reported with a warning
-by either decoder.
+PyAV. A stream that ends before the container's frame count is reported with a
+:class:`~wormtrack.errors.TruncatedVideoWarning` by either decoder.
 
 What the two decoders share, so that every stage sees the same frames at the same times:
 
 Times
-    :func:`probe_video` reads every packet's stamp (no decoding: ≈1 % of decoding a
-    720p H.264 clip; probes are cached per file) and the k-th decoded frame gets the
-    k-th smallest stamp. On a clean file that is the frame's own stamp; stamps out of
-    order are thus re-sorted, repeated or missing ones interpolated between their
-    neighbours', and when more than half are unusable the times are ``index / fps``.
-    Frames stay in decoding order. One ``UserWarning`` says what was repaired. A raw
-    elementary stream (``.h264``) has no stamps: its rate is the codec header's or
-    FFmpeg's guess (25 fps), and a warning says so.
+    :func:`probe_video` reads every packet's stamp (no decoding; probes are cached per
+    file) and the k-th decoded frame gets the k-th smallest stamp
+    (:mod:`wormtrack.timebase`): stamps out of order are re-sorted, repeated or missing
+    ones interpolated, and when more than half are unusable the times are ``index /
+    fps``. Frames stay in decoding order. One ``UserWarning`` says what was repaired.
 Orientation
     Phones store portrait video landscape with a display matrix. PyAV does not apply it
     and OpenCV applies only its rotation; here both decoders turn (and mirror) frames by
@@ -62,7 +59,7 @@ import re
 import sys
 import threading
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -71,9 +68,28 @@ from typing import Literal, NamedTuple
 import cv2
 import numpy as np
 
-from wormtrack.errors import InputError, VideoError, check_all
+from wormtrack.errors import InputError, TruncatedVideoWarning, VideoError, check_all
+from wormtrack.frames import Frame, LazyImage, display_matrix, rotation_of, upright
+from wormtrack.timebase import NO_STAMPS, Timing, fps_problem, frame_step, nominal_rate, repair_note, repair_stamps, start_note
+from wormtrack.video_write import write_video
 
-__all__ = ["VideoInfo", "Frame", "LazyImage", "probe_video", "iter_frames", "write_video", "read_frame", "read_frames", "is_video_source", "source_sha256", "decode_lazily", "frame_progress"]
+__all__ = [
+    "VideoInfo",
+    "Frame",
+    "LazyImage",
+    "probe_video",
+    "iter_frames",
+    "read_frame",
+    "read_frames",
+    "is_video_source",
+    "source_sha256",
+    "decode_lazily",
+    "frame_progress",
+    "parse_roi",
+    "check_roi_fits",
+    "fps_problem",
+    "write_video",
+]
 
 Backend = Literal["pyav", "opencv"]
 
@@ -151,102 +167,6 @@ class VideoInfo:
         }
 
 
-class Frame(NamedTuple):
-    """One decoded frame: its index in the file (0-based), time in seconds, BGR image."""
-
-    index: int
-    t_s: float
-    image: np.ndarray
-
-
-class LazyImage:
-    """A decoded frame that converts to BGR only where it is looked at.
-
-    Converting a whole frame to BGR costs 20-60 % of decoding it; a tracker that works
-    in small windows around its targets needs only those windows. A 4:2:0 frame
-    (``yuv420p``, limited range: nearly every camera and phone video) is kept in its
-    planes and each window is converted on request (OpenCV's BT.601 conversion, within
-    3 grey levels of FFmpeg's); any other frame is held as a BGR array.
-
-    ``np.asarray(image)`` gives the whole BGR frame.
-    """
-
-    __slots__ = ("_frame", "_planes", "_bgr", "shape")
-
-    def __init__(self, frame=None, *, bgr: np.ndarray | None = None, orientation: tuple[int, int, int, int] | None = None):
-        self._frame = frame
-        self._bgr = bgr
-        self._planes = None
-        if bgr is not None:
-            self.shape = bgr.shape
-        else:
-            planes = frame.planes
-            views = []
-            for k, plane in enumerate(planes[:3]):
-                width = frame.width if k == 0 else frame.width // 2
-                view = np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :width]
-                # A turned frame turns its planes (half the bytes of a BGR frame, and no
-                # conversion): chroma's 2x2 blocks stay blocks since the sizes are even.
-                views.append(_upright(view, orientation) if orientation is not None else view)
-            self._planes = views
-            self.shape = (*views[0].shape, 3)
-
-    @staticmethod
-    def accepts(frame) -> bool:
-        """Whether ``frame`` (a PyAV VideoFrame) can stay planar."""
-        return (
-            frame.format.name == "yuv420p"
-            and frame.width % 2 == 0
-            and frame.height % 2 == 0
-            and int(getattr(frame, "color_range", 0) or 0) != 2  # full ("JPEG") range: let FFmpeg convert
-        )
-
-    def bgr(self, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
-        """BGR pixels of the whole frame or of ``roi = (x, y, w, h)`` (a new array).
-
-        With planes, the window is widened to even coordinates internally (chroma
-        comes in 2x2 blocks) and cropped back, so the result has exactly ``roi``'s size.
-        """
-        if self._planes is None:
-            if roi is None:
-                return self._bgr
-            x, y, w, h = roi
-            return self._bgr[y : y + h, x : x + w]
-        height, width = self.shape[:2]
-        x, y, w, h = roi if roi is not None else (0, 0, width, height)
-        x0, y0 = x & ~1, y & ~1
-        x1, y1 = min(width, (x + w + 1) & ~1), min(height, (y + h + 1) & ~1)
-        if x1 <= x0 or y1 <= y0:
-            return np.zeros((max(0, h), max(0, w), 3), np.uint8)
-        ww, hh = x1 - x0, y1 - y0
-        Y, U, V = self._planes
-        buf = np.empty((hh * 3 // 2, ww), np.uint8)
-        buf[:hh] = Y[y0:y1, x0:x1]
-        flat = buf.reshape(-1)
-        q = (hh // 2) * (ww // 2)
-        start = hh * ww
-        flat[start : start + q] = U[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2].reshape(-1)
-        flat[start + q : start + 2 * q] = V[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2].reshape(-1)
-        out = cv2.cvtColor(buf, cv2.COLOR_YUV2BGR_I420)
-        return out[y - y0 : y - y0 + h, x - x0 : x - x0 + w]
-
-    def __array__(self, dtype=None, copy=None):
-        image = self.bgr()
-        return image if dtype is None else image.astype(dtype)
-
-
-@dataclass(frozen=True)
-class _Timing:
-    """The time of each frame in the order the decoder gives them, from the packets' stamps."""
-
-    times_s: np.ndarray | None  # repaired: strictly increasing; None without stamps
-    stamps_s: np.ndarray | None  # the stamps sorted, before repair: what a clean decode gives
-    filled: np.ndarray | None = None  # where stamps_s holds a missing stamp's stand-in
-    repeated: np.ndarray | None = None  # where stamps_s repeats the one before
-    n_missing: int = 0
-    n_repeated: int = 0
-    rule: str = "timestamps"  # "timestamps", "interpolated", "index", "none"
-
 
 @dataclass(frozen=True)
 class _Probe:
@@ -254,7 +174,7 @@ class _Probe:
     n_frames_exact: bool
     time_base: Fraction | None
     start_pts: int | None
-    timing: _Timing = _Timing(None, None, rule="none")
+    timing: Timing = NO_STAMPS
     # Stored pixel (x, y) -> upright (a*x + c*y, b*x + d*y): the display matrix's 2x2 part.
     orientation: tuple[int, int, int, int] | None = None
     images: tuple[Path, ...] = ()  # an image sequence's files, in frame order
@@ -263,8 +183,6 @@ class _Probe:
 
 # FFmpeg's AVFMT_NOTIMESTAMPS: the container format stores no timestamps.
 _AVFMT_NOTIMESTAMPS = 0x0080
-# Above this share of frames without a usable stamp the stamps say nothing: index / fps.
-_MAX_BAD_STAMPS = 0.5
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 # Container formats of animations: their frames' durations give the times.
 _ANIMATION_FORMATS = ("gif", "apng")
@@ -381,100 +299,6 @@ def _read_image(path: Path, shape: tuple[int, ...] | None = None) -> np.ndarray:
     return image
 
 
-def _orientation(frame) -> tuple[int, int, int, int] | None:
-    """The display matrix of a decoded PyAV frame as ``(a, b, c, d)`` in {-1, 0, 1}; None for upright."""
-    from av.sidedata.sidedata import Type
-
-    try:
-        data = frame.side_data.get(Type.DISPLAYMATRIX)
-    except (AttributeError, KeyError, ValueError):
-        return None
-    if data is None:
-        return None
-    m = np.frombuffer(bytes(data), np.int32)[:5].astype(float) / 65536.0
-    a, b, c, d = (int(round(v)) for v in (m[0], m[1], m[3], m[4]))
-    if (a, b, c, d) == (1, 0, 0, 1):
-        return None
-    if sorted(map(abs, (a, b, c, d))) != [0, 0, 1, 1] or (a == 0) != (d == 0):
-        return None  # not a multiple of 90 degrees: left as stored (no camera writes one)
-    return (a, b, c, d)
-
-
-def _rotation_deg(orientation: tuple[int, int, int, int] | None) -> tuple[int, bool]:
-    """Counter-clockwise rotation (degrees) and mirroring that ``orientation`` applies."""
-    if orientation is None:
-        return 0, False
-    a, b, c, d = orientation
-    mirrored = a * d - b * c < 0
-    # Undo the mirror (a flip of x), then read the rotation of the image's x axis.
-    if mirrored:
-        a, b = -a, -b
-    return int(round(math.degrees(math.atan2(-b, a)))) % 360, mirrored
-
-
-def _upright(image: np.ndarray, orientation: tuple[int, int, int, int] | None) -> np.ndarray:
-    """The stored image turned as its display matrix says (upright pixel (x', y') = M (x, y))."""
-    if orientation is None:
-        return image
-    a, b, c, d = orientation
-    if a != 0:  # x' = a x, y' = d y
-        out = image[:: d, :: a]
-    else:  # x' = c y, y' = b x: rows of the result run along the stored x
-        out = image.swapaxes(0, 1)[:: b, :: c]
-    return np.ascontiguousarray(out)
-
-
-def _repair_stamps(ticks: list[int | None], time_base: Fraction, start: int, fps: float) -> _Timing:
-    """Monotone frame times from the packets' stamps (in decoding order, None where missing).
-
-    The decoder gives frames in presentation order, so the k-th frame's time is the k-th
-    smallest stamp; a frame whose stamp repeats an earlier one or is missing gets a time
-    between its neighbours'; with most stamps unusable, ``index / fps``.
-    """
-    n = len(ticks)
-    present = np.array([t is not None for t in ticks], bool)
-    if not present.any():
-        return _Timing(None, None, rule="none")
-    # (ticks * num) / den: one correctly rounded division, as float((pts - start) * time_base).
-    seconds = np.array([(t - start) * time_base.numerator if t is not None else 0 for t in ticks], float) / time_base.denominator
-    index = np.arange(n, dtype=float)
-    n_missing = int(n - present.sum())
-    if n_missing:
-        # Where a stamp is missing, decoding order is the best guess of presentation order.
-        seconds = _interpolate(index, seconds, present, fps)
-    order = np.argsort(seconds, kind="stable")
-    stamps = seconds[order]
-    filled = ~present[order] if n_missing else None
-    distinct = np.concatenate([[True], np.diff(stamps) > 0])
-    n_repeated = int(n - distinct.sum())
-    if n_missing + n_repeated > _MAX_BAD_STAMPS * n or distinct.sum() < 2:
-        return _Timing(index * _frame_step(fps), stamps, filled, ~distinct, n_missing, n_repeated, rule="index")
-    times = _interpolate(index, stamps, distinct, fps) if n_repeated else stamps
-    rule = "interpolated" if n_missing + n_repeated else "timestamps"
-    return _Timing(times, stamps, filled, ~distinct, n_missing, n_repeated, rule=rule)
-
-
-def _frame_step(fps: float) -> float:
-    """Seconds per frame at the nominal rate (1 s when there is none)."""
-    return 1.0 / fps if math.isfinite(fps) and fps > 0 else 1.0
-
-
-def _interpolate(index: np.ndarray, values: np.ndarray, good: np.ndarray, fps: float) -> np.ndarray:
-    """``values`` with the entries not ``good`` linear in ``index`` between the good ones.
-
-    Past the last good entry (or before the first) the step is the good entries' median
-    step per frame (``1 / fps`` with fewer than two), so the result stays increasing.
-    """
-    out = values.copy()
-    xs, ys = index[good], values[good]
-    step = float(np.median(np.diff(ys) / np.diff(xs))) if len(xs) >= 2 else 0.0
-    step = step if step > 0 else _frame_step(fps)
-    bad = ~good
-    out[bad] = np.interp(index[bad], xs, ys)
-    out[bad & (index > xs[-1])] = ys[-1] + (index[bad & (index > xs[-1])] - xs[-1]) * step
-    out[bad & (index < xs[0])] = ys[0] - (xs[0] - index[bad & (index < xs[0])]) * step
-    return out
-
 
 def _probe(path: str | os.PathLike) -> _Probe:
     path = Path(path)
@@ -533,8 +357,8 @@ def _probe_uncached(path: Path) -> _Probe:
         has_stamps = not raw and any(t is not None for t in ticks) and time_base is not None
         if start_pts is None and has_stamps:
             start_pts = min(t for t in ticks if t is not None)
-        rate, rate_note, timing_name = _frame_rate(stream, has_stamps)
-        timing = _repair_stamps(ticks, time_base, start_pts or 0, rate) if has_stamps else _Timing(None, None, rule="none")
+        rate, rate_note, timing_name = nominal_rate(stream, has_stamps)
+        timing = repair_stamps(ticks, time_base, start_pts or 0, rate) if has_stamps else NO_STAMPS
         duration_s = float("nan")
         if stream.duration is not None and time_base is not None:
             duration_s = float(stream.duration * time_base)
@@ -560,7 +384,7 @@ def _probe_uncached(path: Path) -> _Probe:
         if not math.isfinite(duration_s) or duration_s <= 0:
             duration_s = n_frames / fps if fps > 0 else float("nan")
         orientation = _first_frame_orientation(path)
-        rotation, mirrored = _rotation_deg(orientation)
+        rotation, mirrored = rotation_of(orientation)
         width, height = int(ctx.width), int(ctx.height)
         if orientation is not None and orientation[0] == 0:
             width, height = height, width
@@ -589,20 +413,6 @@ def _probe_uncached(path: Path) -> _Probe:
         container.close()
 
 
-def _frame_rate(stream, has_stamps: bool) -> tuple[float, str | None, str]:
-    """The nominal rate, a note when it is not backed by timestamps, and the timing's name."""
-    if has_stamps:
-        rate = stream.average_rate or stream.guessed_rate or stream.base_rate
-        return (float(rate) if rate else float("nan")), None, "timestamps"
-    # No stamps (a raw elementary stream): the rate the codec's headers state, else
-    # FFmpeg's default guess (25 frames/s), which is nobody's measurement.
-    header = stream.codec_context.framerate
-    if header and float(header) > 0:
-        return float(header), f"frame rate {float(header):g} fps taken from the {stream.codec_context.name.upper()} stream header (no timestamps in the file); give --fps if the camera ran at another rate", "header rate"
-    rate = stream.average_rate or stream.guessed_rate or stream.base_rate or 25
-    return float(rate), f"frame rate guessed as {float(rate):g} fps (no timestamps in the file); give --fps", "guessed rate"
-
-
 def _first_frame_orientation(path: Path) -> tuple[int, int, int, int] | None:
     """The display matrix the decoder attaches to the first frame (a phone's rotation)."""
     import av
@@ -613,7 +423,7 @@ def _first_frame_orientation(path: Path) -> tuple[int, int, int, int] | None:
         return None
     try:
         for frame in container.decode(container.streams.video[0]):
-            return _orientation(frame)
+            return display_matrix(frame)
     except av.error.FFmpegError:
         return None
     finally:
@@ -705,9 +515,9 @@ def _decode_pyav(probe: _Probe, stop: threading.Event, lazy: bool = False) -> It
             # and FFmpeg's own pool only adds hand-offs on a busy 2-core machine.
             if lazy:
                 yield index, t, (lambda f=frame: LazyImage(f, orientation=orientation) if LazyImage.accepts(f)
-                                 else LazyImage(bgr=_upright(f.to_ndarray(format="bgr24", threads=1), orientation)))
+                                 else LazyImage(bgr=upright(f.to_ndarray(format="bgr24", threads=1), orientation)))
             elif orientation is not None:
-                yield index, t, (lambda f=frame: _upright(f.to_ndarray(format="bgr24", threads=1), orientation))
+                yield index, t, (lambda f=frame: upright(f.to_ndarray(format="bgr24", threads=1), orientation))
             else:
                 yield index, t, (lambda f=frame: f.to_ndarray(format="bgr24", threads=1))
             index += 1
@@ -734,9 +544,9 @@ def _decode_opencv(probe: _Probe, stop: threading.Event, lazy: bool = False) -> 
             t = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0 if probe.info.has_timestamps else None
             if orientation is not None:
                 if lazy:
-                    yield index, t, (lambda: LazyImage(bgr=_upright(capture.retrieve()[1], orientation)))
+                    yield index, t, (lambda: LazyImage(bgr=upright(capture.retrieve()[1], orientation)))
                 else:
-                    yield index, t, (lambda: _upright(capture.retrieve()[1], orientation))
+                    yield index, t, (lambda: upright(capture.retrieve()[1], orientation))
             elif lazy:
                 yield index, t, (lambda: LazyImage(bgr=capture.retrieve()[1]))
             else:
@@ -807,7 +617,7 @@ def iter_frames(
 
     Warns
     -----
-    UserWarning
+    TruncatedVideoWarning
         The video broke off before its end (a truncated or damaged file): iteration
         stops after the frames read so far, so that callers can save partial results.
     UserWarning
@@ -840,6 +650,11 @@ def decode_lazily(info: VideoInfo) -> bool:
     converted whole by FFmpeg (< 0.15 ms at 640x480), so that they have exactly the
     colours every OpenCV/FFmpeg reader sees (OpenCV's window conversion differs by 1-3
     grey levels).
+
+    Parameters
+    ----------
+    info : VideoInfo
+        The video's probe.
     """
     return info.width * info.height > _LAZY_MIN_PIXELS
 
@@ -851,8 +666,15 @@ def frame_progress(info: VideoInfo, *, start_s: float | None, end_s: float | Non
                    progress: bool | None):
     """A tqdm bar over the frames of a span, or None.
 
-    ``progress`` None means: only when stderr is a terminal and the video is longer
-    than 5 s.
+    Parameters
+    ----------
+    info : VideoInfo
+        The video.
+    start_s, end_s, fps : float or None
+        The span and rate override, as given to :func:`iter_frames`.
+    progress : bool or None
+        Show the bar; None: only when stderr is a terminal and the video is longer
+        than 5 s.
     """
     show = bool(progress) if progress is not None else info.duration_s > 5.0 and sys.stderr.isatty()
     if not show:
@@ -867,19 +689,49 @@ def frame_progress(info: VideoInfo, *, start_s: float | None, end_s: float | Non
     return tqdm(total=total, unit="frame", desc=info.path.name, leave=False, file=sys.stderr)
 
 
-MAX_FPS = 1e6
-"""Highest frame rate accepted: beyond it a rate is a typo (times would be microseconds apart)."""
+def parse_roi(text: str | Sequence[int] | None) -> tuple[int, int, int, int] | None:
+    """Read a region of the frame, ``"X,Y,W,H"`` (pixels), into a tuple; None stays None.
 
+    Parameters
+    ----------
+    text : str, sequence of 4 numbers, or None
+        ``"X,Y,W,H"`` or ``(x, y, w, h)``: the top-left pixel, width and height.
 
-def fps_problem(fps: float | None, name: str = "fps") -> str | None:
-    """What is wrong with a frame-rate override, or None (None itself is fine: no override)."""
-    if fps is None:
+    Raises
+    ------
+    InputError
+        Not four numbers, a negative corner or an empty size.
+    """
+    if text is None:
         return None
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
-        return f"{name} must be a positive number, not {fps!r}"
-    if fps > MAX_FPS:
-        return f"{name} {fps:g} is above {MAX_FPS:.0e} frames per second; is it a typo?"
-    return None
+    try:
+        values = [int(round(float(v))) for v in (text.split(",") if isinstance(text, str) else text)]
+    except (TypeError, ValueError):
+        raise InputError(f"bad ROI {text!r}: use X,Y,W,H in pixels") from None
+    if len(values) != 4:
+        raise InputError(f"bad ROI {text!r}: use X,Y,W,H in pixels (4 numbers)")
+    if values[0] < 0 or values[1] < 0 or values[2] <= 0 or values[3] <= 0:
+        raise InputError(f"bad ROI {text!r}: X,Y must be >= 0 and W,H > 0")
+    return tuple(values)  # type: ignore[return-value]
+
+
+def check_roi_fits(roi: tuple[int, int, int, int] | None, info: VideoInfo) -> None:
+    """Raise :class:`InputError` if ``roi`` does not fit ``info``'s frames.
+
+    Parameters
+    ----------
+    roi : (x, y, w, h) or None
+        A region of the frame (:func:`parse_roi`); None: no region, nothing to check.
+    info : VideoInfo
+        The video.
+    """
+    if roi is not None:
+        x, y, w, h = roi
+        if x + w > info.width or y + h > info.height:
+            raise InputError(
+                f"ROI {x},{y},{w},{h} lies outside the {info.width}x{info.height} frame of "
+                f"{info.path.name}: it must end by x={info.width}, y={info.height}"
+            )
 
 
 def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, say_time_base: bool) -> Iterator[Frame]:
@@ -900,49 +752,18 @@ def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, s
     probe = _probe(path)
     if probe.images and fps is None:
         raise InputError(
-            f"{probe.info.path.name}: a sequence of {probe.info.n_frames} images has no frame rate: give fps (--fps)"
+            f"{probe.info.path.name}: a sequence of {probe.info.n_frames} images has no frame rate: give `fps`"
         )
     if fps is None and say_time_base:
-        _warn_time_base_at_start(probe)
+        _warn_timing(start_note(probe.info.path.name, probe.info.fps, probe.info.n_frames, probe.timing, probe.rate_note))
     return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base)
 
 
-def _warn_timing(message: str) -> None:
+def _warn_timing(message: str | None) -> None:
     # One place in the code: a command that reads the same file twice shows it once.
-    warnings.warn(message, UserWarning, stacklevel=1)
+    if message is not None:
+        warnings.warn(message, UserWarning, stacklevel=1)
 
-
-def _warn_time_base_at_start(probe: _Probe) -> None:
-    """Say so when the times will not come from the file's own stamps (one warning)."""
-    info, timing = probe.info, probe.timing
-    if probe.rate_note is not None:
-        _warn_timing(f"{info.path.name}: {probe.rate_note}")
-    elif timing.rule == "index":
-        rate = f"{info.fps:g} fps (the container's rate)" if math.isfinite(info.fps) else "1 fps (the container states no rate)"
-        _warn_timing(
-            f"{info.path.name}: container timestamps unusable ({timing.n_repeated} of {info.n_frames} frames repeat "
-            f"another's stamp, {timing.n_missing} have none): frames kept in decoding order, times = frame index / "
-            f"{rate}; give --fps to set the rate"
-        )
-
-
-def _repair_note(probe: _Probe, n_reordered: int, n_read: int) -> str | None:
-    """The warning for the stamps repaired among the first ``n_read`` frames (None if none was)."""
-    timing = probe.timing
-    if timing.rule not in ("timestamps", "interpolated"):
-        return None
-    n_repeated = int(timing.repeated[:n_read].sum()) if timing.n_repeated else 0
-    n_missing = int(timing.filled[:n_read].sum()) if timing.n_missing else 0
-    if not (n_reordered or n_repeated or n_missing):
-        return None
-    done = [f"{n_reordered} frames out of order: stamps re-sorted"] if n_reordered else []
-    bad = [f"{n} {what} stamps" for n, what in ((n_repeated, "repeated"), (n_missing, "missing")) if n]
-    if bad:
-        done.append(f"{' and '.join(bad)}: interpolated between neighbours")
-    return (
-        f"{probe.info.path.name}: container timestamps repaired ({'; '.join(done)}; in the {n_read} frames read): "
-        "frames kept in decoding order, times strictly increasing; --fps overrides (times = frame index / fps)"
-    )
 
 
 def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[Frame | _End]:
@@ -954,13 +775,13 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     info = probe.info
     times, stamps, filled = probe.timing.times_s, probe.timing.stamps_s, probe.timing.filled
     n_table = len(times) if times is not None else 0
-    step = _frame_step(info.fps)
+    step = frame_step(info.fps)
     read = 0
     reordered = 0
 
     def end(error: str | None, n_used: int | None = None) -> _End:
         n_used = read if n_used is None else n_used
-        return _End(error, read, None if fps is not None else _repair_note(probe, reordered, n_used))
+        return _End(error, read, None if fps is not None else repair_note(info.path.name, probe.timing, reordered, n_used))
 
     try:
         for index, t_container, to_bgr in decode(probe, stop, lazy):
@@ -1012,6 +833,7 @@ def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=Fal
                         f"{probe.info.path.name}: the video broke off after {item.n_decoded} frames "
                         f"({n_read} frames read in the selected span; {item.error}); "
                         "results cover only the frames read",
+                        TruncatedVideoWarning,
                         stacklevel=2,
                     )
                 return
@@ -1083,8 +905,18 @@ def read_frames(
     """The first ``n`` frames of a video (of its ``start_s``-``end_s`` span) as BGR arrays.
 
     Fewer when the video or the span is shorter; the decoder stops as soon as it has
-    them. ``start_s``, ``end_s``, ``fps`` and ``backend`` are those of :func:`iter_frames`
-    (an image sequence needs ``fps`` only with a span).
+    them.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A video, as for :func:`probe_video`.
+    n : int
+        Frames wanted.
+    start_s, end_s, fps : float, optional
+        As in :func:`iter_frames` (an image sequence needs ``fps`` only with a span).
+    backend : {"opencv", "pyav"}
+        Decoder, as in :func:`iter_frames`.
 
     Raises
     ------
@@ -1131,131 +963,3 @@ def _rate_for_images(path, fps: float | None, start_s: float | None, end_s: floa
     if fps is None and start_s is None and end_s is None and _probe(path).images:
         return 1.0
     return fps
-
-
-# ---------------------------------------------------------------------------------
-# Writing
-
-
-# x264 settings that make the same frames give the same stream on every run. Measured here
-# (PyAV 18, x264 core 165): with its lookahead (rc-lookahead, mbtree, adaptive B-frames,
-# scenecut) and its threads, x264 gave a slightly different stream on each run when frames
-# arrive at the pace of a renderer or a decoder, even with threads=1; without them the
-# same frames give the same file.
-_X264_DETERMINISTIC = "threads=1:sync-lookahead=0:rc-lookahead=0:b-adapt=0:scenecut=0:mbtree=0"
-
-
-def write_video(
-    path: str | os.PathLike,
-    frames: Iterable[np.ndarray],
-    fps: float,
-    *,
-    codec: str = "libx264",
-    crf: int | None = 18,
-    pix_fmt: str = "yuv420p",
-    options: dict[str, str] | None = None,
-    faststart: bool = True,
-    deterministic: bool = True,
-) -> Path:
-    """Encode BGR frames into a video file, atomically.
-
-    Parameters
-    ----------
-    path : str or PathLike
-        Output file; the container follows its suffix (``.mp4``, ``.mkv``, ...).
-    frames : iterable of ndarray
-        ``(height, width, 3)`` BGR ``uint8`` arrays, all the same size (even sizes for
-        ``yuv420p``).
-    fps : float
-        Frame rate stored in the container; frame ``i`` is stamped ``i / fps``.
-    codec, crf, pix_fmt, options
-        Encoder settings (PyAV's wheel includes libx264; OpenCV's writes only MPEG-4
-        part 2), e.g. ``options={"preset": "veryfast"}``. Options given here win over
-        the deterministic ones below (an ``x264-params`` string is appended to them).
-    faststart : bool
-        MP4/MOV: put the index at the front, so that a copy cut short still opens
-        (and plays while downloading).
-    deterministic : bool
-        The same frames give the same bytes on every run: one encoder thread and, for
-        libx264, no lookahead (``rc-lookahead=0``, ``mbtree=0``, ``b-adapt=0``,
-        ``scenecut=0``), and the conversion to ``pix_fmt`` done here with the planes'
-        row padding zeroed (it is uninitialised memory, and x264's output depends on
-        it). ``False``: x264's own threads and lookahead: 1.6-3.4x faster and 2-3x smaller
-        at the same ``crf`` on the real clips here, but not reproducible.
-
-    Returns
-    -------
-    Path
-        The file written.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> frames = [np.full((48, 64, 3), 10 * i, np.uint8) for i in range(5)]
-    >>> write_video("ramp.mp4", frames, fps=30)  # doctest: +SKIP
-    PosixPath('ramp.mp4')
-    """
-    from wormtrack.outputs import atomic_write
-
-    check_all([None if math.isfinite(fps) and fps > 0 else f"fps must be positive, not {fps}"], context="write_video")
-
-    opts: dict[str, str] = {}
-    if crf is not None and codec in ("libx264", "libx265"):
-        opts["crf"] = str(crf)
-    if deterministic:
-        opts["threads"] = "1"
-        if codec == "libx264":
-            opts["x264-params"] = _X264_DETERMINISTIC
-    for key, value in (options or {}).items():
-        opts[key] = f"{opts[key]}:{value}" if key == "x264-params" and key in opts else value
-
-    def write(tmp: Path) -> None:
-        import av
-
-        rate = Fraction(fps).limit_denominator(100_000)
-        fmt = _format_for(Path(path))
-        container_options = {"movflags": "faststart"} if faststart and fmt in ("mp4", "mov") else {}
-        container = av.open(str(tmp), "w", format=fmt, options=container_options)
-        try:
-            stream = None
-            for i, image in enumerate(frames):
-                image = np.ascontiguousarray(image)
-                if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-                    raise InputError(f"write_video needs (h, w, 3) uint8 BGR frames, got {image.shape} {image.dtype}")
-                if stream is None:
-                    height, width = image.shape[:2]
-                    if pix_fmt == "yuv420p" and (width % 2 or height % 2):
-                        raise InputError(f"yuv420p video needs even frame sizes, got {width}x{height}")
-                    stream = container.add_stream(codec, rate=rate, options=opts)
-                    stream.width, stream.height, stream.pix_fmt = width, height, pix_fmt
-                    stream.codec_context.time_base = 1 / rate
-                elif image.shape[:2] != (stream.height, stream.width):
-                    raise InputError(f"frame size changed from {stream.width}x{stream.height} to {image.shape[1]}x{image.shape[0]}")
-                frame = av.VideoFrame.from_ndarray(image, format="bgr24")
-                if deterministic:
-                    frame = _zero_row_padding(frame.reformat(format=pix_fmt))
-                frame.pts = i
-                frame.time_base = 1 / rate
-                container.mux(stream.encode(frame))
-            if stream is None:
-                raise InputError("write_video got no frames")
-            container.mux(stream.encode(None))
-        finally:
-            container.close()
-
-    return atomic_write(path, write)
-
-
-def _zero_row_padding(frame):
-    """Zero the bytes past each row's pixels in every plane of a PyAV frame (in place)."""
-    components = frame.format.components
-    for k, plane in enumerate(frame.planes):
-        # Bytes a pixel takes in this plane: one per 8-bit component, two for deeper ones.
-        pixel_bytes = sum(1 if c.bits <= 8 else 2 for c in components if c.plane == k)
-        rows = np.frombuffer(plane, dtype=np.uint8).reshape(-1, plane.line_size)
-        rows[:, plane.width * pixel_bytes:] = 0
-    return frame
-
-
-def _format_for(path: Path) -> str | None:
-    return {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov", ".mkv": "matroska", ".avi": "avi"}.get(path.suffix.lower())

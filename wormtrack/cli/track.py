@@ -6,18 +6,11 @@ import argparse
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from wormtrack.calibrate import resolve_scale
 from wormtrack.cli._common import add_scale_arguments, scale_sources, finite_number
 from wormtrack.errors import InputError
-from wormtrack.fiducials import TagTrackConfig, display_name, parse_tag_spec
-from wormtrack.outputs import provenance, save_csv, save_json
-from wormtrack.track import TrackConfig, track_targets
-
-#: ``score`` is each detection's confidence, 0-1: a coloured target's agreement with its
-#: model, a seeded object's correlation, a tag's template fit.
-CSV_COLUMNS = ["frame", "t_s", "target", "x_px", "y_px", "x_m", "y_m", "area_px", "ok", "score"]
+from wormtrack.fiducials import TagTrackConfig, parse_tag_spec
+from wormtrack.track import TrackConfig, save_tracks, track_targets
 
 
 def register(subparsers) -> None:
@@ -41,6 +34,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--seed",
+        dest="seeds",
         metavar="X,Y;X,Y",
         help="follow the object under each point (pixels, OpenCV pixel centres: Tracker's minus 0.5) by its "
         "appearance, whatever its colour",
@@ -61,8 +55,8 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--fps", type=finite_number("--fps"), metavar="F", help="true frame rate (slow-motion footage); times become frame/F")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="track only inside this rectangle (pixels)")
-    parser.add_argument("--start", type=finite_number("--start"), metavar="S", help="start time, s")
-    parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
+    parser.add_argument("--start", dest="start_s", type=finite_number("--start"), metavar="S", help="start time, s")
+    parser.add_argument("--end", dest="end_s", type=finite_number("--end"), metavar="S", help="end time, s")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run, output_dir=lambda args: args.out)
@@ -73,11 +67,11 @@ def _config(args: argparse.Namespace) -> TrackConfig | TagTrackConfig:
     if spec is not None and spec.lower().startswith("tag"):
         if args.color is not None:
             raise InputError("--color is for coloured targets, not tags (--targets tag:...)")
-        if args.seed is not None:
+        if args.seeds is not None:
             raise InputError("--seed follows the objects under the points, not tags (--targets tag:...)")
         dictionary, ids = parse_tag_spec(spec)
-        return TagTrackConfig(dictionary, ids=ids, roi=args.roi, start_s=args.start, end_s=args.end, fps=args.fps)
-    if args.seed is not None and args.color is not None:
+        return TagTrackConfig(dictionary, ids=ids, roi=args.roi, start_s=args.start_s, end_s=args.end_s, fps=args.fps)
+    if args.seeds is not None and args.color is not None:
         # A colour given out of habit beside the seeds must not stop the run: the seeded
         # objects are followed by their appearance, and the colour is not used (said).
         warnings.warn("--color is not used with --seed: the seeded objects are followed by their appearance", stacklevel=2)
@@ -87,12 +81,12 @@ def _config(args: argparse.Namespace) -> TrackConfig | TagTrackConfig:
         raise InputError(f"--targets must be a number of targets or tag:DICTIONARY[:IDS], not {spec!r}") from None
     return TrackConfig(
         n_targets=n_targets,
-        seeds=args.seed,
+        seeds=args.seeds,
         seed_frame=args.seed_frame,
         color=args.color if args.color is not None else "yellow",
         roi=args.roi,
-        start_s=args.start,
-        end_s=args.end,
+        start_s=args.start_s,
+        end_s=args.end_s,
         fps=args.fps,
     )
 
@@ -120,52 +114,19 @@ def run(args: argparse.Namespace) -> int:
     aspect = args.pixel_aspect if args.pixel_aspect is not None else info.sample_aspect
     resolved = resolve_scale(args.video, sources, ScaleSources.from_sidecar(sidecar), pixel_aspect=aspect,
                              camera=camera)
-    calibration = resolved.calibration
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         tracks = track_targets(args.video, config, progress=False if args.no_progress else None)
     notes = [str(w.message) for w in caught]
 
-    table = tracks.copy()
-    x_px, y_px = table["x_px"].to_numpy(), table["y_px"].to_numpy()
-    if camera is not None:
-        x_px, y_px = camera.undistort_points(x_px, y_px)
-    if calibration is not None:
-        x_m, y_m = calibration.to_metres(x_px, y_px)
-    else:
-        x_m = y_m = np.full(len(table), np.nan)
-    table["x_m"], table["y_m"] = x_m, y_m
-    columns = CSV_COLUMNS
-    table = table[columns]
-
-    out = args.out
-    save_csv(out / "tracks.csv", table)
-    info = tracks.attrs["video"]
-    per_target = []
-    for target, rows in table.groupby("target"):
-        seen = rows[rows.ok == 1]
-        per_target.append(
-            {
-                "target": int(target),
-                "frames_seen": int(len(seen)),
-                "fraction_seen": float(len(seen) / len(rows)),
-                "first_t_s": float(seen.t_s.min()) if len(seen) else None,
-                "last_t_s": float(seen.t_s.max()) if len(seen) else None,
-                "mean_area_px": float(seen.area_px.mean()) if seen.area_px.notna().any() else None,
-                "mean_score": float(seen.score.mean()) if len(seen) else None,
-            }
-        )
-    if tags:
-        for entry in per_target:
-            entry["redetected_frames"] = tracks.attrs["redetected"][entry["target"]]
     settings = {
         "targets": config.label if tags else config.n_targets,
         "color": None if tags or config.seeds is not None else (args.color if args.color is not None else "yellow"),
         "seeds": None if tags else config.seeds,
         "seed_frame": args.seed_frame if not tags and config.seeds is not None else None,
         "roi": config.roi,
-        "start_s": args.start,
-        "end_s": args.end,
+        "start_s": args.start_s,
+        "end_s": args.end_s,
         "fps": args.fps,
         "px_per_m": args.px_per_m,
         "marker_mm": args.marker_mm,
@@ -176,33 +137,9 @@ def run(args: argparse.Namespace) -> int:
         "camera": str(camera_path) if camera_path is not None else None,
         "pixel_aspect": args.pixel_aspect,
     }
-    summary = {
-        "provenance": provenance(settings=settings, inputs={"video": args.video}),
-        "video": info.to_dict(),
-        "frames_tracked": int(tracks.attrs["n_frames"]),
-        "complete": not notes,
-        "warnings": notes,
-        **(
-            {"tags": {"dictionary": config.dictionary, "name": display_name(config.dictionary), "ids": list(tracks.attrs["ids"])}}
-            if tags
-            else {"color_used": {"name": tracks.attrs["color"].name, "hsv": tracks.attrs["color"].spec} if tracks.attrs["color"] is not None else None}
-        ),
-        "calibration": ({**calibration.to_dict(), "scale": {**resolved.to_dict(),
-                         "scale_rel_uncertainty": calibration.details.get("scale_rel_uncertainty"),
-                         "residual_px": calibration.details.get("residual_px")}}
-                        if calibration is not None else None),
-        "camera": camera.to_dict() if camera is not None else None,
-        "targets": per_target,
-        "columns": columns,
-    }
-    acquisition = tracks.attrs.get("acquisition")
-    if acquisition is not None:
-        from wormtrack.acquire import plot_acquisition
-        from wormtrack.outputs import save_figure
-
-        summary["acquisition"] = acquisition.to_dict()
-        save_figure(out / "targets.png", plot_acquisition(acquisition, title=args.video.name))
-    save_json(out / "tracks.json", summary)
+    out = args.out
+    summary = save_tracks(out, tracks, video=args.video, scale=resolved, camera=camera, settings=settings, notes=notes)
+    per_target = summary["targets"]
     for note in notes:
         warnings.warn(note, stacklevel=1)
     seen = ", ".join(f"{e['target']}: {e['fraction_seen']:.0%}" for e in per_target)
