@@ -32,7 +32,7 @@ def register(subparsers) -> None:
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
-    parser.add_argument("--seed", metavar="X,Y;X,Y",
+    parser.add_argument("--seed", dest="seeds", metavar="X,Y;X,Y",
                         help="a point on the back casing, then one on the front casing (pixels, OpenCV pixel centres): "
                              "the casings are the blobs there")
     parser.add_argument("--seed-frame", type=int, default=0, metavar="N",
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         edge=args.edge,
         use_sidecar=not args.no_sidecar,
         progress=False if args.no_progress else None,
-        seeds=args.seed,
+        seeds=args.seeds,
         seed_frame=args.seed_frame,
     )
     analysis = analyze_video(args.video, config)
