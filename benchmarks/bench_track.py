@@ -15,7 +15,7 @@ measures
 - OpenCV's own trackers that this build has (CSRT, KCF, MIL; legacy ones when
   ``cv2.legacy`` exists), one instance per block, decoding included, and their RMSE.
 
-Targets (issue 4): ``wormtrack_fps >= 0.8 * decode_fps``, and a lower RMSE than every
+Targets: ``wormtrack_fps >= 0.8 * decode_fps``, and a lower RMSE than every
 OpenCV tracker. Timings are the best of ``--repeat`` runs (the machine is shared).
 
     python benchmarks/bench_track.py [--frames 300] [--json out.json]

@@ -41,9 +41,9 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from wormtrack.blobs import ColorModel, detect_blobs, learn_color
 from wormtrack.errors import InputError, check_all
 from wormtrack.follow import parse_seeds
-from wormtrack.blobs import ColorModel, detect_blobs, learn_color
 from wormtrack.video import decode_lazily, iter_frames, parse_roi, probe_video, read_frames
 
 __all__ = [
