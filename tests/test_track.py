@@ -13,7 +13,7 @@ from scipy.optimize import linear_sum_assignment
 
 from wormtrack.calibrate import Calibration, estimate_travel_axis, project_onto_axis
 from wormtrack.cli import main
-from wormtrack.errors import InputError, VideoError
+from wormtrack.errors import InputError, TruncatedVideoWarning, VideoError
 from wormtrack.track import (
     ColorModel,
     TrackConfig,
@@ -493,6 +493,26 @@ def test_cli_without_scale_writes_nan_metres(tmp_path, capsys):
     assert json.loads((out / "tracks.json").read_text())["calibration"] is None
 
 
+def test_save_tracks_writes_what_the_command_writes(tmp_path, capsys):
+    from wormtrack.calibrate import ScaleSources, resolve_scale
+    from wormtrack.schema import TRACK_FILE_COLUMNS
+    from wormtrack.track import save_tracks
+
+    rng = np.random.default_rng(1)
+    truth = np.array([[[40 + f, 50]] for f in range(8)], float)
+    path = _clip(tmp_path, "one.mp4", truth, rng=rng)
+    assert main(["track", str(path), "--px-per-m", "500", "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
+    tracks = track_targets(path, TrackConfig())
+    scale = resolve_scale(path, ScaleSources(px_per_m=500.0))
+    out = tmp_path / "lib"
+    out.mkdir()
+    summary = save_tracks(out, tracks, video=path, scale=scale)
+    assert (out / "tracks.csv").read_bytes() == (tmp_path / "cli" / "tracks.csv").read_bytes()
+    assert list(pd.read_csv(out / "tracks.csv").columns) == list(TRACK_FILE_COLUMNS) == summary["columns"]
+    written = json.loads((tmp_path / "cli" / "tracks.json").read_text())
+    assert {k: v for k, v in summary.items() if k != "provenance"} == {k: v for k, v in written.items() if k != "provenance"}
+
+
 def test_cli_truncated_video_keeps_partial_results(tmp_path, capsys):
     rng = np.random.default_rng(2)
     truth = np.array([[[40 + f, 50]] for f in range(60)], float)
@@ -512,6 +532,9 @@ def test_cli_truncated_video_keeps_partial_results(tmp_path, capsys):
     assert 5 < len(tracks) < 60 and tracks.ok.all()
     summary = json.loads((out / "tracks.json").read_text())
     assert not summary["complete"] and summary["warnings"]
+    # The library says so with a class a caller can catch, not only a message.
+    with pytest.warns(TruncatedVideoWarning):
+        assert len(track_targets(cut, TrackConfig())) == len(tracks)
 
 
 def _bad_inputs(tmp_path):
