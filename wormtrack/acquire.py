@@ -23,7 +23,7 @@ the clip (:func:`sample_frames`):
 
 Where it cannot tell, it refuses (:class:`AcquisitionError`): fewer moving objects
 than asked for, or more that are about equally good. The tracker then measures the
-chosen targets with its soft mask (:mod:`wormtrack.track`): acquisition decides *what*
+chosen targets with its soft mask (:mod:`wormtrack.blobs`): acquisition decides *what*
 and *which colour box*, not where the edges are.
 
 Coordinates: pixel centres at integer positions (OpenCV's convention), x right, y down.
@@ -282,7 +282,7 @@ def sample_frames(
 ) -> tuple[list[np.ndarray], list[int]]:
     """About ``n`` frames spread evenly over a video's span (or its first ``max_scan_frames``).
 
-    Frames are decoded without conversion to BGR (:class:`wormtrack.video.LazyImage`)
+    Frames are decoded without conversion to BGR (:class:`wormtrack.frames.LazyImage`)
     and only the sampled ones converted, so the scan costs about the decoding alone.
 
     Parameters
@@ -550,7 +550,7 @@ def acquire_targets(
         The video's name, for messages.
     head : sequence of ndarray, optional
         The span's first few consecutive frames. A learnt colour is then first fitted
-        to them (:func:`wormtrack.track.learn_color`, the fit the tracker's sub-pixel
+        to them (:func:`wormtrack.blobs.learn_color`, the fit the tracker's sub-pixel
         accuracy was validated with) and kept if it isolates the chosen targets in the
         chosen frame and in most samples; otherwise the box refitted to the targets'
         pixels over the samples is used.
@@ -864,7 +864,7 @@ def _refit(box: ColorModel, seen, reference, limits, bounds) -> ColorModel:
 
 
 def _head_fit(head, config: AcquireConfig, prior, seen, reference, limits, bounds) -> ColorModel | None:
-    """The colour :func:`wormtrack.track.learn_color` fits to the first frames, if it isolates the chosen objects."""
+    """The colour :func:`wormtrack.blobs.learn_color` fits to the first frames, if it isolates the chosen objects."""
     if not head:
         return None
     try:

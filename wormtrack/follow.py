@@ -1,6 +1,6 @@
 """Seeded local tracking: follow any object clicked on in one frame, through clutter.
 
-Where :mod:`wormtrack.track` finds targets by their colour, this module follows whatever
+Where :mod:`wormtrack.blobs` finds targets by their colour, this module follows whatever
 lies under a seed point (a ball, a cart, a marker of no particular colour), the way a
 Tracker (Open Source Physics) user clicks on an object and expects it followed:
 
@@ -32,7 +32,7 @@ Tracker (Open Source Physics) user clicks on an object and expects it followed:
 5. **Several targets**: each target's candidate peaks are pooled, peaks closer than
    half an object apart are one object, and the targets are assigned to objects by
    cost (correlation and distance from the prediction,
-   :func:`wormtrack.track.assign_min_cost`). An object two targets both claim with
+   :func:`wormtrack.linking.assign_min_cost`). An object two targets both claim with
    similar costs (a crossing) goes to neither: both coast until they separate.
 
 Measured choices (renders with known positions; Tracker's hand-marked clips):

@@ -8,7 +8,7 @@ for a while is looked for again over the whole frame.
 
 Speed: decoding is the limit, so frames are decoded in a background thread
 (:func:`wormtrack.video.iter_frames`) and kept in their 4:2:0 planes
-(:class:`wormtrack.video.LazyImage`), while the linker converts and searches only small
+(:class:`wormtrack.frames.LazyImage`), while the linker converts and searches only small
 windows around each target's predicted position; the full frame is searched (and
 converted) only to acquire targets and to recover lost ones. About 0.25 ms of CPU per
 target and frame at 720p, against ≈ 1.2 ms to decode and convert the frame.
