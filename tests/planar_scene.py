@@ -59,7 +59,11 @@ def camera_homography(size, *, f_px: float, distance_m: float, tilt_deg: float, 
     return h / h[2, 2]
 
 
-def _texture(rng: np.random.Generator, marker_mm: float | None, board: tuple[int, int, float] | None) -> np.ndarray:
+MARKER_AT = (0.005, -0.095)  # the marker card's corner on the plane (u, v), m
+
+
+def _texture(rng: np.random.Generator, marker_mm: float | None, board: tuple[int, int, float] | None,
+             marker_at: tuple[float, float] = MARKER_AT) -> np.ndarray:
     n_u = int(round((U_RANGE[1] - U_RANGE[0]) * TEX_PX_PER_M))
     n_v = int(round((V_RANGE[1] - V_RANGE[0]) * TEX_PX_PER_M))
     grain = cv2.GaussianBlur(rng.normal(0, 1, (n_v // 8, n_u // 8)).astype(np.float32), (0, 0), 2)
@@ -68,7 +72,7 @@ def _texture(rng: np.random.Generator, marker_mm: float | None, board: tuple[int
     tex = np.repeat(tex[..., None], 3, axis=2).astype(np.float32)
     if marker_mm is not None:
         cell = marker_mm / 6 / 1000
-        u0, v0 = 0.005, -0.095  # the card's corner
+        u0, v0 = marker_at  # the card's corner
         bits = cv2.aruco.generateImageMarker(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), 0, 6)
         card = np.full((8, 8), 255, np.uint8)
         card[1:7, 1:7] = bits
@@ -88,10 +92,10 @@ def _texture(rng: np.random.Generator, marker_mm: float | None, board: tuple[int
     return tex
 
 
-def marker_corners_m(marker_mm: float) -> np.ndarray:
+def marker_corners_m(marker_mm: float, marker_at: tuple[float, float] = MARKER_AT) -> np.ndarray:
     """The plane coordinates of the marker's black square's corners (TL, TR, BR, BL as printed)."""
     n = int(round(marker_mm / 6 / 1000 * TEX_PX_PER_M))
-    iu, iv = _tex_index(0.005, -0.095)
+    iu, iv = _tex_index(*marker_at)
     u0, v0 = U_RANGE[0] + (iu + n) / TEX_PX_PER_M, V_RANGE[0] + (iv + n) / TEX_PX_PER_M
     side = 6 * n / TEX_PX_PER_M
     return np.array([[u0, v0], [u0 + side, v0], [u0 + side, v0 + side], [u0, v0 + side]])
@@ -128,10 +132,11 @@ def distortion_maps(size, k: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, 
 
 def render_plane_crawl(path: Path, plane_to_px: np.ndarray, size=(480, 360), *, fps: float = 15.0, duration_s: float = 7.5,
                        marker_mm: float | None = 40.0, board: tuple[int, int, float] | None = None, lens=None,
-                       seed: int = 3) -> PlaneClip:
+                       seed: int = 3, marker_at: tuple[float, float] = MARKER_AT) -> PlaneClip:
     """Render the crawl to ``path`` (.mp4) and return its ground truth.
 
-    ``lens`` is ``(K, dist)``: the frames are then seen through that distortion.
+    ``lens`` is ``(K, dist)``: the frames are then seen through that distortion;
+    ``marker_at`` is where the marker's card (its white margin's corner) lies, (u, v) m.
     """
     from wormtrack.synth import simulate_crawl
     from wormtrack.video import write_video
@@ -142,7 +147,7 @@ def render_plane_crawl(path: Path, plane_to_px: np.ndarray, size=(480, 360), *, 
     t = np.arange(int(math.floor(duration_s * fps + 1e-9)) + 1) / fps
     back = np.interp(t, motion["t_s"], motion["back_x_m"])
     front = np.interp(t, motion["t_s"], motion["front_x_m"])
-    base = _texture(rng, marker_mm, board)
+    base = _texture(rng, marker_mm, board, marker_at)
     warp = plane_to_px @ _tex_to_plane()
     maps = distortion_maps(size, *lens) if lens is not None else None
     half_w = CASING_WIDTH_MM / 2000

@@ -64,13 +64,30 @@ def test_oblique_marker_gives_the_scale_along_the_travel_axis(oblique):
     assert analysis.calibration.details["perspective_significant"]
     assert scale["px_per_m_along_axis"] == pytest.approx(true_along, rel=0.02)
     errors = _errors(analysis, oblique.truth)
-    # 4 corners of a 50 px marker extrapolated 250 px: the far casing is ~1 % off (measured 0.09 / 0.82 mm).
-    assert errors["back"] <= 0.3e-3 and errors["front"] <= 1.2e-3, errors
+    # 4 corners of a 50 px marker extrapolated 250 px put the far casing 0.86 mm off; the
+    # casings' constant length fixes the perspective along their line (measured 0.09 / 0.33
+    # mm). What is left is the scale's level at the robot's line, extrapolated across from
+    # the marker (+0.35-0.57 % along the path): the corners' 0.03-0.07 px bias.
+    record = analysis.summary["calibration"]["perspective"]["refined"]
+    assert record["applied"] and abs(np.mean(record["trend_after_per_100px"])) < 0.1 * abs(np.mean(record["trend_before_per_100px"]))
+    assert errors["back"] <= 0.3e-3 and errors["front"] <= 0.4e-3, errors
     lengths = analysis.strides["length_m"].to_numpy()
     assert len(lengths) == len(oblique.strides)
     np.testing.assert_allclose(lengths, oblique.strides["length_m"], rtol=0.02)
     assert analysis.summary["tracking"]["casing_length_mm"] == pytest.approx(32.0, rel=0.02)
     assert not any("gives" in n for n in notes)
+
+
+def test_oblique_marker_elsewhere(tmp_path_factory):
+    """Another camera pose and the marker on the other side of the path, near its far end
+    (a set-up the refinement was not tuned on): both casings within 0.3 mm."""
+    folder = tmp_path_factory.mktemp("pose2")
+    h = camera_homography(SIZE, f_px=560.0, distance_m=0.45, tilt_deg=40.0, roll_deg=-6.0, yaw_deg=-8.0)
+    clip = render_plane_crawl(folder / "pose2.mp4", h, SIZE, fps=10.0, marker_at=(0.16, 0.05), seed=11)
+    analysis, _ = _quiet_analysis(clip.video, AnalysisConfig(marker_mm=40.0))
+    errors = _errors(analysis, clip.truth)
+    assert max(errors.values()) <= 0.3e-3, errors  # measured 0.04 / 0.16 mm
+    np.testing.assert_allclose(analysis.strides["length_m"], clip.strides["length_m"], rtol=0.02)
 
 
 def test_checkerboard_maps_the_whole_field(oblique):

@@ -914,6 +914,22 @@ def _correct_perspective(
     return calibration, new_source, record
 
 
+def _refine_marker(calibration, per, axis, perspective):
+    from wormtrack.calibrate import refine_marker_with_lengths
+
+    segments = []
+    for d in per.values():
+        still = d["ok"] & (d["speed_px"] < 1.0)
+        across = np.column_stack([d["x_px"][still], d["y_px"][still]])
+        centre = 0.5 * (d["rear_px"][still] + d["front_px"][still])
+        ends = [across + (d[k][still] - centre)[:, None] * axis[None, :] for k in ("rear_px", "front_px")]
+        segments.append(tuple(ends))
+    spread = calibration.details.get("corner_spread_px")
+    corner_noise = max(spread if spread is not None and math.isfinite(spread) else 0.0, 0.05)
+    refined, record = refine_marker_with_lengths(calibration, segments, corner_noise_px=corner_noise)
+    return refined, {**perspective, "refined": record}
+
+
 def _models_perspective(calibration: Calibration) -> bool:
     """Whether a plane calibration's homography carries measured perspective (a board; a marker beyond its noise)."""
     return calibration.method == "board" or (calibration.method == "marker" and bool(calibration.details.get("perspective_significant")))
@@ -1113,6 +1129,8 @@ def analyze_video(path: str | os.PathLike, config: AnalysisConfig | None = None)
         # oblique render: 0.73 mm RMSE replacing the marker's homography, 0.33 mm with it).
         perspective = {"mode": config.perspective, "applied": False,
                        "reason": f"the {calibration.method}'s homography models the perspective of the plane"}
+        if calibration.method == "marker" and config.perspective != "off":
+            calibration, perspective = _refine_marker(calibration, per, u0, perspective)
     else:
         calibration, scale_source, perspective = _correct_perspective(
             calibration, scale_source, config, per, u0, aspect, _casing_length_mm(config, sidecar)

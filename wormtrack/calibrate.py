@@ -1483,3 +1483,133 @@ def resolve_calibration(
 
         sidecar = ScaleSources.from_sidecar(load_sidecar(video))
     return resolve_scale(video, sources, sidecar, pixel_aspect=pixel_aspect, required=required, camera=camera).calibration
+
+
+
+MIN_TREND_SPREAD_PER_PX = 5e-6
+"""Least uncertainty of the objects' mean length trend (relative change per pixel):
+half the difference between the two casings' trends through the true homography on
+the oblique renders (0.05-0.09 % per 100 px: edge biases that follow position)."""
+
+
+def _length_trend(ends: Sequence[tuple[np.ndarray, np.ndarray]], h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per object, the relative change of its length on the plane per pixel along its line, and its standard error."""
+    slopes, errors = [], []
+    for a, b in ends:
+        direction = (b - a).mean(axis=0)
+        s = 0.5 * (a + b) @ (direction / np.hypot(*direction))
+        length = np.hypot(*(_apply(h, b) - _apply(h, a)).T)
+        relative = length / length.mean()
+        coef = np.polyfit(s - s.mean(), relative, 1)
+        scatter = float(np.std(relative - np.polyval(coef, s - s.mean()), ddof=2)) if len(s) > 2 else float("inf")
+        slopes.append(coef[0])
+        errors.append(scatter / (np.std(s) * math.sqrt(len(s))) if np.std(s) > 0 else float("inf"))
+    return np.array(slopes), np.array(errors)
+
+
+def refine_marker_with_lengths(
+    calibration: Calibration,
+    segments: Sequence[tuple[np.ndarray, np.ndarray]],
+    *,
+    corner_noise_px: float = 0.05,
+    min_span_px: float = 20.0,
+) -> tuple[Calibration, dict[str, Any]]:
+    """A marker's homography refined with rigid bodies of constant length seen along a line on the plane.
+
+    Four corners fix a homography exactly, and their errors (a few hundredths of a
+    pixel) are extrapolated far from a small marker: how the scale changes across the
+    view is its ill-determined part (0.8 mm at a casing 150 mm away on an oblique
+    render, the corners 0.04 px off). An object of constant length seen at many
+    places along its line (a casing of the robot, standing still between strokes)
+    tells how the scale changes along that line: its length on the plane must not
+    trend with position. One least-squares fit of the homography's eight parameters to
+    the corners (weighted by ``corner_noise_px``) and to that trend (zero, the mean
+    over the objects, weighted by how well the trend is known: the objects' own
+    disagreement, which is what edge biases that depend on position leave, and each
+    trend's standard error) keeps the marker's scale and axes and corrects its
+    perspective where the lengths know better.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        A marker calibration (its ``details`` hold ``corners_px`` and ``side_m``).
+    segments : sequence of (ends_a, ends_b)
+        Per object, its two ends in image pixels in the frames it was measured,
+        arrays of shape (n, 2) (undistorted like the corners).
+    corner_noise_px : float
+        Error of one marker corner, pixels.
+    min_span_px : float
+        Least range of positions along its line an object must cover to count.
+
+    Returns
+    -------
+    calibration : Calibration
+        The refined one (``details["refined_with_lengths"]`` holds the record), or the
+        given one when no object covers ``min_span_px``.
+    record : dict
+        The trend before and after (relative change per 100 px, per object), its
+        uncertainty, the corners' shift (rms, pixels), the observations used.
+    """
+    from scipy.optimize import least_squares
+
+    corners = np.asarray(calibration.details["corners_px"], float)
+    side = float(calibration.details["side_m"])
+    centre = corners.mean(axis=0)
+    side_px = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T)))
+    # Pixels in marker sides about its centre, metres in marker sides: parameters of order one.
+    to_norm = np.array([[1 / side_px, 0, -centre[0] / side_px], [0, 1 / side_px, -centre[1] / side_px], [0, 0, 1.0]])
+    start = np.diag([1 / side, 1 / side, 1.0]) @ calibration.homography @ np.linalg.inv(to_norm)
+    start = start / start[2, 2]
+    world = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    corners_n = _apply(to_norm, corners)
+    ends = []
+    for a, b in segments:
+        a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+        ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+        a, b = a[ok], b[ok]
+        if len(a) >= 5 and np.ptp(0.5 * (a + b) @ ((b - a).mean(axis=0) / np.hypot(*(b - a).mean(axis=0)))) >= min_span_px:
+            ends.append((_apply(to_norm, a), _apply(to_norm, b)))
+    record: dict[str, Any] = {"observations": [int(len(a)) for a, _ in ends]}
+    if not ends:
+        record["reason"] = f"no object covered {min_span_px:g} px along its line"
+        return calibration, record
+    slopes0, errors = _length_trend(ends, start)
+    # Edge biases that follow position make the objects' trends differ: what one
+    # object's trend says about the scale is uncertain by at least that much.
+    spread = 0.5 * float(np.ptp(slopes0)) if len(slopes0) > 1 else 0.0
+    # One object alone cannot show its bias: at least the largest spread seen between
+    # the two casings of an unbiased render (0.1 % per 100 px).
+    spread = max(spread, MIN_TREND_SPREAD_PER_PX * side_px)
+    sigma = float(math.sqrt(spread ** 2 + np.mean(errors ** 2)) / math.sqrt(len(slopes0)))
+
+    def matrix(p: np.ndarray) -> np.ndarray:
+        return (start.ravel() + np.r_[p, 0.0]).reshape(3, 3)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        h = matrix(p)
+        projected = _apply(np.linalg.inv(h), world)
+        trend = float(np.mean(_length_trend(ends, h)[0]))
+        return np.r_[((projected - corners_n) * side_px / corner_noise_px).ravel(), trend / sigma]
+
+    solution = least_squares(residuals, np.zeros(8), x_scale="jac")
+    h = matrix(solution.x)
+    refined = np.diag([side, side, 1.0]) @ h @ to_norm
+    refined = refined / refined[2, 2]
+    shift = (_apply(np.linalg.inv(h), world) - corners_n) * side_px
+    per_100 = 100.0 / side_px  # relative change per normalised unit -> per 100 px
+    record.update({
+        "trend_before_per_100px": [float(v * per_100) for v in slopes0],
+        "trend_after_per_100px": [float(v * per_100) for v in _length_trend(ends, h)[0]],
+        "trend_sigma_per_100px": sigma * per_100,
+        "corner_noise_px": float(corner_noise_px),
+        "corner_shift_px": float(np.sqrt((shift ** 2).sum(axis=1).mean())),
+    })
+    # The lengths may move the corners within their noise, no further: beyond it the
+    # two disagree (not rigid bodies, or the marker not in their plane).
+    record["applied"] = bool(record["corner_shift_px"] <= 3.0 * corner_noise_px)
+    if not record["applied"]:
+        record["reason"] = (f"the lengths' trend would move the marker's corners by {record['corner_shift_px']:.2f} px, "
+                            f"beyond three times their noise ({corner_noise_px:.2f} px)")
+        return calibration, record
+    details = {**calibration.details, "refined_with_lengths": record}
+    return Calibration(refined, "marker", calibration.px_per_m, calibration.pixel_aspect, details), record
