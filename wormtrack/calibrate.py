@@ -53,6 +53,22 @@ import cv2
 import numpy as np
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.plane import (
+    ARUCO_DICTIONARY,
+    _check_pattern,
+    _marker_perspective,
+    _sample_frames,
+    apply_homography,
+    detect_markers,
+    find_board_corners,
+    marker_scale_along,
+    parse_board,
+    parse_known_points,
+    refine_marker_with_lengths,
+    square_scale_along,
+)
+from wormtrack.sidecar import load_sidecar
+from wormtrack.travel_axis import LinePerspective, estimate_travel_axis, fit_line_perspective, project_onto_axis
 
 __all__ = [
     "Calibration",
@@ -73,10 +89,8 @@ __all__ = [
     "project_onto_axis",
     "detect_markers",
     "resolve_calibration",
+    "refine_marker_with_lengths",
 ]
-
-ARUCO_DICTIONARY = "DICT_4X4_50"
-
 
 @dataclass(frozen=True, eq=False)
 class Calibration:
@@ -237,7 +251,7 @@ class Calibration:
         else:
             a, _ = cv2.estimateAffine2D(corners, world, method=cv2.LMEDS)
             h = np.vstack([a, [0.0, 0.0, 1.0]])
-        mapped = _apply(h, corners)
+        mapped = apply_homography(h, corners)
         residual_m = float(np.sqrt(((mapped - world) ** 2).sum(axis=1).mean()))
         area_px = 0.5 * abs(np.dot(corners[:, 0], np.roll(corners[:, 1], 1)) - np.dot(corners[:, 1], np.roll(corners[:, 0], 1)))
         px_per_m = math.sqrt(area_px) / side_m
@@ -346,7 +360,7 @@ class Calibration:
         h, _ = cv2.findHomography(corners, world, 0)
         if h is None:
             raise InputError(f"the checkerboard corners found in {name} do not define a plane map")
-        back = _apply(np.linalg.inv(h), world)
+        back = apply_homography(np.linalg.inv(h), world)
         residual_px = float(np.sqrt(((back - corners) ** 2).sum(axis=1).mean()))
         centre = corners.mean(axis=0)
         cal = cls(h / h[2, 2], "board", 1.0, 1.0, {})
@@ -456,13 +470,13 @@ class Calibration:
     def to_metres(self, x_px, y_px) -> tuple[np.ndarray, np.ndarray]:
         """Map image points to the surface plane (metres); NaN stays NaN."""
         pts = np.stack(np.broadcast_arrays(np.asarray(x_px, float), np.asarray(y_px, float)), axis=-1)
-        out = _apply(self.homography, pts)
+        out = apply_homography(self.homography, pts)
         return out[..., 0], out[..., 1]
 
     def to_pixels(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """Inverse of :meth:`to_metres`."""
         pts = np.stack(np.broadcast_arrays(np.asarray(x_m, float), np.asarray(y_m, float)), axis=-1)
-        out = _apply(np.linalg.inv(self.homography), pts)
+        out = apply_homography(np.linalg.inv(self.homography), pts)
         return out[..., 0], out[..., 1]
 
     def metres_per_px(self, point_px: Sequence[float], axis: Sequence[float]) -> float:
@@ -471,7 +485,7 @@ class Calibration:
         u = np.asarray(axis, float)
         u = u / np.hypot(*u)
         # Central difference of the map over +-half a pixel (exact to 1e-9 for any sane homography).
-        a, b = _apply(self.homography, np.array([p - 0.5 * u, p + 0.5 * u]))
+        a, b = apply_homography(self.homography, np.array([p - 0.5 * u, p + 0.5 * u]))
         return float(np.hypot(*(b - a)))
 
     def px_per_m_along(self, point_px: Sequence[float], axis: Sequence[float]) -> float:
@@ -492,218 +506,6 @@ class Calibration:
             **({"details": self.details} if self.details else {}),
         }
 
-
-def _marker_perspective(corners: np.ndarray, world: np.ndarray, spread: float) -> dict[str, Any]:
-    """Whether four marker corners show perspective beyond their noise, and the scale's uncertainty.
-
-    The best affine map of the square leaves the corners ``affine_residual_px`` off: a
-    few hundredths of a pixel (their noise) for a marker facing the camera or seen from
-    afar, tenths to pixels for one close and oblique. Only then is the homography's
-    perspective measured rather than noise, which extrapolated to the robot costs
-    millimetres (see :func:`resolve_scale`).
-    """
-    design = np.column_stack([world, np.ones(4)])
-    coef, *_ = np.linalg.lstsq(design, corners, rcond=None)
-    residual = float(np.sqrt(((corners - design @ coef) ** 2).sum(axis=1).mean()))
-    noise = max(spread if math.isfinite(spread) else 0.0, 0.05)
-    significant = residual > max(0.25, 4.0 * noise)
-    side_px = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T)))
-    # A side measured between two corners, each off by the noise (or by the unmodelled
-    # perspective when the affine view is used).
-    sigma = noise if significant else max(noise, residual)
-    return {
-        "affine_residual_px": residual,
-        "perspective_significant": bool(significant),
-        "side_px": side_px,
-        "scale_rel_uncertainty": float(math.sqrt(2.0) * sigma / side_px),
-    }
-
-
-def square_scale_along(corners: np.ndarray, side: float, direction: Sequence[float]) -> float:
-    """Units of ``corners`` per unit of ``side`` along ``direction``, from a square's four corners.
-
-    The best affine map from the square (TL, TR, BR, BL, side ``side``) to its
-    ``corners``: a square seen obliquely is a parallelogram whose sides have
-    different scales, and the mean of its sides is neither the scale along the
-    travel axis nor across it.
-
-    Examples
-    --------
-    >>> corners = np.array([[0, 0], [100, 0], [100, 50], [0, 50]])  # foreshortened 2x across
-    >>> [round(square_scale_along(corners, 0.04, d), 6) for d in ((1, 0), (0, 1))]
-    [2500.0, 1250.0]
-    """
-    c = np.asarray(corners, float)
-    world = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
-    coef, *_ = np.linalg.lstsq(np.column_stack([world, np.ones(4)]), c, rcond=None)
-    to_image = coef[:2].T  # image = to_image @ world + t
-    d = np.asarray(direction, float)
-    d = d / np.hypot(*d)
-    # One image unit along d is |to_image^-1 d| metres.
-    return float(1.0 / np.hypot(*(np.linalg.solve(to_image, d))))
-
-
-def marker_scale_along(corners: np.ndarray, side: float, direction: Sequence[float], *, noise_px: float = 0.05) -> float:
-    """A marker's scale along ``direction``: its sides' mean when it faces the camera, else its affine fit's.
-
-    The mean of the four sides averages the corners' noise best, but only a marker
-    whose image is a square (up to that noise) has one scale in every direction; a
-    marker seen obliquely is a parallelogram, and its scale along the travel axis is
-    :func:`square_scale_along`'s. Anisotropy beyond ``max(1 %, 6 x noise / side)``
-    decides.
-
-    Parameters
-    ----------
-    corners : array_like, shape (4, 2)
-        TL, TR, BR, BL in pixels (or pixel-like units).
-    side : float
-        The marker's side, metres.
-    direction : (d_x, d_y)
-        Direction of the scale wanted, in the corners' frame.
-    noise_px : float
-        Error of one corner.
-    """
-    c = np.asarray(corners, float)
-    world = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
-    coef, *_ = np.linalg.lstsq(np.column_stack([world, np.ones(4)]), c, rcond=None)
-    stretch = np.linalg.svd(coef[:2].T, compute_uv=False)
-    side_px = float(np.mean(np.hypot(*(np.roll(c, -1, axis=0) - c).T)))
-    if stretch[0] / stretch[1] - 1.0 > max(0.01, 6.0 * noise_px / side_px):
-        return square_scale_along(c, side, direction)
-    return side_px / side
-
-
-def _check_pattern(pattern: Any) -> tuple[int, int]:
-    ok = (isinstance(pattern, (tuple, list)) and len(pattern) == 2
-          and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 3 for v in pattern))
-    if not ok:
-        # OpenCV's detector needs at least 3 x 3 inner corners.
-        raise InputError(f"board pattern must be (cols, rows) inner corners, each >= 3, not {pattern!r}")
-    return int(pattern[0]), int(pattern[1])
-
-
-def parse_board(text: str | Sequence[int]) -> tuple[int, int]:
-    """``"COLSxROWS"`` (inner corners, e.g. ``"4x7"``) -> ``(4, 7)``.
-
-    Raises
-    ------
-    InputError
-        Not two integers >= 3 joined by ``x``.
-    """
-    if not isinstance(text, str):
-        return _check_pattern(tuple(text))
-    parts = text.lower().replace(" ", "").split("x")
-    try:
-        pattern = tuple(int(v) for v in parts)
-    except ValueError:
-        pattern = None
-    if pattern is None or len(pattern) != 2:
-        raise InputError(f"board must be COLSxROWS inner corners (e.g. 4x7), not {text!r}")
-    return _check_pattern(pattern)
-
-
-def parse_known_points(text: str | Sequence[Any]) -> tuple[tuple[float, float], tuple[float, float], float]:
-    """``"X1,Y1;X2,Y2;MM"`` -> ``((x1, y1), (x2, y2), mm)``: two image points a known distance apart.
-
-    Raises
-    ------
-    InputError
-        Not two points and a positive distance, or the points coincide.
-    """
-    try:
-        if isinstance(text, str):
-            a, b, mm = text.replace(" ", "").split(";")
-            p1 = tuple(float(v) for v in a.split(","))
-            p2 = tuple(float(v) for v in b.split(","))
-            distance = float(mm)
-        else:
-            p1, p2, distance = tuple(float(v) for v in text[0]), tuple(float(v) for v in text[1]), float(text[2])
-        values = [*p1, *p2, distance]
-        if len(p1) != 2 or len(p2) != 2 or not all(math.isfinite(v) for v in values):
-            raise ValueError
-    except (ValueError, TypeError, IndexError):
-        raise InputError(f'known points must be "X1,Y1;X2,Y2;MM" (pixels, pixels, millimetres), not {text!r}') from None
-    if distance <= 0:
-        raise InputError(f"the known distance must be positive, not {distance} mm")
-    if p1 == p2:
-        raise InputError("the two known points coincide")
-    return (p1[0], p1[1]), (p2[0], p2[1]), distance
-
-
-def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: bool = False):
-    """The inner corners of a checkerboard in a BGR (or grey) image, sub-pixel, or None.
-
-    ``findChessboardCornersSB`` (its corners are located by the pattern's own
-    symmetry), else ``findChessboardCorners`` + ``cornerSubPix``. A detection whose
-    corners do not lie on one plane map within a pixel is dropped: both detectors
-    sometimes fit the pattern to other edges in the view. The corners run along rows
-    from the one nearest the image's top-left.
-
-    Parameters
-    ----------
-    image : ndarray
-    pattern : (cols, rows)
-        Inner corners of the whole board.
-    partial : bool
-        When the whole board is not found (something lies on it), return the largest
-        part of it that is visible (``CALIB_CB_LARGER``), at least 3 x 3 corners.
-
-    Returns
-    -------
-    None, or (corners, grid)
-        ``corners`` (n, 2) pixels and ``grid`` (n, 2) their (column, row) indices on
-        the board (for a part, from its own first corner).
-    """
-    cols, rows = _check_pattern(pattern)
-    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    accurate = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    ok, corners = cv2.findChessboardCornersSB(grey, (cols, rows), flags=accurate)
-    size = (cols, rows)
-    if not ok:
-        ok, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-                                                | cv2.CALIB_CB_FAST_CHECK)
-        if ok:
-            corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1),
-                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 0.01))
-    if not ok and partial:
-        ok, corners = cv2.findChessboardCornersSB(grey, (3, 3), flags=accurate | cv2.CALIB_CB_LARGER)
-        if ok:
-            size = _grid_size(np.asarray(corners, float).reshape(-1, 2))
-            if size is None or sorted(size) > sorted((cols, rows)) or min(size) < 3 or max(size) > max(cols, rows):
-                return None
-    if not ok:
-        return None
-    pts = np.asarray(corners, float).reshape(-1, 2)
-    if pts[0].sum() > pts[-1].sum():
-        pts = pts[::-1].copy()
-    gx, gy = np.meshgrid(np.arange(size[0]), np.arange(size[1]))
-    grid = np.column_stack([gx.ravel(), gy.ravel()]).astype(float)
-    h, _ = cv2.findHomography(grid, pts, 0)
-    if h is None or np.sqrt(((_apply(h, grid) - pts) ** 2).sum(axis=1).mean()) > 1.0:
-        return None
-    return pts, grid
-
-
-def _grid_size(pts: np.ndarray) -> tuple[int, int] | None:
-    """(per row, rows) of corners listed row by row: a row ends where the step turns."""
-    steps = np.diff(pts, axis=0)
-    first = steps[0]
-    turn = np.flatnonzero(np.hypot(*(steps - first).T) > 0.5 * np.hypot(*first))
-    per_row = int(turn[0]) + 1 if turn.size else len(pts)
-    if len(pts) % per_row:
-        return None
-    return per_row, len(pts) // per_row
-
-
-def _sample_frames(path: str | os.PathLike, max_frames: int):
-    """Up to ``max_frames`` frames spread evenly over a video (decoded in order)."""
-    from wormtrack.video import iter_frames, probe_video
-
-    n = probe_video(path).n_frames or max_frames
-    step = max(1, int(n) // max(1, max_frames))
-    for frame in iter_frames(path):
-        if frame.index % step == 0:
-            yield frame.image
 
 
 # ---------------------------------------------------------------------------------
@@ -1046,389 +848,6 @@ def _check_positive(**values: float) -> None:
     )
 
 
-def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    pts = np.asarray(pts, float)
-    x, y = pts[..., 0], pts[..., 1]
-    w = h[2, 0] * x + h[2, 1] * y + h[2, 2]
-    return np.stack([(h[0, 0] * x + h[0, 1] * y + h[0, 2]) / w, (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / w], axis=-1)
-
-
-_DETECTORS: dict[str, Any] = {}
-
-
-def detect_markers(image: np.ndarray, dictionary: str = ARUCO_DICTIONARY) -> dict[int, np.ndarray]:
-    """Fiducial markers in a BGR (or grey) image, corners refined to sub-pixel.
-
-    Parameters
-    ----------
-    image : ndarray
-        BGR or grey image.
-    dictionary : str
-        Marker dictionary (default ArUco ``DICT_4X4_50``), any name
-        :func:`wormtrack.fiducials.resolve_dictionary` accepts.
-
-    Returns
-    -------
-    dict
-        ``{marker_id: (4, 2) array}`` of corners in image pixels, in the marker's order:
-        top-left, top-right, bottom-right, bottom-left (as printed).
-    """
-    from wormtrack.fiducials import get_dictionary, resolve_dictionary
-
-    canonical = resolve_dictionary(dictionary)
-    detector = _DETECTORS.get(canonical)
-    if detector is None:
-        params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-        params.cornerRefinementWinSize = 5
-        params.cornerRefinementMaxIterations = 50
-        params.cornerRefinementMinAccuracy = 0.01
-        detector = _DETECTORS[canonical] = cv2.aruco.ArucoDetector(get_dictionary(canonical), params)
-    n_cells = int(detector.getDictionary().markerSize) + 2
-    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    corners, ids, _ = detector.detectMarkers(grey)
-    if ids is None:
-        return {}
-    found = {}
-    for i, c in zip(ids.ravel(), corners):
-        c = np.asarray(c, float).reshape(4, 2)
-        found[int(i)] = _refine_corners(grey, c, n_cells)
-    return found
-
-
-def _refine_corners(grey: np.ndarray, corners: np.ndarray, n_cells: int = 6) -> np.ndarray:
-    """Corners as intersections of straight lines fitted to the marker's outer edges.
-
-    ``cornerSubPix`` pulls the corner of a lone dark square inwards by 0.1-0.4 px
-    (measured on rendered markers); an edge is located better than a corner: each
-    side's edge points come from the dark-to-light profiles across it (the area of the
-    dark part, like the tracker's edges), then a line through them. A homography keeps
-    lines straight, so this holds under perspective too.
-    """
-    img = grey.astype(np.float32)
-    n_sides = 4
-    lines = []
-    side_px = float(np.mean([np.hypot(*(corners[(k + 1) % 4] - corners[k])) for k in range(4)]))
-    # The black border is one cell (1/n_cells of the side) wide; stay inside it.
-    reach = float(np.clip(0.3 * side_px / n_cells, 1.5, 4.0))
-    offsets = np.arange(-math.ceil(reach) - 1, math.ceil(reach) + 2, dtype=np.float32)
-    centre = corners.mean(axis=0)
-    for k in range(n_sides):
-        a, b = corners[k], corners[(k + 1) % 4]
-        t = b - a
-        length = float(np.hypot(*t))
-        if length < 8:
-            return corners
-        t /= length
-        normal = np.array([-t[1], t[0]])
-        if normal @ (centre - a) > 0:
-            normal = -normal  # point outwards, from the black border to the white quiet zone
-        s = np.linspace(0.15, 0.85, max(5, int(length * 0.7)))
-        base = a[None, :] + s[:, None] * (b - a)[None, :]
-        xs = (base[:, None, 0] + offsets[None, :] * normal[0]).astype(np.float32)
-        ys = (base[:, None, 1] + offsets[None, :] * normal[1]).astype(np.float32)
-        profiles = cv2.remap(img, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        dark = profiles[:, :2].mean(axis=1, keepdims=True)
-        light = profiles[:, -2:].mean(axis=1, keepdims=True)
-        contrast = light - dark
-        good = contrast[:, 0] > 20
-        if good.sum() < 5:
-            return corners
-        frac_dark = np.clip((light - profiles) / np.where(contrast == 0, 1, contrast), 0, 1)
-        # Dark fraction summed over unit steps = distance from the first sample to the edge.
-        edge = offsets[0] - 0.5 + frac_dark.sum(axis=1)
-        points = base + edge[:, None] * normal[None, :]
-        points = points[good]
-        mean = points.mean(axis=0)
-        _, _, vt = np.linalg.svd(points - mean)
-        lines.append((mean, vt[0]))
-    refined = []
-    for k in range(4):
-        (p1, d1), (p2, d2) = lines[(k - 1) % 4], lines[k]
-        matrix = np.array([d1, -d2]).T
-        if abs(np.linalg.det(matrix)) < 1e-6:
-            return corners
-        s1, _ = np.linalg.solve(matrix, p2 - p1)
-        refined.append(p1 + s1 * d1)
-    refined = np.array(refined)
-    # Trust the refinement only if it stays close to the detector's corners.
-    if np.abs(refined - corners).max() > 1.5:
-        return corners
-    return refined
-
-
-@dataclass(frozen=True)
-class LinePerspective:
-    """Perspective along a straight line of the image: a 1-D projective map.
-
-    Under a plane homography, a point of a straight line on the surface that lies
-    ``t = s - s0_px`` pixels along ``axis`` from a reference point is
-
-        x(t) = m_per_px * t / (1 + c_per_px * t)
-
-    metres from it: ``m_per_px`` is the scale at the reference point and ``c_per_px``
-    how fast it changes (the local scale, pixels per metre, goes as ``(1 + c t)^2``).
-    An object of length ``L`` whose ends are at ``t_r`` and ``t_f`` then spans
-    ``length_px * (1 + c t_r) (1 + c t_f)`` pixels, with ``length_px = L / m_per_px``:
-    what :func:`fit_line_perspective` fits.
-
-    Attributes
-    ----------
-    axis : (u_x, u_y)
-        Unit image direction of the line; ``s = x u_x + y u_y``, pixels.
-    s0_px : float
-        Coordinate of the reference point along the axis.
-    c_per_px : float
-        Projective coefficient, 1/px (positive when things look larger towards +axis).
-    length_px : float
-        The object's length in pixels at the reference scale (``L / m_per_px``).
-    c_std_per_px, length_std_px : float
-        Standard errors of the fit.
-    residual_px : float
-        Robust spread (1.4826 MAD) of the measured lengths about the fitted ones.
-    n_used : int
-        Observations (frames x objects) fitted.
-    span_px : (lo, hi)
-        Range of ``s`` the observed objects covered.
-    group_lengths_px : tuple of float
-        With several objects fitted together, each one's own ``length_px``.
-    """
-
-    axis: tuple[float, float]
-    s0_px: float
-    c_per_px: float
-    length_px: float
-    c_std_per_px: float = float("nan")
-    length_std_px: float = float("nan")
-    residual_px: float = float("nan")
-    n_used: int = 0
-    span_px: tuple[float, float] = (float("nan"), float("nan"))
-    group_lengths_px: tuple[float, ...] = ()
-
-    def along_m(self, s_px, m_per_px: float) -> np.ndarray:
-        """Metres along the line from the reference point of image coordinates ``s_px``."""
-        t = np.asarray(s_px, float) - self.s0_px
-        return m_per_px * t / (1.0 + self.c_per_px * t)
-
-    def scale_change(self) -> float:
-        """Relative change of the scale (px/m) across ``span_px``: ``((1 + c t_hi) / (1 + c t_lo))^2 - 1``."""
-        lo, hi = (v - self.s0_px for v in self.span_px)
-        return float(((1.0 + self.c_per_px * hi) / (1.0 + self.c_per_px * lo)) ** 2 - 1.0)
-
-    def is_significant(self, *, min_change: float = 5e-3, min_z: float = 5.0) -> bool:
-        """Whether the fitted perspective is both measurable and worth correcting.
-
-        True when the scale changes by more than ``min_change`` (relative) across the
-        observed span and ``c_per_px`` differs from zero by more than ``min_z`` standard
-        errors. The default 0.5 % is twice the largest change fitted on renders without
-        any perspective (0.1-0.25 %: edge biases of a few tenths of a pixel that depend
-        on what lies beside a casing; the standard errors, which assume independent
-        errors, call those significant); 6 degrees of yaw give 15 %.
-        """
-        change = self.scale_change()
-        z = abs(self.c_per_px) / self.c_std_per_px if self.c_std_per_px > 0 else math.inf
-        return bool(math.isfinite(change) and abs(change) > min_change and z > min_z)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready record (adds ``scale_change``)."""
-        return {
-            "axis": [float(v) for v in self.axis],
-            "s0_px": float(self.s0_px),
-            "c_per_px": float(self.c_per_px),
-            "c_std_per_px": float(self.c_std_per_px),
-            "length_px": float(self.length_px),
-            "length_std_px": float(self.length_std_px),
-            "residual_px": float(self.residual_px),
-            "n_used": int(self.n_used),
-            "span_px": [float(v) for v in self.span_px],
-            "group_lengths_px": [float(v) for v in self.group_lengths_px],
-            "scale_change": self.scale_change(),
-        }
-
-
-def fit_line_perspective(
-    rear_px,
-    front_px,
-    *,
-    group=None,
-    axis: Sequence[float] = (1.0, 0.0),
-    s0_px: float | None = None,
-    min_samples: int = 10,
-) -> LinePerspective:
-    """Fit the perspective along a line from an object of constant length seen at many places.
-
-    Every observation gives the positions ``s_r < s_f`` of the object's two ends along
-    the line (image pixels along ``axis``); their physical distance is always the same
-    length ``L``. Least squares (robust, soft-L1) of the measured lengths
-    ``s_f - s_r`` on ``K_g (1 + c t_r)(1 + c t_f)`` gives the projective coefficient
-    ``c`` and the length at the reference scale (see :class:`LinePerspective`). Many
-    observations of a moving object constrain the scale along its own line far better
-    than a small marker's homography extrapolated across the frame.
-
-    Several objects of the same true length (the robot's two casings) can be stacked
-    with ``group``: each gets its own ``K_g``, so that ``c`` comes only from how each
-    object's length changes as it moves, never from a difference between two objects
-    (a measurement bias of a few tenths of a pixel on one of them, its surroundings
-    differing, would otherwise pass for perspective). ``length_px`` is then the mean
-    of the ``K_g`` weighted by their observations.
-
-    Parameters
-    ----------
-    rear_px, front_px : array_like, shape (n,)
-        Positions of the two ends along the axis, pixels; NaN entries are skipped.
-        Exclude observations where the length is not the true one (a moving, blurred
-        object; a partly hidden one).
-    group : array_like of int, shape (n,), optional
-        Which object each observation is of (default: all the same object).
-    axis : (u_x, u_y)
-        Image direction the positions were measured along (recorded).
-    s0_px : float, optional
-        Reference point; default the mean of the observed centres.
-    min_samples : int
-        Fewest usable observations.
-
-    Returns
-    -------
-    LinePerspective
-
-    Raises
-    ------
-    InputError
-        Fewer than ``min_samples`` observations, or ends out of order.
-
-    Examples
-    --------
-    >>> t = np.linspace(-300, 300, 61)
-    >>> c, k = 1e-4, 4e-4  # metres per px at s = 0
-    >>> x = k * t / (1 + c * t)  # the object's rear end
-    >>> rear = t; front = (x + 0.032) / (k - c * (x + 0.032))  # invert x(t) for the front end
-    >>> fit = fit_line_perspective(rear, front, s0_px=0.0)
-    >>> round(fit.c_per_px * 1e4, 6), round(fit.length_px, 4)
-    (1.0, 80.0)
-    """
-    from scipy.optimize import least_squares
-
-    r = np.asarray(rear_px, float).ravel()
-    f = np.asarray(front_px, float).ravel()
-    g = np.zeros(r.shape, int) if group is None else np.asarray(group).ravel()
-    if r.shape != f.shape or g.shape != r.shape:
-        raise InputError(f"rear, front (and group) must have the same length, got {r.size}, {f.size} (and {g.size})")
-    keep = np.isfinite(r) & np.isfinite(f)
-    r, f, g = r[keep], f[keep], g[keep]
-    if np.any(f <= r):
-        raise InputError("every front end must lie beyond its rear end along the axis")
-    if r.size < max(3, min_samples):
-        raise InputError(f"the perspective fit needs at least {max(3, min_samples)} observations of the object, got {r.size}")
-    labels, index = np.unique(g, return_inverse=True)
-    n_groups = len(labels)
-    u = np.asarray(axis, float)
-    u = u / np.hypot(*u)
-    centres = 0.5 * (r + f)
-    s0 = float(centres.mean()) if s0_px is None else float(s0_px)
-    tr, tf = r - s0, f - s0
-    length = f - r
-    onehot = np.eye(n_groups)[index]
-    # Linear start: length ~ K_g + K c (t_r + t_f).
-    design = np.column_stack([onehot, tr + tf])
-    coef, *_ = np.linalg.lstsq(design, length, rcond=None)
-    k_mean0 = float(np.mean(coef[:n_groups]))
-    c0 = coef[-1] / k_mean0 if k_mean0 > 0 else 0.0
-    spread0 = 1.4826 * float(np.median(np.abs(length - design @ coef)))
-    scale = 1e-3  # c in units of 1/(1000 px) keeps the parameters commensurate
-
-    def residuals(p: np.ndarray) -> np.ndarray:
-        c = p[-1] * scale
-        return length - p[:-1][index] * (1.0 + c * tr) * (1.0 + c * tf)
-
-    start = np.r_[coef[:n_groups], c0 / scale]
-    solution = least_squares(residuals, start, loss="soft_l1", f_scale=max(spread0, 0.02), method="trf")
-    ks, c_fit = solution.x[:-1], float(solution.x[-1] * scale)
-    res = residuals(solution.x)
-    spread = 1.4826 * float(np.median(np.abs(res - np.median(res))))
-    jac = solution.jac * np.r_[np.ones(n_groups), 1.0 / scale]  # d residual / d (K_g, c)
-    weights = np.bincount(index, minlength=n_groups) / r.size
-    k_fit = float(weights @ ks)
-    try:
-        cov = np.linalg.inv(jac.T @ jac) * max(spread, 1e-9) ** 2
-        c_std = float(math.sqrt(max(cov[-1, -1], 0.0)))
-        k_std = float(math.sqrt(max(weights @ cov[:-1, :-1] @ weights, 0.0)))
-    except np.linalg.LinAlgError:  # every observation at one place: c is not measurable
-        k_std, c_std = float("nan"), float("inf")
-    if not math.isfinite(c_std):
-        c_std = float("inf")
-    return LinePerspective(
-        axis=(float(u[0]), float(u[1])),
-        s0_px=s0,
-        c_per_px=c_fit,
-        length_px=k_fit,
-        c_std_per_px=c_std,
-        length_std_px=k_std,
-        residual_px=spread,
-        n_used=int(r.size),
-        span_px=(float(r.min()), float(f.max())),
-        group_lengths_px=tuple(float(v) for v in ks),
-    )
-
-
-def estimate_travel_axis(points_px: np.ndarray, *, toward: Sequence[float] = (1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """Principal direction of a set of tracked positions: the line things move along.
-
-    Handles a camera rolled about its optical axis: the axis comes from the data, not
-    from the image's rows.
-
-    Parameters
-    ----------
-    points_px : array_like, shape (n, 2)
-        Positions (any units; NaN rows are ignored), e.g. both casings' centroids.
-    toward : (x, y)
-        The returned direction has a positive component along this vector (default:
-        image right). The robot analysis passes the back-to-front direction.
-
-    Returns
-    -------
-    origin : ndarray, shape (2,)
-        Mean of the points.
-    direction : ndarray, shape (2,)
-        Unit vector of the largest spread.
-
-    Raises
-    ------
-    InputError
-        Fewer than two distinct finite points.
-
-    Examples
-    --------
-    >>> origin, u = estimate_travel_axis([[0, 0], [10, 1], [20, 2]])
-    >>> [round(float(v), 4) for v in u]
-    [0.995, 0.0995]
-    """
-    pts = np.asarray(points_px, float)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputError(f"points must have shape (n, 2), got {pts.shape}")
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if len(pts) < 2:
-        raise InputError("the travel axis needs at least two tracked positions")
-    origin = pts.mean(axis=0)
-    centred = pts - origin
-    if float(np.abs(centred).max()) < 1e-9:
-        raise InputError("the travel axis cannot be estimated: the target never moved")
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    direction = vt[0]
-    hint = np.asarray(toward, float)
-    dot = float(direction @ hint)
-    if dot < 0 or (dot == 0 and (direction[1], direction[0]) < (0, 0)):
-        direction = -direction
-    return origin, direction / np.hypot(*direction)
-
-
-def project_onto_axis(points: np.ndarray, origin: Sequence[float], direction: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Coordinates along and across an axis: ``(along, across)`` for each point."""
-    pts = np.asarray(points, float) - np.asarray(origin, float)
-    u = np.asarray(direction, float)
-    u = u / np.hypot(*u)
-    n = np.array([-u[1], u[0]])
-    return pts @ u, pts @ n
-
 
 def resolve_calibration(
     video: str | os.PathLike | None,
@@ -1479,137 +898,5 @@ def resolve_calibration(
             pixel_aspect = probe_video(video).sample_aspect
     sidecar = None
     if use_sidecar and video is not None and not sources.available():
-        from wormtrack.analyze import load_sidecar
-
         sidecar = ScaleSources.from_sidecar(load_sidecar(video))
     return resolve_scale(video, sources, sidecar, pixel_aspect=pixel_aspect, required=required, camera=camera).calibration
-
-
-
-MIN_TREND_SPREAD_PER_PX = 5e-6
-"""Least uncertainty of the objects' mean length trend (relative change per pixel):
-half the difference between the two casings' trends through the true homography on
-the oblique renders (0.05-0.09 % per 100 px: edge biases that follow position)."""
-
-
-def _length_trend(ends: Sequence[tuple[np.ndarray, np.ndarray]], h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per object, the relative change of its length on the plane per pixel along its line, and its standard error."""
-    slopes, errors = [], []
-    for a, b in ends:
-        direction = (b - a).mean(axis=0)
-        s = 0.5 * (a + b) @ (direction / np.hypot(*direction))
-        length = np.hypot(*(_apply(h, b) - _apply(h, a)).T)
-        relative = length / length.mean()
-        coef = np.polyfit(s - s.mean(), relative, 1)
-        scatter = float(np.std(relative - np.polyval(coef, s - s.mean()), ddof=2)) if len(s) > 2 else float("inf")
-        slopes.append(coef[0])
-        errors.append(scatter / (np.std(s) * math.sqrt(len(s))) if np.std(s) > 0 else float("inf"))
-    return np.array(slopes), np.array(errors)
-
-
-def refine_marker_with_lengths(
-    calibration: Calibration,
-    segments: Sequence[tuple[np.ndarray, np.ndarray]],
-    *,
-    corner_noise_px: float = 0.05,
-    min_span_px: float = 20.0,
-) -> tuple[Calibration, dict[str, Any]]:
-    """A marker's homography refined with rigid bodies of constant length seen along a line on the plane.
-
-    Four corners fix a homography exactly, and their errors (a few hundredths of a
-    pixel) are extrapolated far from a small marker: how the scale changes across the
-    view is its ill-determined part (0.8 mm at a casing 150 mm away on an oblique
-    render, the corners 0.04 px off). An object of constant length seen at many
-    places along its line (a casing of the robot, standing still between strokes)
-    tells how the scale changes along that line: its length on the plane must not
-    trend with position. One least-squares fit of the homography's eight parameters to
-    the corners (weighted by ``corner_noise_px``) and to that trend (zero, the mean
-    over the objects, weighted by how well the trend is known: the objects' own
-    disagreement, which is what edge biases that depend on position leave, and each
-    trend's standard error) keeps the marker's scale and axes and corrects its
-    perspective where the lengths know better.
-
-    Parameters
-    ----------
-    calibration : Calibration
-        A marker calibration (its ``details`` hold ``corners_px`` and ``side_m``).
-    segments : sequence of (ends_a, ends_b)
-        Per object, its two ends in image pixels in the frames it was measured,
-        arrays of shape (n, 2) (undistorted like the corners).
-    corner_noise_px : float
-        Error of one marker corner, pixels.
-    min_span_px : float
-        Least range of positions along its line an object must cover to count.
-
-    Returns
-    -------
-    calibration : Calibration
-        The refined one (``details["refined_with_lengths"]`` holds the record), or the
-        given one when no object covers ``min_span_px``.
-    record : dict
-        The trend before and after (relative change per 100 px, per object), its
-        uncertainty, the corners' shift (rms, pixels), the observations used.
-    """
-    from scipy.optimize import least_squares
-
-    corners = np.asarray(calibration.details["corners_px"], float)
-    side = float(calibration.details["side_m"])
-    centre = corners.mean(axis=0)
-    side_px = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T)))
-    # Pixels in marker sides about its centre, metres in marker sides: parameters of order one.
-    to_norm = np.array([[1 / side_px, 0, -centre[0] / side_px], [0, 1 / side_px, -centre[1] / side_px], [0, 0, 1.0]])
-    start = np.diag([1 / side, 1 / side, 1.0]) @ calibration.homography @ np.linalg.inv(to_norm)
-    start = start / start[2, 2]
-    world = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    corners_n = _apply(to_norm, corners)
-    ends = []
-    for a, b in segments:
-        a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
-        ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
-        a, b = a[ok], b[ok]
-        if len(a) >= 5 and np.ptp(0.5 * (a + b) @ ((b - a).mean(axis=0) / np.hypot(*(b - a).mean(axis=0)))) >= min_span_px:
-            ends.append((_apply(to_norm, a), _apply(to_norm, b)))
-    record: dict[str, Any] = {"observations": [int(len(a)) for a, _ in ends]}
-    if not ends:
-        record["reason"] = f"no object covered {min_span_px:g} px along its line"
-        return calibration, record
-    slopes0, errors = _length_trend(ends, start)
-    # Edge biases that follow position make the objects' trends differ: what one
-    # object's trend says about the scale is uncertain by at least that much.
-    spread = 0.5 * float(np.ptp(slopes0)) if len(slopes0) > 1 else 0.0
-    # One object alone cannot show its bias: at least the largest spread seen between
-    # the two casings of an unbiased render (0.1 % per 100 px).
-    spread = max(spread, MIN_TREND_SPREAD_PER_PX * side_px)
-    sigma = float(math.sqrt(spread ** 2 + np.mean(errors ** 2)) / math.sqrt(len(slopes0)))
-
-    def matrix(p: np.ndarray) -> np.ndarray:
-        return (start.ravel() + np.r_[p, 0.0]).reshape(3, 3)
-
-    def residuals(p: np.ndarray) -> np.ndarray:
-        h = matrix(p)
-        projected = _apply(np.linalg.inv(h), world)
-        trend = float(np.mean(_length_trend(ends, h)[0]))
-        return np.r_[((projected - corners_n) * side_px / corner_noise_px).ravel(), trend / sigma]
-
-    solution = least_squares(residuals, np.zeros(8), x_scale="jac")
-    h = matrix(solution.x)
-    refined = np.diag([side, side, 1.0]) @ h @ to_norm
-    refined = refined / refined[2, 2]
-    shift = (_apply(np.linalg.inv(h), world) - corners_n) * side_px
-    per_100 = 100.0 / side_px  # relative change per normalised unit -> per 100 px
-    record.update({
-        "trend_before_per_100px": [float(v * per_100) for v in slopes0],
-        "trend_after_per_100px": [float(v * per_100) for v in _length_trend(ends, h)[0]],
-        "trend_sigma_per_100px": sigma * per_100,
-        "corner_noise_px": float(corner_noise_px),
-        "corner_shift_px": float(np.sqrt((shift ** 2).sum(axis=1).mean())),
-    })
-    # The lengths may move the corners within their noise, no further: beyond it the
-    # two disagree (not rigid bodies, or the marker not in their plane).
-    record["applied"] = bool(record["corner_shift_px"] <= 3.0 * corner_noise_px)
-    if not record["applied"]:
-        record["reason"] = (f"the lengths' trend would move the marker's corners by {record['corner_shift_px']:.2f} px, "
-                            f"beyond three times their noise ({corner_noise_px:.2f} px)")
-        return calibration, record
-    details = {**calibration.details, "refined_with_lengths": record}
-    return Calibration(refined, "marker", calibration.px_per_m, calibration.pixel_aspect, details), record

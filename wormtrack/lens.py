@@ -158,20 +158,13 @@ def _views(source: str | os.PathLike | Iterable[np.ndarray], max_frames: int) ->
     """Images of the board: a folder of images, or frames sampled over a video."""
     if not isinstance(source, (str, os.PathLike)):
         return list(source), "the images"
+    from wormtrack.plane import _sample_frames
+    from wormtrack.video import probe_video, read_frames
+
     path = Path(source)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"))
-        if not files:
-            raise InputError(f"no images (.png, .jpg, .bmp, .tif) in {path}")
-        images = []
-        for p in files:
-            image = cv2.imread(str(p), cv2.IMREAD_COLOR)
-            if image is None:
-                raise InputError(f"unreadable image {p.name}")
-            images.append(image)
-        return images, path.name
-    from wormtrack.calibrate import _sample_frames
-
+        # Every image of a folder is a view (read, in natural order, by the video reader).
+        return read_frames(path, probe_video(path).n_frames), path.name
     return list(_sample_frames(path, max_frames)), path.name
 
 
@@ -216,7 +209,7 @@ def calibrate_camera(
     InputError
         Bad arguments, unreadable images, too few views with the board.
     """
-    from wormtrack.calibrate import _check_pattern, find_board_corners
+    from wormtrack.plane import _check_pattern, find_board_corners
 
     cols, rows = _check_pattern(pattern)
     check_all([

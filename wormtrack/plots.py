@@ -566,3 +566,84 @@ def plot_speed_vs_length(strides: pd.DataFrame, *, colors: Mapping[tuple[str, in
     ax.grid(alpha=0.3)
     ax.legend(fontsize=_FONT_PT, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
+
+
+# --- analyze
+
+__all__ += ["plot_trajectory"]
+
+
+def plot_trajectory(
+    trajectory: pd.DataFrame,
+    strides: pd.DataFrame | None = None,
+    *,
+    zoom_s: tuple[float, float] | None = None,
+    title: str | None = None,
+    ax=None,
+):
+    """Figure 11 of the paper: both casings' displacements over time, strides marked, and a close-up.
+
+    Parameters
+    ----------
+    trajectory : DataFrame
+        ``t_s, back_x_m, front_x_m`` (and ``cm_x_m``), as :func:`wormtrack.analyze.analyze_video` makes.
+    strides : DataFrame, optional
+        Stride table; each stride is shaded (forward blue, backward orange) and its
+        start marked.
+    zoom_s : (start, end), optional
+        Close-up window; default two strides from the middle of the run (or the first
+        quarter of the run when there are no strides).
+    title : str, optional
+        Put before the strides' count in the title (the video's name).
+    ax : pair of Axes, optional
+        Where to draw (full view, close-up); default a new figure.
+
+    Returns
+    -------
+    Figure
+    """
+    from wormtrack.schema import POSITION_COLUMNS, require_columns
+    from wormtrack.strides import empty_stride_table
+
+    require_columns(trajectory, POSITION_COLUMNS, context="the trajectory to plot")
+    t = trajectory["t_s"].to_numpy()
+    if ax is None:
+        fig, axes = new_figure(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [2.2, 1]})
+    else:
+        axes = list(ax)
+        fig = axes[0].figure
+    strides = strides if strides is not None else empty_stride_table()
+    if zoom_s is None:
+        if len(strides) >= 2:
+            mid = len(strides) // 2 - 1
+            zoom_s = (float(strides["t_start_s"].iloc[mid]) - 0.3, float(strides["t_end_s"].iloc[mid + 1]) + 0.3)
+        elif t.size:
+            zoom_s = (float(t[0]), float(t[0] + max((t[-1] - t[0]) / 4, 1e-9)))
+        else:
+            zoom_s = (0.0, 1.0)
+    window = (t >= zoom_s[0]) & (t <= zoom_s[1])
+    for axis, mask in ((axes[0], slice(None)), (axes[1], window)):
+        for column, colour, label, width in (
+            ("back_x_m", BACK_COLOR, "back casing", 1.2),
+            ("front_x_m", FRONT_COLOR, "front casing", 1.2),
+            ("cm_x_m", CM_COLOR, "centre of mass", 0.8),
+        ):
+            if column in trajectory:
+                axis.plot(t[mask], 1e3 * trajectory[column].to_numpy()[mask], color=colour, lw=width, label=label)
+        for row in strides.itertuples():
+            colour = "tab:blue" if row.direction > 0 else "tab:orange"
+            if row.t_end_s >= zoom_s[0] or axis is axes[0]:
+                axis.axvspan(row.t_start_s, row.t_end_s, color=colour, alpha=0.06 if row.stride % 2 else 0.14, lw=0)
+                axis.axvline(row.t_start_s, color=colour, lw=0.6, alpha=0.6)
+        axis.set_xlabel("time (s)")
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel("displacement (mm)")
+    axes[0].axvspan(*zoom_s, color="0.5", alpha=0.12, lw=0)
+    axes[1].set_xlim(*zoom_s)
+    axes[1].set_title("close-up", fontsize=9)
+    n_fwd = int((strides["direction"] > 0).sum()) if len(strides) else 0
+    n_bwd = int((strides["direction"] < 0).sum()) if len(strides) else 0
+    axes[0].set_title(f"{title + ': ' if title else ''}{n_fwd} forward, {n_bwd} backward strides", fontsize=10)
+    axes[0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
