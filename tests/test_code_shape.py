@@ -31,8 +31,6 @@ MAX_FUNCTION_CODE_LINES = 150
 # The list must end empty (then it and its uses go).
 NOT_YET_DOCUMENTED: set[str] = {
     "wormtrack.acquire",
-    "wormtrack.analyze",
-    "wormtrack.calibrate",
     "wormtrack.fiducials",
     "wormtrack.fit.io",
     "wormtrack.fit.plot",
@@ -40,7 +38,6 @@ NOT_YET_DOCUMENTED: set[str] = {
     "wormtrack.fit.search",
     "wormtrack.follow",
     "wormtrack.gait",
-    "wormtrack.lens",
     "wormtrack.model",
     "wormtrack.outputs",
     "wormtrack.plots",
@@ -50,8 +47,6 @@ NOT_YET_DOCUMENTED: set[str] = {
 }
 NOT_YET_SHAPED: set[str] = {
     "wormtrack/acquire.py",
-    "wormtrack/analyze.py",
-    "wormtrack/calibrate.py",
     "wormtrack/fit/core.py",
     "wormtrack/track.py",
     "wormtrack/video.py",

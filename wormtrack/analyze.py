@@ -835,7 +835,19 @@ def save_analysis(
     ``targets.png`` (the frame the casings were found in, labelled) (and ``overlay.mp4``,
     ``results.mcap``) into ``out_dir``, each atomically.
 
-    ``overlay`` / ``mcap`` default to the analysis' config. Returns the paths written.
+    Parameters
+    ----------
+    analysis : Analysis
+        What :func:`analyze_video` returned.
+    out_dir : str or PathLike
+        The output folder (made when missing).
+    overlay, mcap : bool, optional
+        Also write ``overlay.mp4`` / ``results.mcap``; default the analysis' config.
+
+    Returns
+    -------
+    dict
+        The paths written, by file name.
     """
     from wormtrack.outputs import provenance, save_csv, save_figure, save_json
 

@@ -616,7 +616,17 @@ class ScaleSources:
 
 @dataclass(frozen=True)
 class ScaleChoice:
-    """What :func:`choose_scale` decided: the level used and its sources in the order tried."""
+    """What :func:`choose_scale` decided: the level used and its sources in the order tried.
+
+    Attributes
+    ----------
+    level : {"given", "sidecar", "none"}
+        Whose sources are used: the run's, the sidecar's, or none given.
+    sources : ScaleSources
+        That level's sources.
+    order : tuple of str
+        Their :data:`SCALE_PRECEDENCE` names in the order tried.
+    """
 
     level: Literal["given", "sidecar", "none"]
     sources: ScaleSources
@@ -629,6 +639,17 @@ def choose_scale(given: ScaleSources | None, sidecar: ScaleSources | None = None
     What is given for the run wins over the sidecar as a whole; within a level,
     :data:`SCALE_PRECEDENCE`. The first source in ``order`` gives the calibration when
     it can be used, the next ones otherwise; the rest are cross-checks.
+
+    Parameters
+    ----------
+    given : ScaleSources or None
+        The sources given for the run (flags, a manifest row, the API's config).
+    sidecar : ScaleSources, optional
+        The video's sidecar's sources.
+
+    Returns
+    -------
+    ScaleChoice
 
     Examples
     --------

@@ -130,6 +130,11 @@ class CameraModel:
 def load_camera(path: str | os.PathLike) -> CameraModel:
     """Read ``camera.json`` (written by :func:`save_camera` / ``wormtrack calibrate camera``).
 
+    Parameters
+    ----------
+    path : str or PathLike
+        The file.
+
     Raises
     ------
     InputError
@@ -148,7 +153,17 @@ def load_camera(path: str | os.PathLike) -> CameraModel:
 
 
 def save_camera(path: str | os.PathLike, camera: CameraModel, *, provenance: dict | None = None) -> Path:
-    """Write ``camera`` as JSON, atomically; returns the path."""
+    """Write ``camera`` as JSON, atomically; returns the path.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    camera : CameraModel
+        The lens model.
+    provenance : dict, optional
+        Recorded under ``"provenance"`` (:func:`wormtrack.outputs.provenance`).
+    """
     from wormtrack.outputs import save_json
 
     return save_json(path, {**({"provenance": provenance} if provenance else {}), **camera.to_dict()})

@@ -69,6 +69,15 @@ def square_scale_along(corners: np.ndarray, side: float, direction: Sequence[flo
     different scales, and the mean of its sides is neither the scale along the
     travel axis nor across it.
 
+    Parameters
+    ----------
+    corners : array_like, shape (4, 2)
+        TL, TR, BR, BL (pixels, or pixel-like units).
+    side : float
+        The square's side.
+    direction : (d_x, d_y)
+        Direction of the scale wanted, in the corners' frame.
+
     Examples
     --------
     >>> corners = np.array([[0, 0], [100, 0], [100, 50], [0, 50]])  # foreshortened 2x across
@@ -127,6 +136,11 @@ def _check_pattern(pattern: Any) -> tuple[int, int]:
 def parse_board(text: str | Sequence[int]) -> tuple[int, int]:
     """``"COLSxROWS"`` (inner corners, e.g. ``"4x7"``) -> ``(4, 7)``.
 
+    Parameters
+    ----------
+    text : str or (cols, rows)
+        The pattern; a pair is checked and returned.
+
     Raises
     ------
     InputError
@@ -146,6 +160,11 @@ def parse_board(text: str | Sequence[int]) -> tuple[int, int]:
 
 def parse_known_points(text: str | Sequence[Any]) -> tuple[tuple[float, float], tuple[float, float], float]:
     """``"X1,Y1;X2,Y2;MM"`` -> ``((x1, y1), (x2, y2), mm)``: two image points a known distance apart.
+
+    Parameters
+    ----------
+    text : str or ((x1, y1), (x2, y2), mm)
+        The points (pixels) and their distance on the surface (mm).
 
     Raises
     ------

@@ -286,7 +286,17 @@ def estimate_travel_axis(points_px: np.ndarray, *, toward: Sequence[float] = (1.
 
 
 def project_onto_axis(points: np.ndarray, origin: Sequence[float], direction: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Coordinates along and across an axis: ``(along, across)`` for each point."""
+    """Coordinates along and across an axis: ``(along, across)`` for each point.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        The points.
+    origin : (x, y)
+        A point of the axis.
+    direction : (u_x, u_y)
+        Its direction (any length); across is its left normal ``(-u_y, u_x)``.
+    """
     pts = np.asarray(points, float) - np.asarray(origin, float)
     u = np.asarray(direction, float)
     u = u / np.hypot(*u)
