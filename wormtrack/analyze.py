@@ -235,7 +235,7 @@ class AnalysisConfig:
             if value is None:
                 return None
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-            return None if ok else f"{name} must be a positive number, not {value!r}"
+            return None if ok else f"`{name}` must be a positive number, not {value!r}"
 
         incline = self.incline_deg
         incline_ok = incline is None or incline == "auto" or (
@@ -244,18 +244,18 @@ class AnalysisConfig:
         problems = [positive(n) for n in ("px_per_m", "marker_mm", "casing_length_mm", "square_mm", "fps", "pixel_aspect",
                                           "m_back", "m_front")]
         problems += [
-            None if self.front_side in (None, "right", "left") else f"front_side must be 'right' or 'left', not {self.front_side!r}",
-            None if self.edge in ("centre", "rear", "front", "left", "right", "centroid") else f"unknown edge {self.edge!r}",
-            None if self.start_s is None or (math.isfinite(self.start_s) and self.start_s >= 0) else f"start_s must be >= 0, not {self.start_s}",
+            None if self.front_side in (None, "right", "left") else f"`front_side` must be 'right' or 'left', not {self.front_side!r}",
+            None if self.edge in ("centre", "rear", "front", "left", "right", "centroid") else f"unknown `edge` {self.edge!r}",
+            None if self.start_s is None or (math.isfinite(self.start_s) and self.start_s >= 0) else f"`start_s` must be >= 0, not {self.start_s}",
             None if self.start_s is None or self.end_s is None or self.end_s > self.start_s
-            else f"end_s ({self.end_s}) must be after start_s ({self.start_s})",
-            None if incline_ok else f"incline_deg must be a number in (-60, 60) or 'auto', not {incline!r}",
-            None if 0 < self.max_length_change < 1 else "max_length_change must lie in (0, 1)",
-            None if self.perspective in ("auto", "on", "off") else f"perspective must be 'auto', 'on' or 'off', not {self.perspective!r}",
+            else f"`end_s` ({self.end_s}) must be after `start_s` ({self.start_s})",
+            None if incline_ok else f"`incline_deg` must be a number in (-60, 60) or 'auto', not {incline!r}",
+            None if 0 < self.max_length_change < 1 else "`max_length_change` must lie in (0, 1)",
+            None if self.perspective in ("auto", "on", "off") else f"`perspective` must be 'auto', 'on' or 'off', not {self.perspective!r}",
             None if self.marker_dict is None or self.marker_mm is not None else "marker_dict needs marker_mm (the marker's side)",
             None if self.seeds is None or len(self.seeds) == 2 else f"give two seeds (back casing first), not {len(self.seeds)}",
             None if isinstance(self.seed_frame, int) and not isinstance(self.seed_frame, bool) and self.seed_frame >= 0
-            else f"seed_frame must be an integer >= 0, not {self.seed_frame!r}",
+            else f"`seed_frame` must be an integer >= 0, not {self.seed_frame!r}",
         ]
         check_all(problems, context="analysis settings")
         if self.marker_dict is not None:

@@ -122,6 +122,15 @@ class Calibration:
     def from_scale(cls, px_per_m: float, *, pixel_aspect: float = 1.0, origin_px: Sequence[float] = (0.0, 0.0)) -> Calibration:
         """A uniform scale: ``px_per_m`` pixels per metre along y, pixels ``pixel_aspect`` wide.
 
+        Parameters
+        ----------
+        px_per_m : float
+            Pixels per metre on the surface, along image y.
+        pixel_aspect : float
+            Pixel width / height.
+        origin_px : (x, y)
+            The image point that is metric (0, 0).
+
         Examples
         --------
         >>> cal = Calibration.from_scale(613.5, pixel_aspect=642 / 656)
@@ -150,8 +159,17 @@ class Calibration:
     ) -> Calibration:
         """Scale from an object ``length_m`` long that spans ``length_px`` pixels along ``axis``.
 
-        ``axis`` is the image direction along which the length was measured (it matters
-        only with non-square pixels).
+        Parameters
+        ----------
+        length_px : float
+            The object's length in the image, pixels.
+        length_m : float
+            Its true length, metres.
+        axis : (u_x, u_y)
+            The image direction along which the length was measured (it matters only
+            with non-square pixels).
+        pixel_aspect : float
+            Pixel width / height.
         """
         _check_positive(length_px=length_px, length_m=length_m, pixel_aspect=pixel_aspect)
         u = np.asarray(axis, float)
@@ -164,7 +182,17 @@ class Calibration:
 
     @classmethod
     def from_points(cls, p1_px: Sequence[float], p2_px: Sequence[float], length_m: float, *, pixel_aspect: float = 1.0) -> Calibration:
-        """Scale from two image points ``length_m`` apart on the surface."""
+        """Scale from two image points ``length_m`` apart on the surface.
+
+        Parameters
+        ----------
+        p1_px, p2_px : (x, y)
+            The two image points, pixels.
+        length_m : float
+            Their distance on the surface, metres.
+        pixel_aspect : float
+            Pixel width / height.
+        """
         d = np.asarray(p2_px, float) - np.asarray(p1_px, float)
         length_px = float(np.hypot(*d))
         if length_px == 0:
@@ -234,7 +262,7 @@ class Calibration:
         if not seen:
             raise InputError(
                 f"no {display_name(dictionary)} marker found in the first {len(images)} frames of {os.path.basename(name)}; "
-                "give the scale instead (--px-per-m) or make the marker larger/sharper in view"
+                "give the scale instead (`px_per_m`) or make the marker larger/sharper in view"
             )
         if marker_id is None:
             marker_id = seen.most_common(1)[0][0]
@@ -371,7 +399,7 @@ class Calibration:
         if residual_px > 1.0:
             warnings.warn(
                 f"{name}: the checkerboard corners lie {residual_px:.2f} px (rms) off one plane map: "
-                "a bent board or lens distortion (give --camera)", stacklevel=2)
+                "a bent board or lens distortion (give `camera`)", stacklevel=2)
         details = {
             "pattern": [cols, rows],
             "square_m": float(square_m),
@@ -468,19 +496,39 @@ class Calibration:
 
     # -- use ----------------------------------------------------------------------
     def to_metres(self, x_px, y_px) -> tuple[np.ndarray, np.ndarray]:
-        """Map image points to the surface plane (metres); NaN stays NaN."""
+        """Map image points to the surface plane (metres); NaN stays NaN.
+
+        Parameters
+        ----------
+        x_px, y_px : array_like
+            Image coordinates (broadcast together).
+        """
         pts = np.stack(np.broadcast_arrays(np.asarray(x_px, float), np.asarray(y_px, float)), axis=-1)
         out = apply_homography(self.homography, pts)
         return out[..., 0], out[..., 1]
 
     def to_pixels(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
-        """Inverse of :meth:`to_metres`."""
+        """Inverse of :meth:`to_metres`.
+
+        Parameters
+        ----------
+        x_m, y_m : array_like
+            Metric coordinates on the surface (broadcast together).
+        """
         pts = np.stack(np.broadcast_arrays(np.asarray(x_m, float), np.asarray(y_m, float)), axis=-1)
         out = apply_homography(np.linalg.inv(self.homography), pts)
         return out[..., 0], out[..., 1]
 
     def metres_per_px(self, point_px: Sequence[float], axis: Sequence[float]) -> float:
-        """Local scale: metres on the surface per pixel step along ``axis`` at ``point_px``."""
+        """Local scale: metres on the surface per pixel step along ``axis`` at ``point_px``.
+
+        Parameters
+        ----------
+        point_px : (x, y)
+            Where, pixels.
+        axis : (u_x, u_y)
+            The image direction (any length).
+        """
         p = np.asarray(point_px, float)
         u = np.asarray(axis, float)
         u = u / np.hypot(*u)
@@ -493,6 +541,13 @@ class Calibration:
 
         For a marker or board seen obliquely this differs along and across the travel
         axis; ``px_per_m`` (a nominal value) is neither.
+
+        Parameters
+        ----------
+        point_px : (x, y)
+            Where, pixels.
+        axis : (u_x, u_y)
+            The image direction (any length).
         """
         return 1.0 / self.metres_per_px(point_px, axis)
 
@@ -566,11 +621,11 @@ class ScaleSources:
         def positive(name: str) -> str | None:
             v = getattr(self, name)
             ok = v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0)
-            return None if ok else f"{name} must be a positive number, not {v!r}"
+            return None if ok else f"`{name}` must be a positive number, not {v!r}"
 
         problems = [positive(n) for n in ("px_per_m", "marker_mm", "square_mm", "casing_length_mm")]
         problems.append(None if (self.board is None) == (self.square_mm is None)
-                        else "a checkerboard needs both its inner corners (board) and its square size (square_mm)")
+                        else "a checkerboard needs both its inner corners (`board`) and its square size (`square_mm`)")
         check_all(problems, context="scale")
         if self.board is not None:
             object.__setattr__(self, "board", parse_board(self.board))
@@ -801,8 +856,9 @@ def resolve_scale(
         if required:
             name = os.path.basename(os.fspath(video)) if video is not None else "the video"
             raise InputError(
-                f"no scale for {name}: give --px-per-m, --board COLSxROWS --square-mm S, --marker-mm (a marker in view; --marker-dict, "
-                f"default {ARUCO_DICTIONARY}), --known \"X1,Y1;X2,Y2;MM\" or --casing-length-mm, or put them in its sidecar JSON"
+                f"no scale for {name}: give `px_per_m`, `board` COLSxROWS with `square_mm`, `marker_mm` (a marker in view; "
+                f"`marker_dict`, default {ARUCO_DICTIONARY}), `known` \"X1,Y1;X2,Y2;MM\" or `casing_length_mm`, or put them in "
+                "its sidecar JSON"
             )
         return ResolvedScale(None, "none", "none", "none")
     name_of = os.path.basename(os.fspath(video)) if video is not None else "the video"

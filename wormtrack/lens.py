@@ -262,7 +262,7 @@ def calibrate_camera(
                                                              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9))
         except cv2.error as error:
             raise InputError(f"the fisheye calibration did not converge on {name} ({str(error).strip().splitlines()[-1]}); "
-                             "try more varied views or --model standard") from None
+                             "try more varied views or `model` standard") from None
         per_view = []
         for o, p, r, t in zip(obj, img, rvecs, tvecs):
             proj, _ = cv2.fisheye.projectPoints(o, r, t, k, d)

@@ -28,18 +28,18 @@ def register(subparsers) -> None:
     parser.add_argument("video", type=Path, help="video file")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
     add_scale_arguments(parser, casing=True)
-    parser.add_argument("--front", choices=("right", "left"), help="image side of the front casing (default right)")
+    parser.add_argument("--front", dest="front_side", choices=("right", "left"), help="image side of the front casing (default right)")
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
-    parser.add_argument("--seed", metavar="X,Y;X,Y",
+    parser.add_argument("--seed", dest="seeds", metavar="X,Y;X,Y",
                         help="a point on the back casing, then one on the front casing (pixels, OpenCV pixel centres): "
                              "the casings are the blobs there")
     parser.add_argument("--seed-frame", type=int, default=0, metavar="N",
                         help="frame of the analysed span the seeds are given in (default 0, its first)")
     parser.add_argument("--fps", type=finite_number("--fps"), metavar="F", help="true frame rate (slow-motion footage)")
-    parser.add_argument("--start", type=finite_number("--start"), metavar="S", help="start time, s")
-    parser.add_argument("--end", type=finite_number("--end"), metavar="S", help="end time, s")
+    parser.add_argument("--start", dest="start_s", type=finite_number("--start"), metavar="S", help="start time, s")
+    parser.add_argument("--end", dest="end_s", type=finite_number("--end"), metavar="S", help="end time, s")
     parser.add_argument("--incline-deg", type=_incline, metavar="F|auto", help="board angle, degrees (forward uphill positive), or auto")
     parser.add_argument("--edge", choices=("centre", "rear", "front", "left", "right", "centroid"), default="centre",
                         help="point of each casing to follow (default centre: both edges averaged)")
@@ -66,20 +66,20 @@ def run(args: argparse.Namespace) -> int:
         square_mm=args.square_mm,
         known=args.known,
         camera=args.camera,
-        front_side=args.front,
+        front_side=args.front_side,
         surface=args.surface,
         color=args.color,
         roi=args.roi,
         fps=args.fps,
-        start_s=args.start,
-        end_s=args.end,
+        start_s=args.start_s,
+        end_s=args.end_s,
         incline_deg=args.incline_deg,
         overlay=args.overlay,
         mcap=args.mcap,
         edge=args.edge,
         use_sidecar=not args.no_sidecar,
         progress=False if args.no_progress else None,
-        seeds=args.seed,
+        seeds=args.seeds,
         seed_frame=args.seed_frame,
     )
     analysis = analyze_video(args.video, config)
