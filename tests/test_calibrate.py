@@ -154,7 +154,7 @@ def test_marker_from_video_file(tmp_path):
 
 def test_no_marker_is_a_clear_error():
     blank = [np.full((240, 320, 3), 128, np.uint8)] * 2
-    with pytest.raises(InputError, match="no ArUco DICT_4X4_50 marker.*--px-per-m"):
+    with pytest.raises(InputError, match="no ArUco DICT_4X4_50 marker.*`px_per_m`"):
         Calibration.from_marker(blank, SIDE_M)
     with pytest.raises(InputError, match="marker side"):
         Calibration.from_marker(blank, 0)
