@@ -555,7 +555,7 @@ def test_cli_scale_options_follow_the_scale_rule(tmp_path, capsys):
     # Several scales may be given (one is used, the others cross-checked); a board needs its square size.
     code = main(["track", "v.mp4", "--px-per-m", "100", "--board", "4x7", "--out", str(tmp_path)])
     assert code == 2
-    assert "needs both its inner corners (board) and its square size" in capsys.readouterr().err
+    assert "needs both its inner corners (--board) and its square size (--square-mm)" in capsys.readouterr().err
 
 
 def test_video_errors_are_os_errors():
