@@ -540,14 +540,8 @@ class Calibration:
         """Local scale at ``point_px``: image pixels per metre on the surface along image ``axis``.
 
         For a marker or board seen obliquely this differs along and across the travel
-        axis; ``px_per_m`` (a nominal value) is neither.
-
-        Parameters
-        ----------
-        point_px : (x, y)
-            Where, pixels.
-        axis : (u_x, u_y)
-            The image direction (any length).
+        axis; ``px_per_m`` (a nominal value) is neither. ``point_px`` and ``axis`` are
+        those of :meth:`metres_per_px`.
         """
         return 1.0 / self.metres_per_px(point_px, axis)
 
