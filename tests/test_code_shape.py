@@ -30,22 +30,17 @@ MAX_FUNCTION_CODE_LINES = 150
 # Modules still being brought to shape; each entry is removed as its module passes.
 # The list must end empty (then it and its uses go).
 NOT_YET_DOCUMENTED: set[str] = {
-    "wormtrack.analyze",
-    "wormtrack.calibrate",
     "wormtrack.fit.io",
     "wormtrack.fit.plot",
     "wormtrack.fit.rests",
     "wormtrack.fit.search",
     "wormtrack.gait",
-    "wormtrack.lens",
     "wormtrack.model",
     "wormtrack.outputs",
     "wormtrack.plots",
     "wormtrack.simulate",
 }
 NOT_YET_SHAPED: set[str] = {
-    "wormtrack/analyze.py",
-    "wormtrack/calibrate.py",
     "wormtrack/fit/core.py",
 }
 

@@ -130,6 +130,11 @@ class CameraModel:
 def load_camera(path: str | os.PathLike) -> CameraModel:
     """Read ``camera.json`` (written by :func:`save_camera` / ``wormtrack calibrate camera``).
 
+    Parameters
+    ----------
+    path : str or PathLike
+        The file.
+
     Raises
     ------
     InputError
@@ -148,7 +153,17 @@ def load_camera(path: str | os.PathLike) -> CameraModel:
 
 
 def save_camera(path: str | os.PathLike, camera: CameraModel, *, provenance: dict | None = None) -> Path:
-    """Write ``camera`` as JSON, atomically; returns the path."""
+    """Write ``camera`` as JSON, atomically; returns the path.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    camera : CameraModel
+        The lens model.
+    provenance : dict, optional
+        Recorded under ``"provenance"`` (:func:`wormtrack.outputs.provenance`).
+    """
     from wormtrack.outputs import save_json
 
     return save_json(path, {**({"provenance": provenance} if provenance else {}), **camera.to_dict()})
@@ -158,20 +173,13 @@ def _views(source: str | os.PathLike | Iterable[np.ndarray], max_frames: int) ->
     """Images of the board: a folder of images, or frames sampled over a video."""
     if not isinstance(source, (str, os.PathLike)):
         return list(source), "the images"
+    from wormtrack.plane import _sample_frames
+    from wormtrack.video import probe_video, read_frames
+
     path = Path(source)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"))
-        if not files:
-            raise InputError(f"no images (.png, .jpg, .bmp, .tif) in {path}")
-        images = []
-        for p in files:
-            image = cv2.imread(str(p), cv2.IMREAD_COLOR)
-            if image is None:
-                raise InputError(f"unreadable image {p.name}")
-            images.append(image)
-        return images, path.name
-    from wormtrack.calibrate import _sample_frames
-
+        # Every image of a folder is a view (read, in natural order, by the video reader).
+        return read_frames(path, probe_video(path).n_frames), path.name
     return list(_sample_frames(path, max_frames)), path.name
 
 
@@ -216,7 +224,7 @@ def calibrate_camera(
     InputError
         Bad arguments, unreadable images, too few views with the board.
     """
-    from wormtrack.calibrate import _check_pattern, find_board_corners
+    from wormtrack.plane import _check_pattern, find_board_corners
 
     cols, rows = _check_pattern(pattern)
     check_all([
@@ -254,7 +262,7 @@ def calibrate_camera(
                                                              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9))
         except cv2.error as error:
             raise InputError(f"the fisheye calibration did not converge on {name} ({str(error).strip().splitlines()[-1]}); "
-                             "try more varied views or --model standard") from None
+                             "try more varied views or `model` standard") from None
         per_view = []
         for o, p, r, t in zip(obj, img, rvecs, tvecs):
             proj, _ = cv2.fisheye.projectPoints(o, r, t, k, d)
