@@ -421,16 +421,7 @@ def _track_casings(path: Path, track_config: TrackConfig, axis: np.ndarray, prog
     for w in caught:
         warnings.warn(w.message, stacklevel=4)
     return (_undistort_tracks(tracks, camera, axis) if camera is not None else tracks), [str(w.message) for w in caught], \
-        any(_is_truncation(w) for w in caught)
-
-
-def _is_truncation(caught: warnings.WarningMessage) -> bool:
-    """Whether a caught warning says the video broke off."""
-    if issubclass(caught.category, TruncatedVideoWarning):
-        return True
-    # Until wormtrack.video emits TruncatedVideoWarning (it is being changed to), its
-    # plain UserWarning is recognised by its words; remove once it does.
-    return caught.category is UserWarning and "broke off" in str(caught.message)
+        any(issubclass(w.category, TruncatedVideoWarning) for w in caught)
 
 
 def _plane_record(calibration: Calibration, reference_px: np.ndarray | None, axis: np.ndarray) -> dict[str, Any]:
