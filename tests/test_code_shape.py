@@ -36,7 +36,6 @@ NOT_YET_DOCUMENTED: set[str] = {
     "wormtrack.fit.search",
     "wormtrack.gait",
     "wormtrack.model",
-    "wormtrack.outputs",
     "wormtrack.plots",
     "wormtrack.simulate",
 }

@@ -53,6 +53,24 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     Inside :func:`staged_output`, a path in the staged folder is written into the
     stage instead and moved to ``path`` when the stage is published. The returned
     path is always the final one.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write; its parent folders are created.
+    write : callable
+        ``write(tmp_path)`` writes the whole content to the temporary file
+        ``tmp_path`` (a :class:`~pathlib.Path` beside ``path``, with its suffix).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        The folder or the file cannot be written.
     """
     final = Path(path)
     path = _STAGE.redirect(final)
@@ -95,7 +113,7 @@ def check_output_dir(folder: str | os.PathLike) -> Path:
     """Make sure ``folder`` can take outputs before any work starts.
 
     Creates it (and its parents) and writes and removes a probe file in it, so that
-    a bad ``--out`` (a file, below a file, read-only, a name too long, ``/proc``)
+    a bad output folder (a file, below a file, read-only, a name too long, ``/proc``)
     fails in a second rather than after a long analysis.
 
     Parameters
@@ -268,11 +286,38 @@ def _publish(stage: Path, final: Path) -> None:
 
 
 def save_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically, as UTF-8.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    text : str
+        Its whole content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def to_jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays, paths and dataclass-like values for ``json``."""
+    """Convert numpy scalars/arrays, paths and dataclass-like values for ``json``.
+
+    Parameters
+    ----------
+    value : object
+        A mapping, list, tuple, array, numpy scalar, float, path or anything
+        ``json`` takes as it is; converted recursively. Non-finite floats become
+        ``None`` (JSON ``null``).
+
+    Returns
+    -------
+    object
+        The same value made of dicts, lists, str, int, float, bool and None.
+    """
     if isinstance(value, Mapping):
         return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -293,16 +338,62 @@ def to_jsonable(value: Any) -> Any:
 
 
 def save_json(path: str | os.PathLike, data: Mapping[str, Any]) -> Path:
+    """Write ``data`` to ``path`` atomically as indented JSON.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    data : mapping
+        The record; numpy values, paths and NaN are converted by :func:`to_jsonable`.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     text = json.dumps(to_jsonable(data), indent=2, sort_keys=False) + "\n"
     return save_text(path, text)
 
 
 def save_csv(path: str | os.PathLike, frame: pd.DataFrame, *, float_format: str | None = "%.9g") -> Path:
+    """Write ``frame`` to ``path`` atomically as CSV, without the index.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    frame : DataFrame
+        The table.
+    float_format : str or None, optional
+        The ``%`` format of floats (nine significant digits by default); ``None``
+        for pandas' own.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format=float_format))
 
 
 def save_figure(path: str | os.PathLike, figure, *, dpi: int = 120) -> Path:
-    """Save a matplotlib figure atomically and close it."""
+    """Save a matplotlib figure atomically and close it.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write; its suffix names the format (``.png`` when it has none).
+    figure : matplotlib.figure.Figure
+        The figure; closed afterwards if pyplot holds it.
+    dpi : int, optional
+        Resolution of raster formats, dots per inch.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     try:
@@ -316,6 +407,20 @@ def save_figure(path: str | os.PathLike, figure, *, dpi: int = 120) -> Path:
 
 
 def file_sha256(path: str | os.PathLike, *, chunk_bytes: int = 1 << 20) -> str:
+    """The SHA-256 of a file's bytes, read in chunks.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file.
+    chunk_bytes : int, optional
+        How much to read at a time, bytes.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while chunk := handle.read(chunk_bytes):
@@ -324,7 +429,22 @@ def file_sha256(path: str | os.PathLike, *, chunk_bytes: int = 1 << 20) -> str:
 
 
 def provenance(*, settings: Mapping[str, Any] | None = None, inputs: Mapping[str, str | os.PathLike] | None = None) -> dict[str, Any]:
-    """Metadata that says how an output was made: version, settings, input files and their hashes."""
+    """Metadata that says how an output was made: version, settings, input files and their hashes.
+
+    Parameters
+    ----------
+    settings : mapping, optional
+        The settings of the run, recorded under ``"settings"`` (made JSON-ready).
+    inputs : mapping of str to path, optional
+        Input files (or image sequences) by role, recorded under ``"inputs"`` with
+        their path and SHA-256 (``None`` when it cannot be computed).
+
+    Returns
+    -------
+    dict
+        ``wormtrack_version``, ``created_utc``, ``python``, and ``settings`` /
+        ``inputs`` when given.
+    """
     from wormtrack import __version__
 
     record: dict[str, Any] = {
