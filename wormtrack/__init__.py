@@ -3,8 +3,10 @@
 The modules follow the pipeline, video -> track -> strides -> report, and
 model -> simulate -> fit:
 
-errors     WormtrackError, InputError (a ValueError), VideoError (an OSError)
+errors     WormtrackError, InputError (a ValueError), VideoError (an OSError), OutputError,
+           TruncatedVideoWarning
 outputs    atomic writes, provenance metadata
+schema     every table's columns, require_columns
 video      probe_video, iter_frames (decoding in its own thread), write_video (H.264)
 calibrate  Calibration (scale, checkerboard, ArUco marker, known length, line perspective),
            the one scale rule (choose_scale, resolve_scale), travel axis
@@ -38,11 +40,12 @@ robot capable of bidirectional locomotion", Bioinspir. Biomim. 14 036004 (2019).
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "errors": ("WormtrackError", "InputError", "VideoError"),
+    "errors": ("WormtrackError", "InputError", "VideoError", "OutputError", "TruncatedVideoWarning"),
     "video": ("VideoInfo", "probe_video", "iter_frames", "read_frames", "write_video"),
     "calibrate": ("Calibration", "ScaleSources", "choose_scale", "resolve_scale", "estimate_travel_axis", "fit_line_perspective"),
     "lens": ("CameraModel", "calibrate_camera", "load_camera"),
@@ -65,6 +68,72 @@ _EXPORTS = {
     "synth": ("simulate_crawl", "simulate_tilt", "simulate_slide", "render_experiment", "make_samples", "SURFACES"),
     "mcap_io": ("mcap_info", "read_channel", "load_pressure_log", "save_pressure_log", "save_results_mcap"),
 }
+
+# What IDEs and type checkers see (``X as X`` marks an explicit re-export, for checkers
+# in strict mode); at run time __getattr__ below imports each name on first use.
+if TYPE_CHECKING:
+    from wormtrack.errors import (
+        WormtrackError as WormtrackError, InputError as InputError, VideoError as VideoError,
+        OutputError as OutputError, TruncatedVideoWarning as TruncatedVideoWarning,
+    )
+    from wormtrack.video import (
+        VideoInfo as VideoInfo, probe_video as probe_video, iter_frames as iter_frames, read_frames as read_frames,
+        write_video as write_video,
+    )
+    from wormtrack.calibrate import (
+        Calibration as Calibration, ScaleSources as ScaleSources, choose_scale as choose_scale,
+        resolve_scale as resolve_scale, estimate_travel_axis as estimate_travel_axis,
+        fit_line_perspective as fit_line_perspective,
+    )
+    from wormtrack.lens import (
+        CameraModel as CameraModel, calibrate_camera as calibrate_camera, load_camera as load_camera,
+    )
+    from wormtrack.track import ColorModel as ColorModel, TrackConfig as TrackConfig, track_targets as track_targets
+    from wormtrack.fiducials import (
+        TagTrackConfig as TagTrackConfig, track_tags as track_tags, detect_tags as detect_tags,
+        resolve_dictionary as resolve_dictionary,
+    )
+    from wormtrack.acquire import (
+        AcquireConfig as AcquireConfig, Acquisition as Acquisition, acquire_video as acquire_video,
+    )
+    from wormtrack.follow import (
+        FollowConfig as FollowConfig, follow_seeds as follow_seeds, read_tracker_marks as read_tracker_marks,
+    )
+    from wormtrack.strides import (
+        STRIDE_COLUMNS as STRIDE_COLUMNS, segment_strides as segment_strides,
+        stride_table_from_schedule as stride_table_from_schedule, summarize_strides as summarize_strides,
+    )
+    from wormtrack.analyze import (
+        AnalysisConfig as AnalysisConfig, Analysis as Analysis, analyze_video as analyze_video,
+        save_analysis as save_analysis,
+    )
+    from wormtrack.report import load_manifest as load_manifest, run_report as run_report, Report as Report
+    from wormtrack.model import (
+        RobotParams as RobotParams, state_matrices as state_matrices, controllability as controllability,
+    )
+    from wormtrack.gait import (
+        ActuationInputs as ActuationInputs, Table1Gait as Table1Gait, feedforward_inputs as feedforward_inputs,
+        sampled_inputs as sampled_inputs, pressure_inputs as pressure_inputs,
+    )
+    from wormtrack.simulate import (
+        SimOptions as SimOptions, SimResult as SimResult, simulate as simulate, simulate_batch as simulate_batch,
+        phase_sweep as phase_sweep, frequency_sweep as frequency_sweep, convention_sweep as convention_sweep,
+    )
+    from wormtrack.fit import FitOptions as FitOptions, FitResult as FitResult, fit_model as fit_model
+    from wormtrack.incline import (
+        analyze_tilt as analyze_tilt, analyze_slide as analyze_slide, fit_multi_tilt as fit_multi_tilt,
+        kinetic_from_force as kinetic_from_force, detect_board_angle as detect_board_angle,
+        summarize_trials as summarize_trials,
+    )
+    from wormtrack.synth import (
+        simulate_crawl as simulate_crawl, simulate_tilt as simulate_tilt, simulate_slide as simulate_slide,
+        render_experiment as render_experiment, make_samples as make_samples, SURFACES as SURFACES,
+    )
+    from wormtrack.mcap_io import (
+        mcap_info as mcap_info, read_channel as read_channel, load_pressure_log as load_pressure_log,
+        save_pressure_log as save_pressure_log, save_results_mcap as save_results_mcap,
+    )
+
 _HOME = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = ["__version__", *_HOME]
