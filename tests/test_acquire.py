@@ -235,6 +235,7 @@ def test_ball_clips_follow_the_ball_or_refuse(realdata, clip):
     assert np.sqrt(np.nanmean(d**2)) <= 3.0
 
 
+@pytest.mark.slow
 def test_cli_track_writes_targets_png(realdata, tmp_path, capsys):
     out = tmp_path / "carts"
     code = main(["track", str(realdata / "tracker-osp" / "two-carts.mp4"), "--targets", "2", "--color", "auto", "--out", str(out),

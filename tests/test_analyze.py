@@ -88,6 +88,7 @@ def assert_strides_match(found: pd.DataFrame, truth: pd.DataFrame, fps: float = 
     assert np.all(np.abs(found["period_s"] - truth["period_s"].to_numpy()) < 1.0 / fps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, limit_m", [("clean", 0.1e-3), ("hard", 0.3e-3), ("backward", 0.1e-3)])
 def test_displacements_and_strides_match_truth(analyses, clips, name, limit_m):
     analysis = analyses[name]
@@ -116,6 +117,7 @@ def _true_line_scale(video: Path, axis, s0_px: float) -> tuple[float, float]:
     return slope / root0, root0 ** 2
 
 
+@pytest.mark.slow
 def test_perspective_is_corrected_from_the_casings(perspective_clip):
     truth, strides = truth_of(perspective_clip)
     analysis = analyze_video(perspective_clip)
@@ -153,6 +155,7 @@ def test_perspective_is_corrected_from_the_casings(perspective_clip):
     assert max(r for r, _ in displacement_errors(by_marker, truth).values()) <= 0.3e-3
 
 
+@pytest.mark.slow
 def test_trajectory_never_invents_values(analyses, clips):
     analysis = analyses["hard"]
     traj = analysis.trajectory
@@ -171,6 +174,7 @@ def test_trajectory_never_invents_values(analyses, clips):
     assert np.all(analysis.strides["length_m"] > 0)
 
 
+@pytest.mark.slow
 def test_summary_records_settings_and_calibration(analyses, clips):
     summary = analyses["clean"].summary
     assert summary["calibration"]["method"] == "scale"
@@ -191,6 +195,7 @@ def test_summary_records_settings_and_calibration(analyses, clips):
     assert analyses["hard"].summary["axis"]["image_angle_deg"] == pytest.approx(4.0, abs=0.3)
 
 
+@pytest.mark.slow
 def test_scale_from_casing_length_and_marker(clips):
     video = clips["clean"]
     truth, _ = truth_of(video)
@@ -209,6 +214,7 @@ def test_scale_from_casing_length_and_marker(clips):
     assert max(r for r, _ in displacement_errors(by_marker, truth).values()) <= 0.1e-3
 
 
+@pytest.mark.slow
 def test_edges_and_incline(clips):
     video = clips["clean"]
     truth, _ = truth_of(video)
@@ -222,6 +228,7 @@ def test_edges_and_incline(clips):
     assert abs(auto.summary["incline_deg"]) < 0.5
 
 
+@pytest.mark.slow
 def test_cli_writes_every_output(clips, tmp_path, capsys):
     out = tmp_path / "report"
     code = main(["analyze", str(clips["clean"]), "--out", str(out), "--overlay", "--mcap", "--no-progress"])
@@ -240,6 +247,7 @@ def test_cli_writes_every_output(clips, tmp_path, capsys):
     assert probe_video(out / "overlay.mp4").n_frames == probe_video(clips["clean"]).n_frames
 
 
+@pytest.mark.slow
 def test_cli_default_folder(clips, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["analyze", str(clips["backward"]), "--no-progress"]) == 0
@@ -285,6 +293,7 @@ def test_cli_missing_not_video_empty(tmp_path, capsys):
     _fails(["analyze", str(empty), "--px-per-m", "1000"], capsys, "empty")
 
 
+@pytest.mark.slow
 def test_cli_truncated_video(clips, tmp_path, capsys):
     broken = tmp_path / "cut.mp4"
     data = clips["clean"].read_bytes()
@@ -292,6 +301,7 @@ def test_cli_truncated_video(clips, tmp_path, capsys):
     _fails(["analyze", str(broken), "--px-per-m", "1200", "--out", str(tmp_path / "out")], capsys, "truncated")
 
 
+@pytest.mark.slow
 def test_cli_video_breaking_midway_keeps_frames_read(clips, tmp_path, capsys):
     from wormtrack.video import iter_frames, write_video
 
@@ -322,6 +332,7 @@ def test_cli_no_colour_and_one_casing(tmp_path, capsys):
     _fails(["analyze", str(tmp_path / "one.mp4"), "--px-per-m", "1000"], capsys, "only one casing")
 
 
+@pytest.mark.slow
 def test_cli_sidecar_roi_scale(clips, tmp_path, capsys):
     broken = _copy(clips["clean"], tmp_path, "broken", sidecar="{ not json")
     _fails(["analyze", str(broken)], capsys, "unreadable sidecar")
@@ -335,6 +346,7 @@ def test_cli_sidecar_roi_scale(clips, tmp_path, capsys):
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_sidecar_reading(clips, tmp_path):
     sidecar = load_sidecar(clips["clean"])
     assert sidecar["px_per_m"] == PX_PER_M and sidecar["front_side"] == "right" and sidecar["marker"]["side_mm"] == 30.0
@@ -367,6 +379,7 @@ def _growing_front_casing(monkeypatch, growth_per_m: float) -> None:
     monkeypatch.setattr(render_module.FrameRenderer, "_parts", parts)
 
 
+@pytest.mark.slow
 def test_a_casing_that_changes_length_is_not_taken_for_perspective(tmp_path, monkeypatch):
     # The front casing grows by 1.5 % per cm it moves (about +10 % over the clip), the
     # back one stays rigid; the camera looks square at the robot.
@@ -389,6 +402,7 @@ def test_a_casing_that_changes_length_is_not_taken_for_perspective(tmp_path, mon
     assert forced.summary["calibration"]["perspective"]["applied"]
 
 
+@pytest.mark.slow
 def test_travel_axis_is_checked_against_the_motion(analyses, clips):
     # The hard clip's camera is rolled by 4 degrees: axis and motion agree with it.
     for name in ("clean", "hard", "backward"):
@@ -399,6 +413,7 @@ def test_travel_axis_is_checked_against_the_motion(analyses, clips):
     assert hard["motion_angle_deg"] == pytest.approx(4.0, abs=0.5)
 
 
+@pytest.mark.slow
 def test_a_travel_axis_off_the_motion_is_replaced_by_it(clips, monkeypatch):
     # Acquisition fooled by 20 degrees (as by a robot whose two "casings" are not on
     # its line of motion): the motion sets the axis and the edges are measured again.

@@ -391,6 +391,7 @@ def test_board_calibration_on_a_tilted_view(tmp_path):
         Calibration.from_board([np.full((100, 100, 3), 128, np.uint8)], (9, 6), 0.02)
 
 
+@pytest.mark.slow
 def test_geckobot_checkerboard_scale(realdata):
     """The real clip's 8 cm squares (5 x 8 squares, 4 x 7 inner corners; the robot always
     covers part of the board): about 670 px/m as its SOURCE.md states."""

@@ -20,6 +20,7 @@ def test_paper_fig7a_writes_summary_timeseries_and_figure(tmp_path):
     assert (tmp_path / "fig7ab.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_phase_sweep_csv_columns_and_reversal(tmp_path):
     assert main(["simulate", "phase-sweep", "--out", str(tmp_path), "--n-phases", "9", "--duration-s", "10"]) == 0
     table = pd.read_csv(tmp_path / "phase_sweep.csv")

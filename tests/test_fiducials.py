@@ -236,6 +236,7 @@ def _opencv_reference(path, first: int, last: int) -> dict[tuple[int, int], np.n
     return found
 
 
+@pytest.mark.slow
 def test_geckobot_tags_against_opencv_detector(realdata):
     path = realdata / GECKOBOT
     # 5.6-7.0 s: the feet of tags 2 and 3 swing, blurred, in frames 149-162.

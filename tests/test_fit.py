@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import SAMPLES
 from wormtrack.cli import main
 from wormtrack.errors import InputError
 from wormtrack.fit import FitOptions, find_rests, fit_model, load_actuation, load_trajectory, sample_trajectory
@@ -76,6 +76,7 @@ def _assert_never_confidently_wrong(result, truth):
             assert result.not_identifiable_because[name]
 
 
+@pytest.mark.slow
 def test_fit_is_never_confidently_wrong(main_fit):
     _assert_never_confidently_wrong(main_fit, TRUTH)
     # k, which every stroke pins down, is measured, not just bounded; mu_s_high, flagged or not, is on target.
@@ -83,11 +84,13 @@ def test_fit_is_never_confidently_wrong(main_fit):
     assert abs(main_fit.values["mu_s_high"] / TRUTH["mu_s_high"] - 1) <= TOLERANCE["mu_s_high"]
 
 
+@pytest.mark.slow
 def test_fit_is_never_confidently_wrong_other_parameters(other_fit):
     _assert_never_confidently_wrong(other_fit, OTHER_TRUTH)
     assert abs(other_fit.time_offset_s + 0.4) < 0.005
 
 
+@pytest.mark.slow
 def test_fit_on_a_slope():
     """A 5 degree incline (forward uphill), fixed in the model: the same parameters, never confidently wrong."""
     truth = dict(TRUTH, incline_deg=5.0)
@@ -104,6 +107,7 @@ def test_fit_on_a_slope():
     assert level.residual_rms_m > 1.2 * result.residual_rms_m
 
 
+@pytest.mark.slow
 def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
     assert main_fit.success
     assert abs(main_fit.time_offset_s - 0.25) < 0.005
@@ -127,11 +131,13 @@ def test_fit_estimates_time_offset_and_fits_to_the_noise(main_fit):
     assert set(record["values"]) == set(TRUTH) and set(record["ci95"]) == set(TRUTH)
 
 
+@pytest.mark.slow
 def test_fit_plot(main_fit):
     fig = main_fit.plot()
     assert len(fig.axes) == 2
 
 
+@pytest.mark.slow
 def test_anchor_that_never_slips_leaves_mu_s_high_unidentified(rng):
     # mu_s_high = 15 holds against 29 N, more than the 18.6 N the actuator can push with: the anchors never
     # slip, so the data hold only a lower bound on mu_s_high (about fa / (m g) = 9.5).
@@ -318,6 +324,7 @@ def test_fit_options_validation():
         FitOptions(max_rel_ci={"q": 0.1, "k": -1})
 
 
+@pytest.mark.slow
 def test_guard_optima_lie_inside_the_intervals(main_fit):
     """Every second optimum of the guard as good as the fit (chi-square threshold) is inside the ci95."""
     parts = main_fit.interval_parts
@@ -356,9 +363,7 @@ def test_identifiable_rule():
     assert "correlation +0.995 with c" in why(92.0, 109.0, corr=np.array([[1.0, 0.995], [0.995, 1.0]]))
 
 
-SAMPLES = Path(__file__).resolve().parents[1] / "datasets" / "samples"
-
-
+@pytest.mark.slow
 def test_track_then_fit_rendered_video(tmp_path):
     """Rendered sample (HDPE, per-anchor friction) -> wormtrack analyze -> fit: k and mu_s_high within 10 %."""
     meta = json.loads((SAMPLES / "hdpe_forward.json").read_text())

@@ -20,9 +20,7 @@ from wormtrack.errors import OutputError
 from wormtrack.outputs import atomic_write, save_text, staged_output
 from wormtrack.video import read_frames, write_video
 
-from conftest import REPO_ROOT
-
-SAMPLES = REPO_ROOT / "datasets" / "samples"
+from conftest import REPO_ROOT, SAMPLES
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +84,7 @@ def test_a_sidecar_frame_rate_that_can_only_be_wrong(short_clip, tmp_path, capsy
     assert time.perf_counter() - started < 10  # refused, not 300 M samples allocated first
 
 
+@pytest.mark.slow
 def test_short_series_give_no_strides_not_a_crash(short_clip, tmp_path, capsys):
     for extra in ([], ["--start", "0", "--end", "0.2"], ["--fps", "240", "--end", "0.25"]):
         out = tmp_path / f"o{len(extra)}"
@@ -178,6 +177,7 @@ def test_staging_leaves_an_excluded_cache_in_place(tmp_path):
     assert not (out / "table.csv").exists()
 
 
+@pytest.mark.slow
 def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     """SIGTERM is handled like Ctrl-C: exit 143, the earlier run's files as they were."""
     out = tmp_path / "out"
@@ -199,6 +199,7 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [0.0, 1.5])
 def test_ctrl_c_while_the_report_pool_starts(tmp_path, delay_s):
     """Ctrl-C as soon as the pool's first process exists (the fork server still
@@ -244,6 +245,7 @@ def test_angle_log_with_text_is_refused(tmp_path):
         load_angle_log(log)
 
 
+@pytest.mark.slow
 def test_portrait_video_with_vertical_travel_reads_forward(tmp_path):
     """A sample turned to portrait (travel up the image): forward, at the sample's speed
     (it was read backward, back and front swapped)."""
@@ -263,6 +265,7 @@ def test_portrait_video_with_vertical_travel_reads_forward(tmp_path):
     assert abs(analysis.summary["axis"]["image_angle_deg"] - 90.0) < 2.0
 
 
+@pytest.mark.slow
 def test_output_piped_into_a_reader_that_stops(tmp_path):
     """`wormtrack mcap info --json FILE | head -1`: the reader closes the pipe early; no
     BrokenPipeError traceback, exit 141 as a shell pipeline would say."""

@@ -271,6 +271,7 @@ def test_tilt_theta_star_and_mu_s(rendered, tilt_result):
     assert np.nanmax(np.abs(angle - truth["incline_deg"].to_numpy()[: len(angle)])) < 0.2
 
 
+@pytest.mark.slow
 def test_tilt_after_a_level_hold_with_a_glitch_rig_and_roll(rig_tilts):
     video, side = rig_tilts["slip20"]
     with pytest.warns(UserWarning, match=r"one-frame jump .* tracking faults, excluded"):
@@ -288,6 +289,7 @@ def test_tilt_after_a_level_hold_with_a_glitch_rig_and_roll(rig_tilts):
     assert r.board_start_t_s == pytest.approx(side["hold_s"], abs=0.2)
 
 
+@pytest.mark.slow
 def test_tilt_slip_at_an_implausible_angle_fails(rig_tilts, tmp_path, capsys):
     video, side = rig_tilts["slip1"]
     assert side["theta_star_deg"] < 2.0
@@ -303,6 +305,7 @@ def test_tilt_slip_at_an_implausible_angle_fails(rig_tilts, tmp_path, capsys):
     assert record["status"] == "failed" and record["mu_s"] is None and "below 2°" in record["failure_reason"]
 
 
+@pytest.mark.slow
 def test_tilt_motion_before_the_board_rises_fails(rig_tilts, monkeypatch):
     # The robot is pushed 30 px towards the hinge (downhill, image left) while the board is
     # still level, and stays there: a knock, not a slip.
@@ -366,6 +369,7 @@ def test_tilt_without_slip_gives_a_lower_bound(rendered):
     assert r.to_dict()["mu_s"] is None
 
 
+@pytest.mark.slow
 def test_tilt_with_angle_log(rendered, tmp_path, tilt_result):
     video, side, truth = rendered["tilt"]
     log = tmp_path / "angles.csv"
@@ -437,6 +441,7 @@ def test_mcap_angle_log(tmp_path):
         load_angle_log(tmp_path / "angle.mcap", topic="/missing")
 
 
+@pytest.mark.slow
 def test_cli_tilt_several_videos_with_mcap_and_csv_logs(rendered, tmp_path, capsys):
     """Two trials, one with the true angles as an MCAP log, one with a CSV log 0.6° high.
 
@@ -576,19 +581,14 @@ def test_multi_tilt_on_rendered_slides(rendered, slide_result):
 
 
 @pytest.fixture(scope="session")
-def phystrack_slides():
-    from pathlib import Path
-
-    # conftest.REALDATA, computed the same way (a session fixture cannot use the
-    # function-scoped ``realdata`` fixture).
-    folder = Path(__file__).resolve().parents[1].parent / "shared" / "realdata" / "phystrack-incline"
-    if not folder.is_dir():
-        pytest.fail(f"real recordings expected at {folder}")
+def phystrack_slides(realdata):
+    folder = realdata / "phystrack-incline"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         return [analyze_slide(folder / f"SlidingFriction_R{k}.mp4", SlideConfig(color="green", fps=240.0)) for k in (1, 2, 3, 4)]
 
 
+@pytest.mark.slow
 def test_phystrack_slides_physics(phystrack_slides):
     thetas = [r.theta_deg for r in phystrack_slides]
     # SOURCE.md's rough Hough estimate: about 22, 24, 26.5, 28.7 degrees.
@@ -663,6 +663,7 @@ def _shifted_frames(monkeypatch, shift_bgr):
     return backends
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("clip, shift_bgr", [(1, (-2, -2, -2)), (3, (0, -2, 0)), (4, (0, -2, 0))])
 def test_phystrack_slide_is_stable_under_small_colour_changes(phystrack_slides, monkeypatch, clip, shift_bgr):
     """2-level colour changes once moved R4's board angle by 0.6° (stray blobs bent the
@@ -678,6 +679,7 @@ def test_phystrack_slide_is_stable_under_small_colour_changes(phystrack_slides, 
     assert r.accel_px_s2 == pytest.approx(reference.accel_px_s2, rel=0.015)
 
 
+@pytest.mark.slow
 def test_phystrack_board_edge_under_the_block_across_decoders(phystrack_slides):
     """The edge under the block in single frames: both decoders, ±2 grey levels, within 0.1° of θ."""
     from wormtrack.video import iter_frames
@@ -714,6 +716,7 @@ def test_cli_tilt(rendered, tmp_path, capsys):
     assert "slipped at" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_cli_slide_several_tilts(rendered, tmp_path, capsys):
     videos = [str(rendered["slide"][0]), str(rendered["slide_steep"][0])]
     assert main(["incline", "slide", *videos, "--color", "yellow", "--out", str(tmp_path)]) == 0

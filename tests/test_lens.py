@@ -63,6 +63,7 @@ def _poses(n: int, rng) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dist", [np.array([-0.28, 0.09, 0.0, 0.0, 0.0]), np.array([0.18, 0.05, 0.0, 0.0, 0.0])],
                          ids=["barrel", "pincushion"])
 def test_calibration_undoes_known_distortion(dist, rng, tmp_path):

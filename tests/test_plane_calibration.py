@@ -78,6 +78,7 @@ def test_oblique_marker_gives_the_scale_along_the_travel_axis(oblique):
     assert not any("gives" in n for n in notes)
 
 
+@pytest.mark.slow
 def test_oblique_marker_elsewhere(tmp_path_factory):
     """Another camera pose and the marker on the other side of the path, near its far end
     (a set-up the refinement was not tuned on): both casings within 0.3 mm."""
@@ -90,6 +91,7 @@ def test_oblique_marker_elsewhere(tmp_path_factory):
     np.testing.assert_allclose(analysis.strides["length_m"], clip.strides["length_m"], rtol=0.02)
 
 
+@pytest.mark.slow
 def test_checkerboard_maps_the_whole_field(oblique):
     cal = Calibration.from_board(oblique.video, BOARD[:2], BOARD[2], max_frames=4)
     assert cal.method == "board" and cal.details["residual_px"] < 0.25
@@ -113,6 +115,7 @@ def test_checkerboard_maps_the_whole_field(oblique):
     np.testing.assert_allclose(analysis.strides["length_m"], oblique.strides["length_m"], rtol=0.01)
 
 
+@pytest.mark.slow
 def test_one_scale_rule_through_every_command(oblique, tmp_path):
     """Every kind of scale in the sidecar: analyze, report, track and incline use the same calibration."""
     video = tmp_path / "run.mp4"
@@ -155,6 +158,7 @@ def test_one_scale_rule_through_every_command(oblique, tmp_path):
     assert given.method == "scale" and given.px_per_m == 1500.0
 
 
+@pytest.mark.slow
 def test_lens_model_restores_the_strides(tmp_path_factory, tmp_path):
     """The same crawl through a barrel lens: with --camera the strides are the truth's to 0.2 %."""
     folder = tmp_path_factory.mktemp("lens")

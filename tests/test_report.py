@@ -386,6 +386,7 @@ def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
     assert [v["status"] for v in record["videos"]] == ["analysed"] * 4
 
 
+@pytest.mark.slow
 def test_cache_hit_and_invalidation(sim_set, tmp_path):
     out = tmp_path / "report"
     options = dict(jobs=1, analyze=fake_analysis, **FAST)
@@ -420,6 +421,7 @@ def test_cache_hit_and_invalidation(sim_set, tmp_path):
     assert len(calls(sim_set.parent)) == 16
 
 
+@pytest.mark.slow
 def test_cache_follows_the_analysis_code(sim_set, tmp_path, monkeypatch):
     """Editing the analysis (a user's module here) invalidates its cached results, as a version bump would."""
     import importlib
@@ -438,6 +440,7 @@ def test_cache_follows_the_analysis_code(sim_set, tmp_path, monkeypatch):
     assert len(calls(sim_set.parent)) == 8
 
 
+@pytest.mark.slow
 def test_failures_are_listed_and_the_rest_runs(sim_set, tmp_path):
     data = sim_set.parent
     write_video(data, "broken.mp4", fail="no yellow casing found in broken.mp4")
@@ -475,6 +478,7 @@ def test_every_video_failing_gives_an_empty_report(tmp_path):
     assert_self_contained((tmp_path / "out" / "report.html").read_text())
 
 
+@pytest.mark.slow
 def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
     serial = make_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "crash.mp4", crash=True)
@@ -486,6 +490,7 @@ def test_process_pool_matches_serial_and_isolates_a_crash(sim_set, tmp_path):
     assert list(pooled.experiments["status"][:4]) == ["analysed"] * 4
 
 
+@pytest.mark.slow
 def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set, tmp_path):
     """A worker killed by SIGSEGV while others are still queued (the pool breaks under
     submit), and an analysis that calls sys.exit(0), fail their own rows only."""
@@ -509,6 +514,7 @@ def test_workers_killed_by_signals_and_sys_exit_are_failures_not_the_end(sim_set
         assert (tmp_path / f"out{jobs}" / "report.html").is_file()
 
 
+@pytest.mark.slow
 def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_path):
     out = tmp_path / "out"
     first = make_report(sim_set, out, jobs=1, analyze=fake_analysis, **FAST)
@@ -536,6 +542,7 @@ def test_cache_is_checked_duplicates_refused_and_reruns_identical(sim_set, tmp_p
     pd.testing.assert_frame_equal(first.table, doubled.table, check_exact=True)
 
 
+@pytest.mark.slow
 def test_workers_die_with_a_killed_report(tmp_path):
     """SIGKILL of the report process takes its workers with it (they would otherwise
     run on for minutes, holding the caller's pipe)."""
@@ -591,6 +598,7 @@ def dask_cluster():
         cluster.close()
 
 
+@pytest.mark.slow
 def test_dask_scheduler_matches_local_and_reports_failures(sim_set, tmp_path, dask_cluster):
     serial = make_report(sim_set, tmp_path / "serial", jobs=1, analyze=fake_analysis, **FAST)
     write_video(sim_set.parent, "broken.mp4", fail="decoder error at frame 12")
@@ -643,6 +651,7 @@ def test_run_report_argument_errors(sim_set, tmp_path):
 # --------------------------------------------------------------------------- CLI
 
 
+@pytest.mark.slow
 def test_cli_report_writes_the_report(sim_set, tmp_path, capsys):
     out = tmp_path / "cli"
     argv = ["report", str(sim_set), "--out", str(out), "--jobs", "1", "--paper", "--figures", "png",
@@ -658,6 +667,7 @@ def test_cli_report_writes_the_report(sim_set, tmp_path, capsys):
     assert "0 from cache" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_cli_report_warns_about_failed_videos(sim_set, tmp_path, capsys):
     sim_set.write_text(sim_set.read_text() + "missing.mp4,Foam,forward,2000,\n")
     out = tmp_path / "cli"
@@ -667,6 +677,7 @@ def test_cli_report_warns_about_failed_videos(sim_set, tmp_path, capsys):
     assert "wormtrack: warning: 1 of 5 videos failed" in err and "missing.mp4" in err
 
 
+@pytest.mark.slow
 def test_cli_config_reaches_the_analysis(sim_set, tmp_path):
     config = tmp_path / "settings.toml"
     config.write_text("[analysis]\nscale = 3.0\n")
@@ -713,6 +724,7 @@ def test_cli_report_bad_input_is_one_line(sim_set, tmp_path, capsys, monkeypatch
     assert err.startswith("wormtrack: error: ") and message in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_incline_and_non_crawl_rows(sim_set, tmp_path):
     write_video(sim_set.parent, "slope.mp4", direction="forward", mu_s_high=0.8)
     write_video(sim_set.parent, "tilt.mp4", crash=True)  # would kill the process if it were analysed
@@ -793,6 +805,7 @@ def rendered_set(tmp_path_factory):
     return manifest
 
 
+@pytest.mark.slow
 def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
     report = make_report(rendered_set, tmp_path / "report", jobs=2, with_paper=True, progress=False, n_resamples=200,
                         figure_formats=("png",))
@@ -885,6 +898,7 @@ def page_report(tmp_path_factory):
                            page=(data / "report" / "report.html").read_text())
 
 
+@pytest.mark.slow
 def test_page_numbers_use_one_minus_sign_and_rounded_incline_labels(page_report):
     page, markdown = page_report.page, (page_report.out / "table.md").read_text()
     table = page_report.report.table
@@ -981,6 +995,7 @@ def test_thumbnail_labels_are_at_least_10_px_tall_in_a_900_px_window(page_report
         assert capital_pt / 72 * FIGURE_DPI * shown >= 10, (text.get_text(), text.get_fontsize())
 
 
+@pytest.mark.slow
 def test_trajectory_png_per_analysed_video_kept_when_cached(page_report, tmp_path):
     names = ["hdpe_fwd", "hdpe_bwd", "wood_fwd", "slope_fwd", "both"]
     for name in names:
@@ -1012,6 +1027,7 @@ def test_page_tables_scroll_in_their_own_box_and_figures_fit(page_report):
     assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
 
 
+@pytest.mark.slow
 def test_page_fits_900_to_1920_px_in_chromium(page_report):
     import importlib.util
 

@@ -121,6 +121,7 @@ def test_marker_is_detected_where_the_sidecar_says(crawl_clip):
     assert side_px / (sidecar["marker"]["side_mm"] / 1000) == pytest.approx(sidecar["px_per_m"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_same_seed_same_frames_and_noise_changes_them(tmp_path):
     experiment = simulate_crawl("foam", "forward", 0.5)
     cfg = RenderConfig(noise_sigma=2.0, flicker=0.02, blur=0.5, blur_samples=3, occlusion_s=(0.1, 0.4), seed=3)

@@ -417,6 +417,7 @@ def test_two_carts_against_hand_marks(realdata):
     assert max(rmse.values()) <= 1.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("color", ["auto", "auto:yellow"])
 def test_two_carts_learnt_colour(realdata, color):
     """Learnt from the clip itself, without hand tuning: the yellow markers, not the

@@ -419,6 +419,7 @@ def test_fps_overrides_broken_stamps_without_a_warning(tmp_path, plain_25fps):
 GECKO = "geckobot/geckobot_vdi2018_lauf2_incl00.mp4"
 
 
+@pytest.mark.slow
 def test_real_clip_with_out_of_order_stamps(realdata):
     # SOURCE.md: three frames of this clip have out-of-order container timestamps.
     path = realdata / GECKO
