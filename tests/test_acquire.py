@@ -89,6 +89,7 @@ def _rmse_mm(analysis, video: Path) -> dict[str, tuple[float, float]]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", CONDITIONS)
 def test_only_a_scale_finds_the_casings_or_refuses(renders, name, seed):
@@ -112,6 +113,7 @@ def test_only_a_scale_finds_the_casings_or_refuses(renders, name, seed):
     assert analysis.summary["tracking"]["acquisition"]["evidence"] == "motion"
 
 
+@pytest.mark.slow
 def test_seeds_pick_the_casings_and_set_the_front(renders):
     video = renders[("static_things", SEEDS[0])]
     automatic = _analyse(video)
@@ -128,6 +130,7 @@ def test_seeds_pick_the_casings_and_set_the_front(renders):
         _analyse(video, seeds=f"{back.x_px:.0f},{back.y_px:.0f};{SIZE[0] // 2},20")
 
 
+@pytest.mark.slow
 def test_cli_writes_targets_png_and_takes_seeds(renders, tmp_path, capsys):
     video = renders[("wood_warm", SEEDS[0])]
     out = tmp_path / "out"

@@ -498,6 +498,7 @@ def distorted_tilt(rendered, tmp_path_factory):
     return bent, camera, side, truth
 
 
+@pytest.mark.slow
 def test_tilt_through_a_lens_with_camera(distorted_tilt, tmp_path):
     """--camera undistorts the tracked points and the board's edge points: θ* as the pinhole camera's."""
     video, camera, side, truth = distorted_tilt
@@ -525,6 +526,7 @@ def test_tilt_through_a_lens_with_camera(distorted_tilt, tmp_path):
     assert np.nanmax(np.abs(plain.series["angle_video_deg"].to_numpy() - truth["incline_deg"].to_numpy()[: len(angle)])) > 1.0
 
 
+@pytest.mark.slow
 def test_camera_of_another_size_is_refused(distorted_tilt, tmp_path):
     from wormtrack.lens import CameraModel
 
