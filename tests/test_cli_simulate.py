@@ -16,7 +16,7 @@ def test_paper_fig7a_writes_summary_timeseries_and_figure(tmp_path):
     assert summary["x_cm_final_m"] == pytest.approx(2.4, rel=0.1)
     assert summary["provenance"]["settings"]["command"] == "paper-fig7a"
     series = pd.read_csv(tmp_path / "timeseries.csv")
-    assert {"t_s", "x1_m", "x2_m", "xcm_m", "f1_n", "stuck1"} <= set(series.columns)
+    assert {"t_s", "back_x_m", "front_x_m", "cm_x_m", "back_friction_n", "back_stuck"} <= set(series.columns)
     assert (tmp_path / "fig7ab.png").stat().st_size > 10_000
 
 

@@ -59,12 +59,12 @@ def simulated_experiment(spec: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
     params = RobotParams(mu_s_high=spec.get("mu_s_high", 1.0))
     gait = Table1Gait(direction=spec.get("direction", "forward"), reverse_every_strides=spec.get("reverse_every_strides"))
     inputs = gait.inputs(spec.get("duration_s", 9.0), params.ts, sa=params.sa)
-    frame = simulate(params, inputs).to_frame().rename(columns={"x1_m": "back_x_m", "x2_m": "front_x_m"})
+    frame = simulate(params, inputs).to_frame()
     strides = stride_table_from_schedule(frame, inputs.schedule, m_back=params.m1, m_front=params.m2)
     video = frame.iloc[::33].reset_index(drop=True)
     trajectory = pd.DataFrame({
         "frame": np.arange(len(video)), "t_s": video["t_s"], "back_x_m": video["back_x_m"],
-        "front_x_m": video["front_x_m"], "cm_x_m": video["xcm_m"], "back_ok": 1, "front_ok": 1,
+        "front_x_m": video["front_x_m"], "cm_x_m": video["cm_x_m"], "back_ok": 1, "front_ok": 1,
     })
     return strides, trajectory
 

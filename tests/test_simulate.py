@@ -154,14 +154,14 @@ def test_gait_moves_in_the_commanded_direction_with_the_commanded_period():
     params = RobotParams()
     for direction, sign in (("forward", 1), ("backward", -1)):
         inputs = Table1Gait(direction=direction).inputs(15.0, params.ts)
-        frame = simulate(params, inputs).to_frame().rename(columns={"x1_m": "back_x_m", "x2_m": "front_x_m"})
+        frame = simulate(params, inputs).to_frame()
         strides = stride_table_from_schedule(frame, inputs.schedule)
         assert len(strides) == 5
         assert (strides["direction"] == sign).all()
         assert (strides["length_m"] > 0).all()
         np.testing.assert_allclose(strides["period_s"], 3.0)
         np.testing.assert_allclose(strides["protrusion_s"], 1.2)
-        assert sign * frame["xcm_m"].iloc[-1] > 0
+        assert sign * frame["cm_x_m"].iloc[-1] > 0
 
 
 def test_gait_reversal_every_n_seconds():

@@ -37,13 +37,13 @@ def plot_simulation(frame: pd.DataFrame, *, zoom_s: tuple[float, float] | None =
     for column, (ax_full, ax_zoom) in zip(("x", "v"), axes):
         for ax, mask in ((ax_full, slice(None)), (ax_zoom, window)):
             if column == "x":
-                ax.plot(t[mask], frame["x1_m"].to_numpy()[mask], color=BACK_COLOR, label="x1 (back)")
-                ax.plot(t[mask], frame["x2_m"].to_numpy()[mask], color=FRONT_COLOR, label="x2 (front)")
-                ax.plot(t[mask], frame["xcm_m"].to_numpy()[mask], color=CM_COLOR, lw=1.2, label="x_CM")
+                ax.plot(t[mask], frame["back_x_m"].to_numpy()[mask], color=BACK_COLOR, label="x1 (back)")
+                ax.plot(t[mask], frame["front_x_m"].to_numpy()[mask], color=FRONT_COLOR, label="x2 (front)")
+                ax.plot(t[mask], frame["cm_x_m"].to_numpy()[mask], color=CM_COLOR, lw=1.2, label="x_CM")
                 ax.set_ylabel("displacement (m)")
             else:
-                ax.plot(t[mask], frame["v1_m_s"].to_numpy()[mask], color=BACK_COLOR, lw=0.8, label="v1 (back)")
-                ax.plot(t[mask], frame["v2_m_s"].to_numpy()[mask], color=FRONT_COLOR, lw=0.8, label="v2 (front)")
+                ax.plot(t[mask], frame["back_v_m_s"].to_numpy()[mask], color=BACK_COLOR, lw=0.8, label="v1 (back)")
+                ax.plot(t[mask], frame["front_v_m_s"].to_numpy()[mask], color=FRONT_COLOR, lw=0.8, label="v2 (front)")
                 ax.set_ylabel("velocity (m/s)")
             ax.grid(alpha=0.3)
         ax_full.axvspan(*zoom_s, color="0.85", zorder=0)

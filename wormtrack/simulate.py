@@ -29,20 +29,16 @@ import pandas as pd
 from wormtrack.errors import check_all
 from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams, discretize_zoh, state_matrices
+from wormtrack.schema import SIMULATION_COLUMNS
 
 __all__ = [
     "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_python", "phase_sweep", "frequency_sweep",
-    "convention_sweep", "SIM_COLUMNS",
+    "convention_sweep",
 ]
 
 Scheme = Literal["zoh", "rk4"]
 Stick = Literal["clamp", "drift"]
 Breakaway = Literal["oppose_force", "oppose_velocity"]
-
-SIM_COLUMNS = (
-    "t_s", "x1_m", "x2_m", "v1_m_s", "v2_m_s", "xcm_m", "f1_n", "f2_n", "fa_n",
-    "inflated1", "inflated2", "stuck1", "stuck2",
-)
 
 _SCHEMES = {"zoh": 0, "rk4": 1}
 _STICKS = {"clamp": 0, "drift": 1}
@@ -295,25 +291,14 @@ class SimResult:
         }
 
     def to_frame(self) -> pd.DataFrame:
-        """One row per recorded sample, columns :data:`SIM_COLUMNS`."""
+        """One row per recorded sample, columns :data:`wormtrack.schema.SIMULATION_COLUMNS`."""
         picked = slice(None, None, self.record_every)
-        return pd.DataFrame(
-            {
-                "t_s": self.time,
-                "x1_m": self.states[:, 0],
-                "x2_m": self.states[:, 1],
-                "v1_m_s": self.states[:, 2],
-                "v2_m_s": self.states[:, 3],
-                "xcm_m": self.x_cm,
-                "f1_n": self.friction[:, 0],
-                "f2_n": self.friction[:, 1],
-                "fa_n": self.inputs.fa_n[picked],
-                "inflated1": self.inputs.inflated[picked, 0],
-                "inflated2": self.inputs.inflated[picked, 1],
-                "stuck1": self.stuck[:, 0],
-                "stuck2": self.stuck[:, 1],
-            }
+        values = (
+            self.time, self.states[:, 0], self.states[:, 1], self.states[:, 2], self.states[:, 3], self.x_cm,
+            self.friction[:, 0], self.friction[:, 1], self.inputs.fa_n[picked],
+            self.inputs.inflated[picked, 0], self.inputs.inflated[picked, 1], self.stuck[:, 0], self.stuck[:, 1],
         )
+        return pd.DataFrame(dict(zip(SIMULATION_COLUMNS, values)))
 
     def plot(self, *, zoom_s: tuple[float, float] | None = None):
         """Figure 7(a,b)-style plot; see :func:`wormtrack.plots.plot_simulation`."""

@@ -258,8 +258,7 @@ def _run_gait(args: argparse.Namespace) -> int:
     inputs = gait.inputs(args.duration_s, params.ts, sa=params.sa)
     result = simulate(params, inputs, options=options)
     frame = result.to_frame()
-    trajectory = frame.rename(columns={"x1_m": "back_x_m", "x2_m": "front_x_m"})
-    strides = stride_table_from_schedule(trajectory, inputs.schedule, m_back=params.m1, m_front=params.m2)
+    strides = stride_table_from_schedule(frame, inputs.schedule, m_back=params.m1, m_front=params.m2)
     out = Path(args.out)
     summary = {
         **result.summary(),

@@ -47,7 +47,6 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 }
 """Physical search bounds of each free parameter (SI units)."""
 
-SIMULATED_COLUMNS = ("t_s", "back_x_m", "front_x_m")
 _CHI2_95_1DOF = 3.841458820694124
 
 

@@ -19,11 +19,13 @@ import pandas as pd
 from wormtrack.errors import InputError, check_all
 from wormtrack.gait import ActuationInputs, Table1Gait, pressure_inputs
 from wormtrack.model import ACTUATOR_AREA_M2
+from wormtrack.schema import ANCHORS, POSITION_COLUMNS, ok_column, position_column, require_columns
 
 __all__ = ["TRAJECTORY_COLUMNS", "load_trajectory", "load_actuation", "sample_trajectory"]
 
-TRAJECTORY_COLUMNS = ("t_s", "back_x_m", "front_x_m")
-"""Columns of a trajectory to fit (video time, positions of the two casings)."""
+TRAJECTORY_COLUMNS = POSITION_COLUMNS
+"""Columns of a trajectory to fit (video time, positions of the two casings):
+:data:`wormtrack.schema.POSITION_COLUMNS`."""
 
 def load_trajectory(path: str | os.PathLike) -> pd.DataFrame:
     """Read a trajectory to fit: an analyze output folder or a CSV.
@@ -51,14 +53,13 @@ def load_trajectory(path: str | os.PathLike) -> pd.DataFrame:
         table = pd.read_csv(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise InputError(f"trajectory {path} is not a readable CSV: {' '.join(str(error).split())}") from None
-    missing = [c for c in TRAJECTORY_COLUMNS if c not in table.columns]
-    check_all([f"lacks column {c!r}" for c in missing], context=f"trajectory {path}")
+    require_columns(table, TRAJECTORY_COLUMNS, context=f"trajectory {path}")
     out = pd.DataFrame({c: pd.to_numeric(table[c], errors="coerce").astype(float) for c in TRAJECTORY_COLUMNS})
-    for side in ("back", "front"):
-        ok = f"{side}_ok"
+    for anchor in ANCHORS:
+        ok = ok_column(anchor)
         if ok in table.columns:
             good = table[ok].astype(str).str.lower().isin(("1", "true", "1.0"))
-            out.loc[~good.to_numpy(), f"{side}_x_m"] = np.nan
+            out.loc[~good.to_numpy(), position_column(anchor)] = np.nan
     return out
 
 

@@ -157,8 +157,8 @@ def _slice_inputs(inputs: ActuationInputs, i0: int) -> ActuationInputs:
 
 def _frame_of(result) -> pd.DataFrame:
     f = result.to_frame()
-    return pd.DataFrame({"t_s": f["t_s"], "back_x_m": f["x1_m"], "front_x_m": f["x2_m"],
-                         "v1": f["v1_m_s"], "v2": f["v2_m_s"]})
+    return pd.DataFrame({"t_s": f["t_s"], "back_x_m": f["back_x_m"], "front_x_m": f["front_x_m"],
+                         "v1": f["back_v_m_s"], "v2": f["front_v_m_s"]})
 
 
 def _pressure_log(pressures: pd.DataFrame | None, duration_s: float) -> pd.DataFrame:
