@@ -12,7 +12,8 @@ mu_s_low = 0.13, C: k = 320, c = 1.0, mu_s_high = 0.55, mu_s_low = 0.2) and each
 duration of ``--coverage-durations-s``, and reports how often each 95 % interval
 covered the truth, the error distribution, how often each parameter was flagged
 identifiable, and the fits that break issue 6's rule (error beyond the tolerance
-without an interval that covers the truth and a flag saying so).
+without an interval that covers the truth and a flag saying so). The study's
+figures, and what they calibrate, are in ``benchmarks/FIT_STUDY.md``.
 
     python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
                                    [--coverage-durations-s 30,60]]

@@ -32,21 +32,12 @@ MAX_FUNCTION_CODE_LINES = 150
 NOT_YET_DOCUMENTED: set[str] = {
     "wormtrack.analyze",
     "wormtrack.calibrate",
-    "wormtrack.fit.io",
-    "wormtrack.fit.plot",
-    "wormtrack.fit.rests",
-    "wormtrack.fit.search",
-    "wormtrack.gait",
     "wormtrack.lens",
-    "wormtrack.model",
     "wormtrack.outputs",
-    "wormtrack.plots",
-    "wormtrack.simulate",
 }
 NOT_YET_SHAPED: set[str] = {
     "wormtrack/analyze.py",
     "wormtrack/calibrate.py",
-    "wormtrack/fit/core.py",
 }
 
 _SECTION = re.compile(r"^(Parameters|Attributes|Other Parameters)\s*$")

@@ -333,14 +333,14 @@ def test_guard_optima_lie_inside_the_intervals(main_fit):
 
 
 def test_identifiable_rule():
-    from wormtrack.fit.core import _why_not_identifiable
+    from wormtrack.fit.intervals import why_not_identifiable
 
     free = ("k", "c")
     corr = np.array([[1.0, 0.5], [0.5, 1.0]])
     bounds = (np.log(5.0), np.log(20000.0))
 
     def why(low, high, *, corr=corr, fits=True, sigma=0.01, options=FitOptions(max_rel_ci=0.10)):
-        return _why_not_identifiable(0, free, {"k": 100.0, "c": 1.0}, {"k": (low, high), "c": (0.9, 1.1)}, sigma,
+        return why_not_identifiable(0, free, {"k": 100.0, "c": 1.0}, {"k": (low, high), "c": (0.9, 1.1)}, sigma,
                                      bounds, (np.log(low), np.log(high)), corr, fits, options)
 
     # By default each parameter is held to issue 6's tolerance of it: 5 % for k.

@@ -38,9 +38,9 @@ def test_front_anchor_override_and_explicit_kinetic():
 @pytest.mark.parametrize(
     "changes, fragment",
     [
-        ({"m1": -0.2}, "m1 must be positive"),
+        ({"m1": -0.2}, "`m1` must be positive"),
         ({"mu_k_high": 1.2}, "kinetic friction must not exceed static"),
-        ({"ts": 0.0}, "ts must be positive"),
+        ({"ts": 0.0}, "`ts` must be positive"),
         ({"k": float("nan")}, "finite"),
         ({"incline_deg": 95.0}, "incline_deg"),
     ],

@@ -27,6 +27,7 @@ import pandas as pd
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.model import ACTUATOR_AREA_M2
+from wormtrack.schema import PRESSURE_COLUMNS, TIME, require_columns
 
 __all__ = [
     "ActuationInputs",
@@ -38,8 +39,6 @@ __all__ = [
     "pressure_inputs",
     "time_grid",
 ]
-
-PRESSURE_COLUMNS = ("front_kpa", "central_kpa", "back_kpa")
 
 # Table 1: reference pressures (kPa) of the front, central and back actuators in phases 1-4.
 TABLE1_REFERENCES_KPA: dict[str, dict[str, tuple[float, float, float, float]]] = {
@@ -61,11 +60,19 @@ THRESHOLD_KPA = {"front": 8.6, "back": 7.6}
 
 
 def time_grid(duration_s: float, ts: float) -> np.ndarray:
-    """Sample times 0, ts, 2 ts, ... up to and including ``duration_s``."""
+    """Sample times 0, ts, 2 ts, ... up to and including ``duration_s``.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length of the grid, s.
+    ts : float
+        Step, s.
+    """
     check_all(
         [
-            None if math.isfinite(duration_s) and duration_s > 0 else f"duration_s must be positive and finite, got {duration_s}",
-            None if math.isfinite(ts) and ts > 0 else f"ts must be positive and finite, got {ts}",
+            None if math.isfinite(duration_s) and duration_s > 0 else f"`duration_s` must be positive and finite, got {duration_s}",
+            None if math.isfinite(ts) and ts > 0 else f"`ts` must be positive and finite, got {ts}",
         ]
     )
     n = int(math.floor(duration_s / ts + 1e-9)) + 1
@@ -123,7 +130,7 @@ class ActuationInputs:
                 None if np.shape(self.fa_n) == (n,) else f"fa_n must have shape ({n},), got {np.shape(self.fa_n)}",
                 None if inflated.shape == (n, 2) else f"inflated must have shape ({n}, 2), got {inflated.shape}",
                 None if np.isfinite(self.fa_n).all() else "fa_n has non-finite values",
-                None if ((inflated >= 0) & (inflated <= 1)).all() else "inflated must lie in [0, 1]",
+                None if ((inflated >= 0) & (inflated <= 1)).all() else "`inflated` must lie in [0, 1]",
                 None if n < 2 or np.all(np.diff(self.t_s) > 0) else "t_s must increase",
             ],
             context="ActuationInputs",
@@ -172,14 +179,33 @@ def feedforward_inputs(
     (paper: about 2.4 m) with every integrator and stick option; 0.37π..0.43π
     stay within 10 %. Phase 0 (fa rising through its bias as the front anchor
     inflates) doubles the travel to 4.9 m.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length of the inputs, s.
+    ts : float
+        Simulation step, s.
+    fa_min_n, fa_max_n : float
+        Range of the actuator force, N.
+    fa_freq_hz, friction_freq_hz : float
+        Frequencies of the force's sine and of the anchors' square waves, Hz.
+    phi_rad : float
+        Phase difference between the anchors' square waves, rad.
+    lagging_anchor : {"front", "back"}
+        The anchor whose square wave is delayed by ``phi_rad``.
+    duty : float
+        Fraction of each friction period an anchor is inflated, in (0, 1).
+    fa_phase_rad : float
+        Phase of the force's sine against the leading anchor's square wave, rad.
     """
     check_all(
         [
-            None if 0 <= fa_min_n <= fa_max_n else f"need 0 <= fa_min_n <= fa_max_n, got {fa_min_n}, {fa_max_n}",
-            None if fa_freq_hz > 0 else f"fa_freq_hz must be positive, got {fa_freq_hz}",
-            None if friction_freq_hz > 0 else f"friction_freq_hz must be positive, got {friction_freq_hz}",
-            None if 0 < duty < 1 else f"duty must lie in (0, 1), got {duty}",
-            None if lagging_anchor in ("front", "back") else f"lagging_anchor must be 'front' or 'back', got {lagging_anchor!r}",
+            None if 0 <= fa_min_n <= fa_max_n else f"need 0 <= `fa_min_n` <= `fa_max_n`, got {fa_min_n}, {fa_max_n}",
+            None if fa_freq_hz > 0 else f"`fa_freq_hz` must be positive, got {fa_freq_hz}",
+            None if friction_freq_hz > 0 else f"`friction_freq_hz` must be positive, got {friction_freq_hz}",
+            None if 0 < duty < 1 else f"`duty` must lie in (0, 1), got {duty}",
+            None if lagging_anchor in ("front", "back") else f"`lagging_anchor` must be 'front' or 'back', got {lagging_anchor!r}",
         ],
         context="feedforward_inputs",
     )
@@ -246,6 +272,8 @@ class Table1Gait:
         Fraction of the threshold pressure above which an anchor grips.
     central_kpa, front_kpa, back_kpa : float
         Reference pressures when inflated (table 1: 19.3, 8.6, 7.6).
+    front_threshold_kpa, back_threshold_kpa : float
+        Threshold pressures of the anchors, kPa (8.6 and 7.6).
     reverse_every_s, reverse_every_strides : float, int or None
         Reverse the direction for strides that start after each multiple of this
         time, or after every this many strides (the paper's bidirectional run
@@ -269,15 +297,15 @@ class Table1Gait:
     def __post_init__(self) -> None:
         check_all(
             [
-                None if self.direction in ("forward", "backward") else f"direction must be 'forward' or 'backward', got {self.direction!r}",
-                None if self.protrusion_s > 0 else f"protrusion_s must be positive, got {self.protrusion_s}",
-                None if self.stance_s > 0 else f"stance_s must be positive, got {self.stance_s}",
+                None if self.direction in ("forward", "backward") else f"`direction` must be 'forward' or 'backward', got {self.direction!r}",
+                None if self.protrusion_s > 0 else f"`protrusion_s` must be positive, got {self.protrusion_s}",
+                None if self.stance_s > 0 else f"`stance_s` must be positive, got {self.stance_s}",
                 None if len(self.stance_split) == 3 and min(self.stance_split) > 0 else "stance_split needs three positive shares",
-                None if self.lag_s >= 0 else f"lag_s must be >= 0, got {self.lag_s}",
-                None if 0 < self.switch_fraction <= 1 else f"switch_fraction must lie in (0, 1], got {self.switch_fraction}",
-                None if min(self.central_kpa, self.front_kpa, self.back_kpa) >= 0 else "pressures must be >= 0",
-                None if self.reverse_every_s is None or self.reverse_every_s > 0 else "reverse_every_s must be positive",
-                None if self.reverse_every_strides is None or self.reverse_every_strides >= 1 else "reverse_every_strides must be >= 1",
+                None if self.lag_s >= 0 else f"`lag_s` must be >= 0, got {self.lag_s}",
+                None if 0 < self.switch_fraction <= 1 else f"`switch_fraction` must lie in (0, 1], got {self.switch_fraction}",
+                None if min(self.central_kpa, self.front_kpa, self.back_kpa) >= 0 else "`central_kpa`, `front_kpa` and `back_kpa` must be >= 0",
+                None if self.reverse_every_s is None or self.reverse_every_s > 0 else "`reverse_every_s` must be positive",
+                None if self.reverse_every_strides is None or self.reverse_every_strides >= 1 else "`reverse_every_strides` must be >= 1",
             ],
             context="Table1Gait",
         )
@@ -373,6 +401,17 @@ def sampled_inputs(
 
     ``fa_n`` is interpolated linearly; the indicators are held (zero-order hold),
     since a valve state has no in-between.
+
+    Parameters
+    ----------
+    t_s : array (n,)
+        Times of the recorded samples, s, increasing.
+    fa_n : array (n,)
+        Actuator force, N.
+    inflated_back, inflated_front : array (n,)
+        Anchor indicators (1 inflated, 0 deflated).
+    ts : float
+        Step of the grid, s.
     """
     t_s = np.asarray(t_s, dtype=float)
     arrays = [np.asarray(a, dtype=float) for a in (fa_n, inflated_back, inflated_front)]
@@ -403,14 +442,30 @@ def pressure_inputs(
     An anchor grips while its pressure is at least ``switch_fraction`` of its
     threshold; ``fa = p_central * sa`` (eq. 1). Pressures are interpolated onto the
     grid of step ``ts`` starting at the first sample.
+
+    Parameters
+    ----------
+    pressures_kpa : DataFrame
+        ``t_s`` and :data:`wormtrack.schema.PRESSURE_COLUMNS` (gauge, kPa).
+    ts : float
+        Step of the grid, s.
+    front_threshold_kpa, back_threshold_kpa : float
+        Threshold pressures of the anchors, kPa.
+    switch_fraction : float
+        Fraction of its threshold above which an anchor grips.
+    sa : float
+        Actuator cross-section, m².
+    schedule : DataFrame, optional
+        The commanded strides, kept with the inputs (:attr:`ActuationInputs.schedule`).
+    description : dict, optional
+        Where the inputs came from, kept in :attr:`ActuationInputs.description`.
     """
-    missing = [c for c in ("t_s", *PRESSURE_COLUMNS) if c not in pressures_kpa.columns]
-    check_all([f"pressure table lacks column {c!r}" for c in missing], context="pressure_inputs")
+    require_columns(pressures_kpa, (TIME, *PRESSURE_COLUMNS), context="pressure_inputs: the pressure table")
     t_src = pressures_kpa["t_s"].to_numpy(dtype=float)
     check_all(
         [
             None if t_src.size >= 2 and np.all(np.diff(t_src) > 0) else "pressure times must have >= 2 increasing samples",
-            None if 0 < switch_fraction <= 1 else f"switch_fraction must lie in (0, 1], got {switch_fraction}",
+            None if 0 < switch_fraction <= 1 else f"`switch_fraction` must lie in (0, 1], got {switch_fraction}",
         ]
         + [None if np.isfinite(pressures_kpa[c].to_numpy(dtype=float)).all() else f"column {c!r} has missing values" for c in PRESSURE_COLUMNS],
         context="pressure_inputs",

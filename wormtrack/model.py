@@ -95,23 +95,23 @@ class RobotParams:
 
     def __post_init__(self) -> None:
         finite = [
-            None if isinstance(v, (int, float)) and math.isfinite(v) else f"{f.name} must be a finite number, got {v!r}"
+            None if isinstance(v, (int, float)) and math.isfinite(v) else f"`{f.name}` must be a finite number, got {v!r}"
             for f in dataclasses.fields(self)
             if (v := getattr(self, f.name)) is not None
         ]
         check_all(finite, context="RobotParams")
         mu_s, mu_k = self.friction_table()
         problems = [
-            None if self.m1 > 0 else f"m1 must be positive, got {self.m1}",
-            None if self.m2 > 0 else f"m2 must be positive, got {self.m2}",
-            None if self.k >= 0 else f"k must be >= 0, got {self.k}",
-            None if self.c >= 0 else f"c must be >= 0, got {self.c}",
-            None if self.vs > 0 else f"vs must be positive, got {self.vs}",
-            None if self.g >= 0 else f"g must be >= 0, got {self.g}",
-            None if self.ts > 0 else f"ts must be positive, got {self.ts}",
-            None if self.sa > 0 else f"sa must be positive, got {self.sa}",
-            None if -90 < self.incline_deg < 90 else f"incline_deg must lie in (-90, 90), got {self.incline_deg}",
-            None if 0 < self.mu_k_ratio <= 1 else f"mu_k_ratio must lie in (0, 1], got {self.mu_k_ratio}",
+            None if self.m1 > 0 else f"`m1` must be positive, got {self.m1}",
+            None if self.m2 > 0 else f"`m2` must be positive, got {self.m2}",
+            None if self.k >= 0 else f"`k` must be >= 0, got {self.k}",
+            None if self.c >= 0 else f"`c` must be >= 0, got {self.c}",
+            None if self.vs > 0 else f"`vs` must be positive, got {self.vs}",
+            None if self.g >= 0 else f"`g` must be >= 0, got {self.g}",
+            None if self.ts > 0 else f"`ts` must be positive, got {self.ts}",
+            None if self.sa > 0 else f"`sa` must be positive, got {self.sa}",
+            None if -90 < self.incline_deg < 90 else f"`incline_deg` must lie in (-90, 90), got {self.incline_deg}",
+            None if 0 < self.mu_k_ratio <= 1 else f"`mu_k_ratio` must lie in (0, 1], got {self.mu_k_ratio}",
             None if (mu_s >= 0).all() and (mu_k >= 0).all() else "friction coefficients must be >= 0",
             None if (mu_k <= mu_s + 1e-12).all() else (
                 f"kinetic friction must not exceed static friction (mu_s={mu_s.tolist()}, mu_k={mu_k.tolist()})"
@@ -163,6 +163,11 @@ def state_matrices(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndar
 
     The state is ``[x1, x2, v1, v2]``; B0 takes ``fa``, B1 takes ``[fa, f1, f2]``.
     Gravity on a slope enters as a constant input and is handled by the simulator.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The masses, stiffness and damping used.
     """
     m1, m2, k, c = params.m1, params.m2, params.k, params.c
     a = np.array(
@@ -190,6 +195,15 @@ def discretize_zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray,
 
     Uses the exponential of the augmented matrix ``[[A, B], [0, 0]] * ts``, which is
     exact for inputs held constant over each step.
+
+    Parameters
+    ----------
+    a : ndarray (n, n)
+        Continuous-time state matrix.
+    b : ndarray (n, m)
+        Continuous-time input matrix.
+    ts : float
+        Step, s.
     """
     n, m = b.shape
     block = np.zeros((n + m, n + m))
@@ -244,14 +258,24 @@ def _expm(m: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Controllability:
-    """Ranks of the controllability matrices and the subspace the actuator alone reaches."""
+    """Ranks of the controllability matrices and the subspace the actuator alone reaches.
+
+    Attributes
+    ----------
+    rank_frictionless : int
+        Rank of the controllability matrix of (A, B0): the actuator alone.
+    rank_with_friction : int
+        Rank of that of (A, B1): actuator and friction forces.
+    reachable_basis : ndarray (4, rank)
+        Orthonormal columns spanning the image of [B0 AB0 A^2B0 A^3B0].
+    center_of_mass_weights : ndarray (4,)
+        Row (m1, m2, 0, 0): every reachable state without friction has zero inner product with it.
+    """
 
     rank_frictionless: int
     rank_with_friction: int
     reachable_basis: np.ndarray
-    """Orthonormal columns spanning the image of [B0 AB0 A^2B0 A^3B0], shape (4, rank)."""
     center_of_mass_weights: np.ndarray
-    """Row (m1, m2, 0, 0): every reachable state without friction has zero inner product with it."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -279,6 +303,11 @@ def controllability(params: RobotParams | None = None) -> Controllability:
     Ranks are computed with a tolerance scaled to the matrix, as ``numpy.linalg.matrix_rank``
     does, on a matrix whose rows are first scaled to unit norm (positions and speeds
     differ by orders of magnitude).
+
+    Parameters
+    ----------
+    params : RobotParams, optional
+        The model (default :class:`RobotParams`).
     """
     params = params or RobotParams()
     a, b0, b1 = state_matrices(params)

@@ -16,18 +16,35 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-__all__ = ["new_figure", "plot_anchor_positions", "plot_gait_diagram", "plot_simulation", "plot_phase_sweep", "plot_frequency_sweep", "plot_convention_sweep"]
+__all__ = [
+    "new_figure", "plot_anchor_positions", "plot_gait_diagram", "plot_simulation", "plot_phase_sweep",
+    "plot_frequency_sweep", "plot_convention_sweep", "plot_fit", "fit_title",
+]
 
 BACK_COLOR = "tab:blue"
 FRONT_COLOR = "tab:red"
 CM_COLOR = "m"
 
 
+# --- simulate
+
+
 def plot_simulation(frame: pd.DataFrame, *, zoom_s: tuple[float, float] | None = None, title: str | None = None):
     """Figure 7(a,b): positions and velocities of both blocks, with close-ups.
 
-    ``frame`` has the columns of :meth:`wormtrack.simulate.SimResult.to_frame`.
-    ``zoom_s`` is the close-up window (default: the last 3 s).
+    Parameters
+    ----------
+    frame : DataFrame
+        The columns of :meth:`wormtrack.simulate.SimResult.to_frame`
+        (:data:`wormtrack.schema.SIMULATION_COLUMNS`).
+    zoom_s : (float, float), optional
+        The close-up window, s (default: the last 3 s).
+    title : str, optional
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib Figure
     """
     t = frame["t_s"].to_numpy()
     if zoom_s is None:
@@ -58,7 +75,21 @@ def plot_simulation(frame: pd.DataFrame, *, zoom_s: tuple[float, float] | None =
 
 
 def plot_phase_sweep(table: pd.DataFrame, *, ax=None, mark_phi_rad: float | None = None):
-    """Figure 7(d): x1 and x2 after the run versus the phase difference φ."""
+    """Figure 7(d): x1 and x2 after the run versus the phase difference φ.
+
+    Parameters
+    ----------
+    table : DataFrame
+        ``phi_rad, x1_final_m, x2_final_m``, as :func:`wormtrack.simulate.phase_sweep` returns.
+    ax : Axes, optional
+        Where to draw; a new figure otherwise.
+    mark_phi_rad : float, optional
+        A phase to mark with a vertical line, rad.
+
+    Returns
+    -------
+    matplotlib Figure
+    """
     fig, ax = _figure(ax, (7, 4))
     phi_pi = table["phi_rad"].to_numpy() / np.pi
     ax.plot(phi_pi, table["x1_final_m"], "o-", ms=3, color=BACK_COLOR, label="x1 (back)")
@@ -74,7 +105,21 @@ def plot_phase_sweep(table: pd.DataFrame, *, ax=None, mark_phi_rad: float | None
 
 
 def plot_frequency_sweep(table: pd.DataFrame, *, value: str = "x1_final_m", ax=None):
-    """Figure 7(c): a heat map of the final displacement over the two input frequencies."""
+    """Figure 7(c): a heat map of the final displacement over the two input frequencies.
+
+    Parameters
+    ----------
+    table : DataFrame
+        ``fa_freq_hz, friction_freq_hz`` and ``value``, as :func:`wormtrack.simulate.frequency_sweep` returns.
+    value : str
+        The column shown.
+    ax : Axes, optional
+        Where to draw; a new figure otherwise.
+
+    Returns
+    -------
+    matplotlib Figure
+    """
     fig, ax = _figure(ax, (6.5, 5))
     grid = table.pivot(index="friction_freq_hz", columns="fa_freq_hz", values=value)
     fa = 2 * np.pi * grid.columns.to_numpy()
@@ -91,6 +136,18 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
     """Centre-of-mass travel over fa phase x duty cycle, one panel per lagging anchor.
 
     The contour marks the readings that give ``target_m`` (figure 7(a)'s 2.4 m).
+
+    Parameters
+    ----------
+    table : DataFrame
+        ``lagging_anchor, duty, fa_phase_rad, x_cm_final_m``, as
+        :func:`wormtrack.simulate.convention_sweep` returns.
+    target_m : float
+        The travel the contour marks, m.
+
+    Returns
+    -------
+    matplotlib Figure
     """
     anchors = list(dict.fromkeys(table["lagging_anchor"]))
     fig, axes = new_figure(1, len(anchors), figsize=(5.5 * len(anchors), 4.2), squeeze=False, sharey=True)
@@ -105,6 +162,66 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
         ax.set_xlabel("phase of fa (π rad)")
     axes[0, 0].set_ylabel("duty cycle of the friction waves")
     fig.colorbar(mesh, ax=axes[0].tolist(), label=f"x_CM after the run (m); contour: {target_m} m")
+    return fig
+
+
+# --- fit
+
+
+def fit_title(result) -> str:
+    """One line with the estimates, their intervals and the residual RMS.
+
+    Parameters
+    ----------
+    result : FitResult
+        A fit of :func:`wormtrack.fit.fit_model`.
+    """
+    parts = []
+    for name in result.free:
+        lo, hi = result.ci95[name]
+        flag = "" if result.identifiable[name] else " (not identifiable)"
+        parts.append(f"{name} = {result.values[name]:.4g} [{lo:.4g}, {hi:.4g}]{flag}")
+    return "; ".join(parts) + f"\nresidual RMS {result.residual_rms_m * 1e3:.3f} mm, time offset {result.time_offset_s:+.3f} s"
+
+
+def plot_fit(measured: pd.DataFrame, simulated: pd.DataFrame, *, ax=None, title: str | None = None):
+    """Measured vs simulated positions of both casings (top) and the residuals (bottom).
+
+    Parameters
+    ----------
+    measured, simulated : DataFrame
+        ``t_s, back_x_m, front_x_m`` each, on the same times.
+    ax : pair of Axes, optional
+        Where to draw (positions, residuals); a new figure otherwise.
+    title : str, optional
+        Drawn above the positions (:func:`fit_title` makes one of a fit).
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    if ax is None:
+        fig, axes = new_figure(2, 1, figsize=(11, 6.5), sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    else:
+        axes = list(ax)
+        fig = axes[0].figure
+    t = measured["t_s"].to_numpy()
+    for column, color, label in (("back_x_m", BACK_COLOR, "back"), ("front_x_m", FRONT_COLOR, "front")):
+        axes[0].plot(t, measured[column].to_numpy() * 1e3, ".", ms=2.5, color=color, alpha=0.5, label=f"{label} measured")
+        axes[0].plot(simulated["t_s"], simulated[column].to_numpy() * 1e3, "-", lw=1.0, color=color,
+                     label=f"{label} simulated")
+        axes[1].plot(t, (simulated[column].to_numpy() - measured[column].to_numpy()) * 1e3, ".", ms=2.5, color=color,
+                     label=label)
+    axes[0].set_ylabel("position (mm)")
+    axes[0].legend(loc="best", fontsize=8, ncol=2)
+    axes[1].axhline(0.0, color="0.5", lw=0.8)
+    axes[1].set_ylabel("simulated − measured (mm)")
+    axes[1].set_xlabel("video time (s)")
+    for a in axes:
+        a.grid(alpha=0.3)
+    if title:
+        axes[0].set_title(title, fontsize=8)
+    fig.tight_layout()
     return fig
 
 

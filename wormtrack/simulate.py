@@ -79,9 +79,9 @@ class SimOptions:
     def __post_init__(self) -> None:
         check_all(
             [
-                None if self.scheme in _SCHEMES else f"scheme must be one of {sorted(_SCHEMES)}, got {self.scheme!r}",
-                None if self.stick in _STICKS else f"stick must be one of {sorted(_STICKS)}, got {self.stick!r}",
-                None if self.breakaway in _BREAKAWAYS else f"breakaway must be one of {sorted(_BREAKAWAYS)}, got {self.breakaway!r}",
+                None if self.scheme in _SCHEMES else f"`scheme` must be one of {sorted(_SCHEMES)}, got {self.scheme!r}",
+                None if self.stick in _STICKS else f"`stick` must be one of {sorted(_STICKS)}, got {self.stick!r}",
+                None if self.breakaway in _BREAKAWAYS else f"`breakaway` must be one of {sorted(_BREAKAWAYS)}, got {self.breakaway!r}",
             ],
             context="SimOptions",
         )
@@ -259,7 +259,16 @@ class SimResult:
         Whether each block sticks at each sample.
     inputs : ActuationInputs
         The inputs at full rate.
-    params, options : the settings used.
+    params : RobotParams
+        The model simulated.
+    options : SimOptions
+        The simulator options used.
+    record_every : int
+        Every how many steps a sample was recorded.
+    success : bool
+        The run completed.
+    message : str
+        What happened, in words ("ok").
     """
 
     time: np.ndarray
@@ -309,7 +318,25 @@ class SimResult:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Outcome of :func:`simulate_batch`: arrays with a leading run axis."""
+    """Outcome of :func:`simulate_batch`: arrays with a leading run axis.
+
+    Attributes
+    ----------
+    time : ndarray (m,)
+        Sample times, s (shared by the runs).
+    states : ndarray (runs, m, 4)
+        ``x1, x2, v1, v2`` of each run (m, m/s).
+    friction : ndarray (runs, m, 2)
+        Friction forces f1, f2 (N).
+    stuck : ndarray (runs, m, 2) of bool
+        Whether each block sticks at each sample.
+    params : tuple of RobotParams
+        The model of each run.
+    options : SimOptions
+        The simulator options used.
+    inputs : tuple of ActuationInputs
+        The inputs (one, shared, or one per run).
+    """
 
     time: np.ndarray
     states: np.ndarray
@@ -374,7 +401,7 @@ def simulate(
     2.4
     """
     opts = _options(options, option_overrides)
-    check_all([None if int(record_every) >= 1 else "record_every must be >= 1"], context="simulate")
+    check_all([None if int(record_every) >= 1 else "`record_every` must be >= 1"], context="simulate")
     _check_grid(params, inputs)
     ad, bd = _discrete_matrices(params)
     n = len(inputs.t_s)
@@ -421,6 +448,11 @@ def simulate_batch(
         Shared by every run, or one per run (same length).
     x0 : array (4,) or (runs, 4)
         Initial states.
+    options : SimOptions, optional
+        Simulator options (default :class:`SimOptions`); keyword overrides of its
+        fields may be given as further arguments.
+    record_every : int
+        Record every this many steps.
     final_only : bool
         Record only the first and last samples (sweeps need nothing else).
 
@@ -505,6 +537,19 @@ def phase_sweep(
     Returns a DataFrame ``phi_rad, x1_final_m, x2_final_m, x_cm_final_m`` (plus the
     fixed settings); other keyword arguments go to
     :func:`wormtrack.gait.feedforward_inputs`.
+
+    Parameters
+    ----------
+    params : RobotParams, optional
+        The model (default :class:`~wormtrack.model.RobotParams`).
+    phis_rad : sequence of float, optional
+        Phase differences, rad (default 65 in [0, 2π]).
+    duration_s : float
+        Length of each run, s.
+    options : SimOptions, optional
+        Simulator options.
+    chunk : int
+        Runs per batch (memory).
     """
     phis = np.linspace(0.0, 2 * math.pi, 65) if phis_rad is None else np.asarray(phis_rad, dtype=float)
     settings = [{"phi_rad": float(phi), **feedforward} for phi in phis]
@@ -526,6 +571,19 @@ def frequency_sweep(
     The default grid is 25 x 25 frequencies in [0.01, 1] Hz, i.e. [0.02π, 2π]
     rad/s as in the paper. Returns ``fa_freq_hz, friction_freq_hz, x1_final_m,
     x2_final_m, x_cm_final_m``, one row per grid point.
+
+    Parameters
+    ----------
+    params : RobotParams, optional
+        The model (default :class:`~wormtrack.model.RobotParams`).
+    fa_freqs_hz, friction_freqs_hz : sequence of float, optional
+        Frequencies of the force and of the anchors' square waves, Hz.
+    duration_s : float
+        Length of each run, s.
+    options : SimOptions, optional
+        Simulator options.
+    chunk : int
+        Runs per batch (memory).
     """
     default = np.linspace(0.01, 1.0, 25)
     fa_f = default if fa_freqs_hz is None else np.asarray(fa_freqs_hz, dtype=float)
@@ -553,6 +611,23 @@ def convention_sweep(
 
     Returns one row per reading with its final positions; the figure-7(a) reading
     is the one whose ``x_cm_final_m`` is about 2.4 m.
+
+    Parameters
+    ----------
+    params : RobotParams, optional
+        The model (default :class:`~wormtrack.model.RobotParams`).
+    fa_phases_rad : sequence of float, optional
+        Phases of fa against the square waves, rad (default 24 in [0, 2π)).
+    duties : sequence of float
+        Duty cycles of the square waves.
+    lagging_anchors : sequence of {"back", "front"}
+        Which anchor lags.
+    duration_s : float
+        Length of each run, s.
+    options : SimOptions, optional
+        Simulator options.
+    chunk : int
+        Runs per batch (memory).
     """
     phases = np.linspace(0.0, 2 * math.pi, 24, endpoint=False) if fa_phases_rad is None else np.asarray(fa_phases_rad)
     settings = [
@@ -568,6 +643,15 @@ def simulate_python(params: RobotParams, inputs: ActuationInputs, *, options: Si
     Slow (about 100x slower than :func:`simulate`); it exists as an independent
     reference for the compiled kernel in the tests and as the baseline of
     ``benchmarks/bench_simulate.py``. Uses :func:`wormtrack.model.friction_force`.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The model.
+    inputs : ActuationInputs
+        The inputs, on the grid ``params.ts``.
+    options : SimOptions, optional
+        Simulator options (the ``zoh`` scheme only).
     """
     from wormtrack.model import friction_force
 

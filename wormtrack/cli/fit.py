@@ -81,8 +81,7 @@ def _offset_range(text: str) -> tuple[float, float]:
 def _run(args: argparse.Namespace) -> int:
     import time
 
-    from wormtrack.fit import DEFAULT_MAX_REL_CI, FitOptions, fit_model, load_actuation, load_trajectory
-    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+    from wormtrack.fit import DEFAULT_MAX_REL_CI, FitOptions, fit_model, load_actuation, load_trajectory, save_fit
 
     started = time.perf_counter()
     free = tuple(name.strip() for name in args.free.split(",") if name.strip())
@@ -117,21 +116,9 @@ def _run(args: argparse.Namespace) -> int:
         "front_threshold_kpa": args.front_threshold_kpa, "back_threshold_kpa": args.back_threshold_kpa,
         "options": {k: v for k, v in dataclasses.asdict(options).items()},
     }
-    record = {**result.to_dict(), "seconds": time.perf_counter() - started,
-              "provenance": provenance(settings=settings, inputs={"trajectory": _trajectory_file(args.trajectory),
-                                                                  "inputs": args.inputs})}
-    save_json(out / "fit.json", record)
-    save_csv(out / "fit.csv", result.simulated)
-    save_figure(out / "fit.png", result.plot())
-    written = ["fit.json", "fit.csv", "fit.png"]
-    if args.mcap:
-        try:
-            from wormtrack.mcap_io import save_results_mcap
-        except ImportError:  # pragma: no cover - shipped with wormtrack
-            raise InputError("--mcap needs wormtrack.mcap_io.save_results_mcap, which is not available") from None
-        save_results_mcap(out / "results.mcap", trajectory=result.measured, simulated=result.simulated,
-                          metadata={"fit": result.to_dict()})
-        written.append("results.mcap")
+    seconds = time.perf_counter() - started
+    written = save_fit(out, result, settings=settings, seconds=seconds, mcap=args.mcap,
+                       inputs={"trajectory": _trajectory_file(args.trajectory), "inputs": args.inputs})
     for name in free:
         low, high = result.ci95[name]
         why = result.not_identifiable_because.get(name)
@@ -139,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{name:>16s} = {result.values[name]:.5g}   95% CI [{low:.5g}, {high:.5g}]{note}")
     print(f"residual RMS {result.residual_rms_m * 1e3:.3f} mm (noise {result.noise_sigma_m * 1e3:.3f} mm), "
           f"time offset {result.time_offset_s:+.4f} s, {result.n_segments} segments, "
-          f"{result.n_simulations} simulations, {record['seconds']:.1f} s")
+          f"{result.n_simulations} simulations, {seconds:.1f} s")
     print(f"{result.message}; wrote {out}/" + ", ".join(written))
     return 0
 

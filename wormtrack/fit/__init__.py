@@ -38,7 +38,7 @@ accumulate over the strides. So:
 6. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly), widened
    where a sandwich estimate clustered by segment or a quadratic response surface
    is larger, multiplied by ``FitOptions.ci_scale`` (calibrated by a simulation
-   study, see :class:`~wormtrack.fit.FitOptions`: the curvature alone is too narrow
+   study, ``benchmarks/FIT_STUDY.md``: the curvature alone is too narrow
    on stick/slip data), then widened by every evaluated point within the 95 %
    likelihood-ratio threshold, and by every point of the walk (a measured profile)
    within the same calibrated level as the curvature (``ci_scale``² x 3.84).
@@ -49,11 +49,14 @@ accumulate over the strides. So:
    ``max_abs_correlation`` with another. Otherwise ``not_identifiable_because``
    says which rule failed; read the interval, not the value.
 
-Modules: :mod:`~wormtrack.fit.core` (fit_model, FitOptions, FitResult),
-:mod:`~wormtrack.fit.io` (load_trajectory, load_actuation, sample_trajectory),
-:mod:`~wormtrack.fit.rests`, :mod:`~wormtrack.fit.shooting`,
-:mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans),
-:mod:`~wormtrack.fit.plot`.
+Modules: :mod:`~wormtrack.fit.core` (:func:`fit_model`, the outline of the stages),
+:mod:`~wormtrack.fit.options` (:class:`FitOptions`), :mod:`~wormtrack.fit.result`
+(:class:`FitResult`), :mod:`~wormtrack.fit.stages` (the stages, on one object holding
+their state), :mod:`~wormtrack.fit.intervals` (covariance, response surface, the
+identifiability rule), :mod:`~wormtrack.fit.io` (load_trajectory, load_actuation,
+sample_trajectory, save_fit), :mod:`~wormtrack.fit.rests`, :mod:`~wormtrack.fit.shooting`,
+:mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans). The figure is
+:func:`wormtrack.plots.plot_fit`.
 
 References
 ----------
@@ -65,8 +68,7 @@ N. Hansen, "The CMA evolution strategy: a tutorial", arXiv:1604.00772 (2016).
 """
 
 from wormtrack.fit.core import DEFAULT_BOUNDS, DEFAULT_MAX_REL_CI, FREE_PARAMETERS, FitOptions, FitResult, fit_model
-from wormtrack.fit.io import TRAJECTORY_COLUMNS, load_actuation, load_trajectory, sample_trajectory
-from wormtrack.fit.plot import plot_fit
+from wormtrack.fit.io import TRAJECTORY_COLUMNS, load_actuation, load_trajectory, sample_trajectory, save_fit
 from wormtrack.fit.rests import find_rests
 
 __all__ = [
@@ -81,5 +83,5 @@ __all__ = [
     "load_trajectory",
     "load_actuation",
     "sample_trajectory",
-    "plot_fit",
+    "save_fit",
 ]

@@ -1,4 +1,4 @@
-"""Reading what a fit needs: the tracked trajectory and the actuation inputs.
+"""Reading what a fit needs (the tracked trajectory, the actuation inputs) and writing what it found.
 
 Also :func:`sample_trajectory`, which makes a camera-like record of a simulation
 (the ground truth of the tests and benchmarks).
@@ -11,7 +11,7 @@ import math
 import os
 import tomllib
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 import pandas as pd
@@ -19,9 +19,11 @@ import pandas as pd
 from wormtrack.errors import InputError, check_all
 from wormtrack.gait import ActuationInputs, Table1Gait, pressure_inputs
 from wormtrack.model import ACTUATOR_AREA_M2
+if TYPE_CHECKING:
+    from wormtrack.fit.result import FitResult
 from wormtrack.schema import ANCHORS, POSITION_COLUMNS, ok_column, position_column, require_columns
 
-__all__ = ["TRAJECTORY_COLUMNS", "load_trajectory", "load_actuation", "sample_trajectory"]
+__all__ = ["TRAJECTORY_COLUMNS", "load_trajectory", "load_actuation", "sample_trajectory", "save_fit"]
 
 TRAJECTORY_COLUMNS = POSITION_COLUMNS
 """Columns of a trajectory to fit (video time, positions of the two casings):
@@ -176,6 +178,8 @@ def sample_trajectory(
         Length of the video (default: as much as the simulation covers).
     noise_m : float
         Standard deviation of Gaussian position noise, m.
+    time_offset_s : float
+        Inputs (simulation) time minus video time, s.
     rng : numpy Generator, optional
         Source of the noise.
 
@@ -197,3 +201,57 @@ def sample_trajectory(
         columns[name] = x + (rng.normal(0.0, noise_m, t_video.size) if noise_m > 0 else 0.0)
     return pd.DataFrame(columns)
 
+
+def save_fit(
+    out: str | os.PathLike,
+    result: FitResult,
+    *,
+    settings: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, str | os.PathLike] | None = None,
+    seconds: float | None = None,
+    mcap: bool = False,
+) -> list[str]:
+    """Write a fit's outputs into the folder ``out``, each atomically.
+
+    ``fit.json`` (:meth:`FitResult.to_dict` with provenance), ``fit.csv`` (the fitted
+    model's trajectory, :attr:`FitResult.simulated`), ``fit.png`` (the measured and
+    simulated casings, :meth:`FitResult.plot`) and, with ``mcap``, ``results.mcap``
+    (trajectory and simulation, :func:`wormtrack.mcap_io.save_results_mcap`).
+
+    Parameters
+    ----------
+    out : path-like
+        The output folder (made if missing).
+    result : FitResult
+        What :func:`~wormtrack.fit.fit_model` returned.
+    settings : mapping, optional
+        The settings of the fit, recorded in the provenance.
+    inputs : mapping, optional
+        ``role -> path`` of the input files, recorded with their hashes.
+    seconds : float, optional
+        Wall time to record in ``fit.json`` (default: the fit's own).
+    mcap : bool
+        Also write ``results.mcap``.
+
+    Returns
+    -------
+    list of str
+        The names of the files written, in order.
+    """
+    from wormtrack.outputs import provenance, save_csv, save_figure, save_json
+
+    out = Path(out)
+    record = {**result.to_dict(), "provenance": provenance(settings=settings, inputs=inputs)}
+    if seconds is not None:
+        record["seconds"] = seconds
+    save_json(out / "fit.json", record)
+    save_csv(out / "fit.csv", result.simulated)
+    save_figure(out / "fit.png", result.plot())
+    written = ["fit.json", "fit.csv", "fit.png"]
+    if mcap:
+        from wormtrack.mcap_io import save_results_mcap
+
+        save_results_mcap(out / "results.mcap", trajectory=result.measured, simulated=result.simulated,
+                          metadata={"fit": result.to_dict()})
+        written.append("results.mcap")
+    return written

@@ -14,12 +14,22 @@ import pandas as pd
 __all__ = ["REST_COLUMNS", "find_rests", "windowed_slope", "noise_from_differences"]
 
 REST_COLUMNS = ("first", "last", "t_first_s", "t_last_s", "back_x_m", "front_x_m", "n_valid")
+"""The table of :func:`find_rests`: one row per rest."""
 
 
 def windowed_slope(t: np.ndarray, x: np.ndarray, width: int) -> np.ndarray:
     """Least-squares slope of ``x(t)`` over a centred window of ``width`` samples, NaN-aware.
 
     Returns NaN where fewer than about half the window's samples are valid.
+
+    Parameters
+    ----------
+    t : ndarray (n,)
+        Times, s.
+    x : ndarray (n,)
+        Values, NaN allowed.
+    width : int
+        Samples in the window (odd).
     """
     valid = np.isfinite(x).astype(float)
     xx = np.where(valid > 0, x, 0.0)
@@ -38,7 +48,13 @@ def windowed_slope(t: np.ndarray, x: np.ndarray, width: int) -> np.ndarray:
 
 
 def noise_from_differences(x: np.ndarray) -> float:
-    """Robust noise standard deviation from second differences (white noise: var(d2) = 6 σ²)."""
+    """Robust noise standard deviation from second differences (white noise: var(d2) = 6 σ²).
+
+    Parameters
+    ----------
+    x : ndarray (n,)
+        Evenly sampled values, NaN allowed; NaN if fewer than 5 differences are valid.
+    """
     d2 = np.diff(x, 2)
     d2 = d2[np.isfinite(d2)]
     if d2.size < 5:

@@ -18,7 +18,17 @@ BatchCost = Callable[[Sequence[np.ndarray]], np.ndarray]
 
 
 def latin_hypercube(lo: np.ndarray, hi: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """``n`` points of a Latin hypercube in the box ``[lo, hi]``, shape (n, d)."""
+    """``n`` points of a Latin hypercube in the box ``[lo, hi]``, shape (n, d).
+
+    Parameters
+    ----------
+    lo, hi : ndarray (d,)
+        Corners of the box.
+    n : int
+        Points.
+    seed : int
+        Seed of the sampler.
+    """
     if n == 0:
         return np.empty((0, lo.size))
     return lo + qmc.LatinHypercube(d=lo.size, seed=seed).random(n) * (hi - lo)
@@ -33,6 +43,27 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
     tutorial, in coordinates ``(z - z0) / scale``; candidates outside ``[lo, hi]``
     are clipped for evaluation. It copes with the discontinuities that stick/slip
     events put in the cost, where a gradient method stops at the first step.
+
+    Parameters
+    ----------
+    cost_of : callable
+        ``cost_of(points) -> costs`` for a batch of points.
+    z0 : ndarray (d,)
+        Start, and the centre of the search coordinates.
+    scale : ndarray (d,)
+        Scale of each coordinate (a step of ``sigma`` moves ``sigma * scale``).
+    lo, hi : ndarray (d,)
+        Bounds; candidates are clipped to them.
+    population : int
+        Candidates per generation (at least 4).
+    generations : int
+        Most generations.
+    sigma0 : float
+        First step, in scaled coordinates.
+    tol : float
+        The search stops when its step falls below this.
+    seed : int
+        Seed of the candidates.
 
     Returns
     -------
@@ -97,6 +128,19 @@ def cost_scans(cost_of: BatchCost, z: np.ndarray, lo: np.ndarray, hi: np.ndarray
     """One-dimensional cost scans through ``z`` along each coordinate, in one batch.
 
     Returns ``({coordinate: (grid, costs)}, cost at z, better point or None)``.
+
+    Parameters
+    ----------
+    cost_of : callable
+        ``cost_of(points) -> costs`` for a batch of points.
+    z : ndarray (d,)
+        The point scanned through.
+    lo, hi : ndarray (d,)
+        Bounds of each scan.
+    half_widths : ndarray (d,)
+        Half-length of each scan.
+    n_points : int
+        Points of each scan.
     """
     points, owners, grids = [], [], {}
     for j in range(z.size):

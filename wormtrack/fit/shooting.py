@@ -108,10 +108,6 @@ class ShootingProblem:
         self._stacks: dict[bytes, tuple[list[ActuationInputs], np.ndarray, np.ndarray]] = {}
         self._windows: dict[tuple[int, int], tuple[ActuationInputs, np.ndarray, np.ndarray]] = {}
 
-    def clear_cache(self) -> None:
-        """Forget cached input windows (after the rest positions changed)."""
-        self._stacks.clear()
-
     def segment_of_residual(self) -> np.ndarray:
         """Segment of each residual (both casings), shape (2 n,)."""
         return np.concatenate([self.seg_of, self.seg_of])
