@@ -43,6 +43,8 @@ __all__ = [
     "ANCHOR_INTERVAL_COLUMNS",
     "CYCLE_COLUMNS",
     "ANCHOR_CYCLE_COLUMNS",
+    "REST_COLUMNS",
+    "FIT_SEGMENT_COLUMNS",
     "require_columns",
 ]
 
@@ -157,6 +159,17 @@ group of anchors swung once in it."""
 ANCHOR_CYCLE_COLUMNS = ("cycle", "anchor", "duty_factor", "phase", "travel_m")
 """Per cycle and anchor: the fraction of the cycle in stance, the phase at which its
 swing starts, its travel."""
+
+
+# --- fit
+
+REST_COLUMNS = ("first", "last", "t_first_s", "t_last_s", "back_x_m", "front_x_m", "n_valid")
+"""The rests :func:`wormtrack.fit.find_rests` finds, one row each: first and last row
+(inclusive), their times, both casings' positions over the rest and the frames with both."""
+
+FIT_SEGMENT_COLUMNS = ("segment", "t_start_s", "t_end_s", "back_x0_m", "front_x0_m", "rms_m")
+"""The segments a fit simulated (:attr:`wormtrack.fit.FitResult.segments`): span, the
+fitted rest positions each starts from and its residual RMS."""
 
 
 def require_columns(frame: pd.DataFrame, columns: Iterable[str], *, context: str) -> None:

@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pandas as pd
 
+from wormtrack.schema import POSITION_COLUMNS, REST_COLUMNS, require_columns
+
 __all__ = ["REST_COLUMNS", "find_rests", "windowed_slope", "noise_from_differences"]
 
-REST_COLUMNS = ("first", "last", "t_first_s", "t_last_s", "back_x_m", "front_x_m", "n_valid")
-"""The table of :func:`find_rests`: one row per rest."""
 
 
 def windowed_slope(t: np.ndarray, x: np.ndarray, width: int) -> np.ndarray:
@@ -111,6 +111,7 @@ def find_rests(
     >>> len(rests)
     2
     """
+    require_columns(trajectory, POSITION_COLUMNS, context="find_rests: the trajectory")
     t = trajectory["t_s"].to_numpy(dtype=float)
     back = trajectory["back_x_m"].to_numpy(dtype=float)
     front = trajectory["front_x_m"].to_numpy(dtype=float)

@@ -39,7 +39,7 @@ from wormtrack.fit.search import cma_es, cost_scans, latin_hypercube
 from wormtrack.fit.shooting import ShootingProblem
 from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams
-from wormtrack.schema import POSITION_COLUMNS, TIME, require_columns
+from wormtrack.schema import FIT_SEGMENT_COLUMNS, POSITION_COLUMNS, TIME, require_columns
 from wormtrack.simulate import SimOptions, simulate
 
 __all__ = ["FitRun"]
@@ -719,14 +719,11 @@ class FitRun:
         simulated.loc[problem.index, "back_x_m"] = predicted[:n] + origin[0]
         simulated.loc[problem.index, "front_x_m"] = predicted[n:] + origin[1]
         seg_res = problem.segment_of_residual()
-        segments = pd.DataFrame({
-            "segment": np.arange(problem.n_seg),
-            "t_start_s": t[problem.cuts],
-            "t_end_s": t[problem.ends - 1],
-            "back_x0_m": self.rests[:, 0] + origin[0],
-            "front_x0_m": self.rests[:, 1] + origin[1],
-            "rms_m": [float(np.sqrt(np.mean(res[(seg_res == j) & problem.valid] ** 2))) for j in range(problem.n_seg)],
-        })
+        segments = pd.DataFrame(dict(zip(FIT_SEGMENT_COLUMNS, (
+            np.arange(problem.n_seg), t[problem.cuts], t[problem.ends - 1], self.rests[:, 0] + origin[0],
+            self.rests[:, 1] + origin[1],
+            [float(np.sqrt(np.mean(res[(seg_res == j) & problem.valid] ** 2))) for j in range(problem.n_seg)],
+        ))))
         return FitResult(
             free=free,
             values=values,
