@@ -27,22 +27,6 @@ PACKAGE = Path(wormtrack.__file__).parent
 MAX_MODULE_LINES = 1000
 MAX_FUNCTION_CODE_LINES = 150
 
-# Modules still being brought to shape; each entry is removed as its module passes.
-# The list must end empty (then it and its uses go).
-NOT_YET_DOCUMENTED: set[str] = {
-    "wormtrack.fit.io",
-    "wormtrack.fit.plot",
-    "wormtrack.fit.rests",
-    "wormtrack.fit.search",
-    "wormtrack.gait",
-    "wormtrack.model",
-    "wormtrack.plots",
-    "wormtrack.simulate",
-}
-NOT_YET_SHAPED: set[str] = {
-    "wormtrack/fit/core.py",
-}
-
 _SECTION = re.compile(r"^(Parameters|Attributes|Other Parameters)\s*$")
 _RULE = re.compile(r"^-{3,}\s*$")
 _ENTRY = re.compile(r"^(\*{0,2}[A-Za-z_]\w*(?:\s*,\s*\*{0,2}[A-Za-z_]\w*)*)\s*(?::|$)")
@@ -98,8 +82,6 @@ def _undocumented(module_name: str) -> list[str]:
 @pytest.mark.parametrize("module_name", _modules())
 def test_public_arguments_are_documented(module_name):
     problems = _undocumented(module_name)
-    if module_name in NOT_YET_DOCUMENTED:
-        pytest.skip(f"{module_name} is not documented yet ({len(problems)} gaps)")
     assert not problems, f"{module_name}: arguments without a Parameters entry: {'; '.join(problems)}"
 
 
@@ -142,8 +124,6 @@ def _sizes(path: Path):
 def test_modules_and_functions_are_small(path):
     lines, functions = _sizes(PACKAGE.parent / path)
     too_long = [f"{name} ({n} code lines)" for name, n in functions if n > MAX_FUNCTION_CODE_LINES]
-    if path in NOT_YET_SHAPED:
-        pytest.skip(f"{path} is not split yet ({lines} lines)")
     assert lines <= MAX_MODULE_LINES, f"{path} has {lines} lines"
     assert not too_long, f"{path}: functions over {MAX_FUNCTION_CODE_LINES} code lines: {', '.join(too_long)}"
 
@@ -169,10 +149,3 @@ def test_plotting_leaves_the_backend_alone():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "Figure"
-
-
-def test_the_shape_lists_shrink_only_to_real_modules():
-    modules = set(_modules())
-    files = {str(p.relative_to(PACKAGE.parent)) for p in PACKAGE.rglob("*.py")}
-    assert NOT_YET_DOCUMENTED <= modules, NOT_YET_DOCUMENTED - modules
-    assert NOT_YET_SHAPED <= files, NOT_YET_SHAPED - files
