@@ -823,8 +823,9 @@ def save_analysis(
     mcap: bool | None = None,
 ) -> dict[str, Path]:
     """Write ``trajectory.csv``, ``strides.csv``, ``summary.json``, ``trajectory.png``,
-    ``targets.png`` (the frame the casings were found in, labelled) (and ``overlay.mp4``,
-    ``results.mcap``) into ``out_dir``, each atomically.
+    ``targets.png`` (the frame the casings were found in, labelled), ``anchors.csv`` and
+    ``gait.png`` (each casing's stance and swing) (and ``overlay.mp4``, ``results.mcap``)
+    into ``out_dir``, each atomically.
 
     Parameters
     ----------
@@ -850,6 +851,13 @@ def save_analysis(
     files["trajectory.csv"] = save_csv(out / "trajectory.csv", analysis.trajectory)
     files["strides.csv"] = save_csv(out / "strides.csv", analysis.strides[list(STRIDE_COLUMNS)])
     files["trajectory.png"] = save_figure(out / "trajectory.png", analysis.plot())
+    # The casings as anchors (the N = 2 case of any crawler): their stance and swing.
+    from wormtrack.analyze_anchors import gait_of_trajectory
+    from wormtrack.plots import plot_gait_diagram
+
+    gait = gait_of_trajectory(analysis.trajectory)
+    files["anchors.csv"] = save_csv(out / "anchors.csv", gait.intervals)
+    files["gait.png"] = save_figure(out / "gait.png", plot_gait_diagram(gait.intervals, cycles=gait.cycles))
     if analysis.acquisition is not None:
         files["targets.png"] = save_figure(out / "targets.png", plot_acquisition(analysis.acquisition, title=analysis.video.path.name))
     if overlay:

@@ -28,7 +28,19 @@ def register(subparsers) -> None:
     parser.add_argument("video", type=Path, help="video file")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default reports/<video stem>/)")
     add_scale_arguments(parser, casing=True)
-    parser.add_argument("--front", dest="front_side", choices=("right", "left"), help="image side of the front casing (default right)")
+    parser.add_argument("--anchors", default="casings", metavar="SPEC",
+                        help="what anchors the crawler: casings (default: the robot's two casings, by colour), "
+                             "tags:DICT:ID,ID,... (one anchor per fiducial tag), seeds:\"X,Y;X,Y;...\" (points at "
+                             "--seed-frame, followed by appearance) or color:N[:COLOUR] (N blobs of one colour); "
+                             "other than casings writes anchors.csv, cycles.csv, gait.png")
+    parser.add_argument("--anchor-names", metavar="A,B,...",
+                        help="names of the anchors, rows from the rear forward, left to right in a row "
+                             "(e.g. rear_left,rear_right,front_left,front_right; default back,front for two)")
+    parser.add_argument("--axis", default="auto", metavar="auto|x|y|DEG",
+                        help="travel direction of --anchors other than casings: the anchors' mean motion (default), "
+                             "an image axis or an angle counter-clockwise from +x")
+    parser.add_argument("--front", dest="front_side", choices=("right", "left", "up", "down"),
+                        help="image side the crawler faces (default right for casings; the way it moved for other anchors)")
     parser.add_argument("--surface", metavar="NAME", help="surface name, recorded in the summary")
     parser.add_argument("--color", metavar="SPEC", help="casing colour: auto:yellow (default, learnt), yellow, auto, or H1,S1,V1:H2,S2,V2")
     parser.add_argument("--roi", metavar="X,Y,W,H", help="look for the casings only inside this rectangle (pixels)")
@@ -56,6 +68,15 @@ def _output_dir(args: argparse.Namespace) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from wormtrack.analyze import AnalysisConfig, analyze_video, save_analysis
+    from wormtrack.analyze_anchors import parse_anchor_spec
+
+    spec = parse_anchor_spec(args.anchors)
+    if spec.kind != "casings":
+        return _run_anchors(args, spec)
+    if args.axis.lower() != "auto" or args.anchor_names:
+        from wormtrack.errors import InputError
+
+        raise InputError("--axis and --anchor-names are for --anchors other than casings (the casings' axis is measured)")
 
     config = AnalysisConfig(
         px_per_m=args.px_per_m,
@@ -90,4 +111,29 @@ def run(args: argparse.Namespace) -> int:
     casing = summary["tracking"].get("casing_length_mm")
     scale = f"; casing {casing:.1f} mm on the plane ({summary['calibration']['source']})" if casing else ""
     print(f"{args.video.name}: {', '.join(parts) or 'no strides'}{scale}; wrote {len(files)} files to {out}")
+    return 0
+
+
+def _run_anchors(args: argparse.Namespace, spec) -> int:
+    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors, save_anchor_analysis
+    from wormtrack.cli._common import scale_sources
+    from wormtrack.errors import InputError
+
+    if args.seeds is not None:
+        raise InputError("--seed picks the two casings; with --anchors give seeds:X,Y;X,Y;... instead")
+    names = tuple(n.strip() for n in args.anchor_names.split(",")) if args.anchor_names else None
+    axis = args.axis if args.axis.lower() in ("auto", "x", "y") else finite_number("--axis")(args.axis)
+    config = AnchorConfig(anchors=spec, names=names, axis=axis, front=args.front_side, scale=scale_sources(args),
+                          camera=args.camera, seed_frame=args.seed_frame, start_s=args.start_s, end_s=args.end_s,
+                          fps=args.fps, roi=args.roi, use_sidecar=not args.no_sidecar,
+                          progress=False if args.no_progress else None)
+    analysis = analyze_anchors(args.video, config)
+    out = _output_dir(args)
+    files = save_anchor_analysis(analysis, out)
+    gait = analysis.summary["gait"]
+    measured = (f"{gait['regular_cycles']} cycles of {gait['period_s']:.2f} s, {gait['length_m'] * 1e3:.1f} mm, "
+                f"{gait['speed_m_s'] * 1e3:.2f} mm/s" if gait["regular_cycles"] else "no complete gait cycle")
+    groups = " | ".join("+".join(g) for g in analysis.summary["anchors"]["groups"])
+    print(f"{args.video.name}: {len(analysis.positions.attrs['order'])} anchors ({groups}); {measured}; "
+          f"wrote {len(files)} files to {out}")
     return 0

@@ -47,6 +47,9 @@ def load_trajectory(path: str | os.PathLike) -> pd.DataFrame:
     if path.is_dir():
         csv = path / "trajectory.csv"
         if not csv.is_file():
+            if (path / "anchors.csv").is_file():
+                raise InputError(f"{path} is the analysis of a crawler with anchors other than back and front: the "
+                                 "lumped model has two blocks (analyse the robot's casings, or two anchors named back,front)")
             raise InputError(f"{path} is a folder without trajectory.csv; give an analyze output folder or a CSV")
         path = csv
     if not path.is_file():
