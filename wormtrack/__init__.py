@@ -7,25 +7,32 @@ errors     WormtrackError, InputError (a ValueError), VideoError (an OSError), O
            TruncatedVideoWarning
 outputs    atomic writes, provenance metadata
 schema     every table's columns, require_columns
-video      probe_video, iter_frames (decoding in its own thread), write_video (H.264)
-calibrate  Calibration (scale, checkerboard, ArUco marker, known length, line perspective),
-           the one scale rule (choose_scale, resolve_scale), travel axis
+video      probe_video, iter_frames (decoding in its own thread); frames (Frame, LazyImage),
+           timebase (timestamp repair, frame rates), video_write (write_video, H.264)
+calibrate  Calibration, the one scale rule (choose_scale, resolve_scale); plane (markers,
+           checkerboards, homographies), travel_axis (travel axis, line perspective)
 lens       CameraModel, calibrate_camera: lens distortion, undistorted points
-track      ColorModel, TrackConfig, track_targets: colour targets with sub-pixel edges
+blobs      ColorModel, soft weights, detect_blobs: colour blobs with sub-pixel edges
+linking    the frame-to-frame tracker, assign_min_cost
+track      TrackConfig, track_targets, save_tracks: colour targets, tags or seeds
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
 acquire    acquire_video: which objects are the targets (moving, compact, distinct) and their colour
 follow     FollowConfig, follow_seeds: any object seeded by a point, by its appearance
 strides    segment_strides: strides from the casings' stick/slip; stride_table_from_schedule
+sidecar    load_sidecar: the settings in VIDEO.json beside a video
+casings    the casings' length, perspective from it, the travel-axis check
 analyze    analyze_video: casings -> calibrated trajectories, strides, summary
-report     load_manifest, run_report: many experiments -> surface table (process pool or Dask)
+anchors    anchor_positions, analyze_gait: stance and swing of N anchors, gait cycles
+analyze_anchors  analyze_anchors: feet, tags or segments of any crawler -> gait
+report     load_manifest, run_report, save_report: many experiments -> surface table
 model      RobotParams, state-space matrices, friction block, controllability
 gait       actuation schedules: section-5 feedforward, table-1 gait, sampled inputs
 simulate   simulate, simulate_batch -> SimResult; phase, frequency and convention sweeps
 fit        fit_model -> FitResult: model identification by stride-wise multiple shooting
 incline    tilt test (mu_s), slide test (mu_k), multi-tilt scale fit, spring scale
-synth      ground-truthed videos of the robot rendered from the simulator
+synth      ground-truthed videos of the robot (and of N-anchor crawlers) from the simulator
 mcap_io    MCAP in and out: pressure logs (ROS 2, JSON), Foxglove-ready results
-plots      figure-7 style plots of simulations and sweeps
+plots      every plot, built without pyplot
 cli        the ``wormtrack`` command line
 
 The names below are importable from the package itself (``wt.analyze_video``);
@@ -49,21 +56,23 @@ _EXPORTS = {
     "video": ("VideoInfo", "probe_video", "iter_frames", "read_frames", "write_video"),
     "calibrate": ("Calibration", "ScaleSources", "choose_scale", "resolve_scale", "estimate_travel_axis", "fit_line_perspective"),
     "lens": ("CameraModel", "calibrate_camera", "load_camera"),
-    "track": ("ColorModel", "TrackConfig", "track_targets"),
+    "track": ("ColorModel", "TrackConfig", "track_targets", "save_tracks"),
     "fiducials": ("TagTrackConfig", "track_tags", "detect_tags", "resolve_dictionary"),
     "acquire": ("AcquireConfig", "Acquisition", "acquire_video"),
     "follow": ("FollowConfig", "follow_seeds", "read_tracker_marks"),
     "strides": ("STRIDE_COLUMNS", "segment_strides", "stride_table_from_schedule", "summarize_strides"),
     "analyze": ("AnalysisConfig", "Analysis", "analyze_video", "save_analysis"),
-    "report": ("load_manifest", "run_report", "Report"),
+    "anchors": ("GaitConfig", "Gait", "anchor_positions", "analyze_gait"),
+    "analyze_anchors": ("AnchorConfig", "AnchorAnalysis", "analyze_anchors", "save_anchor_analysis"),
+    "report": ("load_manifest", "ReportConfig", "run_report", "save_report", "Report"),
     "model": ("RobotParams", "state_matrices", "controllability"),
     "gait": ("ActuationInputs", "Table1Gait", "feedforward_inputs", "sampled_inputs", "pressure_inputs"),
     "simulate": (
         "SimOptions", "SimResult", "simulate", "simulate_batch", "phase_sweep", "frequency_sweep", "convention_sweep",
     ),
-    "fit": ("FitOptions", "FitResult", "fit_model"),
+    "fit": ("FitOptions", "FitResult", "fit_model", "save_fit"),
     "incline": (
-        "analyze_tilt", "analyze_slide", "fit_multi_tilt", "kinetic_from_force", "detect_board_angle", "summarize_trials",
+        "TiltConfig", "SlideConfig", "analyze_tilt", "analyze_slide", "fit_multi_tilt", "kinetic_from_force", "detect_board_angle", "summarize_trials",
     ),
     "synth": ("simulate_crawl", "simulate_tilt", "simulate_slide", "render_experiment", "make_samples", "SURFACES"),
     "mcap_io": ("mcap_info", "read_channel", "load_pressure_log", "save_pressure_log", "save_results_mcap"),
@@ -88,7 +97,9 @@ if TYPE_CHECKING:
     from wormtrack.lens import (
         CameraModel as CameraModel, calibrate_camera as calibrate_camera, load_camera as load_camera,
     )
-    from wormtrack.track import ColorModel as ColorModel, TrackConfig as TrackConfig, track_targets as track_targets
+    from wormtrack.track import (
+        ColorModel as ColorModel, TrackConfig as TrackConfig, track_targets as track_targets, save_tracks as save_tracks,
+    )
     from wormtrack.fiducials import (
         TagTrackConfig as TagTrackConfig, track_tags as track_tags, detect_tags as detect_tags,
         resolve_dictionary as resolve_dictionary,
@@ -107,7 +118,17 @@ if TYPE_CHECKING:
         AnalysisConfig as AnalysisConfig, Analysis as Analysis, analyze_video as analyze_video,
         save_analysis as save_analysis,
     )
-    from wormtrack.report import load_manifest as load_manifest, run_report as run_report, Report as Report
+    from wormtrack.anchors import (
+        GaitConfig as GaitConfig, Gait as Gait, anchor_positions as anchor_positions, analyze_gait as analyze_gait,
+    )
+    from wormtrack.analyze_anchors import (
+        AnchorConfig as AnchorConfig, AnchorAnalysis as AnchorAnalysis, analyze_anchors as analyze_anchors,
+        save_anchor_analysis as save_anchor_analysis,
+    )
+    from wormtrack.report import (
+        load_manifest as load_manifest, ReportConfig as ReportConfig, run_report as run_report,
+        save_report as save_report, Report as Report,
+    )
     from wormtrack.model import (
         RobotParams as RobotParams, state_matrices as state_matrices, controllability as controllability,
     )
@@ -119,9 +140,9 @@ if TYPE_CHECKING:
         SimOptions as SimOptions, SimResult as SimResult, simulate as simulate, simulate_batch as simulate_batch,
         phase_sweep as phase_sweep, frequency_sweep as frequency_sweep, convention_sweep as convention_sweep,
     )
-    from wormtrack.fit import FitOptions as FitOptions, FitResult as FitResult, fit_model as fit_model
+    from wormtrack.fit import FitOptions as FitOptions, FitResult as FitResult, fit_model as fit_model, save_fit as save_fit
     from wormtrack.incline import (
-        analyze_tilt as analyze_tilt, analyze_slide as analyze_slide, fit_multi_tilt as fit_multi_tilt,
+        TiltConfig as TiltConfig, SlideConfig as SlideConfig, analyze_tilt as analyze_tilt, analyze_slide as analyze_slide, fit_multi_tilt as fit_multi_tilt,
         kinetic_from_force as kinetic_from_force, detect_board_angle as detect_board_angle,
         summarize_trials as summarize_trials,
     )
