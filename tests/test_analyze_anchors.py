@@ -103,3 +103,23 @@ def test_geckobot_tagged_feet(realdata, tmp_path):
         travel.append(np.interp(t1, tag["t_s"], tag["x_px"]) - np.interp(t0, tag["t_s"], tag["x_px"]))
     per_frame_speed = float(np.mean(travel)) / 640.0 / (t1 - t0)
     assert summary["gait"]["speed_m_s"] == pytest.approx(per_frame_speed, rel=0.05)
+
+
+@pytest.mark.slow
+def test_report_rows_of_another_crawler(tmp_path):
+    gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3)
+    for i, angle in enumerate((20.0, -60.0)):
+        render_crawler(tmp_path / f"q{i}.mp4", gait, angle_deg=angle, px_per_m=2500.0, size=(480, 360), seed=i)
+    names = '"rear_left,rear_right,front_left,front_right"'
+    (tmp_path / "manifest.csv").write_text(
+        "video,surface,direction,anchors,anchor_names,px_per_m\n"
+        + "".join(f"q{i}.mp4,carpet,forward,color:4:red,{names},2500\n" for i in range(2)))
+    assert main(["report", str(tmp_path / "manifest.csv"), "--out", str(tmp_path / "report"), "--jobs", "1"]) == 0
+    table = pd.read_csv(tmp_path / "report" / "table.csv")
+    row = table.iloc[0]
+    assert (row["surface"], row["videos"], row["strides"]) == ("carpet", 2, 4)  # two whole cycles per video
+    assert row["length_m_mean"] == pytest.approx(0.02, rel=0.01)
+    assert row["speed_m_s_mean"] == pytest.approx(0.02 / gait.period_s, rel=0.01)
+    (tmp_path / "bad.csv").write_text("video,surface,anchors\nq0.mp4,carpet,feet\n")
+    # A row whose anchors cannot be read fails alone, with the reason (no video left: exit 1).
+    assert main(["report", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "bad")]) == 1

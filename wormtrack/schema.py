@@ -135,7 +135,7 @@ edge at mid-height, and whether the occluding hand overlaps each casing."""
 MANIFEST_COLUMNS = ("video", "surface", "direction", "incline_deg", "repeat", "px_per_m", "marker_mm", "front_side", "notes")
 """A report manifest's columns, in the order ``wormtrack synth`` writes them."""
 
-MANIFEST_EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera")
+MANIFEST_EXTRA_COLUMNS = ("fps", "casing_length_mm", "marker_dict", "camera", "anchors", "anchor_names")
 """Optional manifest columns, read when present."""
 
 SCALE_COLUMNS = ("px_per_m", "marker_mm", "casing_length_mm")

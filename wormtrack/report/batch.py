@@ -100,6 +100,11 @@ class Experiment:
         Free text.
     marker_dict : str, optional
         Dictionary of the ``marker_mm`` marker.
+    anchors : str, optional
+        What anchors the crawler (``analyze --anchors``: ``tags:DICT:IDS``, ``seeds:...``,
+        ``color:N``); default the robot's two casings.
+    anchor_names : str, optional
+        The anchors' names, comma-separated (``analyze --anchor-names``).
     """
 
     name: str
@@ -116,6 +121,8 @@ class Experiment:
     camera: str | None = None
     notes: str = ""
     marker_dict: str | None = None
+    anchors: str | None = None
+    anchor_names: str | None = None
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "Experiment":
@@ -150,7 +157,8 @@ class Experiment:
         analysis finds each stride's direction itself), so renaming a surface does
         not re-analyse its videos.
         """
-        keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg", "camera")
+        keys = ("px_per_m", "marker_mm", "marker_dict", "casing_length_mm", "front_side", "fps", "incline_deg", "camera",
+                "anchors", "anchor_names")
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
     def to_config(self, base: Any = None) -> Any:
@@ -186,6 +194,9 @@ class Experiment:
 
         base = AnalysisConfig() if base is None else base
         settings = self.analysis_settings()
+        if isinstance(base, AnalysisConfig) and settings.get("anchors", "casings").strip().lower() != "casings":
+            return self._anchor_config(base, settings)
+        settings = {k: v for k, v in settings.items() if k not in ("anchors", "anchor_names")}
         if not isinstance(base, AnalysisConfig):
             names = {f.name for f in dataclasses.fields(base)}
             return dataclasses.replace(base, **{k: v for k, v in settings.items() if k in names})
@@ -200,6 +211,24 @@ class Experiment:
                 # The marker's dictionary goes with the marker (alone it means nothing).
                 changes["marker_dict"] = settings.get("marker_dict")
         return dataclasses.replace(base, **changes)
+
+
+    def _anchor_config(self, base: Any, settings: dict[str, Any]) -> Any:
+        """A row of another crawler: the :class:`~wormtrack.analyze_anchors.AnchorConfig` of its anchors,
+        with the row's scale (else the shared settings'), lens, fps and span."""
+        from wormtrack.analyze_anchors import AnchorConfig
+        from wormtrack.calibrate import ScaleSources
+
+        if any(k in settings for k in SCALE_COLUMNS):
+            scale = ScaleSources(px_per_m=settings.get("px_per_m"), marker_mm=settings.get("marker_mm"),
+                                 marker_dict=settings.get("marker_dict"))
+        else:
+            scale = base.scale_sources()
+        names = tuple(n.strip() for n in settings["anchor_names"].split(",")) if settings.get("anchor_names") else None
+        return AnchorConfig(anchors=settings["anchors"], names=names, scale=scale,
+                            camera=settings.get("camera", base.camera), fps=settings.get("fps", base.fps),
+                            start_s=base.start_s, end_s=base.end_s, use_sidecar=base.use_sidecar,
+                            progress=False if base.progress is None else base.progress)
 
 
 @dataclass(frozen=True)
@@ -242,7 +271,8 @@ class ExperimentResult:
 
 
 def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
-    """The default analysis: :func:`wormtrack.analyze.analyze_video` on the experiment's video.
+    """The default analysis: :func:`wormtrack.analyze.analyze_video` on the experiment's video
+    (:func:`wormtrack.analyze_anchors.analyze_anchors` for a row with ``anchors``).
 
     Parameters
     ----------
@@ -257,8 +287,12 @@ def analyze_experiment(experiment: Experiment, config: Any = None) -> Any:
     Analysis
     """
     from wormtrack.analyze import analyze_video
+    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
 
-    return analyze_video(experiment.video, experiment.to_config(config))
+    settings = experiment.to_config(config)
+    if isinstance(settings, AnchorConfig):
+        return analyze_anchors(experiment.video, settings)
+    return analyze_video(experiment.video, settings)
 
 
 def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:

@@ -149,6 +149,7 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         "video": None, "surface": None, "direction": 0, "incline_deg": math.nan, "repeat": None,
         "px_per_m": math.nan, "marker_mm": math.nan, "front_side": None, "notes": "",
         "fps": math.nan, "casing_length_mm": math.nan, "marker_dict": None, "camera": None,
+        "anchors": None, "anchor_names": None,
     }
     video_text = raw.get("video")
     video: Path | None = None
@@ -210,6 +211,17 @@ def _resolve_row(raw: Mapping[str, Any], base: Path) -> dict[str, Any]:
         row["camera"] = str(camera_path)
         if not camera_path.is_file():
             problems.append(f"camera file {camera} not found (looked for {camera_path})")
+    anchors = raw.get("anchors")
+    if not _blank(anchors):
+        from wormtrack.analyze_anchors import parse_anchor_spec
+
+        try:
+            parse_anchor_spec(str(anchors))
+            row["anchors"] = str(anchors).strip()
+        except ValueError as error:
+            problems.append(str(error))
+    names = raw.get("anchor_names")
+    row["anchor_names"] = None if _blank(names) else str(names).strip()
     row["error"] = "; ".join(problems) if problems else None
     return row
 
@@ -341,6 +353,6 @@ def load_manifest(path: str | os.PathLike) -> pd.DataFrame:
     for column in ("incline_deg", "px_per_m", "marker_mm", "fps", "casing_length_mm"):
         frame[column] = frame[column].astype("float64")
     # Text columns keep None (not NaN) for "unknown", so that tests like `if row["surface"]` work.
-    for column in ("video", "surface", "front_side", "camera", "error", "skip", "marker_dict"):
+    for column in ("video", "surface", "front_side", "camera", "error", "skip", "marker_dict", "anchors", "anchor_names"):
         frame[column] = pd.Series([r[column] for r in resolved], index=frame.index, dtype=object)
     return frame
