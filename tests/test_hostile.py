@@ -23,6 +23,18 @@ from wormtrack.video import read_frames, write_video
 from conftest import REPO_ROOT, SAMPLES
 
 
+def _as_a_shell_starts_it() -> None:
+    """Start the command with default signal handling and nothing blocked, as a shell does.
+
+    A child inherits its parent's blocked signals and ignored ones; the test process's
+    state (after hundreds of tests, thread pools and process pools) is not what a user's
+    shell hands over, and a SIGINT blocked there would reach the command never.
+    """
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def short_clip(tmp_path_factory) -> Path:
     """Seven frames of a shipped sample: too short for any stride."""
@@ -187,7 +199,7 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     assert main(["analyze", str(video), "--out", str(out), "--no-progress", "--end", "2"]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, cwd=tmp_path,
-                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)}, preexec_fn=_as_a_shell_starts_it)
     started = time.monotonic()
     while not list(out.glob(".wormtrack-staging-*")) and time.monotonic() - started < 60:
         time.sleep(0.05)  # start-up takes seconds on a loaded machine
@@ -207,7 +219,7 @@ def test_ctrl_c_while_the_report_pool_starts(tmp_path, delay_s):
     command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
                "report", str(SAMPLES / "manifest.csv"), "--out", str(tmp_path / "r"), "--jobs", "2", "--no-cache", "--quiet"]
     process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)}, preexec_fn=_as_a_shell_starts_it)
     children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
     started = time.monotonic()
     while process.poll() is None and not children.read_text().split() and time.monotonic() - started < 60:
