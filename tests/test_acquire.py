@@ -209,6 +209,7 @@ def test_settings_are_checked():
 # Real footage
 
 
+@pytest.mark.slow
 def test_geckobot_never_the_static_dark_frame(realdata):
     """The 2019 GeckoBot clip: the dark frame round the board never moves and touches the
     border; whatever is chosen (or refused) is not it."""
@@ -224,6 +225,7 @@ def test_geckobot_never_the_static_dark_frame(realdata):
 
 
 @pytest.mark.parametrize("clip", ["uniform-motion-ball-slow", "uniform-motion-ball-fast"])
+@pytest.mark.slow
 def test_ball_clips_follow_the_ball_or_refuse(realdata, clip):
     folder = realdata / "tracker-osp"
     marks = pd.read_csv(folder / f"{clip}_groundtruth.csv")

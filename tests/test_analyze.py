@@ -438,6 +438,7 @@ def test_a_travel_axis_off_the_motion_is_replaced_by_it(clips, monkeypatch):
     assert_strides_match(analysis.strides, strides)
 
 
+@pytest.mark.slow
 def test_real_soft_robot_gets_no_false_perspective(realdata):
     # GeckoBot (VDI 2018): one red-brown soft body with four feet, walking up the image.
     # Before acquisition and these guards, a whole robot and a leg were taken as the two

@@ -8,6 +8,7 @@ import pytest
 from wormtrack.cli import main
 
 
+@pytest.mark.slow
 def test_paper_fig7a_writes_summary_timeseries_and_figure(tmp_path):
     assert main(["simulate", "paper-fig7a", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -36,6 +37,7 @@ def test_frequency_sweep_grid(tmp_path):
     assert (tmp_path / "frequency_sweep.png").exists()
 
 
+@pytest.mark.slow
 def test_gait_reports_stride_length_and_speed(tmp_path, capsys):
     assert main(["simulate", "gait", "--direction", "backward", "--duration-s", "9", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())

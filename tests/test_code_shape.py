@@ -135,6 +135,7 @@ def test_no_pointers_outside_the_repository():
     assert not found, f"references to issue numbers or files outside the repository: {', '.join(found)}"
 
 
+@pytest.mark.slow
 def test_plotting_leaves_the_backend_alone():
     # A fresh interpreter with a backend of its own choosing: importing the plots and
     # drawing one must neither switch it nor register the figure with pyplot.

@@ -258,6 +258,7 @@ def test_pressure_log_lacking_a_column(tmp_path):
         load_actuation(tmp_path / "p.csv", 1.0)
 
 
+@pytest.mark.slow
 def test_cli_fit_writes_outputs(tmp_path, short_case, capsys):
     video, _ = short_case
     video.to_csv(tmp_path / "trajectory.csv", index=False)

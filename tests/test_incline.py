@@ -355,6 +355,7 @@ def test_tilt_outputs(rendered, tilt_result, tmp_path):
     assert files["png"].stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_tilt_without_slip_gives_a_lower_bound(rendered):
     video, side, truth = rendered["tilt"]
     end_s = side["t_slip_s"] - 0.5
@@ -709,6 +710,7 @@ def test_phystrack_board_edge_under_the_block_across_decoders(phystrack_slides):
 # CLI
 
 
+@pytest.mark.slow
 def test_cli_tilt(rendered, tmp_path, capsys):
     video = rendered["tilt"][0]
     assert main(["incline", "tilt", str(video), "--out", str(tmp_path / "one")]) == 0

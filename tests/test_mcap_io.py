@@ -485,6 +485,7 @@ def test_fuzz_truncation(which, cut):
 
 @settings(max_examples=50, deadline=None)
 @given(which=st.integers(0, 1), flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(1, 255)), min_size=1, max_size=3))
+@pytest.mark.slow
 def test_fuzz_byte_flips(which, flips):
     data = bytearray(_small_log()[which])
     for where, xor in flips:
@@ -543,6 +544,7 @@ def test_cli_pressures_writes_plot_and_table(tmp_path, capsys):
     np.testing.assert_allclose(table["back_kpa"], log["back_kpa"], rtol=1e-8, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_cli_pressures_without_references_warns(tmp_path, capsys):
     log = _gait_log(30).drop(columns=["front_ref_kpa", "central_ref_kpa", "back_ref_kpa"])
     topics = {"front": "/a", "central": "/b", "back": "/c"}

@@ -55,6 +55,7 @@ def _quiet_analysis(video, config):
     return analysis, [str(w.message) for w in caught]
 
 
+@pytest.mark.slow
 def test_oblique_marker_gives_the_scale_along_the_travel_axis(oblique):
     analysis, notes = _quiet_analysis(oblique.video, AnalysisConfig(marker_mm=40.0))
     scale = analysis.summary["calibration"]["scale"]

@@ -348,6 +348,7 @@ def assert_self_contained(page: str) -> None:
         assert base64.b64decode(source.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_run_report_against_simulated_ground_truth(sim_set, tmp_path):
     out = tmp_path / "report"
     report = make_report(sim_set, out, jobs=1, analyze=fake_analysis, with_paper=True, progress=False, n_resamples=200)
@@ -616,6 +617,7 @@ def test_dask_scheduler_matches_local_and_reports_failures(sim_set, tmp_path, da
     assert again.n_cached == 4
 
 
+@pytest.mark.slow
 def test_run_report_returns_data_and_save_report_writes(sim_set, tmp_path):
     config = ReportConfig(jobs=1, analyze=fake_analysis, **FAST)
     report = run_report(sim_set, config)  # no cache folder: nothing written
@@ -632,6 +634,7 @@ def test_run_report_returns_data_and_save_report_writes(sim_set, tmp_path):
     assert (tmp_path / "out" / "strides.csv").read_bytes() == (tmp_path / "cached" / "strides.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_run_report_argument_errors(sim_set, tmp_path):
     with pytest.raises(InputError, match="`jobs` must be a whole number >= 1"):
         make_report(sim_set, tmp_path / "o", jobs=0)
@@ -915,6 +918,7 @@ def test_page_numbers_use_one_minus_sign_and_rounded_incline_labels(page_report)
     assert pd.read_csv(page_report.out / "table.csv")["period_s_std"].iloc[0] == pytest.approx(table["period_s_std"].iloc[0], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_one_colour_per_group_in_every_figure_and_table_swatch(page_report):
     from matplotlib.colors import to_hex
 

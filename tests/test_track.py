@@ -254,6 +254,7 @@ def _errors(tracks: pd.DataFrame, truth: np.ndarray, target: int, k: int) -> np.
     return np.hypot(rows.x_px.to_numpy() - truth[:, k, 0], rows.y_px.to_numpy() - truth[:, k, 1])
 
 
+@pytest.mark.slow
 def test_identity_kept_through_a_crossing(tmp_path):
     n = 70
     t = np.arange(n)
@@ -274,6 +275,7 @@ def test_identity_kept_through_a_crossing(tmp_path):
         assert ok[-10:].all() and err[-10:].max() < 0.3  # same identity after the crossing
 
 
+@pytest.mark.slow
 def test_loss_and_recovery(tmp_path):
     n = 80
     t = np.arange(n)
@@ -514,6 +516,7 @@ def test_save_tracks_writes_what_the_command_writes(tmp_path, capsys):
     assert {k: v for k, v in summary.items() if k != "provenance"} == {k: v for k, v in written.items() if k != "provenance"}
 
 
+@pytest.mark.slow
 def test_cli_truncated_video_keeps_partial_results(tmp_path, capsys):
     rng = np.random.default_rng(2)
     truth = np.array([[[40 + f, 50]] for f in range(60)], float)

@@ -228,6 +228,7 @@ def _at_a_renderers_pace(frames, rng):
         yield buf
 
 
+@pytest.mark.slow
 def test_write_video_same_frames_same_bytes(tmp_path):
     frames = _textured_frames(40, seed=2)
     paths = [
