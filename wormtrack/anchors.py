@@ -38,7 +38,7 @@ from wormtrack.schema import (
     TIME,
     require_columns,
 )
-from wormtrack.strides import estimate_noise_m
+from wormtrack.strides import _runs, estimate_noise_m
 
 REFINE_FRACTION = 0.6
 """The band that places a swing's ends, as a fraction of the noise band (3 of 5 deviations)."""
@@ -445,13 +445,6 @@ def _tile(swings: list[list[int]], n: int) -> list[tuple[str, int, int, bool]]:
         intervals.append(("stance", cursor, n - 1))
     # Consecutive intervals share their boundary sample: the last at rest is the first of the swing.
     return [(state, lo, hi, bool(lo > 0 and hi < n - 1)) for state, lo, hi in intervals]
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Inclusive (first, last) index of each run of True."""
-    padded = np.concatenate([[False], mask, [False]])
-    change = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return [(int(a), int(b) - 1) for a, b in zip(change[::2], change[1::2])]
 
 
 def _join_close(spans: list[list[int]], min_gap: int) -> list[list[int]]:
