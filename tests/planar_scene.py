@@ -130,13 +130,34 @@ def distortion_maps(size, k: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, 
     return src[..., 0].astype(np.float32), src[..., 1].astype(np.float32)
 
 
+def render_plane_still(plane_to_px: np.ndarray, size=(480, 360), *, marker_mm: float = 40.0, blur_px: float = 0.7,
+                       noise: float = 1.5, jpeg_quality: int | None = None, seed: int = 0,
+                       marker_at: tuple[float, float] = MARKER_AT) -> tuple[np.ndarray, np.ndarray]:
+    """One frame of the board with its marker (no robot), and the marker's true corners in pixels.
+
+    ``blur_px`` blurs the plane's texture (sigma, texture pixels) before the warp;
+    ``jpeg_quality`` compresses the frame.
+    """
+    rng = np.random.default_rng(seed)
+    texture = cv2.GaussianBlur(_texture(rng, marker_mm, None, marker_at), (0, 0), blur_px)
+    frame = cv2.warpPerspective(texture, plane_to_px @ _tex_to_plane(), size, flags=cv2.INTER_LINEAR, borderValue=(90, 90, 90))
+    frame = np.clip(frame + rng.normal(0, noise, frame.shape), 0, 255).astype(np.uint8)
+    if jpeg_quality is not None:
+        frame = cv2.imdecode(cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])[1], cv2.IMREAD_COLOR)
+    corners = plane_to_px @ np.column_stack([marker_corners_m(marker_mm, marker_at), np.ones(4)]).T
+    return frame, (corners[:2] / corners[2]).T
+
+
 def render_plane_crawl(path: Path, plane_to_px: np.ndarray, size=(480, 360), *, fps: float = 15.0, duration_s: float = 7.5,
                        marker_mm: float | None = 40.0, board: tuple[int, int, float] | None = None, lens=None,
-                       seed: int = 3, marker_at: tuple[float, float] = MARKER_AT) -> PlaneClip:
+                       seed: int = 3, marker_at: tuple[float, float] = MARKER_AT, defocus_px: float = 0.0,
+                       noise: float = 1.5, crf: int = 16) -> PlaneClip:
     """Render the crawl to ``path`` (.mp4) and return its ground truth.
 
     ``lens`` is ``(K, dist)``: the frames are then seen through that distortion;
-    ``marker_at`` is where the marker's card (its white margin's corner) lies, (u, v) m.
+    ``marker_at`` is where the marker's card (its white margin's corner) lies, (u, v) m;
+    ``defocus_px`` a Gaussian blur of the image (sigma, pixels), ``noise`` the sensor
+    noise's sigma (grey levels), ``crf`` the H.264 quality (higher: more artefacts).
     """
     from wormtrack.synth import simulate_crawl
     from wormtrack.video import write_video
@@ -177,9 +198,11 @@ def render_plane_crawl(path: Path, plane_to_px: np.ndarray, size=(480, 360), *, 
             frame = cv2.warpPerspective(image, warp, size, flags=cv2.INTER_LINEAR, borderValue=(90, 90, 90))
             if maps is not None:
                 frame = cv2.remap(frame, maps[0], maps[1], cv2.INTER_LINEAR, borderValue=(90, 90, 90))
-            noise = rng.normal(0, 1.5, frame.shape)
-            yield np.clip(frame + noise, 0, 255).astype(np.uint8)
+            if defocus_px > 0:
+                frame = cv2.GaussianBlur(frame, (0, 0), defocus_px)
+            grain = rng.normal(0, noise, frame.shape)
+            yield np.clip(frame + grain, 0, 255).astype(np.uint8)
 
-    write_video(path, frames(), fps, crf=16, options={"preset": "veryfast"})
+    write_video(path, frames(), fps, crf=crf, options={"preset": "veryfast"})
     truth = pd.DataFrame({"frame": np.arange(len(t)), "t_s": t, "back_x_m": back, "front_x_m": front})
     return PlaneClip(Path(path), truth, experiment.strides, plane_to_px)

@@ -6,11 +6,13 @@ from __future__ import annotations
 import json
 import warnings
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
-from planar_scene import board_corners_m, camera_homography, render_plane_crawl
+import wormtrack.plane as plane
+from planar_scene import board_corners_m, camera_homography, render_plane_crawl, render_plane_still
 from wormtrack.analyze import AnalysisConfig, analyze_video
 from wormtrack.calibrate import Calibration, ScaleSources, choose_scale, resolve_calibration, square_scale_along
 from wormtrack.cli import main
@@ -59,19 +61,22 @@ def _quiet_analysis(video, config):
 def test_oblique_marker_gives_the_scale_along_the_travel_axis(oblique):
     analysis, notes = _quiet_analysis(oblique.video, AnalysisConfig(marker_mm=40.0))
     scale = analysis.summary["calibration"]["scale"]
-    true_along = _true_scale_along(oblique.plane_to_px, 0.06)
+    # The truth where the scale is reported: at the tracked casings' mean position.
+    reference = np.linalg.inv(oblique.plane_to_px) @ np.r_[scale["reference_px"], 1.0]
+    true_along = _true_scale_along(oblique.plane_to_px, reference[0] / reference[2])
     # Seen obliquely: the plane's scale across the travel axis is a third below the one along it.
     assert scale["px_per_m_across_axis"] < 0.75 * scale["px_per_m_along_axis"]
     assert analysis.calibration.details["perspective_significant"]
-    assert scale["px_per_m_along_axis"] == pytest.approx(true_along, rel=0.02)
+    assert scale["px_per_m_along_axis"] == pytest.approx(true_along, rel=0.01)
     errors = _errors(analysis, oblique.truth)
-    # 4 corners of a 50 px marker extrapolated 250 px put the far casing 0.86 mm off; the
-    # casings' constant length fixes the perspective along their line (measured 0.09 / 0.33
-    # mm). What is left is the scale's level at the robot's line, extrapolated across from
-    # the marker (+0.35-0.57 % along the path): the corners' 0.03-0.07 px bias.
+    # 4 corners of a 56 px marker extrapolated 250 px put the far casing 0.86 mm off; the
+    # casings' constant length fixes the perspective along their line (0.09 / 0.33 mm with
+    # the outer lines' corners, 0.07 / 0.27 mm with the pattern's edges too). What is left
+    # is the scale's level at the robot's line, extrapolated across from the marker: the
+    # corners' 0.03-0.05 px errors.
     record = analysis.summary["calibration"]["perspective"]["refined"]
     assert record["applied"] and abs(np.mean(record["trend_after_per_100px"])) < 0.1 * abs(np.mean(record["trend_before_per_100px"]))
-    assert errors["back"] <= 0.3e-3 and errors["front"] <= 0.4e-3, errors
+    assert errors["back"] <= 0.15e-3 and errors["front"] <= 0.3e-3, errors
     lengths = analysis.strides["length_m"].to_numpy()
     assert len(lengths) == len(oblique.strides)
     np.testing.assert_allclose(lengths, oblique.strides["length_m"], rtol=0.02)
@@ -88,7 +93,7 @@ def test_oblique_marker_elsewhere(tmp_path_factory):
     clip = render_plane_crawl(folder / "pose2.mp4", h, SIZE, fps=10.0, marker_at=(0.16, 0.05), seed=11)
     analysis, _ = _quiet_analysis(clip.video, AnalysisConfig(marker_mm=40.0))
     errors = _errors(analysis, clip.truth)
-    assert max(errors.values()) <= 0.3e-3, errors  # measured 0.04 / 0.16 mm
+    assert max(errors.values()) <= 0.3e-3, errors  # measured 0.04 / 0.16 mm (0.03 / 0.13 with the pattern's edges)
     np.testing.assert_allclose(analysis.strides["length_m"], clip.strides["length_m"], rtol=0.02)
 
 
@@ -182,6 +187,61 @@ def test_lens_model_restores_the_strides(tmp_path_factory, tmp_path):
     assert raw.calibration.details["residual_px"] > 1.5 * corrected.calibration.details["residual_px"]
     raw_error = np.abs(raw.strides["length_m"].to_numpy() / truth - 1).max()
     assert raw_error > 5e-3  # measured 1.9 %, and 0.08 % with the model
+
+
+STILL_POSES = [dict(f_px=520.0, distance_m=0.42, tilt_deg=50.0, roll_deg=8.0, yaw_deg=10.0),
+               dict(f_px=560.0, distance_m=0.45, tilt_deg=30.0, roll_deg=-6.0, yaw_deg=-8.0),
+               dict(f_px=520.0, distance_m=0.40, tilt_deg=15.0, roll_deg=3.0, yaw_deg=4.0)]
+
+
+def _outer_lines_only(image: np.ndarray) -> np.ndarray:
+    """The corners from the outer edges' lines alone (what the marker calibration used before)."""
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    plane.detect_markers(image)  # builds the detector
+    corners, ids, _ = plane._DETECTORS["DICT_4X4_50"].detectMarkers(grey)
+    return plane._refine_corners(grey, np.asarray(corners[list(ids.ravel()).index(0)], float).reshape(4, 2), 6)
+
+
+def _corner_rms(found: np.ndarray, true: np.ndarray) -> float:
+    return float(np.sqrt(((found - true) ** 2).sum(axis=1).mean()))
+
+
+def test_marker_corners_from_every_edge_of_its_pattern():
+    """Oblique stills of 30 and 40 mm markers (sharp, or blurred and JPEG-compressed):
+    the corners from the pattern's edges with the outer lines are nearer the truth than
+    the outer lines alone (measured 0.026 -> 0.020 px rms, better in 11 of 12)."""
+    lines, both = [], []
+    for seed, pose in enumerate(STILL_POSES):
+        for mm in (30.0, 40.0):
+            for jpeg, blur in ((None, 0.7), (70, 1.5)):
+                image, true = render_plane_still(camera_homography(SIZE, **pose), SIZE, marker_mm=mm, blur_px=blur,
+                                                 jpeg_quality=jpeg, seed=seed)
+                lines.append(_corner_rms(_outer_lines_only(image), true))
+                both.append(_corner_rms(plane.detect_markers(image)[0], true))
+    rms = lambda v: float(np.sqrt(np.mean(np.square(v))))  # noqa: E731
+    assert rms(both) < 0.023 and rms(both) < 0.85 * rms(lines), (rms(both), rms(lines))
+    assert np.mean(np.array(both) < np.array(lines)) >= 0.75
+
+
+def test_marker_corners_with_something_on_its_margin():
+    """A yellow piece across the white margin of one side: the edges next to it are left
+    out of the pattern fit (measured 0.041 px against 0.035 clean; the outer lines 0.156)."""
+    h = camera_homography(SIZE, **STILL_POSES[0])
+    image, true = render_plane_still(h, SIZE, marker_mm=40.0, seed=0)
+    clean = _corner_rms(plane.detect_markers(image)[0], true)
+    bl, br = true[3], true[2]
+    side = br - bl
+    out = np.array([-side[1], side[0]]) / np.hypot(*side)
+    out = out if out @ (bl - true[0]) > 0 else -out
+    cell = np.hypot(*side) / 6
+    piece = np.array([bl + 0.1 * side + 0.3 * cell * out, bl + 0.4 * side + 0.3 * cell * out,
+                      bl + 0.4 * side + 1.5 * cell * out, bl + 0.1 * side + 1.5 * cell * out])
+    cv2.fillPoly(image, [np.round(piece * 16).astype(np.int32)], (20, 196, 238), lineType=cv2.LINE_AA, shift=4)
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    lines = _outer_lines_only(image)
+    pattern = plane._fit_marker_pattern(grey, lines, plane._pattern_edges("DICT_4X4_50", 0))
+    assert _corner_rms(pattern, true) < clean + 0.015
+    assert _corner_rms(plane.detect_markers(image)[0], true) < _corner_rms(lines, true)
 
 
 def test_square_scale_along():

@@ -669,6 +669,7 @@ def _calibrate_plane(path: Path, setup: _Setup, casings: _Casings, notes: list[s
                        "reason": f"the {calibration.method}'s homography models the perspective of the plane"}
         if calibration.method == "marker" and config.perspective != "off":
             calibration, perspective = _refine_marker(calibration, per, u0, perspective)
+            record = _plane_record(calibration, reference_px, u0)  # the scale the positions are measured with
     else:
         calibration, scale_source, perspective = _correct_perspective(
             calibration, scale_source, config.perspective, per, u0, aspect, _casing_length_mm(config, setup.sidecar)

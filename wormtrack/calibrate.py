@@ -60,6 +60,7 @@ from wormtrack.plane import (
     _sample_frames,
     apply_homography,
     detect_markers,
+    locate_markers,
     find_board_corners,
     marker_scale_along,
     parse_board,
@@ -257,7 +258,7 @@ class Calibration:
             images = read_frames(source, n_frames)
         else:
             images = list(source)[:n_frames]
-        per_frame = [detect_markers(image, dictionary) for image in images]
+        per_frame = [locate_markers(image, dictionary) for image in images]
         seen = Counter(i for found in per_frame for i in found)
         if not seen:
             raise InputError(
@@ -268,7 +269,8 @@ class Calibration:
             marker_id = seen.most_common(1)[0][0]
         elif marker_id not in seen:
             raise InputError(f"{display_name(dictionary)} marker {marker_id} not found (seen: {sorted(seen)})")
-        stack = np.array([found[marker_id] for found in per_frame if marker_id in found])  # (k, 4, 2)
+        stack = np.array([found[marker_id][0] for found in per_frame if marker_id in found])  # (k, 4, 2)
+        located = np.array([found[marker_id][1] for found in per_frame if marker_id in found])
         if camera is not None:
             stack = np.stack(camera.undistort_points(stack[..., 0], stack[..., 1]), axis=-1)
         corners = np.median(stack, axis=0)
@@ -291,6 +293,10 @@ class Calibration:
             "frames_read": int(len(images)),
             "corners_px": corners.tolist(),
             "corner_spread_px": spread,
+            # The corners' error: their sub-pixel estimates' disagreement (errors of the
+            # image that stay from frame to frame) and the frames' spread.
+            "corner_noise_px": float(math.hypot(np.nanmedian(located) if np.isfinite(located).any() else 0.0,
+                                                spread if math.isfinite(spread) else 0.0)),
             "residual_m": residual_m,
             "model": model,
             **_marker_perspective(corners, world, spread),

@@ -444,7 +444,7 @@ def _refine_marker(calibration: Calibration, per: dict[str, dict[str, np.ndarray
         centre = 0.5 * (d["rear_px"][still] + d["front_px"][still])
         ends = [across + (d[k][still] - centre)[:, None] * axis[None, :] for k in ("rear_px", "front_px")]
         segments.append(tuple(ends))
-    spread = calibration.details.get("corner_spread_px")
+    spread = calibration.details.get("corner_noise_px", calibration.details.get("corner_spread_px"))
     corner_noise = max(spread if spread is not None and math.isfinite(spread) else 0.0, 0.05)
     details = calibration.details
     homography, record = refine_marker_with_lengths(calibration.homography, details["corners_px"], details["side_m"],

@@ -10,6 +10,7 @@ constant length seen along a line on the plane (:func:`refine_marker_with_length
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ __all__ = [
     "ARUCO_DICTIONARY",
     "apply_homography",
     "detect_markers",
+    "locate_markers",
     "find_board_corners",
     "parse_board",
     "parse_known_points",
@@ -303,6 +305,26 @@ def detect_markers(image: np.ndarray, dictionary: str = ARUCO_DICTIONARY) -> dic
         ``{marker_id: (4, 2) array}`` of corners in image pixels, in the marker's order:
         top-left, top-right, bottom-right, bottom-left (as printed).
     """
+    return {i: corners for i, (corners, _) in locate_markers(image, dictionary).items()}
+
+
+def locate_markers(image: np.ndarray, dictionary: str = ARUCO_DICTIONARY) -> dict[int, tuple[np.ndarray, float]]:
+    """Fiducial markers' corners (as :func:`detect_markers`) and how well each is located.
+
+    Parameters
+    ----------
+    image : ndarray
+        BGR or grey image.
+    dictionary : str
+        Marker dictionary, any name :func:`wormtrack.fiducials.resolve_dictionary` accepts.
+
+    Returns
+    -------
+    dict
+        ``{marker_id: (corners, spread_px)}``: the (4, 2) corners and the rms distance of
+        the sub-pixel estimates they are the mean of from that mean (see
+        :func:`_locate_corners`), an estimate of the corners' own error.
+    """
     from wormtrack.fiducials import get_dictionary, resolve_dictionary
 
     canonical = resolve_dictionary(dictionary)
@@ -321,9 +343,146 @@ def detect_markers(image: np.ndarray, dictionary: str = ARUCO_DICTIONARY) -> dic
         return {}
     found = {}
     for i, c in zip(ids.ravel(), corners):
-        c = np.asarray(c, float).reshape(4, 2)
-        found[int(i)] = _refine_corners(grey, c, n_cells)
+        found[int(i)] = _locate_corners(grey, np.asarray(c, float).reshape(4, 2), canonical, int(i), n_cells)
     return found
+
+
+def _locate_corners(grey: np.ndarray, corners: np.ndarray, canonical: str, marker_id: int, n_cells: int) -> tuple[np.ndarray, float]:
+    """A marker's corners as the mean of two sub-pixel estimates that err independently.
+
+    The outer edges' lines (:func:`_refine_corners`, each profile between its own
+    dark and light ends) and the homography fitted to every black-white edge of the
+    pattern (:func:`_fit_marker_pattern`, between the cells' levels) each leave the
+    corners a few hundredths of a pixel off, by errors of the image (resampling,
+    compression, blur) that each weighs differently. Measured on 9 oblique videos of
+    30-60 mm markers (``benchmarks/accuracy_oblique.py``), the error of the marker's
+    map extrapolated along a 220 mm path on the robot's line: lines 0.70 mm rms,
+    pattern 0.51, their mean 0.38 (worst 1.33 -> 0.66 mm). Adding the ECC alignment
+    of the pattern (the tag tracker's template refinement in ``wormtrack.fiducials``)
+    did better before the casings' lengths refine the map (0.30 mm) but worse after
+    (worst casing RMSE 0.27 -> 0.37 mm: it has no defence against something lying on
+    the marker's margin), so it is left out. The two estimates' distance from their
+    mean is returned as the corners' noise: it is a lower bound of their error
+    (0.01-0.05 px against 0.02-0.07 px on those videos), which is why its users keep
+    a floor.
+    """
+    lines = _refine_corners(grey, corners, n_cells)
+    pattern = _fit_marker_pattern(grey, lines, _pattern_edges(canonical, marker_id))
+    mean = 0.5 * (lines + pattern)
+    spread = float(np.sqrt(0.5 * (((lines - mean) ** 2).sum(axis=1).mean() + ((pattern - mean) ** 2).sum(axis=1).mean())))
+    return mean, spread
+
+
+@functools.cache
+def _pattern_edges(canonical: str, marker_id: int) -> dict[str, np.ndarray]:
+    """Every unit edge between a black and a white cell of a marker and its white margin.
+
+    Marker coordinates in cells, the black square spanning ``[0, n]``. Per unit edge:
+    its ``start`` and ``end`` points, the ``normal`` from its dark side to its light
+    side, the centres of its ``dark`` and ``light`` cells, and the part of it a profile
+    may use (``lo``, ``hi``, fractions of its length): all of it where the same edge
+    goes on into the next cell, else up to a third of a cell from its end, where the
+    crossing edge would enter the profile.
+    """
+    from wormtrack.fiducials import get_dictionary
+
+    dictionary = get_dictionary(canonical)
+    n = int(dictionary.markerSize) + 2
+    white = np.ones((n + 2, n + 2), bool)  # the margin is white
+    white[1:-1, 1:-1] = cv2.aruco.generateImageMarker(dictionary, marker_id, n) > 127
+    parts = []
+    # ``transposed`` looks at the edges between rows as edges between columns.
+    for transposed, cells in ((False, white), (True, white.T)):
+        change = cells[:, 1:] != cells[:, :-1]  # change[r, c]: between columns c and c + 1, on the line a = c
+        dark_first = ~cells[:, :-1]
+        rows, cols = np.nonzero(change)
+        first = dark_first[rows, cols]
+        same = change & np.roll(change, 1, axis=0) & (dark_first == np.roll(dark_first, 1, axis=0))
+        same[0] = False
+        after = np.zeros_like(same)
+        after[:-1] = same[1:]
+        line = cols.astype(float)
+        sign = np.where(first, 1.0, -1.0)
+        dark_a, light_a = line - 0.5 * sign, line + 0.5 * sign  # centres across, in the a direction
+        centre_b = rows - 0.5
+        pts = [np.column_stack([line, rows - 1.0]), np.column_stack([line, rows + 0.0]), np.column_stack([sign, 0.0 * sign]),
+               np.column_stack([dark_a, centre_b]), np.column_stack([light_a, centre_b])]
+        if transposed:
+            pts = [q[:, ::-1] for q in pts]
+        parts.append(pts + [np.where(same[rows, cols], 0.0, 0.3), np.where(after[rows, cols], 1.0, 0.7)])
+    names = ("start", "end", "normal", "dark", "light", "lo", "hi")
+    edges = {name: np.concatenate([part[k] for part in parts]) for k, name in enumerate(names)}
+    edges["n"] = np.array(float(n))
+    return edges
+
+
+def _fit_marker_pattern(grey: np.ndarray, corners: np.ndarray, edges: dict[str, np.ndarray], *, iterations: int = 3) -> np.ndarray:
+    """Corners of the homography that puts every black-white edge of the marker's pattern where the image shows it.
+
+    Four corners fix the homography exactly, so their errors go straight into the
+    perspective, which is extrapolated far from a small marker. The bit cells' edges
+    are many more lines of known place on the plane: each edge point is located on a
+    profile across the edge (the area of its dark part between the two cells' own
+    grey levels, unbiased by a symmetric blur and by uneven light), then one
+    homography is fitted to all of them (robustly) and the profiles are taken again
+    along it. Cells whose level is far from their colour's (something lying on the
+    margin, a print with a narrower margin) are left out. The detector's corners are
+    kept when the cells are too small to profile (under 4 px), when too few edges
+    have contrast, or when the fit leaves them by more than half a cell.
+    """
+    from scipy.optimize import least_squares
+
+    n = float(edges["n"])
+    square = np.array([[0.0, 0.0], [n, 0.0], [n, n], [0.0, n]])
+    cell_px = float(np.mean(np.hypot(*(np.roll(corners, -1, axis=0) - corners).T))) / n
+    if cell_px < 4.0:
+        return corners
+    img = grey.astype(np.float32)
+    h = cv2.getPerspectiveTransform(square.astype(np.float32), corners.astype(np.float32)).astype(float)
+    # About one profile per pixel along each edge; across it no further than 0.4 cell
+    # to either side, short of the next edge.
+    k = max(3, int(round(cell_px)))
+    t = (np.arange(k) + 0.5) / k
+    edge_of, t_of = np.nonzero((t[None, :] >= edges["lo"][:, None]) & (t[None, :] <= edges["hi"][:, None]))
+    world = edges["start"][edge_of] + t[t_of][:, None] * (edges["end"] - edges["start"])[edge_of]
+    step, reach = 0.25, 0.4 * cell_px
+    offsets = ((np.arange(int(round(2 * reach / step))) + 0.5) * step - reach).astype(np.float32)
+    patch = np.linspace(-1.0, 1.0, 5) * max(1.0, cell_px / 6.0)
+    n_edges = len(edges["start"])
+    for _ in range(iterations):
+        # Each cell's grey level: the mean of a patch at its centre.
+        centres = apply_homography(h, np.vstack([edges["dark"], edges["light"]]))
+        xs = np.broadcast_to(centres[:, None, None, 0] + patch[None, None, :], (len(centres), 5, 5))
+        ys = np.broadcast_to(centres[:, None, None, 1] + patch[None, :, None], (len(centres), 5, 5))
+        levels = cv2.remap(img, xs.reshape(len(centres), -1).astype(np.float32), ys.reshape(len(centres), -1).astype(np.float32),
+                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).mean(axis=1)
+        dark, light = levels[:n_edges], levels[n_edges:]
+        tolerance = 0.2 * (np.median(light) - np.median(dark))
+        usable = (np.abs(dark - np.median(dark)) < tolerance) & (np.abs(light - np.median(light)) < tolerance) & (light - dark > 20)
+        good = usable[edge_of]
+        if good.sum() < 4 * k:
+            return corners
+        image_pts = apply_homography(h, world)
+        normal = apply_homography(h, world + 0.01 * edges["normal"][edge_of]) - image_pts
+        normal /= np.hypot(*normal.T)[:, None]
+        xs = image_pts[:, 0:1] + offsets[None, :] * normal[:, 0:1]
+        ys = image_pts[:, 1:2] + offsets[None, :] * normal[:, 1:2]
+        profiles = cv2.remap(img, xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        lo, hi = dark[edge_of][:, None], light[edge_of][:, None]
+        frac_dark = np.clip((hi - profiles) / np.where(hi > lo, hi - lo, 1.0), 0.0, 1.0)
+        found = image_pts + (-reach + step * frac_dark.sum(axis=1))[:, None] * normal
+        on_plane, found, across = world[good], found[good], normal[good]
+        start = h / h[2, 2]
+
+        def residuals(p: np.ndarray) -> np.ndarray:
+            return ((apply_homography((start.ravel() + np.r_[p, 0.0]).reshape(3, 3), on_plane) - found) * across).sum(axis=1)
+
+        solution = least_squares(residuals, np.zeros(8), x_scale="jac", loss="soft_l1", f_scale=0.1)
+        h = (start.ravel() + np.r_[solution.x, 0.0]).reshape(3, 3)
+    fitted = apply_homography(h, square)
+    if not np.all(np.isfinite(fitted)) or np.abs(fitted - corners).max() > 0.5 * cell_px:
+        return corners
+    return fitted
 
 
 def _refine_corners(grey: np.ndarray, corners: np.ndarray, n_cells: int = 6) -> np.ndarray:
