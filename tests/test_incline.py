@@ -340,6 +340,54 @@ def test_slip_onset_ignores_a_departure_that_returns(rng):
     assert find_slip_onset(t, s, persist=False).t_s == pytest.approx(2.0, abs=0.05)
 
 
+def test_slip_onset_when_the_clip_ends_soon_after_it(rng):
+    # 15 fps, the recording stops 4 frames after the slip (the robot has slid 3 cm): too
+    # few frames for `sustain`, but a steady rise to far beyond the noise is a slip.
+    fps = 15.0
+    t = np.arange(222) / fps
+    t0 = t[-1] - 0.23
+    s = 0.5 * 1500.0 * np.clip(t - t0, 0, None) ** 2 + rng.normal(0, 0.05, t.size)
+    onset = find_slip_onset(t, s)
+    assert onset.slipped and abs(onset.t_s - t0) < 1.0 / fps
+    # Two frames leaving rest at the very end: neither a slip nor its absence.
+    early = find_slip_onset(t[:-2], s[:-2])
+    assert not early.slipped and early.moving_at_end
+    assert not find_slip_onset(t, rng.normal(0, 0.05, t.size)).moving_at_end
+
+
+def test_motion_at_the_end_of_the_clip_is_no_lower_bound(rng):
+    # "no slip up to X deg: mu_s > tan X" would be wrong when the robot was already going.
+    from wormtrack.incline.tilt import _critical_angle
+
+    fps = 15.0
+    t = np.arange(200) / fps
+    angle = np.clip(t - 2.0, 0, None) * 2.0
+    s = np.where(t > t[-3], 3.0, 0.0) + rng.normal(0, 0.05, t.size)
+    onset = find_slip_onset(t, s)
+    assert onset.moving_at_end
+    lines = pd.DataFrame({"angle_uncertainty_deg": np.full(t.size, 0.05)})
+    found = _critical_angle(onset, t, angle, lines, 2.0, TiltConfig(), True)
+    assert found["status"] == "failed" and math.isnan(found["lower"]) and "last frames" in found["failure"]
+
+
+@pytest.mark.slow
+def test_tilt_at_15_fps_that_stops_as_the_robot_slides(tmp_path):
+    """A rendered 15 fps test whose clip ends 3 cm of slide (4 frames) after the slip at
+    25 deg: before, `no slip up to 25.3°: μs > 0.473` (the true μs is 0.466)."""
+    from wormtrack.synth.experiments import render_experiment, simulate_tilt
+    from wormtrack.synth.scene import CameraConfig, RenderConfig
+
+    experiment = simulate_tilt("hdpe", rate_deg_s=4.0, hold_s=0.5, slide_m=0.03, mu_s=math.tan(math.radians(25.0)), rig=True)
+    video = tmp_path / "tilt15.mp4"
+    render_experiment(video, experiment, CameraConfig(fps=15.0, roll_deg=1.0, **CAMERA),
+                      RenderConfig(noise_sigma=2.0, blur=0.6, preset="veryfast", seed=5), progress=False)
+    side = json.loads(video.with_suffix(".json").read_text())
+    assert side["duration_s"] - side["t_slip_s"] < 5 / 15.0  # fewer frames after the slip than `sustain_frames`
+    r = analyze_tilt(video)
+    assert r.status == "slipped"
+    assert abs(r.theta_star_deg - side["theta_star_deg"]) < 0.5
+
+
 def test_tilt_outputs(rendered, tilt_result, tmp_path):
     files = save_tilt(tilt_result, tmp_path)
     record = json.loads(files["json"].read_text())

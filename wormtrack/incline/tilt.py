@@ -73,6 +73,9 @@ class SlipOnset:
         Noise of the position at rest (same units as the input).
     threshold : float
         Departure that counts as motion.
+    moving_at_end : bool
+        Without a slip: the last samples leave the rest level, too few of them to
+        tell a slip from a fault (the clip ends as the object starts to move).
     """
 
     slipped: bool
@@ -81,6 +84,7 @@ class SlipOnset:
     index: int
     noise: float
     threshold: float
+    moving_at_end: bool = False
 
 
 def find_slip_onset(
@@ -102,7 +106,11 @@ def find_slip_onset(
     min_departure)``, stays beyond it for ``sustain`` samples and, with ``persist``,
     never comes back to rest afterwards (within half that departure of the baseline):
     an object that slips keeps sliding or stays where it stopped, while a tracking
-    fault of a few frames, or a knock, returns. The onset time is then refined by
+    fault of a few frames, or a knock, returns. A clip that ends fewer than
+    ``sustain`` samples after the departure (a low frame rate, a recording stopped
+    once the robot slid) still shows a slip if the last samples, at least three,
+    rise steadily to ten times the threshold; fewer, or less, is ``moving_at_end``
+    rather than a slip or its absence. The onset time is then refined by
     fitting ``s = b + c (t - t0)²`` for ``t > t0`` (an object that breaks away under
     constant force accelerates uniformly) on a grid of ``t0``.
 
@@ -142,15 +150,20 @@ def find_slip_onset(
     threshold = max(k_sigma * sigma, min_departure)
     # Running baseline: the median of the preceding samples (slow drift is tolerated).
     index = -1
-    for i in range(3, n - sustain + 1):
+    for i in range(3, n - 2):
         ref = float(np.median(s[max(0, i - baseline_window) : i]))
-        if s[i] - ref > threshold and np.all(s[i : i + sustain] - ref > threshold) and s[i + sustain - 1] > s[i]:
-            if persist and np.any(s[i + sustain :] - ref < 0.5 * threshold):
-                continue
-            index = i
-            break
+        tail = s[i : i + sustain] - ref
+        if not (tail[0] > threshold and np.all(tail > threshold) and tail[-1] > tail[0]):
+            continue
+        if len(tail) < sustain and not (np.all(np.diff(tail) > 0) and tail[-1] > 10 * threshold):
+            continue  # the clip ends too soon after it to call it a slip
+        if persist and np.any(s[i + sustain :] - ref < 0.5 * threshold):
+            continue
+        index = i
+        break
     if index < 0:
-        return SlipOnset(False, math.nan, math.nan, -1, sigma, threshold)
+        ref = float(np.median(s[max(0, n - 1 - baseline_window) : n - 1]))
+        return SlipOnset(False, math.nan, math.nan, -1, sigma, threshold, moving_at_end=bool(s[-1] - ref > threshold))
     dt = float(np.median(np.diff(t)))
     lo = max(0, index - baseline_window)
     ref = float(np.median(s[lo:index]))
@@ -448,6 +461,10 @@ def analyze_tilt(video_path: str | os.PathLike, config: TiltConfig | None = None
         warnings.warn(f"{name}: {_fault_note(faults)}", stacklevel=2)
     xs, ys = undistort(camera, xs, ys)
     level = _level_reference(t, signed, config.sustain_frames)
+    if log is None and level["level_source"].startswith("image horizontal"):
+        warnings.warn(f"{name}: the board is not seen still and level at the start: its angle is taken from the image "
+                      "horizontal, off by the camera's roll (start the recording before the board rises, or give `angle_log`)",
+                      stacklevel=2)
     video_angle = np.abs(signed - level["level_deg"])
     if log is not None:
         angle, check = _logged_angle(log, source, config, t, video_angle, name)
@@ -648,6 +665,9 @@ def _critical_angle(onset: SlipOnset, t, angle, lines: pd.DataFrame, board_start
         elif theta < MIN_PLAUSIBLE_SLIP_DEG:
             failure = (f"the motion found at t = {onset.t_s:.2f} s is at a board angle of {theta:.2f}° "
                        f"(below {MIN_PLAUSIBLE_SLIP_DEG:.0f}°): not a plausible slip")
+    if onset.moving_at_end:
+        failure = ("the robot starts to move in the last frames of the clip, too few of them to tell a slip from a "
+                   "tracking fault: record until it has slid")
     if onset.slipped and failure is None:
         before = angle[t <= onset.t_s]
         max_angle = float(np.nanmax(before)) if np.any(np.isfinite(before)) else theta
@@ -749,7 +769,7 @@ def _level_reference(t: np.ndarray, signed_deg: np.ndarray, sustain: int) -> dic
     a, tt = signed_deg[finite], t[finite]
     sigma = robust_sigma(np.diff(a)) / math.sqrt(2)
     limit = max(0.3, 6.0 * sigma if np.isfinite(sigma) else 0.0)
-    first = float(np.median(a[:10]))
+    first = float(np.median(a[:5]))
     start = None
     for i in range(len(a) - sustain + 1):
         if np.all(np.abs(a[i : i + sustain] - first) > limit):
@@ -759,7 +779,10 @@ def _level_reference(t: np.ndarray, signed_deg: np.ndarray, sustain: int) -> dic
         record["level_deg"] = float(np.median(a))
         record["level_source"] = "the board's angle (it never moved)"
         return record
-    if start >= 10:
+    # A few still frames are enough (the angle's noise is hundredths of a degree),
+    # while the image horizontal is off by the camera's roll: 0.9 deg on a 15 fps
+    # clip held level for 0.5 s (7 frames) with the camera rolled by 1 deg.
+    if start >= 3:
         record["level_deg"] = float(np.median(a[:start]))
         record["level_source"] = f"the board's angle while still at the start ({tt[start - 1] - tt[0]:.2f} s)"
     record["board_start_t_s"] = float(tt[start])
