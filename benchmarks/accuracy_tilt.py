@@ -36,6 +36,8 @@ CASES: dict[str, dict] = {
     "a20-slow-glitches": dict(angle=20, rate=1.0, hold=3.0, rig=True, roll=1.0, fps=30, noise=1.0,
                               glitch=((1.0, "object"), (2.0, "flash"))),
     "a25-fps15-blur-ends-soon": dict(angle=25, rate=2.0, hold=2.0, rig=True, roll=0.0, fps=15, noise=2.0, blur=0.6),
+    "a25-fps15-short-hold-roll1": dict(angle=25, rate=4.0, hold=0.5, rig=True, roll=1.0, fps=15, noise=2.0, blur=0.6),
+    "a12-noise4-crf28-roll-3": dict(angle=12, rate=1.0, hold=2.0, rig=True, roll=-3.0, fps=30, noise=4.0, crf=28),
     "a30-hold4-fps60": dict(angle=30, rate=3.0, hold=4.0, rig=True, roll=3.0, fps=60, noise=1.0),
     "a35-crf30-left": dict(angle=35, rate=2.5, hold=1.0, rig=True, roll=-2.0, fps=25, noise=2.0, crf=30, front="left"),
     "a39-fast-no-rig": dict(angle=39, rate=5.0, hold=2.0, rig=False, roll=5.0, fps=30, noise=1.5),

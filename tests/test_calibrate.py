@@ -12,6 +12,7 @@ import pytest
 
 from wormtrack.calibrate import (
     Calibration,
+    ScaleSources,
     detect_markers,
     estimate_travel_axis,
     fit_line_perspective,
@@ -403,3 +404,9 @@ def test_geckobot_checkerboard_scale(realdata):
     assert cal.details["scale_rel_uncertainty"] < 0.01
     for axis in ((1.0, 0.0), (0.0, 1.0)):
         assert cal.px_per_m_along((195.0, 240.0), axis) == pytest.approx(670, rel=0.02)
+    # The same through the scale rule every command uses (`--board 4x7 --square-mm 80`).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ruled = resolve_calibration(clip, sources=ScaleSources(board="4x7", square_mm=80.0))
+    assert ruled.method == "board"
+    assert ruled.px_per_m_along((195.0, 240.0), (0.0, 1.0)) == pytest.approx(670, rel=0.02)

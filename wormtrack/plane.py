@@ -482,7 +482,32 @@ def _fit_marker_pattern(grey: np.ndarray, corners: np.ndarray, edges: dict[str, 
     fitted = apply_homography(h, square)
     if not np.all(np.isfinite(fitted)) or np.abs(fitted - corners).max() > 0.5 * cell_px:
         return corners
+    if not _cells_on_their_grid(residuals(solution.x), edge_of[good], edges):
+        return corners
     return fitted
+
+
+def _cells_on_their_grid(residual_px: np.ndarray, edge_of: np.ndarray, edges: dict[str, np.ndarray]) -> bool:
+    """Whether the pattern's inner edges lie on a uniform grid with its outer border.
+
+    A marker image generated at a size that is not a multiple of its cells (200 px
+    for 6 cells: cells of 33 and 34 px) has inner edges up to half a pixel of the
+    print off the grid, the outer border exact: measured 0.2-0.38 px off in the image,
+    the border 0.05, and the fit 0.1-0.18 px off where the border's lines were
+    0.02. Then only the border is trusted: the inner edges' mean offsets must stay
+    within ``max(0.1 px, 2 x`` the border's).
+    """
+    n = float(edges["n"])
+    start, end = edges["start"], edges["end"]
+    on_border = ((start[:, 0] == end[:, 0]) & np.isin(start[:, 0], (0.0, n))) | ((start[:, 1] == end[:, 1]) & np.isin(start[:, 1], (0.0, n)))
+    count = np.bincount(edge_of, minlength=len(start))
+    offset = np.bincount(edge_of, weights=residual_px, minlength=len(start)) / np.maximum(count, 1)
+    seen = count > 0
+    inner, border = offset[seen & ~on_border], offset[seen & on_border]
+    if inner.size == 0 or border.size == 0:
+        return True
+    rms = lambda v: float(np.sqrt(np.mean(v ** 2)))  # noqa: E731
+    return rms(inner) <= max(0.1, 2.0 * rms(border))
 
 
 def _refine_corners(grey: np.ndarray, corners: np.ndarray, n_cells: int = 6) -> np.ndarray:
