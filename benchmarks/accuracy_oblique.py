@@ -22,14 +22,14 @@ Accuracy only, no timing: the figures are the same on any machine.
 
 from __future__ import annotations
 
-import argparse
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from rendered_cases import run_cases
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT / "tests"))
@@ -102,32 +102,12 @@ def measure(name: str, folder: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="+", choices=sorted(CASES), help="cases to run (default all)")
-    parser.add_argument("--cache", type=Path, help="folder that keeps the renders between runs")
-    parser.add_argument("--json", type=Path, help="also write the table as JSON")
-    args = parser.parse_args(argv)
-    names = args.only or list(CASES)
-    with tempfile.TemporaryDirectory() as scratch:
-        folder = args.cache or Path(scratch)
-        folder.mkdir(parents=True, exist_ok=True)
-        rows = []
-        for name in names:
-            rows.append(measure(name, folder))
-            print(f"{name}: done", file=sys.stderr, flush=True)
-    table = pd.DataFrame(rows)
-    with pd.option_context("display.width", 160, "display.max_columns", 20):
-        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    table = run_cases(__doc__.splitlines()[0], list(CASES), measure, argv)
     worst = table[["rmse_back_mm", "rmse_front_mm"]].max(axis=1)
     print(f"\nworst casing RMSE {worst.max():.3f} mm (median case {worst.median():.3f}); "
           f"{int((worst <= 0.3).sum())}/{len(table)} cases <= 0.3 mm, {int((worst <= 0.2).sum())} <= 0.2 mm; "
           f"largest stride error {100 * table['stride_error'].max():.2f} %")
-    if args.json:
-        from wormtrack.outputs import save_json
-
-        save_json(args.json, {"cases": table.to_dict(orient="records")})
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

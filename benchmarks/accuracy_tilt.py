@@ -19,15 +19,12 @@ Accuracy only, no timing: the figures are the same on any machine.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
-import tempfile
 import warnings
 from pathlib import Path
 
-import pandas as pd
+from rendered_cases import run_cases
 
 # name: slip angle (deg), board rate (deg/s), level hold (s), rig, roll (deg), fps, noise, and extras.
 CASES: dict[str, dict] = {
@@ -80,31 +77,12 @@ def measure(name: str, folder: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="+", choices=sorted(CASES), help="cases to run (default all)")
-    parser.add_argument("--cache", type=Path, help="folder that keeps the renders between runs")
-    parser.add_argument("--json", type=Path, help="also write the table as JSON")
-    args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory() as scratch:
-        folder = args.cache or Path(scratch)
-        folder.mkdir(parents=True, exist_ok=True)
-        rows = []
-        for name in args.only or list(CASES):
-            rows.append(measure(name, folder))
-            print(f"{name}: done", file=sys.stderr, flush=True)
-    table = pd.DataFrame(rows)
-    with pd.option_context("display.width", 180, "display.max_columns", 20, "display.max_colwidth", 60):
-        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    table = run_cases(__doc__.splitlines()[0], list(CASES), measure, argv)
     slipped = table[table["status"] == "slipped"]
     within = int((slipped["theta_error_deg"].abs() <= 0.5).sum())
     print(f"\n{within}/{len(table)} cases slipped with θ* within 0.5 deg; largest error "
           f"{slipped['theta_error_deg'].abs().max():.3f} deg; {len(table) - len(slipped)} not slipped")
-    if args.json:
-        from wormtrack.outputs import save_json
-
-        save_json(args.json, {"cases": table.to_dict(orient="records")})
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
