@@ -244,6 +244,7 @@ def _camera(camera_path, info, path):
 
 def _tracker_config(config: AnchorConfig, fps: float | None):
     from wormtrack.fiducials import TagTrackConfig
+    from wormtrack.follow import FollowConfig
     from wormtrack.track import TrackConfig
 
     spec = config.anchors
@@ -251,7 +252,9 @@ def _tracker_config(config: AnchorConfig, fps: float | None):
     if spec.kind == "tags":
         return TagTrackConfig(dictionary=spec.dictionary, ids=spec.ids, **span)
     if spec.kind == "seeds":
-        return TrackConfig(seeds=spec.seeds, seed_frame=config.seed_frame, **span)
+        # The anchors of a crawler are often parts of one coloured body on a patterned
+        # floor: matched by their colour where they are coloured on grey (choose_cue).
+        return TrackConfig(seeds=spec.seeds, seed_frame=config.seed_frame, follow=FollowConfig(cue="auto"), **span)
     return TrackConfig(n_targets=spec.count, color=spec.color, **span)
 
 

@@ -70,7 +70,8 @@ import pandas as pd
 
 from wormtrack.errors import InputError, check_all
 from wormtrack.linking import assign_min_cost
-from wormtrack.schema import TRACK_COLUMNS, require_columns
+from wormtrack.marks import estimate_mark_noise, read_tracker_marks
+from wormtrack.schema import TRACK_COLUMNS
 from wormtrack.video import VideoInfo, decode_lazily, frame_progress, iter_frames
 
 __all__ = [
@@ -83,6 +84,7 @@ __all__ = [
     "read_tracker_marks",
     "track_seeded",
     "estimate_mark_noise",
+    "choose_cue",
 ]
 
 
@@ -139,6 +141,11 @@ class FollowConfig:
     mask : bool
         Correlate over the object's disc only (radius + 1.5 px), not the template's
         corners, whose background changes as the object moves.
+    cue : {"bgr", "chroma", "auto"}
+        What is correlated: the colour image (``"bgr"``), or its chroma only (CIE
+        a*, b*: ``"chroma"``), in which a grey, black and white floor is flat and a
+        coloured object the only structure; ``"auto"`` takes chroma for an object
+        whose colour stands out of the grey (see :func:`choose_cue`).
     """
 
     min_score: float = 0.5
@@ -156,6 +163,7 @@ class FollowConfig:
     segment_px: int = 64
     context: float = 1.3
     mask: bool = True
+    cue: str = "bgr"
 
     def __post_init__(self) -> None:
         check_all(
@@ -173,6 +181,7 @@ class FollowConfig:
                 None if 0 <= self.keep_score <= 1 else f"keep_score must be in [0, 1], not {self.keep_score}",
                 None if self.centre in ("blob", "template", "seed") else f"centre must be 'blob', 'template' or 'seed', not {self.centre!r}",
                 None if 8 <= self.segment_px <= 400 else f"segment_px must be 8-400, not {self.segment_px}",
+                None if self.cue in ("bgr", "chroma", "auto") else f"cue must be 'bgr', 'chroma' or 'auto', not {self.cue!r}",
             ],
             context="follow settings",
         )
@@ -364,6 +373,54 @@ def segment_around(image, seed: tuple[float, float], config: FollowConfig = Foll
     return ObjectExtent(cx + ox, cy + oy, half, half, area, True, colour, background)
 
 
+def _chroma(bgr: np.ndarray) -> np.ndarray:
+    """CIE a*, b* of float BGR pixels (0-255): colour without brightness, so a grey,
+    black or white surface is flat in it whatever its pattern."""
+    lab = cv2.cvtColor(bgr * np.float32(1.0 / 255.0), cv2.COLOR_BGR2Lab)
+    return np.ascontiguousarray(lab[..., 1:])
+
+
+def choose_cue(image, extent: ObjectExtent, config: FollowConfig = FollowConfig(cue="auto")) -> str:
+    """``"chroma"`` or ``"bgr"``: the image the object of ``extent`` is matched in.
+
+    ``"auto"`` takes chroma for a compact object that is coloured on grey: its
+    colour at least ``CHROMA_MIN`` from grey in CIE a*b*, and at least twice as far
+    as the median pixel of the ring two radii around it (a median, so a leg or a
+    tube crossing the ring does not count). That is a coloured part on a grey,
+    black-and-white patterned floor, whose pattern would dominate a colour
+    correlation; an object about as colourful as its surroundings keeps ``"bgr"``.
+
+    Parameters
+    ----------
+    image : ndarray or LazyImage
+        The seed frame (BGR).
+    extent : ObjectExtent
+        What :func:`segment_around` found in it.
+    config : FollowConfig
+        ``cue`` (anything but ``"auto"`` is returned as it is) and ``context`` (the
+        object's radius from its template's size).
+    """
+    if config.cue != "auto":
+        return config.cue
+    if not extent.compact:
+        return "bgr"
+    radius = extent.half_w / config.context
+    reach = int(math.ceil(2 * radius + 3))
+    ix, iy = int(round(extent.x_px)), int(round(extent.y_px))
+    rect = _clip_rect(ix - reach, iy - reach, ix + reach + 1, iy + reach + 1, image.shape)
+    chroma = np.hypot(*np.moveaxis(_chroma(_window(image, rect).astype(np.float32)), 2, 0))
+    ys, xs = np.mgrid[rect[1]:rect[3], rect[0]:rect[2]]
+    d = np.hypot(xs - extent.x_px, ys - extent.y_px)
+    ring = chroma[(d >= 2 * radius) & (d <= 2 * radius + 2)]
+    colour = float(np.hypot(*_chroma(np.asarray(extent.colour, np.float32).reshape(1, 1, 3))[0, 0]))
+    surroundings = float(np.median(ring)) if ring.size else math.inf
+    return "chroma" if colour >= CHROMA_MIN and colour >= 2.0 * surroundings else "bgr"
+
+
+CHROMA_MIN = 10.0
+"""Chroma (CIE a*b* distance from grey) of an object that ``cue="auto"`` matches by its colour."""
+
+
 def _isotropy(gx: np.ndarray, gy: np.ndarray) -> float:
     """Smaller over larger eigenvalue of the gradients' structure tensor (0 for a
     straight edge, 1 for structure in every direction)."""
@@ -498,6 +555,7 @@ class _Follower:
         self.half = (extent.half_w, extent.half_h)
         self.size = float(max(2 * extent.half_w + 1, 2 * extent.half_h + 1))
         self.radius = extent.half_w / config.context
+        self.cue = choose_cue(image, extent, config)
         template = self._patch(image, extent.x_px, extent.y_px)
         if template is None:
             # An object near the frame's edge: a template cut down to what is in view.
@@ -519,7 +577,7 @@ class _Follower:
             hw, hh = self.half
             ys, xs = np.mgrid[-hh : hh + 1, -hw : hw + 1]
             disc = (np.hypot(xs, ys) <= self.radius + 1.5).astype(np.float32)
-            self.mask = np.repeat(disc[..., None], 3, axis=2)
+            self.mask = np.repeat(disc[..., None], template.shape[2], axis=2)
         self.pos = np.array([extent.x_px, extent.y_px])
         self.vel = np.zeros(2)
         self.velocity_known = False
@@ -536,7 +594,13 @@ class _Follower:
             return None
         rect = _clip_rect(int(math.floor(x)) - hw - 1, int(math.floor(y)) - hh - 1, int(math.floor(x)) + hw + 3, int(math.floor(y)) + hh + 3, image.shape)
         window = _window(image, rect).astype(np.float32)
-        return cv2.getRectSubPix(window, (2 * hw + 1, 2 * hh + 1), (x - rect[0], y - rect[1]))
+        patch = cv2.getRectSubPix(window, (2 * hw + 1, 2 * hh + 1), (x - rect[0], y - rect[1]))
+        return _chroma(patch) if self.cue == "chroma" else patch
+
+    def _look(self, image, rect: tuple[int, int, int, int]) -> np.ndarray:
+        """The pixels of ``rect`` in the space the templates are matched in."""
+        window = _window(image, rect).astype(np.float32)
+        return _chroma(window) if self.cue == "chroma" else window
 
     def predict(self, frame: int) -> np.ndarray:
         return self.pos + self.vel * (frame - self.last_frame)
@@ -576,13 +640,8 @@ class _Follower:
         x0, y0, x1, y1 = rect
         if x1 - x0 < 2 * hw + 1 or y1 - y0 < 2 * hh + 1:
             return [], 0.0
-        window = _window(image, rect).astype(np.float32)
-        if self.mask is not None:
-            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED, mask=self.mask)
-        else:
-            scores = cv2.matchTemplate(window, self.template, cv2.TM_CCOEFF_NORMED)
-        # A flat window makes the normalisation 0/0: such places are not the object.
-        scores[~(np.abs(scores) <= 1.0001)] = 0.0
+        window = self._look(image, rect)
+        scores = self._scores(window, self.template)
         best_score = float(scores.max()) if scores.size else 0.0
         floor = min(self.config.min_score, best_score)
         found = []
@@ -591,6 +650,15 @@ class _Follower:
             dx, dy = _subpixel_peak(scores, ix, iy)
             found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score, _peak_roundness(scores, ix, iy, step)))
         return found, best_score
+
+    def _scores(self, window: np.ndarray, template: np.ndarray) -> np.ndarray:
+        if self.mask is not None:
+            scores = cv2.matchTemplate(window, template, cv2.TM_CCOEFF_NORMED, mask=self.mask)
+        else:
+            scores = cv2.matchTemplate(window, template, cv2.TM_CCOEFF_NORMED)
+        # A flat window makes the normalisation 0/0: such places are not the object.
+        scores[~(np.abs(scores) <= 1.0001)] = 0.0
+        return scores
 
     def cost(self, candidate: _Candidate, frame: int) -> float:
         """Lower is better: a negative log-likelihood of the correlation's shortfall
@@ -912,78 +980,3 @@ def track_seeded(path: str | os.PathLike, config, info: VideoInfo, *, progress: 
     table = table[list(TRACK_COLUMNS)]
     table.attrs.update(video=info, color=None, n_frames=len(times), full_searches=0, extents=result.extents)
     return table
-
-
-def read_tracker_marks(path: str | os.PathLike, *, x_column: str = "x_px", y_column: str = "y_px") -> pd.DataFrame:
-    """Hand marks exported from Tracker (Open Source Physics), in OpenCV pixel coordinates.
-
-    Tracker draws an image from its top-left corner, so a pixel's centre is at
-    ``i + 0.5`` there and at ``i`` in OpenCV and numpy: half a pixel is subtracted.
-
-    Parameters
-    ----------
-    path : str or PathLike
-        CSV with columns ``track, video_frame`` and the two position columns.
-    x_column, y_column : str
-        Columns holding Tracker's image positions in the video's pixels (a clip whose
-        marks were made on a resized copy must be rescaled into such a column first).
-
-    Returns
-    -------
-    DataFrame
-        ``track, frame, x_px, y_px``.
-
-    Raises
-    ------
-    InputError
-        The file is missing or lacks the columns.
-    """
-    try:
-        marks = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError) as error:
-        raise InputError(f"cannot read hand marks {path}: {error}") from None
-    require_columns(marks, ("track", "video_frame", x_column, y_column), context=f"hand marks {path}")
-    return pd.DataFrame(
-        {
-            "track": marks["track"].astype(str),
-            "frame": marks["video_frame"].astype("int64"),
-            "x_px": marks[x_column].astype(float) - 0.5,
-            "y_px": marks[y_column].astype(float) - 0.5,
-        }
-    )
-
-
-def estimate_mark_noise(marks: pd.DataFrame) -> float:
-    """Scatter (pixels, 2-D RMS) of hand marks on an object in smooth motion.
-
-    Each coordinate is fitted with a quadratic in the frame number (constant
-    acceleration: a rolling ball slows down, a cart speeds up); the residuals' RMS,
-    corrected for the three fitted parameters, is the marks' noise along that axis.
-    What the motion has beyond constant acceleration counts as noise too, so this is
-    an upper bound for jerky motion.
-
-    Parameters
-    ----------
-    marks : DataFrame
-        ``frame, x_px, y_px`` of one object (e.g. one track of
-        :func:`read_tracker_marks`).
-
-    Returns
-    -------
-    float
-        ``sqrt(sigma_x² + sigma_y²)``.
-
-    Raises
-    ------
-    InputError
-        Fewer than five marks.
-    """
-    if len(marks) < 5:
-        raise InputError(f"need at least 5 marks to estimate their noise, got {len(marks)}")
-    frames = marks["frame"].to_numpy(float)
-    variance = 0.0
-    for column in ("x_px", "y_px"):
-        values = marks[column].to_numpy(float)
-        residual = values - np.polyval(np.polyfit(frames, values, 2), frames)
-        variance += float(residual @ residual) / (len(values) - 3)
-    return math.sqrt(variance)
