@@ -194,3 +194,17 @@ def test_travel_direction_from_axis_and_front():
         travel_direction(path, "x", front="up")
     with pytest.raises(InputError, match="did not move"):
         travel_direction(np.zeros((5, 2)))
+
+
+def test_a_cycle_in_which_an_anchor_stays_or_goes_back_is_not_regular():
+    # Two regular worm cycles, then the front anchor steps back instead of forward (a hand
+    # lifts the robot, a foot slides back), and the back anchor's last swing is cut by the
+    # record's end: neither makes a regular cycle, whatever the count of swings in it.
+    schedule = _worm(n_cycles=3)
+    schedule["front"].append((0.3 + 3 * 2.0, 0.8, -0.010))
+    schedule["back"].append((0.3 + 3.5 * 2.0, 0.8, 0.010))
+    positions, _ = _crawl(schedule, duration_s=0.3 + 3.5 * 2.0 + 0.5)
+    gait = analyze_gait(positions)
+    regular = gait.cycles.set_index("cycle")["regular"].astype(bool)
+    assert len(gait.cycles) == 3 and regular.tolist() == [True, True, False], gait.cycles
+    np.testing.assert_allclose(gait.cycles["length_m"].iloc[:2], 0.010, atol=1e-9)

@@ -79,3 +79,59 @@ def test_truth_of_the_gaits():
     assert len(intervals) == 4
     with pytest.raises(InputError, match="swing_s"):
         CrawlerGait(swing_s=3.0)
+
+
+def test_render_options_change_what_they_say(tmp_path):
+    import cv2
+
+    gait = CrawlerGait(kind="worm", n_cycles=1, period_s=0.6, swing_s=0.2, start_s=0.1)
+    plain = render_crawler(tmp_path / "plain.mp4", gait, px_per_m=PX_PER_M, size=(320, 240), noise_dn=0.0)
+    varied = render_crawler(tmp_path / "varied.mp4", gait, px_per_m=PX_PER_M, size=(320, 240), noise_dn=0.0,
+                            anchor_bgr=(60.0, 170.0, 40.0), blur_px=2.0, light_gain=(1.0, 0.5))
+
+    def frames(clip):
+        capture = cv2.VideoCapture(str(clip.video))
+        out = []
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                return np.array(out, np.float64)
+            out.append(frame)
+
+    a, b = frames(plain), frames(varied)
+    # The light dims linearly to half: the floor's mean level follows.
+    ratio = b.mean(axis=(1, 2, 3)) / a.mean(axis=(1, 2, 3))
+    assert ratio[0] == pytest.approx(1.0, abs=0.03) and ratio[-1] == pytest.approx(0.5, abs=0.03)
+    # The anchor's centre has the colour asked for (at full light in the first frame).
+    x, y = plain.positions.loc[(plain.positions["frame"] == 0) & (plain.positions["anchor"] == "back"), ["x_px", "y_px"]].iloc[0]
+    np.testing.assert_allclose(b[0, int(round(y)), int(round(x))], (60, 170, 40), atol=12)
+    # Blur softens the anchor's edge: a smaller largest step across it.
+    assert np.abs(np.diff(b[0, int(round(y))], axis=0)).max() < 0.6 * np.abs(np.diff(a[0, int(round(y))], axis=0)).max()
+
+
+@pytest.mark.slow
+def test_seeded_feet_of_a_fast_gait_are_followed_through_every_swing(tmp_path):
+    # A 1 s gait: a foot at rest for half a second starts by 4 px in its first frame of
+    # motion and reaches 10 px/frame; the seeded tracker once lost both of the feet that
+    # rested longest at their first swing (and, blending its template, drifted 2-3 px).
+    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
+    from wormtrack.calibrate import ScaleSources
+
+    gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=1.0, swing_s=0.3)
+    clip = render_crawler(tmp_path / "fast.mp4", gait, angle_deg=20.0, px_per_m=PX_PER_M, size=(480, 360), seed=7)
+    first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[list(gait.names)]
+    seeds = ";".join(f"{x:.1f},{y:.1f}" for x, y in zip(first["x_px"], first["y_px"]))
+    analysis = analyze_anchors(clip.video, AnchorConfig(anchors=f"seeds:{seeds}", names=gait.names,
+                                                        scale=ScaleSources(px_per_m=PX_PER_M), use_sidecar=False,
+                                                        progress=False))
+    order = analysis.positions.attrs["order"]
+    for name in gait.names:
+        tracks = analysis.tracks[analysis.tracks["target"] == order[name]].set_index("frame")
+        truth = clip.positions[clip.positions["anchor"] == name].set_index("frame").loc[tracks.index]
+        assert tracks["ok"].all(), name
+        error = np.hypot(tracks["x_px"] - truth["x_px"], tracks["y_px"] - truth["y_px"]) / PX_PER_M
+        assert np.sqrt(np.mean(error**2)) <= 0.6e-3, (name, float(np.sqrt(np.mean(error**2))))
+    cycles = analysis.gait.cycles
+    assert len(cycles) == gait.n_cycles - 1 and cycles["regular"].all()
+    np.testing.assert_allclose(cycles["length_m"], gait.step_m, rtol=0.02)
+    np.testing.assert_allclose(cycles["period_s"], gait.period_s, atol=1.01 / FPS)

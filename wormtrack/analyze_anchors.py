@@ -26,14 +26,28 @@ import pandas as pd
 
 from wormtrack.anchors import Gait, GaitConfig, analyze_gait, anchor_positions
 from wormtrack.errors import InputError, TruncatedVideoWarning, check_all
+from wormtrack.follow import FollowConfig
 from wormtrack.schema import STRIDE_COLUMNS
 
 __all__ = ["AnchorSpec", "AnchorConfig", "AnchorAnalysis", "parse_anchor_spec", "analyze_anchors",
-           "save_anchor_analysis", "gait_of_trajectory", "cycle_strides", "two_anchor_trajectory", "MIN_SEEN"]
+           "save_anchor_analysis", "gait_of_trajectory", "cycle_strides", "two_anchor_trajectory", "MIN_SEEN",
+           "SEEDED_ANCHORS"]
 
 
 MIN_SEEN = 0.5
 """An anchor must be tracked in at least this share of the frames for its gait to be measured."""
+
+SEEDED_ANCHORS = FollowConfig(cue="auto", update_rate=0.0, min_reach_radii=0.5)
+"""The seeded tracker's settings for anchors. The anchors of a crawler are often parts of
+one coloured body on a patterned floor: matched by their colour where they are coloured
+on grey (:func:`wormtrack.follow.choose_cue`). Measured on rendered quadrupeds (feet
+joined by a body, three cycles): a template blended with its matches drifted 2-3 px
+(0.3-1.4 px kept to the seed's, mostly the seed's own segmentation offset), so it is
+kept; re-segmenting the blob in every frame halves that error but lets the body pull a
+resting foot by tenths of a pixel as the other feet move, which moved swing ends by up
+to 17 frames (1 frame with the template); and a foot at rest for a second may start to
+move faster than the 4-pixel floor of the search (a 1 s gait was lost at every first
+swing)."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +148,8 @@ class AnchorConfig:
         Look for the anchors only inside this rectangle.
     gait : GaitConfig
         How stance and swing are told apart.
+    follow : wormtrack.follow.FollowConfig, optional
+        Settings of the seeded tracker (``seeds``); default :data:`SEEDED_ANCHORS`.
     use_sidecar : bool
         Read ``VIDEO.json`` beside the video (scale, camera, fps).
     progress : bool, optional
@@ -152,6 +168,7 @@ class AnchorConfig:
     fps: float | None = None
     roi: Any = None
     gait: GaitConfig = field(default_factory=GaitConfig)
+    follow: Any = None
     use_sidecar: bool = True
     progress: bool | None = None
 
@@ -244,7 +261,6 @@ def _camera(camera_path, info, path):
 
 def _tracker_config(config: AnchorConfig, fps: float | None):
     from wormtrack.fiducials import TagTrackConfig
-    from wormtrack.follow import FollowConfig
     from wormtrack.track import TrackConfig
 
     spec = config.anchors
@@ -252,9 +268,8 @@ def _tracker_config(config: AnchorConfig, fps: float | None):
     if spec.kind == "tags":
         return TagTrackConfig(dictionary=spec.dictionary, ids=spec.ids, **span)
     if spec.kind == "seeds":
-        # The anchors of a crawler are often parts of one coloured body on a patterned
-        # floor: matched by their colour where they are coloured on grey (choose_cue).
-        return TrackConfig(seeds=spec.seeds, seed_frame=config.seed_frame, follow=FollowConfig(cue="auto"), **span)
+        follow = config.follow if config.follow is not None else SEEDED_ANCHORS
+        return TrackConfig(seeds=spec.seeds, seed_frame=config.seed_frame, follow=follow, **span)
     return TrackConfig(n_targets=spec.count, color=spec.color, **span)
 
 

@@ -49,6 +49,9 @@ DETECT_FRACTION = 0.02
 PLACE_FRACTION = 0.002
 """And its ends are placed where the anchor is within this fraction of it from rest."""
 
+REGULAR_TRAVEL = 0.5
+"""In a regular cycle every anchor's travel is within this fraction of the centre's advance."""
+
 __all__ = ["GaitConfig", "Gait", "anchor_positions", "travel_direction", "anchor_intervals", "gait_cycles", "analyze_gait"]
 
 _SCREEN_DIRECTIONS = {"right": (1.0, 0.0), "left": (-1.0, 0.0), "down": (0.0, 1.0), "up": (0.0, -1.0)}
@@ -224,7 +227,8 @@ def gait_cycles(intervals: pd.DataFrame, positions: pd.DataFrame,
         :data:`~wormtrack.schema.CYCLE_COLUMNS`: a cycle from one swing start of the
         reference group to the next, the centre of the anchors' advance over it, its
         period and speed; ``regular`` is False when some group did not swing exactly
-        once in it.
+        once in it, a swing in it was cut by the record's end, or an anchor's travel
+        over it is off the centre's advance by more than ``REGULAR_TRAVEL`` of it.
     anchor_cycles : DataFrame
         :data:`~wormtrack.schema.ANCHOR_CYCLE_COLUMNS`: per cycle and anchor, the
         fraction of the cycle in stance (duty factor), the phase at which its swing
@@ -251,14 +255,20 @@ def gait_cycles(intervals: pd.DataFrame, positions: pd.DataFrame,
     groups = sorted(groups, key=lambda g: _first_lag(group_starts[g], starts))
     centre = _centre(positions, names)
     cycle_rows, anchor_rows = [], []
+    cut = intervals[(intervals["state"] == "swing") & ~intervals["complete"].astype(bool)]["t_start_s"].to_numpy(float)
     for number, (t0, t1) in enumerate(zip(starts[:-1], starts[1:])):
-        regular = all(sum(t0 <= s < t1 for s in group_starts[g]) == 1 for g in groups)
         advance = float(np.interp(t1, *centre) - np.interp(t0, *centre))
         period = t1 - t0
+        rows = [_anchor_cycle_row(number, anchor, t0, t1, intervals, positions) for anchor in names]
+        # Regular: every group swung once, no swing was cut by the record's end, and every
+        # anchor advanced with the body (a foot that stayed put or went back while the others
+        # stepped is not a cycle of the gait, whatever the swings' count).
+        regular = (all(sum(t0 <= s < t1 for s in group_starts[g]) == 1 for g in groups)
+                   and not np.any((cut >= t0) & (cut < t1))
+                   and all(abs(r["travel_m"] - advance) <= REGULAR_TRAVEL * abs(advance) for r in rows))
         cycle_rows.append({"cycle": number, "t_start_s": t0, "t_end_s": t1, "period_s": period, "length_m": advance,
                            "speed_m_s": advance / period, "regular": regular})
-        for anchor in names:
-            anchor_rows.append(_anchor_cycle_row(number, anchor, t0, t1, intervals, positions))
+        anchor_rows.extend(rows)
     return (pd.DataFrame(cycle_rows, columns=list(CYCLE_COLUMNS)),
             pd.DataFrame(anchor_rows, columns=list(ANCHOR_CYCLE_COLUMNS)), groups)
 

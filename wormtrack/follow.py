@@ -113,6 +113,10 @@ class FollowConfig:
         Largest search radius, reached while an object stays lost.
     min_reach_px : float
         Smallest search radius while the object is followed.
+    min_reach_radii : float
+        And at least this many object radii: an object at rest for long has a
+        tiny prediction error, yet it may start to move at any frame (a foot that
+        lifts off), faster than ``min_reach_px`` in its first frame of motion.
     ambiguity : float
         Two candidate peaks further apart than half the object whose costs differ by
         less than this make a match ambiguous (``ok = 0``).
@@ -157,6 +161,7 @@ class FollowConfig:
     search_px: float = 96.0
     max_search_px: float = 160.0
     min_reach_px: float = 4.0
+    min_reach_radii: float = 0.0
     ambiguity: float = 1.0
     min_roundness: float = 0.15
     centre: str = "template"
@@ -176,6 +181,7 @@ class FollowConfig:
                 None if self.search_px > 0 else f"search_px must be positive, not {self.search_px}",
                 None if self.max_search_px >= self.search_px else f"max_search_px ({self.max_search_px}) must be >= search_px ({self.search_px})",
                 None if self.min_reach_px > 0 else f"min_reach_px must be positive, not {self.min_reach_px}",
+                None if self.min_reach_radii >= 0 else f"min_reach_radii must be >= 0, not {self.min_reach_radii}",
                 None if self.ambiguity >= 0 else f"ambiguity must be >= 0, not {self.ambiguity}",
                 None if 0 <= self.min_roundness <= 1 else f"min_roundness must be in [0, 1], not {self.min_roundness}",
                 None if 0 <= self.keep_score <= 1 else f"keep_score must be in [0, 1], not {self.keep_score}",
@@ -611,7 +617,7 @@ class _Follower:
         if not self.velocity_known:
             base = c.search_px
         else:
-            base = max(c.min_reach_px, 4.0 * self.rms_error + 1.0)
+            base = max(c.min_reach_px, c.min_reach_radii * self.radius, 4.0 * self.rms_error + 1.0)
         gap = max(1, abs(frame - self.last_frame))
         if gap > 1:
             # Coasting: the position's uncertainty grows with the time unseen, by up to

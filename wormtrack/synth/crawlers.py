@@ -197,7 +197,8 @@ class CrawlerClip:
 def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view: Literal["top", "side"] = "top",
                    style: Literal["color", "tags"] = "color", angle_deg: float = 0.0, px_per_m: float = 2500.0,
                    size: tuple[int, int] = (640, 480), fps: float = 25.0, noise_dn: float = 1.5,
-                   anchor_mm: float = 16.0, seed: int = 0) -> CrawlerClip:
+                   anchor_mm: float = 16.0, seed: int = 0, anchor_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0),
+                   blur_px: float = 0.0, light_gain: tuple[float, float] = (1.0, 1.0)) -> CrawlerClip:
     """Render a crawler's gait to a video with exact truth.
 
     Parameters
@@ -229,6 +230,14 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
         Anchor diameter (disc), side (tag card) or length (block).
     seed : int
         Seed of the floor's texture and the noise.
+    anchor_bgr : (float, float, float)
+        Colour of the coloured anchors (``style="color"``), BGR 0-255.
+    blur_px : float
+        Standard deviation (output pixels) of a Gaussian blur of each frame before its
+        noise (a lens out of focus, motion blur of a slow shutter); 0 for none.
+    light_gain : (float, float)
+        The scene's brightness at the first and the last frame (1 as drawn), changing
+        linearly in between: light that dims or brightens during a record.
     """
     from wormtrack.outputs import save_csv
     from wormtrack.video import write_video
@@ -240,6 +249,9 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
         None if view != "side" or angle_deg in (0.0, 180.0) else "a side view travels at 0 or 180 degrees",
         None if px_per_m > 0 and fps > 0 and anchor_mm > 0 else "`px_per_m`, `fps` and `anchor_mm` must be > 0",
         None if size[0] % 2 == 0 and size[1] % 2 == 0 else "`size` must be even",
+        None if blur_px >= 0 else "`blur_px` must be >= 0",
+        None if min(light_gain) > 0 else "`light_gain` must be > 0",
+        None if len(anchor_bgr) == 3 and all(0 <= c <= 255 for c in anchor_bgr) else "`anchor_bgr` must be three levels 0-255",
     ], context="render_crawler")
     rng = np.random.default_rng(seed)
     truth, intervals = anchor_truth(gait, fps)
@@ -265,12 +277,14 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     # field per frame costs more than drawing the crawler).
     noise = [rng.normal(0.0, noise_dn, (size[1] + 16, size[0] + 16, 3)).astype(np.float32) for _ in range(5)]
 
+    look = _Look(anchor_bgr, blur_px, light_gain, n_frames)
+
     def frames():
         for k in range(n_frames):
             centres = {name: wide[name][k] for name in names}
             dx, dy = rng.integers(0, 17, 2)
             field = noise[k % len(noise)][dy:dy + size[1], dx:dx + size[0]]
-            yield _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, field)
+            yield _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, field, look, k)
 
     write_video(path, frames(), fps)
     stem = Path(path).with_suffix("")
@@ -310,7 +324,22 @@ def _to_fine(p: np.ndarray) -> np.ndarray:
     return (p + 0.5) * OVERSAMPLE - 0.5
 
 
-def _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, noise) -> np.ndarray:
+@dataclass(frozen=True)
+class _Look:
+    """How the frames are drawn beyond the geometry: anchor colour, blur, light."""
+
+    anchor_bgr: tuple[float, float, float]
+    blur_px: float
+    light_gain: tuple[float, float]
+    n_frames: int
+
+    def gain(self, k: int) -> float:
+        first, last = self.light_gain
+        return first + (last - first) * k / max(1, self.n_frames - 1)
+
+
+def _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, noise, look: _Look,
+          k: int) -> np.ndarray:
     """One frame: the crawler drawn at OVERSAMPLE x in a window around it, averaged down, noise added."""
     h, w = floor.shape[:2]
     allxy = np.array([centres[n] for n in names])
@@ -334,12 +363,15 @@ def _draw(floor, fine_floor, centres, names, view, style, tags, direction, ancho
         if style == "tags":
             _paste_tag(fine, tags[name], c, direction, anchor_px * OVERSAMPLE)
         elif view == "top":
-            cv2.circle(fine, _fixed(c), int(round(radius * scale)), (40, 40, 200), -1, cv2.LINE_8, _SHIFT)
+            cv2.circle(fine, _fixed(c), int(round(radius * scale)), look.anchor_bgr, -1, cv2.LINE_8, _SHIFT)
         else:  # a block standing on the board's edge, its centre at mid-height
             half = np.array([radius, 0.6 * radius])
-            cv2.rectangle(fine, _fixed(c - half), _fixed(c + half), (40, 40, 200), -1, cv2.LINE_8, _SHIFT)
-    frame = floor + noise
-    frame[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA) + noise[y0:y1, x0:x1]
+            cv2.rectangle(fine, _fixed(c - half), _fixed(c + half), look.anchor_bgr, -1, cv2.LINE_8, _SHIFT)
+    frame = floor.copy()
+    frame[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+    if look.blur_px > 0:
+        frame = cv2.GaussianBlur(frame, (0, 0), look.blur_px)
+    frame = frame * np.float32(look.gain(k)) + noise
     return np.clip(np.rint(frame), 0, 255).astype(np.uint8)
 
 
