@@ -10,7 +10,7 @@ worm) is handled the same way, from each anchor's position along the travel axis
    displacement across a short window stands out of that noise, and each swing's ends
    are put where the position leaves (and joins) the band of the stances around it, so
    a boundary is found to the frame on clean footage however slowly the motion starts;
-2. anchors whose swings overlap for most of their duration move *together* (a group:
+2. anchors one of whose swings lie mostly within the other's move *together* (a group:
    the diagonal feet of a trotting quadruped); the order in which the groups swing is
    the gait's sequence, and a *cycle* runs from one swing start of the reference group
    to the next (:func:`gait_cycles`). Its length is the advance of the centre of the
@@ -84,8 +84,8 @@ class GaitConfig:
         A stance shorter than this between two swings is merged into them (one motion
         that paused for a frame).
     together : float
-        Anchors move together when each's swings overlap the other's for at least this
-        fraction of their time.
+        Anchors move together when the swings of one of them lie within the other's
+        for at least this fraction of their time.
     reference : str, optional
         The anchor whose group's swing starts a cycle; default the first anchor.
     """
@@ -545,7 +545,9 @@ def _groups(names: list[str], swings: dict[str, list[tuple[float, float]]], toge
 
     for i, a in enumerate(names):
         for b in names[i + 1:]:
-            if min(_overlap(swings[a], swings[b]), _overlap(swings[b], swings[a])) >= together:
+            # The shorter swings' share covered by the other's: a real foot's swing may take
+            # half as long as its partner's and lie within it (the 2018 GeckoBot's diagonals).
+            if max(_overlap(swings[a], swings[b]), _overlap(swings[b], swings[a])) >= together:
                 parent[root(b)] = root(a)
     members: dict[str, list[str]] = {}
     for a in names:

@@ -71,6 +71,7 @@ import pandas as pd
 from wormtrack.errors import InputError, check_all
 from wormtrack.linking import assign_min_cost
 from wormtrack.marks import estimate_mark_noise, read_tracker_marks
+from wormtrack.peaks import local_peaks, peak_roundness, subpixel_peak
 from wormtrack.schema import TRACK_COLUMNS
 from wormtrack.video import VideoInfo, decode_lazily, frame_progress, iter_frames
 
@@ -389,7 +390,7 @@ def _chroma(bgr: np.ndarray) -> np.ndarray:
 def choose_cue(image, extent: ObjectExtent, config: FollowConfig = FollowConfig(cue="auto")) -> str:
     """``"chroma"`` or ``"bgr"``: the image the object of ``extent`` is matched in.
 
-    ``"auto"`` takes chroma for a compact object that is coloured on grey: its
+    ``"auto"`` takes chroma for an object that is coloured on grey: its
     colour at least ``CHROMA_MIN`` from grey in CIE a*b*, and at least twice as far
     as the median pixel of the ring two radii around it (a median, so a leg or a
     tube crossing the ring does not count). That is a coloured part on a grey,
@@ -408,9 +409,9 @@ def choose_cue(image, extent: ObjectExtent, config: FollowConfig = FollowConfig(
     """
     if config.cue != "auto":
         return config.cue
-    if not extent.compact:
-        return "bgr"
-    radius = extent.half_w / config.context
+    # A fixed patch (no blob found: a click off a small part's centre) is judged by the
+    # colour under the seed, and the ring around the patch.
+    radius = extent.half_w / config.context if extent.compact else float(max(extent.half_w, extent.half_h))
     reach = int(math.ceil(2 * radius + 3))
     ix, iy = int(round(extent.x_px)), int(round(extent.y_px))
     rect = _clip_rect(ix - reach, iy - reach, ix + reach + 1, iy + reach + 1, image.shape)
@@ -462,90 +463,12 @@ def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
 # Matching
 
 
-def _subpixel_peak(scores: np.ndarray, ix: int, iy: int) -> tuple[float, float]:
-    """Sub-pixel offset of a maximum: a 2-D quadratic least-squares fit to the 3x3
-    scores around (ix, iy) (a border peak keeps its integer position along that axis)."""
-    h, w = scores.shape
-    if not (0 < ix < w - 1 and 0 < iy < h - 1):
-        dx = dy = 0.0
-        if 0 < ix < w - 1:
-            dx = _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1])
-        if 0 < iy < h - 1:
-            dy = _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix])
-        return dx, dy
-    z = scores[iy - 1 : iy + 2, ix - 1 : ix + 2].astype(np.float64).ravel()
-    # z = a + b x + c y + d x² + e x y + f y², x, y in {-1, 0, 1}: closed-form least squares.
-    xs = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], float)
-    ys = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], float)
-    b = (z @ xs) / 6.0
-    c = (z @ ys) / 6.0
-    d = (z @ (3 * xs**2 - 2)) / 6.0
-    f = (z @ (3 * ys**2 - 2)) / 6.0
-    e = (z @ (xs * ys)) / 4.0
-    det = 4 * d * f - e * e
-    if d >= 0 or f >= 0 or det <= 0:
-        return (
-            _parabola(scores[iy, ix - 1], scores[iy, ix], scores[iy, ix + 1]),
-            _parabola(scores[iy - 1, ix], scores[iy, ix], scores[iy + 1, ix]),
-        )
-    dx = (e * c - 2 * f * b) / det
-    dy = (e * b - 2 * d * c) / det
-    return float(np.clip(dx, -1, 1)), float(np.clip(dy, -1, 1))
-
-
-def _parabola(a: float, b: float, c: float) -> float:
-    denominator = a - 2 * b + c
-    if denominator >= 0:
-        return 0.0
-    return float(np.clip(0.5 * (a - c) / denominator, -0.5, 0.5))
-
-
-def _peak_roundness(scores: np.ndarray, ix: int, iy: int, step: int) -> float:
-    """How point-like a peak is: the ratio of the smaller to the larger curvature of
-    the scores around (ix, iy), second differences ``step`` apart (1 for a round peak,
-    near 0 along a ridge: a template that is an edge slides along that edge). 1 where
-    the window is too small to tell."""
-    h, w = scores.shape
-    k = int(min(step, ix, iy, w - 1 - ix, h - 1 - iy))
-    if k < 1:
-        return 1.0
-    centre = 2.0 * scores[iy, ix]
-    dxx = scores[iy, ix + k] + scores[iy, ix - k] - centre
-    dyy = scores[iy + k, ix] + scores[iy - k, ix] - centre
-    dxy = 0.25 * (scores[iy + k, ix + k] - scores[iy + k, ix - k] - scores[iy - k, ix + k] + scores[iy - k, ix - k])
-    # Eigenvalues of minus the Hessian (positive at a maximum).
-    mean = -0.5 * (dxx + dyy)
-    spread = math.hypot(0.5 * (dxx - dyy), dxy)
-    big, small = mean + spread, mean - spread
-    if big <= 0:
-        return 0.0
-    return float(max(0.0, small) / big)
-
-
 @dataclass
 class _Candidate:
     x: float  # template centre, frame coordinates
     y: float
     score: float
     roundness: float = 1.0
-
-
-def _peaks(scores: np.ndarray, floor: float, radius: int, limit: int = 5) -> list[tuple[int, int, float]]:
-    """Local maxima of ``scores`` at or above ``floor``, best first, at least ``radius`` apart."""
-    if scores.size == 0:
-        return []
-    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    dilated = cv2.dilate(scores, kernel)
-    ys, xs = np.nonzero((scores >= dilated) & (scores >= floor))
-    order = np.argsort(scores[ys, xs])[::-1]
-    out: list[tuple[int, int, float]] = []
-    for k in order:
-        x, y = int(xs[k]), int(ys[k])
-        if all(abs(x - a) > radius or abs(y - b) > radius for a, b, _ in out):
-            out.append((x, y, float(scores[y, x])))
-            if len(out) >= limit:
-                break
-    return out
 
 
 _MIN_HALF_PX = 4
@@ -652,9 +575,9 @@ class _Follower:
         floor = min(self.config.min_score, best_score)
         found = []
         step = max(1, int(round(min(hw, hh) / 3)))
-        for ix, iy, score in _peaks(scores, floor, radius=max(1, int(0.5 * min(hw, hh)))):
-            dx, dy = _subpixel_peak(scores, ix, iy)
-            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score, _peak_roundness(scores, ix, iy, step)))
+        for ix, iy, score in local_peaks(scores, floor, radius=max(1, int(0.5 * min(hw, hh)))):
+            dx, dy = subpixel_peak(scores, ix, iy)
+            found.append(_Candidate(x0 + hw + ix + dx, y0 + hh + iy + dy, score, peak_roundness(scores, ix, iy, step)))
         return found, best_score
 
     def _scores(self, window: np.ndarray, template: np.ndarray) -> np.ndarray:
