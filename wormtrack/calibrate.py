@@ -93,6 +93,10 @@ __all__ = [
     "refine_marker_with_lengths",
 ]
 
+WHOLE_BOARD_TRIES = 10
+"""Sampled frames in which the whole checkerboard is looked for before, when only parts
+of it were seen so far, the search keeps to its visible parts."""
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """A map from image pixels to metres on the surface plane.
@@ -362,7 +366,11 @@ class Calibration:
         n_read = 0
         for image in images:
             n_read += 1
-            detection = find_board_corners(image, (cols, rows), partial=not found)
+            # A board that something covers in every early frame stays covered: past
+            # that, only its visible parts are looked for (the whole-board search is
+            # most of the time on such a video).
+            whole = bool(found) or not parts or n_read <= WHOLE_BOARD_TRIES
+            detection = find_board_corners(image, (cols, rows), partial=not found, whole=whole)
             if detection is None:
                 continue
             if len(detection[0]) == cols * rows:

@@ -193,7 +193,7 @@ def parse_known_points(text: str | Sequence[Any]) -> tuple[tuple[float, float], 
     return (p1[0], p1[1]), (p2[0], p2[1]), distance
 
 
-def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: bool = False):
+def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: bool = False, whole: bool = True):
     """The inner corners of a checkerboard in a BGR (or grey) image, sub-pixel, or None.
 
     ``findChessboardCornersSB`` (its corners are located by the pattern's own
@@ -210,6 +210,9 @@ def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: 
     partial : bool
         When the whole board is not found (something lies on it), return the largest
         part of it that is visible (``CALIB_CB_LARGER``), at least 3 x 3 corners.
+    whole : bool
+        Look for the whole board (the slow part of a search); False with ``partial``
+        looks for a part only.
 
     Returns
     -------
@@ -220,9 +223,9 @@ def find_board_corners(image: np.ndarray, pattern: tuple[int, int], *, partial: 
     cols, rows = _check_pattern(pattern)
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
     accurate = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    ok, corners = cv2.findChessboardCornersSB(grey, (cols, rows), flags=accurate)
+    ok, corners = cv2.findChessboardCornersSB(grey, (cols, rows), flags=accurate) if whole else (False, None)
     size = (cols, rows)
-    if not ok:
+    if not ok and whole:
         ok, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
                                                 | cv2.CALIB_CB_FAST_CHECK)
         if ok:
