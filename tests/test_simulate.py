@@ -17,6 +17,7 @@ from wormtrack.simulate import (
     simulate,
     simulate_batch,
     simulate_python,
+    simulate_segments,
 )
 from wormtrack.strides import stride_table_from_schedule
 
@@ -148,6 +149,61 @@ def test_batch_results_equal_single_runs():
     shared = simulate_batch(params, inputs[0], final_only=True)
     for i, p in enumerate(params):
         assert shared.states[i, -1].tolist() == simulate(p, inputs[0]).states[-1].tolist()
+
+
+def _segments_one_by_one(params, inputs, first_steps, x0, sample_steps, bounds, last_index, options):
+    """simulate_segments' contract, run by run: a window of the inputs (held at the ends), then interpolation."""
+    out = np.full((len(params), 2, sample_steps.shape[1]), np.nan)
+    length = last_index + 1
+    for c, p in enumerate(params):
+        for j in range(len(bounds) - 1):
+            first = first_steps[c, j]
+            steps = np.clip(first + np.arange(length), 0, len(inputs.t_s) - 1)
+            window = ActuationInputs(np.arange(length) * p.ts, inputs.fa_n[steps], inputs.inflated[steps])
+            states = simulate(p, window, x0=x0[c, j], options=options).states
+            for s in range(bounds[j], bounds[j + 1]):
+                pos = sample_steps[c, s] - first
+                il = min(max(int(math.floor(pos)), 0), last_index - 1)
+                out[c, :, s] = states[il, :2] + (pos - il) * (states[il + 1, :2] - states[il, :2])
+    return out
+
+
+@pytest.mark.parametrize("options", [SimOptions(), SimOptions(catch_sign_change=True), SimOptions(stick="drift"),
+                                     SimOptions(scheme="rk4"), SimOptions(breakaway="oppose_velocity")])
+@pytest.mark.parametrize("partial", [False, True])
+def test_segments_equal_windowed_runs_bit_for_bit(options, partial):
+    """The fit's kernel (reads at samples only, skips blocks of steps in which the robot stays stuck)
+    against plain runs of each window; starts before and after the record, samples past the window."""
+    params = [RobotParams(k=260, c=1.8, mu_s_high=0.7, mu_s_low=0.16), RobotParams(incline_deg=4.0, front_mu_s_high=0.8)]
+    inputs = Table1Gait().inputs(12.0, params[0].ts)
+    if partial:  # an anchor partly inflated over a stretch: those blocks are stepped through
+        inflated = inputs.inflated.copy()
+        inflated[2000:2600, 0] = 0.5
+        inputs = ActuationInputs(inputs.t_s, inputs.fa_n, inflated)
+    bounds = np.array([0, 40, 40, 85, 130])  # the second segment has no samples
+    first_steps = np.array([[-300, 2900, 5950, 11500], [-20, 2990, 6010, 11980]])
+    rng = np.random.default_rng(3)
+    x0 = np.zeros((2, 4, 4))
+    x0[:, :, 1] = rng.normal(0, 2e-3, (2, 4))
+    x0[1, 2, 2:] = [2e-4, -3e-3]  # a start inside the stick band, and one sliding
+    sample_steps = np.empty((2, 130))
+    for c in range(2):
+        for j in range(4):
+            n = bounds[j + 1] - bounds[j]
+            sample_steps[c, bounds[j]:bounds[j + 1]] = first_steps[c, j] + np.sort(rng.uniform(-3, 1700, n))
+    last_index = 1500
+    fast = simulate_segments(params, inputs, first_steps, x0, sample_steps, bounds, last_index=last_index, options=options)
+    slow = _segments_one_by_one(params, inputs, first_steps, x0, sample_steps, bounds, last_index, options)
+    np.testing.assert_array_equal(fast, slow)
+    assert np.ptp(fast[0, 1]) > 1e-3  # the robot moved
+
+
+def test_segments_reject_mismatched_shapes():
+    params = [RobotParams()]
+    inputs = Table1Gait().inputs(2.0)
+    with pytest.raises(InputError, match="first_steps"):
+        simulate_segments(params, inputs, np.zeros((2, 1)), np.zeros((1, 1, 4)), np.zeros((1, 3)), np.array([0, 3]),
+                          last_index=100)
 
 
 def test_gait_moves_in_the_commanded_direction_with_the_commanded_period():

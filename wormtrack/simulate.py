@@ -17,7 +17,6 @@ Ge et al. (2019), section 5 and figure 6(a); eqs. (5)-(9).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Literal, Sequence
@@ -32,7 +31,7 @@ from wormtrack.model import RobotParams, discretize_zoh, state_matrices
 from wormtrack.schema import SIMULATION_COLUMNS
 
 __all__ = [
-    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_python", "phase_sweep", "frequency_sweep",
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_segments", "simulate_python", "phase_sweep", "frequency_sweep",
     "convention_sweep",
 ]
 
@@ -143,23 +142,97 @@ def _accelerations(x1, x2, v1, v2, fa, ms1, mk1, ms2, mk2, p, breakaway):
 
 
 @numba.njit(cache=True)
+def _as_tuples(ad, bd, p, codes):
+    """The plant (Ad row-major, then Bd), the parameter vector and the option codes as tuples.
+
+    The step functions are inlined into the loops; given arrays, numba would count
+    references to them at every call, atomic operations that cost more than the step.
+    (Not inlined itself: the parallel loop's array analysis cannot follow the unpacking.)
+    """
+    plant = (ad[0, 0], ad[0, 1], ad[0, 2], ad[0, 3], ad[1, 0], ad[1, 1], ad[1, 2], ad[1, 3],
+             ad[2, 0], ad[2, 1], ad[2, 2], ad[2, 3], ad[3, 0], ad[3, 1], ad[3, 2], ad[3, 3],
+             bd[0, 0], bd[0, 1], bd[0, 2], bd[1, 0], bd[1, 1], bd[1, 2], bd[2, 0], bd[2, 1], bd[2, 2],
+             bd[3, 0], bd[3, 1], bd[3, 2])
+    params = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14], p[15],
+              p[16], p[17])
+    return plant, params, (codes[0], codes[1], codes[2], codes[3])
+
+
+@numba.njit(cache=True, inline="always")
+def _step(x1, x2, v1, v2, u, inflated1, inflated2, m, p, codes):
+    """One step from the state ``x[n]`` under inputs ``u[n]``: the friction block, then the plant.
+
+    ``m`` and ``p`` are the tuples of :func:`_as_tuples`. Returns ``x[n+1]`` (four values), then
+    the friction forces and stick flags at ``x[n]``.
+    """
+    scheme, stick, breakaway, catch = codes[0], codes[1], codes[2], codes[3]
+    ts = p[_P_TS]
+    ms1, mk1 = _coefficients(p, 0, inflated1)
+    ms2, mk2 = _coefficients(p, 1, inflated2)
+    _, _, f1, f2, s1, s2 = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
+    if scheme == 0:
+        # Gravity along the slope is a constant force, added to the friction inputs of B1.
+        g1 = f1 + p[_P_G1]
+        g2 = f2 + p[_P_G2]
+        # A clamped block's rows are not computed: both blocks stick for most steps of a gait.
+        if stick == 0 and s1:
+            n1 = x1
+            n3 = 0.0
+        else:
+            n1 = m[0] * x1 + m[1] * x2 + m[2] * v1 + m[3] * v2 + m[16] * u + m[17] * g1 + m[18] * g2
+            n3 = m[8] * x1 + m[9] * x2 + m[10] * v1 + m[11] * v2 + m[22] * u + m[23] * g1 + m[24] * g2
+        if stick == 0 and s2:
+            n2 = x2
+            n4 = 0.0
+        else:
+            n2 = m[4] * x1 + m[5] * x2 + m[6] * v1 + m[7] * v2 + m[19] * u + m[20] * g1 + m[21] * g2
+            n4 = m[12] * x1 + m[13] * x2 + m[14] * v1 + m[15] * v2 + m[25] * u + m[26] * g1 + m[27] * g2
+    else:
+        # RK4 with the friction block evaluated at every stage; inputs held over the step.
+        a1, b1, _, _, _, _ = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
+        h = 0.5 * ts
+        a2, b2, _, _, _, _ = _accelerations(x1 + h * v1, x2 + h * v2, v1 + h * a1, v2 + h * b1, u, ms1, mk1, ms2, mk2, p, breakaway)
+        a3, b3, _, _, _, _ = _accelerations(
+            x1 + h * (v1 + h * a1), x2 + h * (v2 + h * b1), v1 + h * a2, v2 + h * b2, u, ms1, mk1, ms2, mk2, p, breakaway
+        )
+        a4, b4, _, _, _, _ = _accelerations(
+            x1 + ts * (v1 + h * a2), x2 + ts * (v2 + h * b2), v1 + ts * a3, v2 + ts * b3, u, ms1, mk1, ms2, mk2, p, breakaway
+        )
+        n1 = x1 + ts / 6.0 * (v1 + 2 * (v1 + h * a1) + 2 * (v1 + h * a2) + (v1 + ts * a3))
+        n2 = x2 + ts / 6.0 * (v2 + 2 * (v2 + h * b1) + 2 * (v2 + h * b2) + (v2 + ts * b3))
+        n3 = v1 + ts / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        n4 = v2 + ts / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
+    if stick == 0:
+        if s1:
+            n1 = x1
+            n3 = 0.0
+        if s2:
+            n2 = x2
+            n4 = 0.0
+    if catch == 1:
+        if not s1 and v1 * n3 < 0.0:
+            n3 = 0.0
+        if not s2 and v2 * n4 < 0.0:
+            n4 = 0.0
+    return n1, n2, n3, n4, f1, f2, s1, s2
+
+
+@numba.njit(cache=True)
 def _integrate(ad, bd, p, x0, fa, inflated, codes, record_every, out_x, out_f, out_stuck):
     """Run one simulation; write every ``record_every``-th sample into the outputs.
 
     ``out_x`` (m, 4) states, ``out_f`` (m, 2) friction forces applied from that
     sample on, ``out_stuck`` (m, 2) stick flags. Returns the number of samples written.
     """
-    scheme, stick, breakaway, catch = codes[0], codes[1], codes[2], codes[3]
-    ts = p[_P_TS]
+    plant, params, opts = _as_tuples(ad, bd, p, codes)
     x1, x2, v1, v2 = x0[0], x0[1], x0[2], x0[3]
     n = fa.shape[0]
     m = 0
+    record_at = 0  # a counter, not i % record_every: a division costs as much as the step
     for i in range(n):
-        u = fa[i]
-        ms1, mk1 = _coefficients(p, 0, inflated[i, 0])
-        ms2, mk2 = _coefficients(p, 1, inflated[i, 1])
-        _, _, f1, f2, s1, s2 = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
-        if i % record_every == 0:
+        n1, n2, n3, n4, f1, f2, s1, s2 = _step(x1, x2, v1, v2, fa[i], inflated[i, 0], inflated[i, 1], plant, params, opts)
+        if i == record_at:
+            record_at += record_every
             out_x[m, 0] = x1
             out_x[m, 1] = x2
             out_x[m, 2] = v1
@@ -169,43 +242,6 @@ def _integrate(ad, bd, p, x0, fa, inflated, codes, record_every, out_x, out_f, o
             out_stuck[m, 0] = s1
             out_stuck[m, 1] = s2
             m += 1
-        if i == n - 1:
-            break
-        if scheme == 0:
-            # Gravity along the slope is a constant force, added to the friction inputs of B1.
-            g1 = f1 + p[_P_G1]
-            g2 = f2 + p[_P_G2]
-            n1 = ad[0, 0] * x1 + ad[0, 1] * x2 + ad[0, 2] * v1 + ad[0, 3] * v2 + bd[0, 0] * u + bd[0, 1] * g1 + bd[0, 2] * g2
-            n2 = ad[1, 0] * x1 + ad[1, 1] * x2 + ad[1, 2] * v1 + ad[1, 3] * v2 + bd[1, 0] * u + bd[1, 1] * g1 + bd[1, 2] * g2
-            n3 = ad[2, 0] * x1 + ad[2, 1] * x2 + ad[2, 2] * v1 + ad[2, 3] * v2 + bd[2, 0] * u + bd[2, 1] * g1 + bd[2, 2] * g2
-            n4 = ad[3, 0] * x1 + ad[3, 1] * x2 + ad[3, 2] * v1 + ad[3, 3] * v2 + bd[3, 0] * u + bd[3, 1] * g1 + bd[3, 2] * g2
-        else:
-            # RK4 with the friction block evaluated at every stage; inputs held over the step.
-            a1, b1, _, _, _, _ = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
-            h = 0.5 * ts
-            a2, b2, _, _, _, _ = _accelerations(x1 + h * v1, x2 + h * v2, v1 + h * a1, v2 + h * b1, u, ms1, mk1, ms2, mk2, p, breakaway)
-            a3, b3, _, _, _, _ = _accelerations(
-                x1 + h * (v1 + h * a1), x2 + h * (v2 + h * b1), v1 + h * a2, v2 + h * b2, u, ms1, mk1, ms2, mk2, p, breakaway
-            )
-            a4, b4, _, _, _, _ = _accelerations(
-                x1 + ts * (v1 + h * a2), x2 + ts * (v2 + h * b2), v1 + ts * a3, v2 + ts * b3, u, ms1, mk1, ms2, mk2, p, breakaway
-            )
-            n1 = x1 + ts / 6.0 * (v1 + 2 * (v1 + h * a1) + 2 * (v1 + h * a2) + (v1 + ts * a3))
-            n2 = x2 + ts / 6.0 * (v2 + 2 * (v2 + h * b1) + 2 * (v2 + h * b2) + (v2 + ts * b3))
-            n3 = v1 + ts / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            n4 = v2 + ts / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
-        if stick == 0:
-            if s1:
-                n1 = x1
-                n3 = 0.0
-            if s2:
-                n2 = x2
-                n4 = 0.0
-        if catch == 1:
-            if not s1 and v1 * n3 < 0.0:
-                n3 = 0.0
-            if not s2 and v2 * n4 < 0.0:
-                n4 = 0.0
         x1, x2, v1, v2 = n1, n2, n3, n4
     return m
 
@@ -219,18 +255,202 @@ def _integrate_batch(ads, bds, ps, x0s, fas, inflateds, codes, record_every, out
         _integrate(ads[r], bds[r], ps[r], x0s[r], fas[j], inflateds[j], codes, record_every, out_x[r], out_f[r], out_stuck[r])
 
 
+_BLOCK = 16
+"""Input steps per block of :func:`_input_blocks`: a stuck robot skips whole blocks at a time."""
+
+
+def _input_blocks(fa: np.ndarray, inflated: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each block of :data:`_BLOCK` input steps: the largest and smallest force, the anchor
+    states and whether those stay the same over the block."""
+    n_blocks = fa.shape[0] // _BLOCK
+    fa_b = fa[:n_blocks * _BLOCK].reshape(n_blocks, _BLOCK)
+    inf_b = inflated[:n_blocks * _BLOCK].reshape(n_blocks, _BLOCK, 2)
+    extremes = np.ascontiguousarray(np.column_stack([fa_b.max(axis=1), fa_b.min(axis=1)]))
+    uniform = (inf_b == inf_b[:, :1]).all(axis=(1, 2))
+    return extremes, np.ascontiguousarray(inf_b[:, 0]), uniform
+
+
+@numba.njit(cache=True, inline="always")
+def _stays_stuck(x1, x2, v1, v2, fa, inflated1, inflated2, p, breakaway):
+    """Whether the friction block keeps both (clamped, still) blocks stuck under ``fa``."""
+    fn1, fn2 = _net_forces(x1, x2, v1, v2, fa, p)
+    ms1, mk1 = _coefficients(p, 0, inflated1)
+    ms2, mk2 = _coefficients(p, 1, inflated2)
+    _, s1 = _friction(v1, fn1, ms1, mk1, p[_P_N1], p[_P_VS], breakaway)
+    _, s2 = _friction(v2, fn2, ms2, mk2, p[_P_N2], p[_P_VS], breakaway)
+    return s1 and s2
+
+
+@numba.njit(cache=True, parallel=True)
+def _sample_segments(ads, bds, ps, codes, fa, inflated, block_fa, block_inf, block_uniform, first_steps, x0s,
+                     sample_steps, segment_bounds, last_index, out):
+    """Every segment of every model, its positions read at fractional steps; see :func:`simulate_segments`.
+
+    Each segment runs only as far as its last sample needs, and nothing but the
+    interpolated positions is stored. While both blocks are clamped and still, the
+    state does not change, and a whole block of input steps is skipped when the
+    friction block keeps both stuck at its largest and at its smallest force with
+    the anchors unchanged: for a fixed state the net forces of eq. (8) are monotone
+    in fa (so is their rounding), each stick condition holds on an interval of fa,
+    and both hold at every step of the block. The skipped steps are those the
+    step-by-step loop would have computed as no change, so the result is the same
+    bit for bit.
+    """
+    models, segments = first_steps.shape
+    last_input = fa.shape[0] - 1
+    blocked = block_fa.shape[0] * _BLOCK
+    clamp = codes[1] == 0
+    breakaway = codes[2]
+    for run in numba.prange(models * segments):
+        c = run // segments
+        j = run % segments
+        s, hi = segment_bounds[j], segment_bounds[j + 1]
+        if hi <= s:
+            continue
+        plant, p, opts = _as_tuples(ads[c], bds[c], ps[c], codes)
+        first = first_steps[c, j]
+        x1, x2, v1, v2 = x0s[c, j, 0], x0s[c, j, 1], x0s[c, j, 2], x0s[c, j, 3]
+        pos = sample_steps[c, s] - first
+        il = min(max(int(math.floor(pos)), 0), last_index - 1)
+        i = 0
+        while s < hi:
+            k = first + i
+            if clamp and v1 == 0.0 and v2 == 0.0 and k >= 0 and k % _BLOCK == 0 and k + _BLOCK <= blocked:
+                b = k // _BLOCK
+                if (block_uniform[b]
+                        and _stays_stuck(x1, x2, v1, v2, block_fa[b, 0], block_inf[b, 0], block_inf[b, 1], p, breakaway)
+                        and _stays_stuck(x1, x2, v1, v2, block_fa[b, 1], block_inf[b, 0], block_inf[b, 1], p, breakaway)):
+                    # States i .. i + _BLOCK all equal this one.
+                    while s < hi and il < i + _BLOCK:
+                        out[c, 0, s] = x1 + (pos - il) * (x1 - x1)
+                        out[c, 1, s] = x2 + (pos - il) * (x2 - x2)
+                        s += 1
+                        if s < hi:
+                            pos = sample_steps[c, s] - first
+                            il = min(max(int(math.floor(pos)), 0), last_index - 1)
+                    i += _BLOCK
+                    continue
+            k = min(max(k, 0), last_input)
+            n1, n2, n3, n4, _, _, _, _ = _step(x1, x2, v1, v2, fa[k], inflated[k, 0], inflated[k, 1], plant, p, opts)
+            while s < hi and il <= i:
+                out[c, 0, s] = x1 + (pos - il) * (n1 - x1)
+                out[c, 1, s] = x2 + (pos - il) * (n2 - x2)
+                s += 1
+                if s < hi:
+                    pos = sample_steps[c, s] - first
+                    il = min(max(int(math.floor(pos)), 0), last_index - 1)
+            x1, x2, v1, v2 = n1, n2, n3, n4
+            i += 1
+
+
+_BLOCKS_OF: list = [None, None]  # the inputs last seen and their blocks: a fit asks for one record again and again
+
+
+def simulate_segments(
+    params: Sequence[RobotParams],
+    inputs: ActuationInputs,
+    first_steps: np.ndarray,
+    x0: np.ndarray,
+    sample_steps: np.ndarray,
+    segment_bounds: np.ndarray,
+    *,
+    last_index: int,
+    options: SimOptions | None = None,
+) -> np.ndarray:
+    """Many short runs on one input record, read only where they are observed (the fit's segments).
+
+    Run ``j`` of model ``c`` starts from ``x0[c, j]`` at input step ``first_steps[c, j]``
+    (inputs before the record's first step or after its last are held at that
+    step's values) and is read at the samples ``segment_bounds[j]`` up to
+    ``segment_bounds[j + 1]``: sample ``s`` lies ``sample_steps[c, s] - first_steps[c, j]``
+    steps into the run, and its positions are interpolated linearly between the
+    states of the neighbouring steps, as :func:`simulate_batch` followed by that
+    interpolation would give them, bit for bit. One compiled call runs them all
+    in parallel.
+
+    Parameters
+    ----------
+    params : sequence of RobotParams
+        One model per row ``c`` (C models); all share ``ts`` with ``inputs``.
+    inputs : ActuationInputs
+        The whole actuation record, on the grid ``ts``.
+    first_steps : int array (C, S)
+        Input step at which each run starts.
+    x0 : array (C, S, 4)
+        Starting ``x1, x2, v1, v2`` of each run.
+    sample_steps : array (C, N)
+        Position of each sample on the input grid, in steps (fractional), per model.
+    segment_bounds : int array (S + 1,)
+        The samples of run ``j`` are ``segment_bounds[j]:segment_bounds[j + 1]``, in time order.
+    last_index : int
+        Interpolation uses the steps ``0 .. last_index`` of a run (samples beyond are extrapolated
+        from the last two), the window :func:`simulate_batch` would have been given.
+    options : SimOptions, optional
+        Simulator options.
+
+    Returns
+    -------
+    ndarray (C, 2, N)
+        Positions ``x1`` and ``x2`` of every sample, m.
+    """
+    opts = options or SimOptions()
+    params = tuple(params)
+    n_models = len(params)
+    first_steps = np.ascontiguousarray(first_steps, dtype=np.int64)
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    sample_steps = np.ascontiguousarray(sample_steps, dtype=float)
+    segment_bounds = np.ascontiguousarray(segment_bounds, dtype=np.int64)
+    n_seg = segment_bounds.size - 1
+    check_all(
+        [
+            None if first_steps.shape == (n_models, n_seg) else f"`first_steps` must have shape ({n_models}, {n_seg})",
+            None if x0.shape == (n_models, n_seg, 4) else f"`x0` must have shape ({n_models}, {n_seg}, 4)",
+            None if sample_steps.ndim == 2 and sample_steps.shape[0] == n_models
+            and sample_steps.shape[1] >= segment_bounds[-1] else "`sample_steps` must have one row per model "
+            "covering every segment's samples",
+            None if int(last_index) >= 1 else "`last_index` must be >= 1",
+            None if len({p.ts for p in params}) <= 1 else "all parameter sets must share ts",
+        ],
+        context="simulate_segments",
+    )
+    out = np.full((n_models, 2, sample_steps.shape[1]), np.nan)
+    if not n_models:
+        return out
+    _check_grid(params[0], inputs)
+    ads, bds, ps = _model_arrays(params)
+    if _BLOCKS_OF[0] is not inputs:
+        fa = np.ascontiguousarray(inputs.fa_n, dtype=float)
+        inflated = np.ascontiguousarray(inputs.inflated, dtype=float)
+        _BLOCKS_OF[:] = [inputs, (fa, inflated, *_input_blocks(fa, inflated))]
+    _sample_segments(ads, bds, ps, opts.codes(), *_BLOCKS_OF[1], first_steps, x0, sample_steps, segment_bounds,
+                     int(last_index), out)
+    return out
+
+
+def _model_arrays(params: Sequence[RobotParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete matrices and parameter vectors of each model, stacked for the kernels."""
+    mats = [_discrete_matrices(p) for p in params]
+    return (np.ascontiguousarray(np.stack([a for a, _ in mats])), np.ascontiguousarray(np.stack([b for _, b in mats])),
+            np.stack([_param_vector(p) for p in params]))
+
+
+_PLANTS: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+
 def _discrete_matrices(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    return _discrete_matrices_cached(params.m1, params.m2, params.k, params.c, params.ts)
-
-
-@functools.lru_cache(maxsize=4096)
-def _discrete_matrices_cached(m1: float, m2: float, k: float, c: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
-    # Sweeps and fits ask again and again for the same plant; expm costs ~2 ms a call.
-    a, _, b1 = state_matrices(RobotParams(m1=m1, m2=m2, k=k, c=c, ts=ts))
-    ad, bd = discretize_zoh(a, b1, ts)
-    ad.flags.writeable = False
-    bd.flags.writeable = False
-    return ad, bd
+    # Sweeps and fits ask again and again for the same plant (a sweep's runs, a fit's segments and
+    # scans share one): each is discretised once. The key is the plant's own numbers, not the params.
+    key = (params.m1, params.m2, params.k, params.c, params.ts)
+    plant = _PLANTS.get(key)
+    if plant is None:
+        a, _, b1 = state_matrices(params)
+        ad, bd = discretize_zoh(a, b1, params.ts)
+        ad.flags.writeable = False
+        bd.flags.writeable = False
+        if len(_PLANTS) >= 4096:
+            _PLANTS.clear()
+        plant = _PLANTS[key] = (ad, bd)
+    return plant
 
 
 def _check_grid(params: RobotParams, inputs: ActuationInputs) -> None:
@@ -484,10 +704,7 @@ def simulate_batch(
     step = n - 1 if final_only else int(record_every)
     m = (n - 1) // step + 1
     runs = len(params)
-    mats = [_discrete_matrices(p) for p in params]
-    ads = np.ascontiguousarray(np.stack([a for a, _ in mats]))
-    bds = np.ascontiguousarray(np.stack([b for _, b in mats]))
-    ps = np.stack([_param_vector(p) for p in params])
+    ads, bds, ps = _model_arrays(params)
     x0s = np.broadcast_to(np.asarray(x0, dtype=float), (runs, 4)).copy()
     fas = np.ascontiguousarray(np.stack([i.fa_n for i in input_list]), dtype=float)
     inflateds = np.ascontiguousarray(np.stack([i.inflated for i in input_list]), dtype=float)

@@ -24,7 +24,7 @@ accumulate over the strides. So:
    the band where the candidate keeps both blocks stuck while the data show the rest.
 3. **Global stage**: a Latin hypercube of candidates (log-uniform within
    ``search_span`` of the start) evaluated with
-   :func:`~wormtrack.simulate.simulate_batch`, all segments in a few calls.
+   :func:`~wormtrack.simulate.simulate_segments`, all segments in one call.
 4. **Local stage**: CMA-ES, which copes with the discontinuities stick/slip events
    put in the cost, then a :func:`scipy.optimize.least_squares` polish (robust
    ``soft_l1`` loss scaled to the noise, batched central differences) of the

@@ -157,7 +157,9 @@ class FitOptions:
         known to the precision of that rest's positions (a Gaussian prior);
         otherwise it is free within ``max_extension_offset_m``.
     max_runs_per_call : int
-        Simulations per :func:`~wormtrack.simulate.simulate_batch` call (memory).
+        Segment simulations per :func:`~wormtrack.simulate.simulate_segments` call: a
+        whole generation of candidates in one parallel call. Each run keeps only the
+        positions at the video's samples, so memory does not limit it.
     simulation : SimOptions
         Simulator options; the default stops a block whose speed changes sign
         within a step, so that it cannot skip over the ±vs band.
@@ -207,7 +209,7 @@ class FitOptions:
     ci_scale: float = 2.5
     surface_rounds: int = 3
     relaxed_start: bool = True
-    max_runs_per_call: int = 256
+    max_runs_per_call: int = 8192
     simulation: SimOptions = SimOptions(catch_sign_change=True)
     seed: int = 0
 

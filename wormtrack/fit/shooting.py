@@ -4,7 +4,8 @@ Each segment runs from the middle of one rest to the middle of the next (the las
 one to the end of the record). It starts from the measured positions of that
 rest with zero velocities and is compared with the measured positions until the
 next cut, so simulation errors cannot pile up over strides. All segments of many
-parameter sets run in a few :func:`~wormtrack.simulate.simulate_batch` calls.
+parameter sets run in one :func:`~wormtrack.simulate.simulate_segments` call, which
+reads each segment only at the video's samples.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pandas as pd
 
 from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams
-from wormtrack.simulate import SimOptions, simulate_batch
+from wormtrack.simulate import SimOptions, simulate_segments
 
 __all__ = ["ShootingProblem"]
 
@@ -25,17 +26,20 @@ REJECTED_RESIDUAL_M = 1.0
 """Residual given to every sample of a parameter set the model rejects (invalid RobotParams)."""
 
 
-def _band_extremes(band_fa: np.ndarray, band_inf: np.ndarray) -> tuple[np.ndarray, ...] | None:
-    """Largest and smallest force of each segment's band in each on/off anchor state.
+def _band_points(band_fa: np.ndarray, band_inf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The points of each segment's stick band that bound its starting extension.
 
-    Returns ``(fa_max, fa_min, inf1, inf2)``, each (S, 4) over the four states (NaN
-    where a state does not occur), or None when an anchor is partly inflated
-    somewhere in a band (then the band is computed step by step).
+    Returns ``(fa_max, fa_min, inf1, inf2)``, each (S, P). With on/off anchors these are
+    the largest and smallest force in each of the four anchor states (P = 4, NaN
+    where a state does not occur): the bounds rise with fa at fixed friction, and
+    rounding keeps that order, so the extreme over the steps of one state is the
+    bound at that state's extreme force, exactly. With an anchor partly inflated
+    somewhere, every step of the band (P = band width).
     """
     live = np.isfinite(band_fa)
     inf = band_inf[live]
     if not np.all((inf == 0.0) | (inf == 1.0)):
-        return None
+        return band_fa, band_fa, band_inf[:, :, 0], band_inf[:, :, 1]
     states = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]])
     fa_max = np.full((band_fa.shape[0], 4), np.nan)
     fa_min = np.full((band_fa.shape[0], 4), np.nan)
@@ -47,6 +51,15 @@ def _band_extremes(band_fa: np.ndarray, band_inf: np.ndarray) -> tuple[np.ndarra
     inf1 = np.broadcast_to(states[:, 0], fa_max.shape)
     inf2 = np.broadcast_to(states[:, 1], fa_max.shape)
     return fa_max, fa_min, inf1, inf2
+
+
+def _stack_padded(parts: Sequence[np.ndarray]) -> np.ndarray:
+    """Stack (S, P_i) arrays into (C, S, max P), NaN-padded (the bound ignores NaN points)."""
+    width = max(p.shape[1] for p in parts)
+    out = np.full((len(parts), parts[0].shape[0], width), np.nan)
+    for i, p in enumerate(parts):
+        out[i, :, :p.shape[1]] = p
+    return out
 
 
 class ShootingProblem:
@@ -104,82 +117,69 @@ class ShootingProblem:
         band_end = np.maximum(self.t[lasts] - half_window_s, self.t[self.cuts])
         self.band_len = np.maximum(np.round((band_end - self.t[self.cuts]) / self.ts).astype(int) + 1, 1)
         self.band_width = int(self.band_len.max())
+        self.segment_bounds = np.concatenate([[0], np.cumsum(self.ends - self.cuts)])
         self.n_simulations = 0
-        self._stacks: dict[bytes, tuple[list[ActuationInputs], np.ndarray, np.ndarray]] = {}
-        self._windows: dict[tuple[int, int], tuple[ActuationInputs, np.ndarray, np.ndarray]] = {}
+        self._bands: dict[bytes, tuple[np.ndarray, ...]] = {}
 
     def segment_of_residual(self) -> np.ndarray:
         """Segment of each residual (both casings), shape (2 n,)."""
         return np.concatenate([self.seg_of, self.seg_of])
 
-    def _window(self, segment: int, start: int) -> tuple[ActuationInputs, np.ndarray, np.ndarray]:
-        key = (segment, start)
-        cached = self._windows.get(key)
+    def _band(self, first_steps: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`_band_points` of the segments starting at input steps ``first_steps`` (S,).
+
+        Cached: the candidates of a search mostly share their time offset.
+        """
+        key = first_steps.tobytes()
+        cached = self._bands.get(key)
         if cached is None:
             inp = self.inputs
-            last = len(inp.t_s) - 1
-            sl = np.clip(np.arange(start, start + self.length), 0, last)
-            window = ActuationInputs(np.arange(self.length) * self.ts, inp.fa_n[sl], inp.inflated[sl])
-            band = np.clip(start + np.arange(self.band_width), 0, last)
-            live = np.arange(self.band_width) < self.band_len[segment]
-            cached = (window, np.where(live, inp.fa_n[band], np.nan), inp.inflated[band])
-            if len(self._windows) > 20000:
-                self._windows.clear()
-            self._windows[key] = cached
+            band = np.clip(first_steps[:, None] + np.arange(self.band_width), 0, len(inp.t_s) - 1)
+            live = np.arange(self.band_width)[None, :] < self.band_len[:, None]
+            cached = _band_points(np.where(live, inp.fa_n[band], np.nan), inp.inflated[band])
+            if len(self._bands) > 4096:
+                self._bands.clear()
+            self._bands[key] = cached
         return cached
 
-    def _all_windows(self, starts: np.ndarray) -> tuple[list[ActuationInputs], np.ndarray, np.ndarray]:
-        key = starts.tobytes()
-        cached = self._stacks.get(key)
-        if cached is None:
-            parts = [self._window(j, int(s)) for j, s in enumerate(starts)]
-            band_fa, band_inf = np.stack([p[1] for p in parts]), np.stack([p[2] for p in parts])
-            cached = ([p[0] for p in parts], band_fa, band_inf, _band_extremes(band_fa, band_inf))
-            if len(self._stacks) > 256:
-                self._stacks.clear()
-            self._stacks[key] = cached
-        return cached
+    def _starts(self, params: Sequence[RobotParams], bands: Sequence[tuple[np.ndarray, ...]], e0: np.ndarray,
+                positions: np.ndarray) -> np.ndarray:
+        """Starting states (C, S, 4) of every segment of each candidate, moved into its stick band.
 
-    def _starts(self, params: RobotParams, band_fa: np.ndarray, band_inf: np.ndarray, e0: float,
-                positions: np.ndarray | None = None, extremes: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
-        """Starting states of every segment for one candidate, moved into its stick band.
-
-        ``extremes`` (from :func:`_band_extremes`, for on/off anchors) gives the same
-        band from the extreme forces of each anchor state instead of every step.
+        ``bands`` holds each candidate's :meth:`_band`, ``e0`` (C,) its extension offset and
+        ``positions`` (C, S, 2) the rest positions it starts from.
         """
-        x0 = self.x0.copy()
-        if positions is not None:
-            x0[:, :2] = positions
-        x0[:, 1] -= e0
-        mu_s, _ = params.friction_table()
-        normal = params.normal_forces
-        g_along = params.g * math.sin(params.incline_rad)
-        g1, g2 = -params.m1 * g_along, -params.m2 * g_along
-        if extremes is None:
-            mu1 = mu_s[0, 0] + (mu_s[0, 1] - mu_s[0, 0]) * band_inf[:, :, 0]
-            mu2 = mu_s[1, 0] + (mu_s[1, 1] - mu_s[1, 0]) * band_inf[:, :, 1]
-        k = max(params.k, 1e-12)
+        x0 = np.broadcast_to(self.x0, (len(params),) + self.x0.shape).copy()
+        x0[:, :, :2] = positions
+        x0[:, :, 1] -= e0[:, None]
+        mu_s = np.array([p.friction_table()[0] for p in params])
+        normal = np.array([p.normal_forces for p in params])
+        g_along = np.array([p.g * math.sin(p.incline_rad) for p in params])
+        g1 = -np.array([p.m1 for p in params]) * g_along
+        g2 = -np.array([p.m2 for p in params]) * g_along
+        k = np.maximum([p.k for p in params], 1e-12)
+        fa_max, fa_min, inf1, inf2 = (_stack_padded([b[i] for b in bands]) for i in range(4))
+
+        def col(values: np.ndarray) -> np.ndarray:  # one value per candidate, against its (S, P) points
+            return values[:, None, None]
+
+        mu1 = col(mu_s[:, 0, 0]) + col(mu_s[:, 0, 1] - mu_s[:, 0, 0]) * inf1
+        mu2 = col(mu_s[:, 1, 0]) + col(mu_s[:, 1, 1] - mu_s[:, 1, 0]) * inf2
         # fn1 = k e - fa + g1 and fn2 = -k e + fa + g2 (eq. 8 at rest) must stay within their static bands.
-        if extremes is not None:
-            # The bounds rise with fa at fixed friction, and rounding keeps that order, so the extreme
-            # over the steps of one anchor state is the bound at that state's extreme force: exact.
-            fa_max, fa_min, inf1, inf2 = extremes
-            mu1 = mu_s[0, 0] + (mu_s[0, 1] - mu_s[0, 0]) * inf1
-            mu2 = mu_s[1, 0] + (mu_s[1, 1] - mu_s[1, 0]) * inf2
-        else:
-            fa_max = fa_min = band_fa
         with np.errstate(invalid="ignore"):
-            lo = np.fmax((fa_max - g1 - mu1 * normal[0]) / k, (fa_max + g2 - mu2 * normal[1]) / k)
-            hi = np.fmin((fa_min - g1 + mu1 * normal[0]) / k, (fa_min + g2 + mu2 * normal[1]) / k)
-        lo = np.nanmax(lo, axis=1)
-        hi = np.nanmin(hi, axis=1)
-        ext = x0[:, 1] - x0[:, 0]
+            lo = np.fmax((fa_max - col(g1) - mu1 * col(normal[:, 0])) / col(k),
+                         (fa_max + col(g2) - mu2 * col(normal[:, 1])) / col(k))
+            hi = np.fmin((fa_min - col(g1) + mu1 * col(normal[:, 0])) / col(k),
+                         (fa_min + col(g2) + mu2 * col(normal[:, 1])) / col(k))
+        lo = np.nanmax(lo, axis=2)
+        hi = np.nanmin(hi, axis=2)
+        ext = x0[:, :, 1] - x0[:, :, 0]
         ok = lo <= hi
         margin = 1e-3 * np.where(ok, hi - lo, 0.0)
         target = np.where(ok, np.clip(ext, lo + margin, hi - margin), ext)
         shift = 0.5 * (target - ext)
-        x0[:, 0] -= shift
-        x0[:, 1] += shift
+        x0[:, :, 0] -= shift
+        x0[:, :, 1] += shift
         return x0
 
     def simulate_positions(self, params: Sequence[RobotParams | None], offsets: Sequence[float],
@@ -189,38 +189,26 @@ class ShootingProblem:
         ``starts`` optionally gives, per run, the rest positions (S, 2) to start from
         instead of the measured ones.
         """
-        rest_positions = starts
-        runs = len(params)
         n = self.index.size
-        out = np.full((runs, 2 * n), np.nan)
+        out = np.full((len(params), 2 * n), np.nan)
         members = [r for r, p in enumerate(params) if p is not None]
         per_call = max(1, self.max_runs_per_call // self.n_seg)
         t0 = float(self.inputs.t_s[0])
         t_cut, t_idx = self.t[self.cuts], self.t[self.index]
         for first in range(0, len(members), per_call):
             chunk = members[first:first + per_call]
-            windows, x0s, interp = [], [], []
-            for r in chunk:
-                offset = float(offsets[r])
-                first_steps = np.round((t_cut + offset - t0) / self.ts).astype(int)
-                seg_windows, band_fa, band_inf, extremes = self._all_windows(first_steps)
-                windows += seg_windows
-                x0s.append(self._starts(params[r], band_fa, band_inf, float(ext_offsets[r]),
-                                        None if rest_positions is None else rest_positions[r], extremes))
-                pos = (t_idx + offset - t0) / self.ts - first_steps[self.seg_of]
-                il = np.clip(np.floor(pos).astype(int), 0, self.length - 2)
-                interp.append((il, pos - il))
-            batch = simulate_batch([params[r] for r in chunk for _ in range(self.n_seg)], windows,
-                                   x0=np.concatenate(x0s), options=self.simulation)
+            models = [params[r] for r in chunk]
+            offs = np.array([float(offsets[r]) for r in chunk])
+            exts = np.array([float(ext_offsets[r]) for r in chunk])
+            first_steps = np.round((t_cut[None, :] + offs[:, None] - t0) / self.ts).astype(np.int64)
+            positions = np.stack([self.x0[:, :2] if starts is None or starts[r] is None else starts[r] for r in chunk])
+            x0s = self._starts(models, [self._band(row) for row in first_steps], exts, positions)
+            sample_steps = (t_idx[None, :] + offs[:, None] - t0) / self.ts
+            predicted = simulate_segments(models, self.inputs, first_steps, x0s, sample_steps, self.segment_bounds,
+                                          last_index=self.length - 1, options=self.simulation)
             self.n_simulations += len(chunk) * self.n_seg
-            states = batch.states.reshape(len(chunk), self.n_seg, self.length, 4)
-            for i, r in enumerate(chunk):
-                il, frac = interp[i]
-                for col in (0, 1):
-                    a = states[i, self.seg_of, il, col]
-                    b = states[i, self.seg_of, il + 1, col]
-                    out[r, col * n:(col + 1) * n] = a + frac * (b - a)
-                out[r, n:] += float(ext_offsets[r])
+            predicted[:, 1] += exts[:, None]
+            out[chunk] = predicted.reshape(len(chunk), 2 * n)
         return out
 
     def residuals(self, params: Sequence[RobotParams | None], offsets: Sequence[float],
