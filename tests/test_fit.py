@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pandas as pd
@@ -13,6 +14,7 @@ from conftest import SAMPLES
 from wormtrack.cli import main
 from wormtrack.errors import InputError
 from wormtrack.fit import FitOptions, find_rests, fit_model, load_actuation, load_trajectory, sample_trajectory
+from wormtrack.fit.progress import STAGE_LABELS
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
 from wormtrack.simulate import SimOptions, simulate
@@ -252,6 +254,20 @@ def test_no_rest(short_case):
         fit_model(moving, inputs)
 
 
+def test_progress_lines_name_every_stage(short_case, capsys):
+    video, inputs = short_case
+    options = FitOptions(n_global=16, cma_generations=3, restarts=0, alternations=0, path_steps=1, path_rounds=1,
+                         guard_nfev=2, max_nfev=2, n_surface=20, surface_rounds=1, n_scan=3)
+    fit_model(video, inputs, free=("k",), time_offset=0.0, options=options)
+    assert capsys.readouterr().err == ""  # off by default
+    fit_model(video, inputs, free=("k",), time_offset=0.0, options=options, progress=True)
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split(" done at ")[0] for line in lines] == [f"fit: {STAGE_LABELS[s]}" for s in (
+        "setup", "global", "local", "joint", "path", "guard", "polish", "scans", "surface")]
+    with pytest.raises(InputError, match="`progress`"):
+        fit_model(video, inputs, free=("k",), time_offset=0.0, options=options, progress="yes")
+
+
 def test_pressure_log_lacking_a_column(tmp_path):
     pd.DataFrame({"t_s": [0.0, 1.0], "front_kpa": [0.0, 1.0], "back_kpa": [0.0, 1.0]}).to_csv(tmp_path / "p.csv", index=False)
     with pytest.raises(InputError, match="central_kpa"):
@@ -259,15 +275,19 @@ def test_pressure_log_lacking_a_column(tmp_path):
 
 
 @pytest.mark.slow
-def test_cli_fit_writes_outputs(tmp_path, short_case, capsys):
+def test_cli_fit_writes_outputs(tmp_path, short_case, capsys, monkeypatch):
     video, _ = short_case
     video.to_csv(tmp_path / "trajectory.csv", index=False)
     (tmp_path / "gait.toml").write_text('direction = "forward"\n')
     out = tmp_path / "out"
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # a terminal: one progress line per stage
     code = main(["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "gait.toml"), "--out", str(out),
                  "--free", "k,mu_s_high", "--fix", "c=1.8,mu_s_low=0.16", "--init", "k=200,mu_s_high=0.9",
                  "--time-offset-s", "0", "--max-rel-ci", "mu_s_high=0.2"])
-    assert code == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert [line for line in err.splitlines() if line.startswith("fit: ")][-1].startswith(
+        f"fit: {STAGE_LABELS['surface']} done at ")
     record = json.loads((out / "fit.json").read_text())
     assert record["provenance"]["settings"]["options"]["max_rel_ci"] == {"k": 0.05, "c": 0.05, "mu_s_high": 0.2,
                                                                          "front_mu_s_high": 0.03}
@@ -300,6 +320,28 @@ def test_cli_bad_input_is_one_line(tmp_path, short_case, capsys, extra, message)
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("wormtrack: error:") and message in err and err.count("\n") == 1
+
+
+def test_cli_quiet_and_no_terminal_print_no_progress(tmp_path, short_case, capsys, monkeypatch):
+    """--quiet on a terminal, and no terminal: fit_model is asked for no progress."""
+    import wormtrack.fit
+
+    asked = []
+
+    def fake_fit(*args, progress, **kwargs):
+        asked.append(progress)
+        raise InputError("stopped here")
+
+    monkeypatch.setattr(wormtrack.fit, "fit_model", fake_fit)
+    video, _ = short_case
+    video.to_csv(tmp_path / "trajectory.csv", index=False)
+    (tmp_path / "gait.toml").write_text('direction = "forward"\n')
+    argv = ["fit", str(tmp_path / "trajectory.csv"), "--inputs", str(tmp_path / "gait.toml"), "--out", str(tmp_path)]
+    for terminal, extra in ((True, ["--quiet"]), (False, []), (True, [])):
+        monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
+        assert main(argv + extra) == 2
+    assert asked == [False, False, True]
+    assert "fit: " not in capsys.readouterr().err
 
 
 def test_cli_missing_pressure_column(tmp_path, short_case, capsys):

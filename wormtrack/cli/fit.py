@@ -108,7 +108,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial or None, bounds=bounds or None,
                        time_offset=time_offset, options=options,
-                       progress=None if args.quiet or not sys.stderr.isatty() else _show_stage)
+                       progress=not args.quiet and sys.stderr.isatty())
     out = Path(args.out)
     settings = {
         "command": "fit", "free": list(free), "fixed": fixed.to_dict(), "initial": initial, "bounds": bounds,
@@ -134,18 +134,6 @@ def _run(args: argparse.Namespace) -> int:
 def _trajectory_file(path: str) -> Path:
     p = Path(path)
     return p / "trajectory.csv" if p.is_dir() else p
-
-
-_STAGE_NAMES = {
-    "setup": "set up (rests, segments, time offset)", "global": "global search", "local": "local polish",
-    "path": "walk along mu_s_low", "guard": "second-optimum guard", "polish": "joint polish",
-    "scans": "profile scans", "surface": "intervals",
-}
-
-
-def _show_stage(stage: str, elapsed_s: float, n_simulations: int) -> None:
-    print(f"fit: {_STAGE_NAMES.get(stage, stage)} done at {elapsed_s:.1f} s ({n_simulations:,} segment simulations)",
-          file=sys.stderr, flush=True)
 
 
 def register(subparsers) -> None:
@@ -179,5 +167,6 @@ def register(subparsers) -> None:
                         help="simulate without stopping a block whose speed changes sign within a step (the "
                              "simulator's default; use it for data made that way)")
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
-    parser.add_argument("--quiet", action="store_true", help="no stage lines on the terminal")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress lines (one per fit stage, on stderr when it is a terminal)")
     parser.set_defaults(handler=_run, output_dir=lambda args: args.out)

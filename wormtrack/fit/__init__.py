@@ -55,7 +55,8 @@ Modules: :mod:`~wormtrack.fit.core` (:func:`fit_model`, the outline of the stage
 their state), :mod:`~wormtrack.fit.intervals` (covariance, response surface, the
 identifiability rule), :mod:`~wormtrack.fit.io` (load_trajectory, load_actuation,
 sample_trajectory, save_fit), :mod:`~wormtrack.fit.rests`, :mod:`~wormtrack.fit.shooting`,
-:mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans). The figure is
+:mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans), :mod:`~wormtrack.fit.progress`
+(a line per stage on a terminal). The figure is
 :func:`wormtrack.plots.plot_fit`.
 
 References

@@ -6,12 +6,13 @@ are in :mod:`wormtrack.fit.stages`.
 
 from __future__ import annotations
 
-from typing import Callable, Literal, Mapping, Sequence
+from typing import Literal, Mapping, Sequence
 
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from wormtrack.fit.options import DEFAULT_BOUNDS, DEFAULT_MAX_REL_CI, FREE_PARAMETERS, FitOptions
+from wormtrack.fit.progress import Progress, resolve_progress
 from wormtrack.fit.result import FitResult
 from wormtrack.fit.stages import FitRun
 from wormtrack.gait import ActuationInputs
@@ -30,7 +31,7 @@ def fit_model(
     bounds: Mapping[str, Sequence[float]] | None = None,
     time_offset: float | Literal["estimate"] = "estimate",
     options: FitOptions = FitOptions(),
-    progress: Callable[[str, float, int], None] | None = None,
+    progress: bool | Progress | None = False,
 ) -> FitResult:
     """Identify the model's parameters from a tracked experiment.
 
@@ -58,10 +59,12 @@ def fit_model(
         refined with the other parameters.
     options : FitOptions
         Method settings.
-    progress : callable, optional
-        Called as ``progress(stage, elapsed_s, n_simulations)`` when each stage of the
-        fit ends (``setup``, ``global``, ``local``, ``path``, ``guard``, ``polish``,
-        ``scans``, ``surface``), so that a caller can show where a long fit is.
+    progress : bool or callable
+        Report each stage of the fit as it ends (``setup``, ``global``, ``local``,
+        ``joint``, ``path``, ``guard``, ``polish``, ``scans``, ``surface``): ``True``
+        prints a line per stage on stderr (see :mod:`wormtrack.fit.progress`), a
+        callable is called as ``progress(stage, elapsed_s, n_simulations)``; off by
+        default.
 
     Returns
     -------
@@ -103,7 +106,7 @@ def fit_model(
     # BLAS thread costs nothing at these matrix sizes.
     with threadpool_limits(limits=1, user_api="blas"):
         fit = FitRun(trajectory, inputs, free=free, fixed=fixed, initial=initial, bounds=bounds,
-                     time_offset=time_offset, options=options, progress=progress)  # checks, rests, segments
+                     time_offset=time_offset, options=options, progress=resolve_progress(progress))  # checks, rests, segments
         fit.global_search()  # Latin hypercube of candidates around the start
         fit.local_polish()   # CMA-ES of the best ones, rests at their measured positions
         fit.joint_polish()   # least squares of the parameters and every rest together

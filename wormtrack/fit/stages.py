@@ -33,6 +33,7 @@ from wormtrack.errors import InputError, WormtrackError, check_all
 from wormtrack.fit.intervals import CHI2_95_1DOF, loss_rho, response_surface, uncertainty, why_not_identifiable
 from wormtrack.fit.io import TRAJECTORY_COLUMNS
 from wormtrack.fit.options import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions
+from wormtrack.fit.progress import Progress
 from wormtrack.fit.rests import find_rests, noise_from_differences, windowed_slope
 from wormtrack.fit.result import FitResult
 from wormtrack.fit.search import cma_es, cost_scans, latin_hypercube
@@ -44,8 +45,6 @@ from wormtrack.simulate import SimOptions, simulate
 
 __all__ = ["FitRun"]
 
-Progress = Callable[[str, float, int], None]
-"""``progress(stage, elapsed_s, n_simulations)``, called as each stage ends."""
 
 
 def _check_free_and_bounds(free: Sequence[str], fixed: RobotParams, bounds: Mapping[str, Sequence[float]] | None,
@@ -456,6 +455,7 @@ class FitRun:
                 self.z_best, self.best_cost = z_r, cost_r
             else:
                 self.rests = saved
+        self.mark("joint")
 
     def walk(self) -> None:
         """A walk along mu_s_low, everything else refitted at each step; a lower point found is adopted.
