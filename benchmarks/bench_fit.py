@@ -1,4 +1,4 @@
-"""Benchmark of ``fit_model``: a 4-parameter fit of a 60 s table-1 experiment (target < 30 s).
+"""Benchmark of ``fit_model``: a 4-parameter fit of a 60 s table-1 experiment (target <= 5 s, issue 17).
 
 The experiment is simulator-made (k = 260 N/m, c = 1.8 N s/m, mu_s_high = 0.7,
 mu_s_low = 0.16), sampled at 30 fps with 0.2 mm Gaussian noise and a 0.25 s offset
@@ -41,7 +41,7 @@ SETS = {
 }
 # Issue 6: k and c within 5 %, mu_s_high within 3 %, mu_s_low within 10 %.
 TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10}
-TARGET_S = 30.0
+TARGET_S = 5.0
 
 
 def experiment(duration_s: float, seed: int, offset_s: float = 0.25, truth: dict[str, float] = TRUTH):
@@ -135,13 +135,14 @@ def main(argv=None) -> int:
     baseline_s = time.perf_counter() - t0
     fit_model(video.iloc[:300], inputs, initial=start(args.seed), options=FitOptions(  # warm-up (numba caches)
         n_global=8, cma_generations=2, restarts=0, alternations=0, n_surface=0, n_scan=0, max_nfev=1))
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     result = fit_model(video, inputs, initial=start(args.seed))
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - cpu0
     steps = result.n_simulations  # segment simulations
     record = {
         "duration_s": args.duration_s,
         "seconds": seconds,
+        "cpu_seconds": cpu_seconds,  # all threads; on a shared machine less noisy than the wall time
         "target_s": TARGET_S,
         "simulations": result.n_simulations,
         "segments": result.n_segments,
@@ -153,7 +154,8 @@ def main(argv=None) -> int:
         "stages": result.interval_parts.get("stages"),
     }
     print(f"{args.duration_s:.0f} s experiment, {result.n_segments} segments: fit in {seconds:.1f} s "
-          f"(target < {TARGET_S:.0f} s), {steps} segment simulations; one full simulation takes "
+          f"({cpu_seconds:.1f} s CPU; target <= {TARGET_S:.0f} s), {steps} segment simulations; "
+          f"one full simulation takes "
           f"{baseline_s * 1e3:.1f} ms, the fit {seconds / baseline_s:.0f} times that")
     for name, acc in record["accuracy"].items():
         print(f"  {name:10s} {acc['value']:.5g}  error {acc['error_pct']:+.2f} %  95% CI [{acc['ci95'][0]:.5g}, "

@@ -159,6 +159,16 @@ def _as_tuples(ad, bd, p, codes):
 
 
 @numba.njit(cache=True, inline="always")
+def _zoh_rows(m, block, x1, x2, v1, v2, u, g1, g2):
+    """Position and speed of ``block`` at the next step: its two rows of ``Ad x[n] + Bd u[n]``."""
+    a, b = 4 * block, 16 + 3 * block
+    position = m[a] * x1 + m[a + 1] * x2 + m[a + 2] * v1 + m[a + 3] * v2 + m[b] * u + m[b + 1] * g1 + m[b + 2] * g2
+    a, b = a + 8, b + 6
+    speed = m[a] * x1 + m[a + 1] * x2 + m[a + 2] * v1 + m[a + 3] * v2 + m[b] * u + m[b + 1] * g1 + m[b + 2] * g2
+    return position, speed
+
+
+@numba.njit(cache=True, inline="always")
 def _step(x1, x2, v1, v2, u, inflated1, inflated2, m, p, codes):
     """One step from the state ``x[n]`` under inputs ``u[n]``: the friction block, then the plant.
 
@@ -175,18 +185,8 @@ def _step(x1, x2, v1, v2, u, inflated1, inflated2, m, p, codes):
         g1 = f1 + p[_P_G1]
         g2 = f2 + p[_P_G2]
         # A clamped block's rows are not computed: both blocks stick for most steps of a gait.
-        if stick == 0 and s1:
-            n1 = x1
-            n3 = 0.0
-        else:
-            n1 = m[0] * x1 + m[1] * x2 + m[2] * v1 + m[3] * v2 + m[16] * u + m[17] * g1 + m[18] * g2
-            n3 = m[8] * x1 + m[9] * x2 + m[10] * v1 + m[11] * v2 + m[22] * u + m[23] * g1 + m[24] * g2
-        if stick == 0 and s2:
-            n2 = x2
-            n4 = 0.0
-        else:
-            n2 = m[4] * x1 + m[5] * x2 + m[6] * v1 + m[7] * v2 + m[19] * u + m[20] * g1 + m[21] * g2
-            n4 = m[12] * x1 + m[13] * x2 + m[14] * v1 + m[15] * v2 + m[25] * u + m[26] * g1 + m[27] * g2
+        n1, n3 = (x1, 0.0) if stick == 0 and s1 else _zoh_rows(m, 0, x1, x2, v1, v2, u, g1, g2)
+        n2, n4 = (x2, 0.0) if stick == 0 and s2 else _zoh_rows(m, 1, x1, x2, v1, v2, u, g1, g2)
     else:
         # RK4 with the friction block evaluated at every stage; inputs held over the step.
         a1, b1, _, _, _, _ = _accelerations(x1, x2, v1, v2, u, ms1, mk1, ms2, mk2, p, breakaway)
@@ -281,6 +281,20 @@ def _stays_stuck(x1, x2, v1, v2, fa, inflated1, inflated2, p, breakaway):
     return s1 and s2
 
 
+@numba.njit(cache=True, inline="always")
+def _read_samples(out, c, s, hi, pos, il, until, x1, x2, n1, n2, sample_steps, first, last_index):
+    """Write the samples ``s`` .. (before ``hi``) whose step ``il`` is before ``until``, interpolated between
+    the positions ``x`` of step ``il`` and ``n`` of the next; return the next sample, its position and step."""
+    while s < hi and il < until:
+        out[c, 0, s] = x1 + (pos - il) * (n1 - x1)
+        out[c, 1, s] = x2 + (pos - il) * (n2 - x2)
+        s += 1
+        if s < hi:
+            pos = sample_steps[c, s] - first
+            il = min(max(int(math.floor(pos)), 0), last_index - 1)
+    return s, pos, il
+
+
 @numba.njit(cache=True, parallel=True)
 def _sample_segments(ads, bds, ps, codes, fa, inflated, block_fa, block_inf, block_uniform, first_steps, x0s,
                      sample_steps, segment_bounds, last_index, out):
@@ -321,24 +335,15 @@ def _sample_segments(ads, bds, ps, codes, fa, inflated, block_fa, block_inf, blo
                         and _stays_stuck(x1, x2, v1, v2, block_fa[b, 0], block_inf[b, 0], block_inf[b, 1], p, breakaway)
                         and _stays_stuck(x1, x2, v1, v2, block_fa[b, 1], block_inf[b, 0], block_inf[b, 1], p, breakaway)):
                     # States i .. i + _BLOCK all equal this one.
-                    while s < hi and il < i + _BLOCK:
-                        out[c, 0, s] = x1 + (pos - il) * (x1 - x1)
-                        out[c, 1, s] = x2 + (pos - il) * (x2 - x2)
-                        s += 1
-                        if s < hi:
-                            pos = sample_steps[c, s] - first
-                            il = min(max(int(math.floor(pos)), 0), last_index - 1)
+                    if s < hi and il < i + _BLOCK:
+                        s, pos, il = _read_samples(out, c, s, hi, pos, il, i + _BLOCK, x1, x2, x1, x2, sample_steps,
+                                                   first, last_index)
                     i += _BLOCK
                     continue
             k = min(max(k, 0), last_input)
             n1, n2, n3, n4, _, _, _, _ = _step(x1, x2, v1, v2, fa[k], inflated[k, 0], inflated[k, 1], plant, p, opts)
-            while s < hi and il <= i:
-                out[c, 0, s] = x1 + (pos - il) * (n1 - x1)
-                out[c, 1, s] = x2 + (pos - il) * (n2 - x2)
-                s += 1
-                if s < hi:
-                    pos = sample_steps[c, s] - first
-                    il = min(max(int(math.floor(pos)), 0), last_index - 1)
+            if s < hi and il <= i:  # tested here: the call counts references to the arrays it is given
+                s, pos, il = _read_samples(out, c, s, hi, pos, il, i + 1, x1, x2, n1, n2, sample_steps, first, last_index)
             x1, x2, v1, v2 = n1, n2, n3, n4
             i += 1
 
