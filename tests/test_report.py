@@ -738,7 +738,7 @@ def test_incline_and_non_crawl_rows(sim_set, tmp_path):
                         n_resamples=50, figure_formats=("png",))
     assert "tilt.mp4" not in calls(sim_set.parent)
     assert list(report.experiments["status"][-2:]) == ["analysed", "skipped"]
-    assert report.experiments.iloc[-1]["note"] == "direction 'none': not a crawling run"
+    assert report.experiments.iloc[-1]["note"] == "direction 'none': not a crawling run; tilt test"  # with the manifest's notes
     # The incline crawl is its own row, compared with the paper's 7.5° figures, not pooled with level HDPE.
     labels = list(zip(report.table["surface"], report.table["direction"]))
     assert labels == [("HDPE", 1), ("HDPE", -1), ("Wood", 1), ("HDPE @ 7.5°", 1)]

@@ -27,6 +27,7 @@ from wormtrack.synth import (
     simulate_slide,
     simulate_tilt,
     surface_speeds,
+    tune_surface_friction,
 )
 
 SMALL = CameraConfig(size=(320, 240), px_per_m=900.0)
@@ -149,13 +150,39 @@ def test_pressure_log_reads_back_with_the_plain_mcap_reader(crawl_clip):
     assert len(central) == 1
     csv = pd.read_csv(rendered.pressures_csv)
     np.testing.assert_allclose(np.array(topics[central[0]]) / 1000.0, csv["central_kpa"], rtol=1e-6, atol=1e-9)
-    assert csv["central_kpa"].max() == pytest.approx(19.3, rel=0.02)  # table 1 reference
+    assert csv["central_ref_kpa"].max() == pytest.approx(19.3)  # table 1 reference
+    # The pressure follows it through the central actuator's first-order lag, from the step on.
+    high = csv.loc[csv["central_ref_kpa"] > 0, "t_s"]
+    tau = experiment.info["gait"]["central_lag_s"]
+    reached = 19.3 * (1 - math.exp(-(high.iloc[-1] - high.iloc[0]) / tau))
+    assert csv["central_kpa"].max() == pytest.approx(reached, rel=0.02)
 
 
-def test_presets_reach_table2_speeds():
-    table = surface_speeds()
+# Samples the lumped model cannot bring to table 2 with holding anchors (README, "Sample data").
+UNREACHED = {("hdpe", "backward"), ("wood", "forward"), ("foam", "forward")}
+
+
+def test_presets_hold_their_anchors_and_reach_table2_speeds_where_the_model_can():
+    table = surface_speeds(n_strides=4)
     assert set(table["surface"]) == set(SURFACES)
-    assert (table["ratio"].sub(1).abs() < 0.05).all(), table
+    assert (table["slip_fraction"] < 0.2).all(), table  # the anchors hold (figure 11)
+    reached = ~table.apply(lambda r: (r["surface"], r["direction"]) in UNREACHED, axis=1)
+    assert (table.loc[reached, "ratio"].sub(1).abs() < 0.05).all(), table  # paper's table 2
+    assert (table.loc[~reached, "ratio"] > 1.05).all(), table  # too fast, and said so in the sample notes
+
+
+def test_hdpe_preset_is_the_measured_friction():
+    hdpe = SURFACES["hdpe"]
+    assert (hdpe.mu_s_high, hdpe.mu_s_low, hdpe.front_friction()) == (1.0, 0.13, (1.0, 0.13))
+
+
+@pytest.mark.slow
+def test_no_holding_friction_brings_wood_or_foam_to_table2():
+    # The claim the wood and foam samples make: over every deflated coefficient that
+    # keeps the anchors holding, the sample gait is still faster than table 2.
+    lowest = tune_surface_friction(0.0, stride_period_s=3.0, n_strides=4, step=0.02)
+    assert lowest[2] < 0.2
+    assert lowest[1] > 1.05 * 0.0054 > 1.05 * 0.0038, lowest
 
 
 def test_tilt_test_slides_at_atan_mu_s_and_slide_test_has_the_textbook_acceleration():

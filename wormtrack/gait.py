@@ -254,7 +254,8 @@ class Table1Gait:
     Phase 2 (central actuator expanding) lasts ``protrusion_s``; phases 3, 4 and 1
     share ``stance_s`` in the proportions ``stance_split``. A stride runs phases
     1, 2, 3, 4. Each actuator's pressure follows its reference through a first-order
-    lag of time constant ``lag_s`` (the PID loops of the appendix); an anchor grips
+    lag (``lag_s``, or the actuator's own ``central_lag_s`` / ``front_lag_s``: the PID
+    loops of the appendix); an anchor grips
     (high friction) while its pressure is at least ``switch_fraction`` of its
     threshold (8.6 kPa front, 7.6 kPa back).
 
@@ -265,9 +266,28 @@ class Table1Gait:
     protrusion_s, stance_s : float
         Protrusion and stance times, s (1.2 and 1.8 in the paper).
     stance_split : tuple of 3 floats
-        Shares of phases 3, 4 and 1 in the stance time (normalised).
+        Shares of phases 3, 4 and 1 in the stance time (normalised). The paper gives
+        only the stance; with a slow central actuator, phase 4 (the contraction) needs
+        time to empty it before phase 1 releases the front anchor.
     lag_s : float
-        Time constant of the pressure response, s (0 = pressures equal references).
+        Time constant of the pressure response, s (0 = pressures equal references), of
+        every actuator without its own (``central_lag_s``, ``front_lag_s``).
+    central_lag_s : float or None
+        Time constant of the central actuator's pressure response, s (None: ``lag_s``).
+        The paper gives neither (figure 9 shows the anchors' pressures settle within a
+        few tenths of a second). It decides whether the anchors hold: a central force
+        that rises faster than the free block can follow reaches the anchored block
+        through the spring and damper, and 19.3 kPa on the 35 mm actuator (18.6 N) is
+        ten times what an anchor grips (mu_s m g = 2 N on HDPE). The central actuator
+        (83 mm long against the anchors' 26 mm) has several times their volume and
+        fills more slowly; with a lag of about 0.5 s the extension follows the force
+        quasi-statically and the anchored casing stays put, as in figure 11.
+    front_lag_s : float or None
+        Time constant of the front anchor's pressure response, s (None: ``lag_s``). The
+        lumped model is mirror-symmetric: with equal anchors a backward stride is as fast
+        as a forward one, while table 2 has 7.0 against 8.9 mm/s on HDPE. A front anchor
+        that empties more slowly (a longer tube) still grips while the backward
+        contraction starts, so the back anchor slips and backward strides shorten.
     switch_fraction : float
         Fraction of the threshold pressure above which an anchor grips.
     central_kpa, front_kpa, back_kpa : float
@@ -285,6 +305,8 @@ class Table1Gait:
     stance_s: float = 1.8
     stance_split: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
     lag_s: float = 0.1
+    central_lag_s: float | None = None
+    front_lag_s: float | None = None
     switch_fraction: float = 0.5
     central_kpa: float = 19.3
     front_kpa: float = 8.6
@@ -302,6 +324,8 @@ class Table1Gait:
                 None if self.stance_s > 0 else f"`stance_s` must be positive, got {self.stance_s}",
                 None if len(self.stance_split) == 3 and min(self.stance_split) > 0 else "stance_split needs three positive shares",
                 None if self.lag_s >= 0 else f"`lag_s` must be >= 0, got {self.lag_s}",
+                None if self.central_lag_s is None or self.central_lag_s >= 0 else f"`central_lag_s` must be >= 0, got {self.central_lag_s}",
+                None if self.front_lag_s is None or self.front_lag_s >= 0 else f"`front_lag_s` must be >= 0, got {self.front_lag_s}",
                 None if 0 < self.switch_fraction <= 1 else f"`switch_fraction` must lie in (0, 1], got {self.switch_fraction}",
                 None if min(self.central_kpa, self.front_kpa, self.back_kpa) >= 0 else "`central_kpa`, `front_kpa` and `back_kpa` must be >= 0",
                 None if self.reverse_every_s is None or self.reverse_every_s > 0 else "`reverse_every_s` must be positive",
@@ -313,6 +337,11 @@ class Table1Gait:
     @property
     def period_s(self) -> float:
         return self.protrusion_s + self.stance_s
+
+    def actuator_lag_s(self, actuator: Literal["front", "central", "back"]) -> float:
+        """Time constant of one actuator's pressure response, s."""
+        own = {"front": self.front_lag_s, "central": self.central_lag_s}.get(actuator)
+        return self.lag_s if own is None else own
 
     def phase_durations_s(self) -> tuple[float, float, float, float]:
         share = np.asarray(self.stance_split, dtype=float) / sum(self.stance_split)
@@ -365,7 +394,8 @@ class Table1Gait:
         refs, schedule = self.references(t)
         pressures = {"t_s": t}
         for actuator in ("front", "central", "back"):
-            pressures[f"{actuator}_kpa"] = _first_order_lag(refs[f"{actuator}_ref_kpa"].to_numpy(), ts, self.lag_s)
+            reference = refs[f"{actuator}_ref_kpa"].to_numpy()
+            pressures[f"{actuator}_kpa"] = _first_order_lag(reference, ts, self.actuator_lag_s(actuator))
         for actuator in ("front", "central", "back"):
             pressures[f"{actuator}_ref_kpa"] = refs[f"{actuator}_ref_kpa"].to_numpy()
         table = pd.DataFrame(pressures)

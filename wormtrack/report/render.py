@@ -105,6 +105,12 @@ def _p_value(p: Any) -> str:
     return "<0.001" if p < 1e-3 else f"{p:.3f}"
 
 
+SLIP_MEANING = ("how far the anchored casing moved while it should hold (the rear one during the protrusion, the "
+                "leading one after it), per stride, mean of the two anchors; under 20 % of the stride length means the "
+                "anchors held, as in the paper's figure 11.")
+"""What the report's slip column means, printed beside it in table.md and report.html."""
+
+
 def _display_rows(table: pd.DataFrame, with_paper: bool) -> tuple[list[str], list[list[str]]]:
     header = ["Surface", "Direction", "Videos", "Strides", "Period (s)", "Length (mm)", "Speed (mm/s)", "Slip (mm)",
               "Δ speed vs ref (mm/s)", "95 % CI (mm/s)", "Welch p"]
@@ -148,7 +154,7 @@ def markdown_table(table: pd.DataFrame, *, with_paper: bool = False, failures: S
         lines.append("\n_No strides were measured._")
     reference = next((r for r in table["reference"] if isinstance(r, str)), None) if "reference" in table else None
     notes = ["", "Means ± sample standard deviations over all strides of a surface and direction; "
-             "slip is the mean motion of the anchor that should hold."]
+             "slip: " + SLIP_MEANING]
     if reference:
         notes.append(f"Δ speed is against {reference}: two-stage bootstrap 95 % CI (videos, then strides) and "
                      "Welch's t-test over strides.")
@@ -251,7 +257,7 @@ def render_html(
         "<h2>Surfaces</h2>",
         _html_table(header, rows, left=2, swatches=swatches) if rows else "<p>No strides were measured.</p>",
         "<p class=\"muted\">Means ± sample standard deviations over all strides of a surface and direction. "
-        "Slip: mean motion of the anchor that should hold. Δ speed: difference of mean stride speed against the "
+        f"Slip: {html.escape(SLIP_MEANING)} Δ speed: difference of mean stride speed against the "
         "reference row, with a two-stage bootstrap 95 % confidence interval (videos, then strides within videos) "
         "and the p-value of Welch's t-test over strides.</p>",
     ]

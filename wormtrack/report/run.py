@@ -317,7 +317,9 @@ def _outcome(row: dict[str, Any], batch: _Batch) -> tuple[dict[str, Any], pd.Dat
         "elapsed_s": float(result.elapsed_s) if result is not None else math.nan,
         "error": error,
         "warnings": list(result.warnings) if result is not None else [],
-        "note": skipped or "",
+        # The manifest's own notes travel with the row: they say what a run is (the samples
+        # say where they miss table 2, and why).
+        "note": "; ".join(text for text in (skipped, row.get("notes")) if text),
     }
     if ok and row.get("direction") in (1, -1) and len(strides) and not (strides["direction"] == row["direction"]).any():
         status["warnings"].append(

@@ -5,25 +5,30 @@ render       FrameRenderer (analytic box-filter coverage in the board frame), Po
 experiments  simulate_crawl / simulate_tilt / simulate_slide -> SceneMotion;
              render_experiment -> VIDEO.mp4 + VIDEO.json, _truth.csv, _strides.csv,
              _pressures.csv, _pressures.mcap; SAMPLES / make_samples (datasets/samples)
+robot        SAMPLE_ROBOT / SAMPLE_GAIT (the samples' robot), robot_params, sample_gait;
+             gait_performance, surface_speeds, tune_surface_friction (the presets)
 
-Friction presets and the speeds they give (table-1 gait, lag 0.1 s, switch at half the
-threshold, ZOH + clamp, 10 strides; ``surface_speeds()`` recomputes this table):
+The samples' robot: the paper's model with the settings it leaves open chosen so that
+the anchors hold (figure 11) and the speeds approach table 2 (``SAMPLE_ROBOT``: k 545
+N/m; ``SAMPLE_GAIT``: central lag 0.5 s, anchors 0.1 s, front anchor 0.3 s, phase 4
+half the stance). Silicone grips every surface with mu_s 1.0; the deflated casing's
+coefficient is HDPE's measured 0.13, elsewhere tuned (``tune_surface_friction``):
 
-    surface    mu_s high/low (front)  period  simulated  table 2
-    hdpe fwd   0.26/0.13 (0.46/0.13)  3.0 s   0.00885    0.0089 m/s
-    hdpe bwd   same                   3.0 s   0.00694    0.0070
-    benchtop   0.435/0.20             3.5 s   0.00670    0.0067
-    wood       0.435/0.35             3.0 s   0.00383    0.0038
-    foam       0.39/0.25              3.0 s   0.00535    0.0054
-    aluminium  0.45/0.25              3.5 s   0.00583    0.0058
-    foam+hdpe  per anchor and side    3.5 s   0.00750    0.0058  (not tuned)
-    hdpe 7.5°  0.95/0.31 (sample)     3.0 s   0.00619    0.0061
+    surface    mu_s high/low  period  simulated  table 2      slip / stride
+    hdpe fwd   1.0/0.13       3.0 s   0.00892    0.0089 m/s   4 %
+    hdpe bwd   same           3.0 s   0.00772    0.0070       16 %  (not reached)
+    benchtop   1.0/0.89       3.5 s   0.00675    0.0067       4 %
+    wood       1.0/0.92       3.0 s   0.00673    0.0038       6 %   (not reached)
+    foam       1.0/0.92       3.0 s   0.00673    0.0054       6 %   (not reached)
+    aluminium  1.0/0.97       3.5 s   0.00595    0.0058       9 %
 
-With the level HDPE preset the robot slides down the 7.5° slope (-0.025 m/s): one
-friction set of this model cannot give both the level and the incline speeds of the
-paper, so the incline sample carries its own coefficients (recorded in its sidecar).
+With anchors that hold the model cannot go slower than about 6.7 mm/s at 3.0 s strides
+(5.95 at 3.5 s): the stride is the spring's swing, (fa - the free blocks' friction) / k,
+and that friction is at most what an anchor grips (``benchmarks/sweep_samples.py``).
+``surface_speeds()`` recomputes the table.
 """
 
 from wormtrack.synth.experiments import *  # noqa: F401,F403
 from wormtrack.synth.render import *  # noqa: F401,F403
+from wormtrack.synth.robot import *  # noqa: F401,F403
 from wormtrack.synth.scene import *  # noqa: F401,F403

@@ -30,25 +30,23 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import InputError, check_all
-from wormtrack.gait import ActuationInputs, Table1Gait, sampled_inputs
+from wormtrack.gait import ActuationInputs, sampled_inputs
 from wormtrack.model import RobotParams
 from wormtrack.outputs import provenance, save_csv, save_json
 from wormtrack.schema import MANIFEST_COLUMNS
 from wormtrack.simulate import SimOptions, simulate
 from wormtrack.synth.render import FrameRenderer, Pose
+from wormtrack.synth.robot import SAMPLE_ROBOT, _gait, paper_speed_m_s, robot_params
 from wormtrack.synth.scene import SURFACES, CameraConfig, RenderConfig, Scene
 from wormtrack.video import write_video
 
 __all__ = [
     "SceneMotion",
     "RenderedVideo",
-    "robot_params",
     "simulate_crawl",
     "simulate_tilt",
     "simulate_slide",
     "render_experiment",
-    "tune_surface_friction",
-    "surface_speeds",
     "SAMPLES",
     "experiment_from_recipe",
     "make_samples",
@@ -128,27 +126,6 @@ class RenderedVideo:
     pressures_mcap: Path | None
     n_frames: int
     render_ms_per_frame: float
-
-
-def robot_params(surface: str, **overrides: Any) -> RobotParams:
-    """Model parameters of the paper with the friction of a surface preset.
-
-    Parameters
-    ----------
-    surface : str
-        Key of :data:`~wormtrack.synth.scene.SURFACES`.
-    **overrides
-        :class:`~wormtrack.model.RobotParams` fields replacing the preset's.
-    """
-    check_all([None if surface in SURFACES else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}"])
-    return RobotParams(**{**SURFACES[surface].friction(), **overrides})
-
-
-def _gait(surface: str, direction: str, reverse_every_s: float | None, stride_period_s: float | None) -> Table1Gait:
-    period = stride_period_s or SURFACES[surface].stride_period_s
-    protrusion = 1.2
-    check_all([None if period > protrusion else f"`stride_period_s` must exceed the 1.2 s protrusion, got {period}"])
-    return Table1Gait(direction=direction, protrusion_s=protrusion, stance_s=period - protrusion, reverse_every_s=reverse_every_s)
 
 
 def _slice_inputs(inputs: ActuationInputs, i0: int) -> ActuationInputs:
@@ -283,20 +260,9 @@ def simulate_crawl(
         "net_speed_m_s": speed,
         "mean_stride_length_m": float(strides["length_m"].mean()) if len(strides) else float("nan"),
         "mean_stride_speed_m_s": float(strides["speed_m_s"].mean()) if len(strides) else float("nan"),
-        "paper_speed_m_s": _paper_speed(surface, surface_after, direction, incline_deg),
+        "paper_speed_m_s": paper_speed_m_s(surface, surface_after, direction, incline_deg),
     }
     return SceneMotion("crawl", scene, motion, params, _pressure_log(p, duration), strides, info)
-
-
-def _paper_speed(surface: str, surface_after: str | None, direction: str, incline_deg: float) -> float:
-    """Table 2 (and the 7.5 deg test) speed for a crawl, NaN when the paper has none."""
-    if surface_after is not None:
-        return 0.0058 if {surface, surface_after} == {"foam", "hdpe"} else float("nan")
-    if incline_deg != 0:
-        return 0.0061 if (surface == "hdpe" and abs(incline_deg - 7.5) < 1e-9) else float("nan")
-    if surface == "hdpe" and direction == "backward":
-        return 0.0070
-    return SURFACES[surface].paper_speed_m_s
 
 
 def _still_inputs(duration_s: float, ts: float) -> ActuationInputs:
@@ -373,7 +339,7 @@ def simulate_tilt(
                *(None if len(g) == 2 and math.isfinite(g[0]) and g[0] >= 0 and g[1] in ("flash", "object")
                  else f"`glitch_s` entries must be (time >= 0, 'flash' or 'object'), got {g!r}" for g in glitch_s)])
     mu_s = preset.mu_s_low if mu_s is None else float(mu_s)
-    params = RobotParams(mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio)
+    params = RobotParams(**SAMPLE_ROBOT, mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio)
     theta_model = math.degrees(math.atan(mu_s))
     check_all([None if theta_model < 40 else f"{surface}: atan(mu_s) = {theta_model:.1f} deg is too steep for a tilt scene"])
     angle = lambda t: max(0.0, (t - hold_s) * rate_deg_s)  # noqa: E731
@@ -476,7 +442,8 @@ def simulate_slide(
         ],
         context="simulate_slide",
     )
-    params = RobotParams(mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio, incline_deg=theta)
+    params = RobotParams(**SAMPLE_ROBOT, mu_s_high=max(preset.mu_s_high, mu_s), mu_s_low=mu_s, mu_k_ratio=preset.mu_k_ratio,
+                         incline_deg=theta)
     g = params.g
     accel = g * (math.sin(math.radians(theta)) - mu_k * math.cos(math.radians(theta)))
     t_slide = math.sqrt(2 * slide_m / accel)
@@ -716,102 +683,30 @@ def render_experiment(
 
 
 # ---------------------------------------------------------------------------------
-# Friction presets
-
-
-def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 10) -> pd.DataFrame:
-    """Simulated crawling speed of each preset against table 2 (forward; HDPE both ways).
-
-    Parameters
-    ----------
-    surfaces : list of str, optional
-        Presets to simulate (default all of :data:`~wormtrack.synth.scene.SURFACES`).
-    n_strides : int
-        Strides per run.
-
-    Returns
-    -------
-    DataFrame
-        ``surface, direction, stride_period_s, speed_m_s, paper_speed_m_s, ratio``.
-    """
-    from wormtrack.simulate import simulate_batch
-
-    rows = []
-    names = surfaces or list(SURFACES)
-    for name in names:
-        preset = SURFACES[name]
-        directions = ["forward", "backward"] if name == "hdpe" else ["forward"]
-        for direction in directions:
-            gait = _gait(name, direction, None, None)
-            inputs = gait.inputs(n_strides * gait.period_s)
-            res = simulate_batch([robot_params(name)], inputs, final_only=True)
-            speed = abs(float(res.x_cm[0, -1])) / (n_strides * gait.period_s)
-            paper = 0.0070 if (name == "hdpe" and direction == "backward") else preset.paper_speed_m_s
-            rows.append({"surface": name, "direction": direction, "stride_period_s": gait.period_s,
-                         "speed_m_s": speed, "paper_speed_m_s": paper, "ratio": speed / paper})
-    return pd.DataFrame(rows)
-
-
-def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float | None = None, mu_s_low: float | None = None,
-                          stride_period_s: float = 3.0, n_strides: int = 10, step: float = 0.005) -> tuple[float, float]:
-    """The friction coefficient that makes the table-1 gait reach ``target_speed_m_s``.
-
-    Give one of ``mu_s_high`` / ``mu_s_low``; the other is swept on a grid of ``step``
-    (kinetic = 0.75 x static) and ``(value, speed_m_s)`` of the closest grid point is
-    returned. This is how the presets of :data:`SURFACES` were chosen.
-
-    Parameters
-    ----------
-    target_speed_m_s : float
-        The crawling speed to reach, m/s.
-    mu_s_high, mu_s_low : float, optional
-        The inflated or the deflated static coefficient held fixed (give one).
-    stride_period_s : float
-        Stride period of the gait, s.
-    n_strides : int
-        Strides per simulated run.
-    step : float
-        Grid step of the swept coefficient.
-    """
-    from wormtrack.simulate import simulate_batch
-
-    check_all([None if (mu_s_high is None) != (mu_s_low is None) else "give exactly one of `mu_s_high`, `mu_s_low`"],
-              context="tune_surface_friction")
-    if mu_s_low is None:
-        grid = np.round(np.arange(0.05, mu_s_high, step), 4)
-        params = [RobotParams(mu_s_high=mu_s_high, mu_s_low=float(g)) for g in grid]
-    else:
-        grid = np.round(np.arange(mu_s_low + step, 1.5, step), 4)
-        params = [RobotParams(mu_s_high=float(g), mu_s_low=mu_s_low) for g in grid]
-    gait = Table1Gait(stance_s=stride_period_s - 1.2)
-    inputs = gait.inputs(n_strides * stride_period_s)
-    res = simulate_batch(params, inputs, final_only=True)
-    speeds = np.abs(res.x_cm[:, -1]) / (n_strides * stride_period_s)
-    best = int(np.argmin(np.abs(speeds - target_speed_m_s)))
-    return float(grid[best]), float(speeds[best])
-
-
-# ---------------------------------------------------------------------------------
 # The shipped sample set
 
 _SMALL = {"size": (854, 480), "px_per_m": 1600.0}
 
 SAMPLES: tuple[dict[str, Any], ...] = (
     {"name": "hdpe_forward", "kind": "crawl", "surface": "hdpe", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: HDPE forward"},
+     "notes": "table 2: HDPE forward (8.9 mm/s), with HDPE's measured friction (1.0 inflated, 0.13 deflated)"},
     {"name": "hdpe_backward", "kind": "crawl", "surface": "hdpe", "direction": "backward", "duration_s": 21.0,
-     "front_side": "left", "notes": "table 2: HDPE backward; robot faces left"},
+     "front_side": "left", "notes": "table 2: HDPE backward (7.0 mm/s); robot faces left. The model gives 7.7 mm/s (+10 %): it is "
+              "mirror-symmetric, only the slower front anchor makes backward slower, and more lag would slip beyond 20 %"},
     {"name": "benchtop_forward", "kind": "crawl", "surface": "benchtop", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: benchtop, 3.5 s strides"},
+     "notes": "table 2: benchtop (6.7 mm/s), 3.5 s strides"},
     {"name": "wood_forward", "kind": "crawl", "surface": "wood", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: wood"},
+     "notes": "table 2: wood (3.8 mm/s). Not reached: with anchors that hold (figure 11) the model's stride is the "
+              "actuator's extension, 20 mm at least, so this sample crawls at 6.7 mm/s (+77 %); the paper's short strides need slip"},
     {"name": "foam_forward", "kind": "crawl", "surface": "foam", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: foam"},
+     "notes": "table 2: foam (5.4 mm/s). Not reached: with anchors that hold (figure 11) the model's stride is the "
+              "actuator's extension, 20 mm at least, so this sample crawls at 6.7 mm/s (+24 %); the paper's short strides need slip"},
     {"name": "aluminium_forward", "kind": "crawl", "surface": "aluminium", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: aluminium, 3.5 s strides"},
+     "notes": "table 2: aluminium (5.8 mm/s), 3.5 s strides"},
     {"name": "foam_hdpe_transition", "kind": "crawl", "surface": "foam", "surface_after": "hdpe", "direction": "forward",
      "duration_s": 28.0, "stride_period_s": 3.5, "transition_m": 0.0,
-     "notes": "table 2: foam + HDPE; joint at the robot's front face, each anchor switches friction as it crosses"},
+     "notes": "table 2: foam + HDPE (5.8 mm/s); joint at the robot's front face, each anchor switches friction as it "
+              "crosses. Not reached: 7.5 mm/s (+28 %) with holding anchors, see wood"},
     {"name": "hdpe_bidirectional", "kind": "crawl", "surface": "hdpe", "direction": "bidirectional", "duration_s": 70.0,
      "reverse_every_s": 32.5, "camera": _SMALL, "notes": "reverses every 32.5 s (two reversals); 854x480"},
     {"name": "hdpe_tilt", "kind": "tilt", "surface": "hdpe", "rate_deg_s": 1.0, "hold_s": 1.0, "slide_m": 0.12,
@@ -819,9 +714,9 @@ SAMPLES: tuple[dict[str, Any], ...] = (
     {"name": "hdpe_slide", "kind": "slide", "surface": "hdpe", "slide_m": 0.2, "camera": {"fps": 60.0},
      "notes": "slide test on a fixed slope 3 deg above the static limit, anchors deflated; 60 fps"},
     {"name": "hdpe_incline_7p5", "kind": "crawl", "surface": "hdpe", "direction": "forward", "duration_s": 21.0,
-     "incline_deg": 7.5, "friction": {"mu_s_high": 0.95, "mu_s_low": 0.31, "front_mu_s_high": None},
-     "notes": "crawling up 7.5 deg (paper: 0.0061 m/s); friction fitted to the incline speed (0.95/0.31): "
-              "the level HDPE preset slides down this slope"},
+     "incline_deg": 7.5,
+     "notes": "crawling up 7.5 deg with HDPE's friction (paper: 6.1 mm/s). Not reached: the anchors hold and the model "
+              "gives 8.6 mm/s (+41 %); the paper saw more slip on the incline"},
     {"name": "hdpe_hard", "kind": "crawl", "surface": "hdpe", "direction": "forward", "duration_s": 15.0,
      "camera": {"roll_deg": 4.0, "perspective_deg": 6.0},
      "render": {"noise_sigma": 3.0, "blur": 0.6, "flicker": 0.03, "occlusion_s": (6.0, 8.0), "crf": 24},

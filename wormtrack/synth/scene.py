@@ -88,19 +88,18 @@ class SurfacePreset:
         return dataclasses.asdict(self)
 
 
-# Friction values (see wormtrack.synth for the speeds they give): the deflated coefficient
-# of each surface is an assumption (0.13 for ABS on HDPE is the paper's tilt-test figure;
-# rougher surfaces grip the casing more), the inflated one was then solved for with
-# wormtrack.synth.experiments.tune_surface_friction so that the simulated table-1 gait
-# (lag 0.1 s, switch at half the threshold, ZOH + clamp, 10 strides) matches table 2.
-# HDPE needs a stronger front anchor to be slower backward (0.0070) than forward (0.0089).
+# Friction values (see wormtrack.synth for the speeds they give). HDPE's are the paper's tilt
+# tests: silicone 1.0 (without the steel plates), ABS casing 0.13. The silicone is taken to grip
+# every other surface as well (1.0); their deflated coefficients are unmeasured and were solved
+# for with wormtrack.synth.robot.tune_surface_friction: the value, among those that keep
+# the anchors holding, that brings the samples' gait closest to table 2's speed. Wood and foam
+# stay faster than table 2 even at the highest such value (0.92).
 SURFACES: dict[str, SurfacePreset] = {
-    "hdpe": SurfacePreset("hdpe", "HDPE", (226, 227, 221), "hdpe", 0.26, 0.13, 0.75, 3.0, 0.028, 0.0089,
-                          front_mu_s_high=0.46),
-    "benchtop": SurfacePreset("benchtop", "Benchtop", (58, 61, 66), "benchtop", 0.435, 0.20, 0.75, 3.5, 0.027, 0.0067),
-    "wood": SurfacePreset("wood", "Wood", (172, 122, 74), "wood", 0.435, 0.35, 0.75, 3.0, 0.012, 0.0038),
-    "foam": SurfacePreset("foam", "Foam", (112, 128, 146), "foam", 0.39, 0.25, 0.75, 3.0, 0.016, 0.0054),
-    "aluminium": SurfacePreset("aluminium", "Aluminum", (178, 181, 186), "aluminium", 0.45, 0.25, 0.75, 3.5, 0.021, 0.0058),
+    "hdpe": SurfacePreset("hdpe", "HDPE", (226, 227, 221), "hdpe", 1.0, 0.13, 0.75, 3.0, 0.028, 0.0089),
+    "benchtop": SurfacePreset("benchtop", "Benchtop", (58, 61, 66), "benchtop", 1.0, 0.89, 0.75, 3.5, 0.027, 0.0067),
+    "wood": SurfacePreset("wood", "Wood", (172, 122, 74), "wood", 1.0, 0.92, 0.75, 3.0, 0.012, 0.0038),
+    "foam": SurfacePreset("foam", "Foam", (112, 128, 146), "foam", 1.0, 0.92, 0.75, 3.0, 0.016, 0.0054),
+    "aluminium": SurfacePreset("aluminium", "Aluminum", (178, 181, 186), "aluminium", 1.0, 0.97, 0.75, 3.5, 0.021, 0.0058),
 }
 """Surface presets of table 2 (paper: Ge et al. 2019)."""
 

@@ -1,0 +1,236 @@
+"""The samples' robot: the parameters the paper leaves open, and what they make of table 2.
+
+:data:`SAMPLE_ROBOT` and :data:`SAMPLE_GAIT` are the model and gait settings of the
+shipped samples (the reasoning is in their docstrings and README's "Sample data");
+:func:`gait_performance` measures speed and anchor slip of a gait over many models in
+one batch, :func:`surface_speeds` compares the presets with table 2, and
+:func:`tune_surface_friction` is how the presets' deflated coefficients were chosen.
+``benchmarks/sweep_samples.py`` maps every choice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from wormtrack.errors import InputError, check_all
+from wormtrack.gait import Table1Gait
+from wormtrack.model import RobotParams
+from wormtrack.synth.scene import SURFACES
+
+__all__ = [
+    "SAMPLE_ROBOT",
+    "SAMPLE_GAIT",
+    "robot_params",
+    "sample_gait",
+    "paper_speed_m_s",
+    "gait_performance",
+    "surface_speeds",
+    "tune_surface_friction",
+]
+
+
+SAMPLE_ROBOT: dict[str, float] = {"k": 545.0}
+"""Model parameters of the sample robot that differ from :class:`~wormtrack.model.RobotParams`'s.
+
+The paper's k = 200 N/m was identified for its figure-7 simulation, not from the robot:
+the central actuator's effective stiffness is left open. With the anchors holding, a
+stride is the swing of the spring's extension, about (fa - friction of the free
+blocks) / k with fa = 19.3 kPa x sa = 18.6 N, so k is set by HDPE forward's stride
+(table 2: 8.9 mm/s over 3 s): 545 N/m.
+"""
+
+SAMPLE_GAIT: dict[str, Any] = {"lag_s": 0.1, "central_lag_s": 0.5, "front_lag_s": 0.3,
+                               "stance_split": (0.25, 0.5, 0.25)}
+"""Settings of :class:`~wormtrack.gait.Table1Gait` the paper leaves open, as the samples use them.
+
+The anchors' pressures settle within a few tenths of a second (figure 9: lag 0.1 s).
+The central actuator fills more slowly (lag 0.5 s): with one lag for all, its 18.6 N
+reaches the anchored block through the spring before the free block follows, and the
+front anchor slips 50-60 % of the stride; with 0.5 s the extension follows the force
+and the anchors hold (figure 11). The contraction (phase 4) takes half of the stance,
+so the central actuator has emptied before the front anchor lets go in phase 1
+(a third of the stance leaves 30 % of the force, which drags the released front casing
+back by a fifth of the stride). The front anchor's slower response (0.3 s, the longer
+tube) is the only asymmetry of the robot: the model is mirror-symmetric, so without one
+HDPE backward would be exactly as fast as forward (table 2: 7.0 against 8.9 mm/s); a
+slower front anchor makes the back one slip in the backward contraction (17 % of the
+stride), more lag would make it slip beyond 20 %.
+"""
+
+
+def robot_params(surface: str, **overrides: Any) -> RobotParams:
+    """Model parameters of the sample robot with the friction of a surface preset.
+
+    Parameters
+    ----------
+    surface : str
+        Key of :data:`~wormtrack.synth.scene.SURFACES`.
+    **overrides
+        :class:`~wormtrack.model.RobotParams` fields replacing the preset's and
+        :data:`SAMPLE_ROBOT`'s.
+    """
+    check_all([None if surface in SURFACES else f"unknown surface {surface!r}; choose one of {sorted(SURFACES)}"])
+    return RobotParams(**{**SAMPLE_ROBOT, **SURFACES[surface].friction(), **overrides})
+
+
+def sample_gait(direction: Literal["forward", "backward"] = "forward", stride_period_s: float = 3.0, *,
+                reverse_every_s: float | None = None) -> Table1Gait:
+    """The table-1 gait of the samples (:data:`SAMPLE_GAIT`), protrusion 1.2 s.
+
+    Parameters
+    ----------
+    direction : {"forward", "backward"}
+        Direction of the first stride.
+    stride_period_s : float
+        Stride period, s (table 2: 3.0 or 3.5); the stance is the rest after 1.2 s of protrusion.
+    reverse_every_s : float, optional
+        Reverse the direction every this many seconds.
+    """
+    protrusion = 1.2
+    check_all([None if stride_period_s > protrusion else f"`stride_period_s` must exceed the 1.2 s protrusion, got {stride_period_s}"])
+    return Table1Gait(direction=direction, protrusion_s=protrusion, stance_s=stride_period_s - protrusion,
+                      reverse_every_s=reverse_every_s, **SAMPLE_GAIT)
+
+
+def _gait(surface: str, direction: str, reverse_every_s: float | None, stride_period_s: float | None) -> Table1Gait:
+    return sample_gait(direction, stride_period_s or SURFACES[surface].stride_period_s, reverse_every_s=reverse_every_s)
+
+
+def paper_speed_m_s(surface: str, surface_after: str | None = None, direction: str = "forward",
+                    incline_deg: float = 0.0) -> float:
+    """Table 2's speed (or the 7.5 deg test's) for a crawl, m/s; NaN when the paper has none.
+
+    Parameters
+    ----------
+    surface, surface_after : str, str or None
+        Preset under the robot, and the one after a joint.
+    direction : str
+        ``forward``, ``backward`` or ``bidirectional``.
+    incline_deg : float
+        Slope, degrees.
+    """
+    if surface_after is not None:
+        return 0.0058 if {surface, surface_after} == {"foam", "hdpe"} else float("nan")
+    if incline_deg != 0:
+        return 0.0061 if (surface == "hdpe" and abs(incline_deg - 7.5) < 1e-9) else float("nan")
+    if surface == "hdpe" and direction == "backward":
+        return 0.0070
+    return SURFACES[surface].paper_speed_m_s
+
+
+def gait_performance(params: Sequence[RobotParams], gait: Table1Gait, *, n_strides: int = 8) -> pd.DataFrame:
+    """Speed and anchor slip of the table-1 gait for many parameter sets (one batch).
+
+    The first stride (from rest) is left out of the means.
+
+    Parameters
+    ----------
+    params : sequence of RobotParams
+        The models to run.
+    gait : Table1Gait
+        The gait (one direction).
+    n_strides : int
+        Strides per run (at least 2).
+
+    Returns
+    -------
+    DataFrame
+        One row per parameter set: ``stride_m``, ``speed_m_s`` (mean over strides),
+        ``back_slip_m``, ``front_slip_m`` (mean per stride of the casing that should
+        hold, as in :func:`wormtrack.strides.stride_table_from_schedule`) and
+        ``slip_fraction``, the larger of the two over the stride length.
+    """
+    from wormtrack.simulate import simulate_batch
+    from wormtrack.strides import stride_table_from_schedule
+
+    check_all([None if n_strides >= 2 else f"`n_strides` must be >= 2, got {n_strides}"], context="gait_performance")
+    inputs = gait.inputs(n_strides * gait.period_s, params[0].ts)
+    res = simulate_batch(params, inputs, record_every=10)
+    rows = []
+    for states in res.states:
+        motion = pd.DataFrame({"t_s": res.time, "back_x_m": states[:, 0], "front_x_m": states[:, 1]})
+        strides = stride_table_from_schedule(motion, inputs.schedule).iloc[1:]
+        length = float(strides["length_m"].mean())
+        back, front = float(strides["back_slip_m"].mean()), float(strides["front_slip_m"].mean())
+        rows.append({"stride_m": length, "speed_m_s": float(strides["speed_m_s"].mean()), "back_slip_m": back,
+                     "front_slip_m": front, "slip_fraction": max(back, front) / length if length > 0 else float("inf")})
+    return pd.DataFrame(rows)
+
+
+def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> pd.DataFrame:
+    """Simulated speed and slip of each preset's sample gait against table 2 (forward; HDPE both ways).
+
+    Parameters
+    ----------
+    surfaces : list of str, optional
+        Presets to simulate (default all of :data:`~wormtrack.synth.scene.SURFACES`).
+    n_strides : int
+        Strides per run.
+
+    Returns
+    -------
+    DataFrame
+        ``surface, direction, stride_period_s, stride_m, speed_m_s, slip_fraction,
+        paper_speed_m_s, ratio``.
+    """
+    rows = []
+    for name in surfaces or list(SURFACES):
+        for direction in ["forward", "backward"] if name == "hdpe" else ["forward"]:
+            gait = _gait(name, direction, None, None)
+            perf = gait_performance([robot_params(name)], gait, n_strides=n_strides).iloc[0]
+            paper = paper_speed_m_s(name, None, direction, 0.0)
+            rows.append({"surface": name, "direction": direction, "stride_period_s": gait.period_s,
+                         "stride_m": perf["stride_m"], "speed_m_s": perf["speed_m_s"],
+                         "slip_fraction": perf["slip_fraction"], "paper_speed_m_s": paper,
+                         "ratio": perf["speed_m_s"] / paper})
+    return pd.DataFrame(rows)
+
+
+def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float = 1.0, stride_period_s: float = 3.0,
+                          direction: Literal["forward", "backward"] = "forward", max_slip_fraction: float = 0.2,
+                          n_strides: int = 8, step: float = 0.01) -> tuple[float, float, float]:
+    """The deflated casing's friction that brings the sample gait closest to ``target_speed_m_s``.
+
+    ``mu_s_low`` is swept on a grid of ``step`` below ``mu_s_high`` (kinetic = 0.75 x
+    static) with the sample robot (:data:`SAMPLE_ROBOT`, :func:`sample_gait`); only
+    values whose anchors hold (slip under ``max_slip_fraction`` of the stride) are
+    candidates. Returns ``(mu_s_low, speed_m_s, slip_fraction)`` of the closest one,
+    which may miss the target: with holding anchors the model's stride is the
+    actuator's (fa - free blocks' friction) / k, and friction below an anchor's grip
+    changes it by little. This is how the presets of :data:`SURFACES` were chosen.
+
+    Parameters
+    ----------
+    target_speed_m_s : float
+        The crawling speed to reach, m/s.
+    mu_s_high : float
+        The inflated anchors' static coefficient.
+    stride_period_s : float
+        Stride period of the gait, s.
+    direction : {"forward", "backward"}
+        Gait direction.
+    max_slip_fraction : float
+        Largest slip of the holding casing, as a fraction of the stride.
+    n_strides : int
+        Strides per simulated run.
+    step : float
+        Grid step of ``mu_s_low``.
+
+    Raises
+    ------
+    InputError
+        When no value of the grid lets the anchors hold.
+    """
+    grid = np.round(np.arange(0.05, mu_s_high, step), 4)
+    params = [robot_params("hdpe", mu_s_high=mu_s_high, mu_s_low=float(g), front_mu_s_high=None, front_mu_s_low=None)
+              for g in grid]
+    perf = gait_performance(params, sample_gait(direction, stride_period_s), n_strides=n_strides)
+    held = np.flatnonzero(perf["slip_fraction"].to_numpy() < max_slip_fraction)
+    if held.size == 0:
+        raise InputError(f"no `mu_s_low` below {mu_s_high} lets the anchors hold within {max_slip_fraction:.0%} of the stride")
+    best = held[np.argmin(np.abs(perf["speed_m_s"].to_numpy()[held] - target_speed_m_s))]
+    return float(grid[best]), float(perf["speed_m_s"].iloc[best]), float(perf["slip_fraction"].iloc[best])
