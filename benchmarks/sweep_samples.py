@@ -3,21 +3,21 @@
 The samples (``datasets/samples``) must look like the paper's robot: anchors that hold
 (figure 11; the anchored casing's slip under 20 % of the stride) and the speeds of
 table 2. This script maps what the lumped model allows, with the sample robot
-(``wormtrack.synth.SAMPLE_ROBOT``, ``SAMPLE_GAIT``) unless a sweep changes a setting:
+(``wormtrack.synth.SAMPLE_ROBOT``, ``SAMPLE_GAIT``, ``SAMPLE_PHASES_S``) unless a sweep changes a setting:
 
 1. ``central_lag_s`` (HDPE forward): one lag for all actuators lets the central
    actuator's 18.6 N reach the anchored block faster than the free block follows;
    the anchors hold from about 0.4 s on.
 2. ``mu_s_low`` (the deflated casing's friction, unmeasured except on HDPE) at 3.0 and
    3.5 s strides, ``mu_s_high`` 1.0: the one surface setting that changes the speed
-   while the anchors hold. The speed falls from 8.9 to about 6.7 mm/s (3.0 s) and 6.0
-   mm/s (3.5 s), no further: with holding anchors the stride is the spring's swing
+   while the anchors hold. The speed falls from 9.1 to about 6.7 mm/s (3.0 s) and from
+   7.8 to 5.6 mm/s (3.5 s), no further: with holding anchors the stride is the spring's swing
    (fa - friction of the free blocks) / k, and the free block's friction can be at
    most what the anchor grips (2 N against 18.6 N). Wood (3.8), foam (5.4) and foam
-   + HDPE (5.8 at 3.5 s) lie below, as the paper says: its slow surfaces slipped.
+   lie below, as the paper says: its slow surfaces slipped.
 3. ``front_lag_s`` (HDPE both ways): the model is mirror-symmetric, so backward is as
    fast as forward unless the robot has an asymmetry; a slower front anchor slows
-   backward strides by making the back anchor slip, beyond 20 % past 0.35 s.
+   backward strides by making the back anchor slip, beyond 20 % from 0.45 s on.
 
     python benchmarks/sweep_samples.py [--out DIR] [--json FILE] [--strides N]
 

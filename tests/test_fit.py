@@ -408,7 +408,7 @@ def test_identifiable_rule():
 
 @pytest.mark.slow
 def test_track_then_fit_rendered_video(tmp_path):
-    """Rendered sample (HDPE, per-anchor friction) -> wormtrack analyze -> fit: k and mu_s_high within 10 %."""
+    """Rendered sample (HDPE, anchors that hold) -> wormtrack analyze -> fit: k and mu_s_high within 10 %."""
     meta = json.loads((SAMPLES / "hdpe_forward.json").read_text())
     model = meta["model"]
     out = tmp_path / "analysis"
@@ -416,11 +416,11 @@ def test_track_then_fit_rendered_video(tmp_path):
     trajectory = load_trajectory(out)
     inputs = load_actuation(SAMPLES / "hdpe_forward_pressures.csv", 30.0)
     fixed = RobotParams(m1=model["m1"], m2=model["m2"], mu_k_ratio=model["mu_k_ratio"])
-    free = ("k", "c", "mu_s_high", "mu_s_low", "front_mu_s_high")
-    start = {name: model[name] * f for name, f in zip(free, (1.3, 0.7, 1.3, 0.7, 0.7))}
+    free = ("k", "c", "mu_s_high", "mu_s_low")  # the sample's anchors share one friction pair
+    start = {name: model[name] * f for name, f in zip(free, (1.3, 0.7, 1.3, 0.7))}
     # Fitted with the simulator options the renderer used.
     options = FitOptions(simulation=SimOptions(**meta["simulation"]), n_surface=80, restarts=0, alternations=0)
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=start, options=options)
     assert result.success, result.message
-    for name in ("k", "mu_s_high", "front_mu_s_high"):
+    for name in ("k", "mu_s_high"):
         assert abs(result.values[name] / model[name] - 1) < 0.10, (name, result.values[name], model[name])

@@ -10,20 +10,21 @@ robot        SAMPLE_ROBOT / SAMPLE_GAIT (the samples' robot), robot_params, samp
 
 The samples' robot: the paper's model with the settings it leaves open chosen so that
 the anchors hold (figure 11) and the speeds approach table 2 (``SAMPLE_ROBOT``: k 545
-N/m; ``SAMPLE_GAIT``: central lag 0.5 s, anchors 0.1 s, front anchor 0.3 s, phase 4
-half the stance). Silicone grips every surface with mu_s 1.0; the deflated casing's
-coefficient is HDPE's measured 0.13, elsewhere tuned (``tune_surface_friction``):
+N/m; ``SAMPLE_GAIT``: central lag 0.5 s, anchors 0.1 s, front anchor 0.3 s;
+``SAMPLE_PHASES_S``: phases 3 and 4 last 0.6 and 0.9 s). Silicone grips every surface
+with mu_s 1.0; the deflated casing's coefficient is HDPE's measured 0.13, elsewhere
+tuned (``tune_surface_friction``):
 
     surface    mu_s high/low  period  simulated  table 2      slip / stride
     hdpe fwd   1.0/0.13       3.0 s   0.00892    0.0089 m/s   4 %
-    hdpe bwd   same           3.0 s   0.00772    0.0070       16 %  (not reached)
-    benchtop   1.0/0.89       3.5 s   0.00675    0.0067       4 %
-    wood       1.0/0.92       3.0 s   0.00673    0.0038       6 %   (not reached)
-    foam       1.0/0.92       3.0 s   0.00673    0.0054       6 %   (not reached)
-    aluminium  1.0/0.97       3.5 s   0.00595    0.0058       9 %
+    hdpe bwd   same           3.0 s   0.00777    0.0070       15 %  (not reached)
+    benchtop   1.0/0.75       3.5 s   0.00671    0.0067       5 %
+    wood       1.0/0.92       3.0 s   0.00670    0.0038       6 %   (not reached)
+    foam       1.0/0.92       3.0 s   0.00670    0.0054       6 %   (not reached)
+    aluminium  1.0/0.90       3.5 s   0.00585    0.0058       5 %
 
 With anchors that hold the model cannot go slower than about 6.7 mm/s at 3.0 s strides
-(5.95 at 3.5 s): the stride is the spring's swing, (fa - the free blocks' friction) / k,
+(5.6 at 3.5 s): the stride is the spring's swing, (fa - the free blocks' friction) / k,
 and that friction is at most what an anchor grips (``benchmarks/sweep_samples.py``).
 ``surface_speeds()`` recomputes the table.
 """

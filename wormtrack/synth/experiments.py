@@ -691,13 +691,13 @@ SAMPLES: tuple[dict[str, Any], ...] = (
     {"name": "hdpe_forward", "kind": "crawl", "surface": "hdpe", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: HDPE forward (8.9 mm/s), with HDPE's measured friction (1.0 inflated, 0.13 deflated)"},
     {"name": "hdpe_backward", "kind": "crawl", "surface": "hdpe", "direction": "backward", "duration_s": 21.0,
-     "front_side": "left", "notes": "table 2: HDPE backward (7.0 mm/s); robot faces left. The model gives 7.7 mm/s (+10 %): it is "
+     "front_side": "left", "notes": "table 2: HDPE backward (7.0 mm/s); robot faces left. The model gives 7.8 mm/s (+11 %): it is "
               "mirror-symmetric, only the slower front anchor makes backward slower, and more lag would slip beyond 20 %"},
     {"name": "benchtop_forward", "kind": "crawl", "surface": "benchtop", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: benchtop (6.7 mm/s), 3.5 s strides"},
     {"name": "wood_forward", "kind": "crawl", "surface": "wood", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: wood (3.8 mm/s). Not reached: with anchors that hold (figure 11) the model's stride is the "
-              "actuator's extension, 20 mm at least, so this sample crawls at 6.7 mm/s (+77 %); the paper's short strides need slip"},
+              "actuator's extension, 20 mm at least, so this sample crawls at 6.7 mm/s (+76 %); the paper's short strides need slip"},
     {"name": "foam_forward", "kind": "crawl", "surface": "foam", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: foam (5.4 mm/s). Not reached: with anchors that hold (figure 11) the model's stride is the "
               "actuator's extension, 20 mm at least, so this sample crawls at 6.7 mm/s (+24 %); the paper's short strides need slip"},
@@ -706,7 +706,7 @@ SAMPLES: tuple[dict[str, Any], ...] = (
     {"name": "foam_hdpe_transition", "kind": "crawl", "surface": "foam", "surface_after": "hdpe", "direction": "forward",
      "duration_s": 28.0, "stride_period_s": 3.5, "transition_m": 0.0,
      "notes": "table 2: foam + HDPE (5.8 mm/s); joint at the robot's front face, each anchor switches friction as it "
-              "crosses. Not reached: 7.5 mm/s (+28 %) with holding anchors, see wood"},
+              "crosses. Not reached: 7.0 mm/s (+20 %) with holding anchors, see wood"},
     {"name": "hdpe_bidirectional", "kind": "crawl", "surface": "hdpe", "direction": "bidirectional", "duration_s": 70.0,
      "reverse_every_s": 32.5, "camera": _SMALL, "notes": "reverses every 32.5 s (two reversals); 854x480"},
     {"name": "hdpe_tilt", "kind": "tilt", "surface": "hdpe", "rate_deg_s": 1.0, "hold_s": 1.0, "slide_m": 0.12,

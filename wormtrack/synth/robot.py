@@ -24,6 +24,7 @@ from wormtrack.synth.scene import SURFACES
 __all__ = [
     "SAMPLE_ROBOT",
     "SAMPLE_GAIT",
+    "SAMPLE_PHASES_S",
     "robot_params",
     "sample_gait",
     "paper_speed_m_s",
@@ -43,22 +44,30 @@ blocks) / k with fa = 19.3 kPa x sa = 18.6 N, so k is set by HDPE forward's stri
 (table 2: 8.9 mm/s over 3 s): 545 N/m.
 """
 
-SAMPLE_GAIT: dict[str, Any] = {"lag_s": 0.1, "central_lag_s": 0.5, "front_lag_s": 0.3,
-                               "stance_split": (0.25, 0.5, 0.25)}
+SAMPLE_GAIT: dict[str, Any] = {"lag_s": 0.1, "central_lag_s": 0.5, "front_lag_s": 0.3}
 """Settings of :class:`~wormtrack.gait.Table1Gait` the paper leaves open, as the samples use them.
 
 The anchors' pressures settle within a few tenths of a second (figure 9: lag 0.1 s).
 The central actuator fills more slowly (lag 0.5 s): with one lag for all, its 18.6 N
 reaches the anchored block through the spring before the free block follows, and the
-front anchor slips 50-60 % of the stride; with 0.5 s the extension follows the force
-and the anchors hold (figure 11). The contraction (phase 4) takes half of the stance,
-so the central actuator has emptied before the front anchor lets go in phase 1
-(a third of the stance leaves 30 % of the force, which drags the released front casing
-back by a fifth of the stride). The front anchor's slower response (0.3 s, the longer
+front anchor slips 40-60 % of the stride; with 0.5 s the extension follows the force
+and the anchors hold (figure 11). The front anchor's slower response (0.3 s, the longer
 tube) is the only asymmetry of the robot: the model is mirror-symmetric, so without one
 HDPE backward would be exactly as fast as forward (table 2: 7.0 against 8.9 mm/s); a
-slower front anchor makes the back one slip in the backward contraction (17 % of the
-stride), more lag would make it slip beyond 20 %.
+slower front anchor makes the back one slip in the backward contraction (16 % of the
+stride), 0.45 s would make it slip beyond 20 %. The phases of the stance are
+:data:`SAMPLE_PHASES_S`.
+"""
+
+SAMPLE_PHASES_S: dict[str, float] = {"phase 3": 0.6, "phase 4": 0.9}
+"""Durations of the stance's phases 3 and 4 in the samples' gait, s; phase 1 takes the rest.
+
+Table 1 gives only the stance (1.8 s, or 2.3 s in the 3.5 s strides). Phase 3 (both
+anchors set, central still inflated) must outlast the front anchor's grip (about 0.2 s)
+to leave a rest with both casings still, where a fit cuts the record; phase 4 (the
+contraction) must empty the slow central actuator before phase 1 releases the front
+anchor, or the released casing is dragged back. What the 3.5 s strides add is rest in
+phase 1: their strides are as long as the 3.0 s ones, and slower.
 """
 
 
@@ -79,21 +88,25 @@ def robot_params(surface: str, **overrides: Any) -> RobotParams:
 
 def sample_gait(direction: Literal["forward", "backward"] = "forward", stride_period_s: float = 3.0, *,
                 reverse_every_s: float | None = None) -> Table1Gait:
-    """The table-1 gait of the samples (:data:`SAMPLE_GAIT`), protrusion 1.2 s.
+    """The table-1 gait of the samples (:data:`SAMPLE_GAIT`, :data:`SAMPLE_PHASES_S`), protrusion 1.2 s.
 
     Parameters
     ----------
     direction : {"forward", "backward"}
         Direction of the first stride.
     stride_period_s : float
-        Stride period, s (table 2: 3.0 or 3.5); the stance is the rest after 1.2 s of protrusion.
+        Stride period, s (table 2: 3.0 or 3.5); phase 1 is what is left after 1.2 s of
+        protrusion and phases 3 and 4.
     reverse_every_s : float, optional
         Reverse the direction every this many seconds.
     """
     protrusion = 1.2
-    check_all([None if stride_period_s > protrusion else f"`stride_period_s` must exceed the 1.2 s protrusion, got {stride_period_s}"])
+    phase3, phase4 = SAMPLE_PHASES_S["phase 3"], SAMPLE_PHASES_S["phase 4"]
+    phase1 = stride_period_s - protrusion - phase3 - phase4
+    check_all([None if phase1 > 0 else f"`stride_period_s` must exceed {protrusion + phase3 + phase4:g} s "
+               f"(protrusion and phases 3 and 4), got {stride_period_s}"])
     return Table1Gait(direction=direction, protrusion_s=protrusion, stance_s=stride_period_s - protrusion,
-                      reverse_every_s=reverse_every_s, **SAMPLE_GAIT)
+                      stance_split=(phase3, phase4, phase1), reverse_every_s=reverse_every_s, **SAMPLE_GAIT)
 
 
 def _gait(surface: str, direction: str, reverse_every_s: float | None, stride_period_s: float | None) -> Table1Gait:

@@ -93,13 +93,13 @@ class SurfacePreset:
 # every other surface as well (1.0); their deflated coefficients are unmeasured and were solved
 # for with wormtrack.synth.robot.tune_surface_friction: the value, among those that keep
 # the anchors holding, that brings the samples' gait closest to table 2's speed. Wood and foam
-# stay faster than table 2 even at the highest such value (0.92).
+# stay faster than table 2 even at the slowest such value (0.92).
 SURFACES: dict[str, SurfacePreset] = {
     "hdpe": SurfacePreset("hdpe", "HDPE", (226, 227, 221), "hdpe", 1.0, 0.13, 0.75, 3.0, 0.028, 0.0089),
-    "benchtop": SurfacePreset("benchtop", "Benchtop", (58, 61, 66), "benchtop", 1.0, 0.89, 0.75, 3.5, 0.027, 0.0067),
+    "benchtop": SurfacePreset("benchtop", "Benchtop", (58, 61, 66), "benchtop", 1.0, 0.75, 0.75, 3.5, 0.027, 0.0067),
     "wood": SurfacePreset("wood", "Wood", (172, 122, 74), "wood", 1.0, 0.92, 0.75, 3.0, 0.012, 0.0038),
     "foam": SurfacePreset("foam", "Foam", (112, 128, 146), "foam", 1.0, 0.92, 0.75, 3.0, 0.016, 0.0054),
-    "aluminium": SurfacePreset("aluminium", "Aluminum", (178, 181, 186), "aluminium", 1.0, 0.97, 0.75, 3.5, 0.021, 0.0058),
+    "aluminium": SurfacePreset("aluminium", "Aluminum", (178, 181, 186), "aluminium", 1.0, 0.90, 0.75, 3.5, 0.021, 0.0058),
 }
 """Surface presets of table 2 (paper: Ge et al. 2019)."""
 
