@@ -36,6 +36,19 @@ class PlaneClip:
     plane_to_px: np.ndarray
 
 
+def truth_lengths_over(truth: pd.DataFrame, strides: pd.DataFrame) -> np.ndarray:
+    """The true advance of the centre of mass over each measured stride's window, m.
+
+    The simulator's stride table cuts at the commanded phase 1; a measured stride runs
+    from one protrusion's onset to the next. The slow central actuator's contraction runs
+    on into the next phase 1, so the first stride from rest differs between the two by
+    that tail: compare a measured length with the truth over the same window.
+    """
+    cm = (truth["back_x_m"].to_numpy() + truth["front_x_m"].to_numpy()) / 2
+    at = lambda t: np.interp(t, truth["t_s"].to_numpy(), cm)  # noqa: E731
+    return at(strides["t_end_s"].to_numpy()) - at(strides["t_start_s"].to_numpy())
+
+
 def camera_homography(size, *, f_px: float, distance_m: float, tilt_deg: float, roll_deg: float, yaw_deg: float,
                       look_at=(0.11, 0.0)) -> np.ndarray:
     """Plane (u, v) metres -> ideal image pixels of a pinhole camera looking at ``look_at``."""

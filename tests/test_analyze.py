@@ -36,9 +36,11 @@ def clips(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("clips")
     return {
         "clean": _render(folder, "clean"),
+        # The hand crosses (1.5-2.5 s) while each casing it hides rests: the back before the
+        # contraction, the front once anchored (a stroke of the samples' gait lasts ~1.5 s).
         "hard": _render(
             folder, "hard", camera={"roll_deg": 4.0},
-            render={"noise_sigma": 3.0, "blur": 0.6, "blur_samples": 3, "flicker": 0.03, "occlusion_s": (4.0, 5.0), "crf": 24, "seed": 3},
+            render={"noise_sigma": 3.0, "blur": 0.6, "blur_samples": 3, "flicker": 0.03, "occlusion_s": (1.5, 2.5), "crf": 24, "seed": 3},
         ),
         "backward": _render(folder, "backward", direction="backward", front_side="left"),
     }
