@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from wormtrack.cli import main
@@ -196,7 +197,8 @@ def test_sigterm_during_a_rerun_leaves_the_previous_outputs(tmp_path):
     video = SAMPLES / "hdpe_forward.mp4"
     command = [sys.executable, "-c", "import sys; from wormtrack.cli import main; sys.exit(main())",
                "analyze", str(video), "--out", str(out), "--no-progress"]
-    assert main(["analyze", str(video), "--out", str(out), "--no-progress", "--end", "2"]) == 0
+    # 3 s: the back casing, which holds through the first protrusion, has moved by then.
+    assert main(["analyze", str(video), "--out", str(out), "--no-progress", "--end", "3"]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, cwd=tmp_path,
                                env={**os.environ, "PYTHONPATH": str(REPO_ROOT)}, preexec_fn=_as_a_shell_starts_it)
@@ -273,7 +275,8 @@ def test_portrait_video_with_vertical_travel_reads_forward(tmp_path):
         warnings.simplefilter("ignore")
         analysis = analyze_video(video, AnalysisConfig(px_per_m=2500, use_sidecar=False, progress=False))
     assert len(analysis.strides) >= 1 and (analysis.strides["direction"] == 1).all()
-    assert analysis.strides["speed_m_s"].mean() == pytest.approx(8.85e-3, rel=0.02)
+    truth = pd.read_csv(SAMPLES / "hdpe_forward_strides.csv")
+    assert analysis.strides["speed_m_s"].mean() == pytest.approx(truth["speed_m_s"].iloc[:len(analysis.strides)].mean(), rel=0.02)
     assert abs(analysis.summary["axis"]["image_angle_deg"] - 90.0) < 2.0
 
 
