@@ -15,8 +15,21 @@ identifiable, and the fits that break issue 6's rule (error beyond the tolerance
 without an interval that covers the truth and a flag saying so). The study's
 figures, and what they calibrate, are in ``benchmarks/FIT_STUDY.md``.
 
+``--video-coverage N`` takes the path a user takes: N crawls of each parameter set of
+``--video-sets`` (S: the HDPE sample's k = 200, c = 1.3, mu_s_high = 0.26, mu_s_low =
+0.13, front_mu_s_high = 0.46; T: 260, 1.8, 0.30, 0.15, 0.50; U: 160, 1.0, 0.24, 0.11,
+0.40) are rendered (``wormtrack.synth``, the samples' camera, sensor noise 2 grey
+levels, motion blur 0.3, a seed per video), tracked (``analyze_video``) and fitted
+from the pressure log the render wrote, as README's example does (five parameters,
+default start, no sign-change stop); the same table per parameter, and whether the
+time offset's estimate lies inside its interval (the truth is 0).
+
+``--scheduler ADDRESS`` runs the fits of both studies on a Dask cluster (the report's
+``dask_map``), as ``wormtrack report --scheduler`` does.
+
     python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
-                                   [--coverage-durations-s 30,60]]
+                                   [--coverage-durations-s 30,60]] [--video-coverage N [--video-sets S,T,U]
+                                   [--video-duration-s 21]] [--scheduler tcp://host:8786]
 """
 
 from __future__ import annotations
@@ -30,7 +43,7 @@ import numpy as np
 from wormtrack.fit import FitOptions, fit_model, sample_trajectory
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
-from wormtrack.outputs import save_json
+from wormtrack.outputs import save_json, to_jsonable
 from wormtrack.simulate import simulate
 
 TRUTH = {"k": 260.0, "c": 1.8, "mu_s_high": 0.7, "mu_s_low": 0.16}
@@ -40,7 +53,7 @@ SETS = {
     "C": {"k": 320.0, "c": 1.0, "mu_s_high": 0.55, "mu_s_low": 0.2},
 }
 # Issue 6: k and c within 5 %, mu_s_high within 3 %, mu_s_low within 10 %.
-TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10}
+TOLERANCE = {"k": 0.05, "c": 0.05, "mu_s_high": 0.03, "mu_s_low": 0.10, "front_mu_s_high": 0.03}
 TARGET_S = 5.0
 
 
@@ -59,6 +72,7 @@ def start(seed: int, truth: dict[str, float] = TRUTH) -> dict[str, float]:
 
 
 def accuracy(result, truth: dict[str, float] = TRUTH) -> dict[str, dict[str, float | bool]]:
+    """Per parameter: value, error, interval, whether it covers the truth, the flag, and issue 6's rule."""
     out = {}
     for name, value in truth.items():
         low, high = result.ci95[name]
@@ -73,47 +87,131 @@ def accuracy(result, truth: dict[str, float] = TRUTH) -> dict[str, dict[str, flo
     return out
 
 
-def coverage(n: int, sets: list[str], durations: list[float]) -> dict:
-    """Fits of n noise realisations per (set, duration); coverage, errors and flags per parameter."""
+def fit_case(case: dict) -> dict:
+    """One fit of the simulated coverage study: ``case`` gives ``set``, ``duration_s`` and ``seed``."""
+    truth = SETS[case["set"]]
+    video, inputs = experiment(case["duration_s"], case["seed"], truth=truth)
+    fit = fit_model(video, inputs, initial=start(case["seed"], truth))
+    return {**case, **fit_record(fit, truth, offset_truth_s=0.25)}
+
+
+def fit_record(fit, truth: dict[str, float], offset_truth_s: float | None = None) -> dict:
+    """What a coverage run keeps of a fit: accuracy per parameter, the time offset, the noise, the sigmas."""
+    low, high = fit.time_offset_ci95_s or (fit.time_offset_s, fit.time_offset_s)
+    parts = fit.interval_parts
+    return {"seconds": fit.seconds, "accuracy": accuracy(fit, truth), "residual_rms_m": fit.residual_rms_m,
+            "time_offset_s": fit.time_offset_s, "time_offset_ci95_s": [low, high],
+            "offset_inside": bool(low < fit.time_offset_s < high),
+            "offset_covers": None if offset_truth_s is None else bool(low <= offset_truth_s <= high),
+            "noise": getattr(fit, "residual_noise", None) and fit.residual_noise.to_dict(),
+            "interval_parts": to_jsonable({k: parts[k] for k in parts if k not in ("stages", "alternatives")})}
+
+
+# The video study: rendered crawls (the sample's camera, a little sensor noise and motion blur, each seed
+# another texture and noise), tracked by ``analyze`` and fitted as README's example does.
+VIDEO_FREE = ("k", "c", "mu_s_high", "mu_s_low", "front_mu_s_high")
+VIDEO_SETS = {
+    "S": {"k": 200.0, "c": 1.3, "mu_s_high": 0.26, "mu_s_low": 0.13, "front_mu_s_high": 0.46},  # the sample's
+    "T": {"k": 260.0, "c": 1.8, "mu_s_high": 0.30, "mu_s_low": 0.15, "front_mu_s_high": 0.50},
+    "U": {"k": 160.0, "c": 1.0, "mu_s_high": 0.24, "mu_s_low": 0.11, "front_mu_s_high": 0.40},
+}
+
+
+def video_case(case: dict) -> dict:
+    """Render a crawl of ``case["set"]`` (seed ``case["seed"]``, ``case["duration_s"]``), analyze it, fit it."""
+    import tempfile
+    from pathlib import Path
+
+    from wormtrack.analyze import analyze_video, save_analysis
+    from wormtrack.fit import load_actuation, load_trajectory
+    from wormtrack.simulate import SimOptions
+    from wormtrack.synth import CameraConfig, RenderConfig, render_experiment, simulate_crawl
+
+    truth = VIDEO_SETS[case["set"]]
+    with tempfile.TemporaryDirectory(prefix="wormtrack-video-coverage-") as folder:
+        video = Path(folder) / "crawl.mp4"
+        motion = simulate_crawl("hdpe", "forward", case["duration_s"], friction=dict(truth))
+        render_experiment(video, motion, CameraConfig(), RenderConfig(noise_sigma=2.0, blur=0.3, seed=case["seed"]),
+                          progress=False)
+        save_analysis(analyze_video(video), Path(folder) / "analysis")
+        trajectory = load_trajectory(Path(folder) / "analysis")
+        inputs = load_actuation(video.with_name("crawl_pressures.mcap"), case["duration_s"] + 3.0)
+        # README's example: the sample's simulator settings (no sign-change stop), the default start.
+        fit = fit_model(trajectory, inputs, free=VIDEO_FREE,
+                        options=FitOptions(simulation=SimOptions(catch_sign_change=False)))
+    return {**case, **fit_record(fit, truth, offset_truth_s=0.0)}
+
+
+def run_cases(function, cases: list[dict], scheduler: str | None) -> list[dict]:
+    """Every case, here or on the Dask cluster at ``scheduler``, printed as each ends."""
+    if scheduler is None:
+        done = ((i, function(case), None) for i, case in enumerate(cases))
+    else:
+        from wormtrack.report.batch import dask_map
+
+        done = dask_map(function, cases, scheduler, name="wormtrack-bench-fit")
     runs = []
-    for d_index, duration in enumerate(durations):
-        for s_index, name in enumerate(sets):
-            truth = SETS[name]
-            for i in range(n):
-                seed = 1000 * (1 + d_index) + 100 * s_index + i
-                video, inputs = experiment(duration, seed, truth=truth)
-                fit = fit_model(video, inputs, initial=start(seed, truth))
-                acc = accuracy(fit, truth)
-                runs.append({"set": name, "duration_s": duration, "seed": seed, "seconds": fit.seconds,
-                             "accuracy": acc})
-                print(f"  set {name} {duration:.0f} s seed {seed}: {fit.seconds:.1f} s, " + ", ".join(
-                    f"{p} {a['error_pct']:+.2f} % ±{a['rel_half_width_pct']:.1f}"
-                    f"{'' if a['identifiable'] else ' (n.i.)'}{'' if a['covers'] else ' NOT COVERED'}"
-                    f"{' BREAKS RULE' if a['breaks_rule'] else ''}" for p, a in acc.items()), flush=True)
-    summary = {}
-    for duration in durations:
-        group = [r for r in runs if r["duration_s"] == duration]
-        summary[f"{duration:g}"] = table = {}
-        for p in TRUTH:
-            errors = np.abs([r["accuracy"][p]["error_pct"] for r in group])
-            table[p] = {
-                "runs": len(group),
-                "covered": int(sum(r["accuracy"][p]["covers"] for r in group)),
-                "identifiable": int(sum(r["accuracy"][p]["identifiable"] for r in group)),
-                "breaks_rule": int(sum(r["accuracy"][p]["breaks_rule"] for r in group)),
-                "median_abs_error_pct": float(np.median(errors)),
-                "p90_abs_error_pct": float(np.percentile(errors, 90)),
-                "max_abs_error_pct": float(errors.max()),
-                "median_rel_half_width_pct": float(np.median([r["accuracy"][p]["rel_half_width_pct"] for r in group])),
-            }
-        print(f"coverage over {len(group)} fits of {duration:g} s experiments (sets {','.join(sets)}):")
-        print(f"  {'':10s} {'covered':>8s} {'|err| med':>9s} {'p90':>6s} {'max':>6s} {'±CI med':>8s} "
-              f"{'flagged':>8s} {'breaks rule':>11s}")
-        for p, row in table.items():
-            print(f"  {p:10s} {row['covered']:>3d}/{row['runs']:<4d} {row['median_abs_error_pct']:>8.2f}% "
-                  f"{row['p90_abs_error_pct']:>5.2f}% {row['max_abs_error_pct']:>5.2f}% "
-                  f"{row['median_rel_half_width_pct']:>7.1f}% {row['identifiable']:>4d}/{row['runs']:<3d} "
-                  f"{row['breaks_rule']:>7d}")
+    for index, run, error in done:
+        case = cases[index]
+        label = f"  set {case['set']} {case['duration_s']:.0f} s seed {case['seed']}"
+        if error is not None:
+            print(f"{label}: FAILED {error}", flush=True)
+            continue
+        runs.append(run)
+        offset = run["time_offset_ci95_s"]
+        print(f"{label}: {run['seconds']:.1f} s, " + ", ".join(
+            f"{p} {a['error_pct']:+.2f} % ±{a['rel_half_width_pct']:.1f}"
+            f"{'' if a['identifiable'] else ' (n.i.)'}{'' if a['covers'] else ' NOT COVERED'}"
+            f"{' BREAKS RULE' if a['breaks_rule'] else ''}" for p, a in run["accuracy"].items())
+            + f"; offset {run['time_offset_s'] * 1e3:+.2f} ms [{offset[0] * 1e3:+.2f}, {offset[1] * 1e3:+.2f}]"
+            + ("" if run["offset_inside"] else " (estimate on an edge)"), flush=True)
+    return runs
+
+
+def coverage_table(runs: list[dict], label: str) -> dict:
+    """Coverage, errors, widths and flags per parameter over ``runs``; printed and returned."""
+    table = {}
+    for p in runs[0]["accuracy"]:
+        errors = np.abs([r["accuracy"][p]["error_pct"] for r in runs])
+        table[p] = {
+            "runs": len(runs),
+            "covered": int(sum(r["accuracy"][p]["covers"] for r in runs)),
+            "identifiable": int(sum(r["accuracy"][p]["identifiable"] for r in runs)),
+            "breaks_rule": int(sum(r["accuracy"][p]["breaks_rule"] for r in runs)),
+            "median_abs_error_pct": float(np.median(errors)),
+            "p90_abs_error_pct": float(np.percentile(errors, 90)),
+            "max_abs_error_pct": float(errors.max()),
+            "median_rel_half_width_pct": float(np.median([r["accuracy"][p]["rel_half_width_pct"] for r in runs])),
+        }
+    inside = sum(r["offset_inside"] for r in runs)
+    print(f"coverage over {len(runs)} fits of {label}; time offset estimate inside its interval {inside}/{len(runs)}:")
+    print(f"  {'':16s} {'covered':>8s} {'|err| med':>9s} {'p90':>6s} {'max':>6s} {'±CI med':>8s} "
+          f"{'flagged':>8s} {'breaks rule':>11s}")
+    for p, row in table.items():
+        print(f"  {p:16s} {row['covered']:>3d}/{row['runs']:<4d} {row['median_abs_error_pct']:>8.2f}% "
+              f"{row['p90_abs_error_pct']:>5.2f}% {row['max_abs_error_pct']:>5.2f}% "
+              f"{row['median_rel_half_width_pct']:>7.1f}% {row['identifiable']:>4d}/{row['runs']:<3d} "
+              f"{row['breaks_rule']:>7d}")
+    return {"parameters": table, "offset_inside": int(inside)}
+
+
+def coverage(n: int, sets: list[str], durations: list[float], scheduler: str | None = None) -> dict:
+    """Fits of n noise realisations per (set, duration); coverage, errors and flags per parameter."""
+    cases = [{"set": name, "duration_s": duration, "seed": 1000 * (1 + d_index) + 100 * s_index + i}
+             for d_index, duration in enumerate(durations) for s_index, name in enumerate(sets) for i in range(n)]
+    runs = run_cases(fit_case, cases, scheduler)
+    summary = {f"{d:g}": coverage_table([r for r in runs if r["duration_s"] == d],
+                                        f"{d:g} s experiments (sets {','.join(sets)})")
+               for d in durations if any(r["duration_s"] == d for r in runs)}
+    return {"runs": runs, "summary": summary, "mean_seconds": float(np.mean([r["seconds"] for r in runs]))}
+
+
+def video_coverage(n: int, sets: list[str], duration_s: float, scheduler: str | None = None) -> dict:
+    """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`."""
+    cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i}
+             for s_index, name in enumerate(sets) for i in range(n)]
+    runs = run_cases(video_case, cases, scheduler)
+    summary = coverage_table(runs, f"rendered {duration_s:g} s crawls, tracked (sets {','.join(sets)})") if runs else {}
     return {"runs": runs, "summary": summary, "mean_seconds": float(np.mean([r["seconds"] for r in runs]))}
 
 
@@ -124,6 +222,12 @@ def main(argv=None) -> int:
     parser.add_argument("--coverage", type=int, default=0, help="also fit this many seeds per set and duration")
     parser.add_argument("--sets", default="A,B,C", help="parameter sets of the coverage runs (default A,B,C)")
     parser.add_argument("--coverage-durations-s", default="30,60", help="experiment durations of the coverage runs")
+    parser.add_argument("--video-coverage", type=int, default=0, metavar="N",
+                        help="also render, track and fit N crawls of each set of --video-sets")
+    parser.add_argument("--video-sets", default="S,T,U", help="parameter sets of the video runs (default S,T,U)")
+    parser.add_argument("--video-duration-s", type=float, default=21.0, help="length of each rendered crawl (default 21)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run the coverage fits on this Dask scheduler (tcp://host:8786) instead of here")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
 
@@ -164,7 +268,10 @@ def main(argv=None) -> int:
 
     if args.coverage:
         record["coverage"] = coverage(args.coverage, args.sets.split(","),
-                                      [float(d) for d in args.coverage_durations_s.split(",")])
+                                      [float(d) for d in args.coverage_durations_s.split(",")], args.scheduler)
+    if args.video_coverage:
+        record["video_coverage"] = video_coverage(args.video_coverage, args.video_sets.split(","),
+                                                  args.video_duration_s, args.scheduler)
     if args.json:
         save_json(args.json, record)
     return 0

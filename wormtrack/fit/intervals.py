@@ -10,6 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from wormtrack.fit.noise import ResidualBlocks, correlated_middle, estimate_residual_noise
 from wormtrack.fit.options import FitOptions
 
 CHI2_95_1DOF = 3.841458820694124
@@ -31,8 +32,14 @@ def loss_rho(z: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def uncertainty(res: np.ndarray, jac: np.ndarray, valid: np.ndarray, cluster: np.ndarray, loss: str,
-                 f_scale: float) -> dict[str, Any]:
-    """Robust Gauss-Newton covariance, widened by a sandwich clustered by segment where larger."""
+                f_scale: float, blocks: ResidualBlocks | None = None) -> dict[str, Any]:
+    """Robust Gauss-Newton covariance, widened where a sandwich clustered by segment, or one for residuals
+    correlated over frames (``blocks`` given: :mod:`~wormtrack.fit.noise`), is larger.
+
+    Returns ``sigma`` (the largest), ``sigma_white`` (Gauss-Newton), ``sigma_cluster``, ``sigma_correlated``
+    (with ``blocks``; else the white one), ``corr``, ``cov`` (Gauss-Newton), ``s2``, ``undefined`` and
+    ``noise`` (:class:`~wormtrack.fit.noise.ResidualNoise`, or None).
+    """
     r, j = res[valid], jac[valid]
     _, weight = loss_rho((r / f_scale) ** 2, loss)
     m, p = j.shape
@@ -55,14 +62,29 @@ def uncertainty(res: np.ndarray, jac: np.ndarray, valid: np.ndarray, cluster: np
     sandwich = bread @ (scores.T @ scores) @ bread
     if n_clusters > 1:
         sandwich *= n_clusters / (n_clusters - 1)
-    sigma = np.sqrt(np.maximum(np.maximum(np.diag(cov), np.diag(sandwich)), 0.0))
-    sigma[undefined] = np.inf
+    noise = None
+    var_correlated = np.diag(cov)
+    if blocks is not None:
+        sub = ResidualBlocks(blocks.series[valid], blocks.segment[valid], blocks.frame[valid])
+        everything = np.ones(m, dtype=bool)
+        noise = estimate_residual_noise(r, weight, everything, sub, p)
+        var_correlated = np.diag(bread @ (s2 * correlated_middle(j, weight, everything, sub, noise)) @ bread)
+
+    def root(var: np.ndarray) -> np.ndarray:
+        out = np.sqrt(np.maximum(var, 0.0))
+        out[undefined] = np.inf
+        return out
+
+    sigma_white, sigma_cluster, sigma_correlated = root(np.diag(cov)), root(np.diag(sandwich)), root(var_correlated)
+    sigma = np.maximum(np.maximum(sigma_white, sigma_cluster), sigma_correlated)
     d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
     corr = np.clip(cov / np.outer(d, d), -1.0, 1.0)
     corr[undefined, :] = np.nan
     corr[:, undefined] = np.nan
     np.fill_diagonal(corr, 1.0)
-    return {"sigma": sigma, "corr": corr, "s2": s2, "cov": cov, "undefined": undefined}
+    return {"sigma": sigma, "sigma_white": sigma_white, "sigma_cluster": sigma_cluster,
+            "sigma_correlated": sigma_correlated, "corr": corr, "s2": s2, "cov": cov, "undefined": undefined,
+            "noise": noise}
 
 
 def why_not_identifiable(j: int, free: tuple[str, ...], values: Mapping[str, float],

@@ -110,6 +110,11 @@ class FitOptions:
         Scale of the robust loss, in measured-noise standard deviations.
     offset_range_s : (float, float)
         Range searched for the time offset (inputs time = video time + offset), s.
+    input_hold_s : float
+        How long after their last sample the inputs are taken to hold it, s: the
+        time offset may reach this far past the end of the inputs. A pressure log
+        that stops with the video would otherwise pin the offset at the end of its
+        range, with the estimate on the edge of its interval.
     max_extension_offset_m : float
         Largest difference between the first rest's extension and the spring's
         rest length, m (the extension offset is always estimated).
@@ -195,6 +200,7 @@ class FitOptions:
     loss: Literal["soft_l1", "huber", "cauchy", "linear"] = "soft_l1"
     f_scale_sigmas: float = 3.0
     offset_range_s: tuple[float, float] = (-2.0, 2.0)
+    input_hold_s: float = 0.1
     max_extension_offset_m: float = 0.005
     rest_window_s: float = 0.2
     min_rest_s: float = 0.2
@@ -243,6 +249,7 @@ class FitOptions:
                 None if self.f_scale_sigmas > 0 else f"`f_scale_sigmas` must be positive, got {self.f_scale_sigmas}",
                 None if range_ok else f"`offset_range_s` must be (low, high), got {self.offset_range_s!r}",
                 None if self.max_extension_offset_m > 0 else "`max_extension_offset_m` must be positive",
+                None if self.input_hold_s >= 0 else f"`input_hold_s` must be >= 0, got {self.input_hold_s}",
                 None if self.rest_window_s > 0 else f"`rest_window_s` must be positive, got {self.rest_window_s}",
                 None if self.min_rest_s > 0 else f"`min_rest_s` must be positive, got {self.min_rest_s}",
                 None if self.rest_speed_m_s is None or self.rest_speed_m_s > 0 else "`rest_speed_m_s` must be positive",

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wormtrack.fit.noise import ResidualNoise
 from wormtrack.model import RobotParams
 
 __all__ = ["FitResult"]
@@ -81,7 +82,13 @@ class FitResult:
         threshold), ``ci``, ``s2``, ``cost``, ``alternatives`` (the other optima
         of the guard, see ``FitOptions.n_guard``: ``z`` and ``delta_chi2`` over
         this one) with ``chi2_threshold_alternatives``, and ``stages`` (name,
-        elapsed s, simulations so far) of the fit.
+        elapsed s, simulations so far) of the fit; ``kappa`` (per estimate) and ``kappa_lr``: how much
+        the residuals' correlation over frames inflates the variances and the likelihood-ratio thresholds.
+    residual_noise : ResidualNoise or None
+        The noise of the residuals at the optimum: their standard deviation, autocorrelation
+        over frames per casing (lag-1 ``rho``) and the independent samples they are worth
+        (``n_effective``); see :mod:`wormtrack.fit.noise`. ``noise_sigma_m`` is the
+        scatter at the rests, which a tracker can make far smaller than its error in motion.
     """
 
     free: tuple[str, ...]
@@ -106,6 +113,7 @@ class FitResult:
     measured: pd.DataFrame = field(repr=False)
     segments: pd.DataFrame = field(repr=False)
     interval_parts: dict[str, Any] = field(default_factory=dict, repr=False)
+    residual_noise: ResidualNoise | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the body of ``fit.json``, provenance aside)."""
@@ -127,6 +135,7 @@ class FitResult:
             "success": self.success,
             "message": self.message,
             "params": self.params.to_dict(),
+            "residual_noise": None if self.residual_noise is None else self.residual_noise.to_dict(),
         }
 
     def plot(self):

@@ -19,6 +19,7 @@ after it.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -31,6 +32,7 @@ import scipy.stats
 
 from wormtrack.errors import InputError, WormtrackError, check_all
 from wormtrack.fit.intervals import CHI2_95_1DOF, loss_rho, response_surface, uncertainty, why_not_identifiable
+from wormtrack.fit.noise import ResidualBlocks, estimate_residual_noise
 from wormtrack.fit.io import TRAJECTORY_COLUMNS
 from wormtrack.fit.options import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions
 from wormtrack.fit.progress import Progress
@@ -223,10 +225,13 @@ class FitRun:
         t_in_end = float(self.inputs.t_s[-1])
         estimate = time_offset == "estimate"
         off_lo, off_hi = (float(v) for v in self.options.offset_range_s) if estimate else (float(time_offset),) * 2
-        off_hi = min(off_hi, t_in_end - t[-1])  # before the log the robot idles; after it nothing is known
+        # Before the log the robot idles; after it the last inputs are held for `input_hold_s` (a log that
+        # stops with the video must not pin the offset at 0, the estimate on the edge of its range).
+        off_hi = min(off_hi, t_in_end - t[-1] + self.options.input_hold_s)
         if off_hi < off_lo - 1e-12:
             raise InputError(
-                f"fit_model: the inputs end at {t_in_end:.2f} s but the video needs them until "
+                f"fit_model: the inputs end at {t_in_end:.2f} s (their last sample held for `input_hold_s` = "
+                f"{self.options.input_hold_s:g} s more) but the video needs them until "
                 f"{t[-1] + off_lo:.2f} s (video {t[-1] - t[0]:.2f} s, time offset "
                 f"{'at least ' if estimate else ''}{off_lo:g} s): inputs shorter than the trajectory"
             )
@@ -369,7 +374,7 @@ class FitRun:
         """:func:`uncertainty` of the active coordinates and every rest at ``z`` and the current rests."""
         v = np.concatenate([z[self.active], self.rests.ravel()])
         return uncertainty(self.fun_joint(v, self.active, z), self.jac_joint(v, self.active, z), self.valid_all,
-                           self.cluster, self.options.loss, self.f_scale)
+                           self.cluster, self.options.loss, self.f_scale, self.residual_blocks)
 
     def polish(self, z: np.ndarray, max_nfev: int | None = None, mask: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Least-squares polish of ``z`` over ``mask`` (default: the active coordinates) and of the rests.
@@ -580,17 +585,52 @@ class FitRun:
         jac = self.jac_joint(v, self.active, z)[:, :self.k_act]
         return uncertainty(res, jac, self.valid_all, self.cluster, self.options.loss, self.f_scale)
 
+    @functools.cached_property
+    def residual_blocks(self) -> ResidualBlocks:
+        """Casing, segment and frame of every residual (the relaxed-start prior row in no series)."""
+        problem = self.problem
+        n = problem.index.size
+        return ResidualBlocks(np.concatenate([np.zeros(n, dtype=int), np.ones(n, dtype=int), [-1]]),
+                              np.append(problem.segment_of_residual(), problem.n_seg),
+                              np.concatenate([problem.index, problem.index, [0]]))
+
+    def _correlation_factor(self) -> None:
+        """How much the residuals' correlation over frames inflates each variance (``kappa``, at least 1).
+
+        The ratio of the joint fit's variance for residuals correlated as measured
+        (:mod:`~wormtrack.fit.noise`) to the white-noise one; ``kappa_lr``, the median over the physical
+        parameters, scales the chi-square of the likelihood-ratio thresholds alike.
+        """
+        joint, k_act = self.joint_stats, self.k_act
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = (joint["sigma_correlated"][:k_act] / joint["sigma_white"][:k_act]) ** 2
+        self.kappa = np.where(np.isfinite(ratio), np.maximum(ratio, 1.0), 1.0)
+        self.kappa_lr = float(np.median(self.kappa[:self.n_free]))
+
+    def _combined_sigma(self, sigma_surface: np.ndarray | None = None) -> np.ndarray:
+        """The curvature's sigma: the white-noise ones (rests held, joint, response surface) times sqrt(kappa),
+        or the sandwich clustered by segment, whichever is larger."""
+        held, joint, k_act = self.stats, self.joint_stats, self.k_act
+        white = np.maximum(held["sigma_white"], joint["sigma_white"][:k_act])
+        if sigma_surface is not None:
+            white = np.maximum(white, sigma_surface)
+        cluster = np.maximum(held["sigma_cluster"], joint["sigma_cluster"][:k_act])
+        return np.maximum(np.sqrt(self.kappa) * white, cluster)
+
     def curvature(self) -> None:
-        """The curvature's sigma: the Jacobian's (clustered sandwich), the joint one's, the response surface's."""
+        """The curvature's sigma: the Jacobian's (clustered sandwich), the joint one's, the response surface's,
+        for residuals correlated over frames as measured."""
         options, active, k_act = self.options, self.active, self.k_act
         joint_sigma = self.joint_stats["sigma"][:k_act]
         self.stats = self._uncertainty_at(self.z_best)
         self.s2 = s2 = self.stats["s2"]
+        self._correlation_factor()
         # The joint Jacobian carries the uncertainty of the rest positions into the parameters.
-        self.sigma = np.maximum(self.stats["sigma"], joint_sigma)
+        self.sigma = self._combined_sigma()
         names = [name for name, a in zip(list(self.free) + ["time_offset_s", "extension_offset_m"], active) if a]
         self.parts: dict[str, Any] = {"names": names, "sigma_jacobian": self.stats["sigma"].copy(),
-                                      "sigma_joint": joint_sigma.copy()}
+                                      "sigma_joint": joint_sigma.copy(), "kappa": self.kappa.copy(),
+                                      "kappa_lr": self.kappa_lr}
         if options.n_surface:
             z_best = self.z_best
             cov0 = np.where(np.isfinite(self.stats["cov"]), self.stats["cov"], 0.0)
@@ -604,15 +644,18 @@ class FitRun:
                 centre[active] = surface["centre"]
                 centre_cost = float(self.cost_of([centre])[0])
                 # The quadratic's minimum averages over the stick/slip ruggedness; keep it if the data agree.
-                if 2 * (centre_cost - self.best_cost) / s2 <= 1.0:
+                if 2 * (centre_cost - self.best_cost) / (s2 * self.kappa_lr) <= 1.0:
                     self.z_best = centre
                     self.stats = self._uncertainty_at(self.z_best)
                 cov_rs = surface["cov"]
                 sigma_rs = np.sqrt(np.where(np.isfinite(np.diag(cov_rs)), np.maximum(np.diag(cov_rs), 0.0), np.inf))
-                self.sigma = np.maximum(np.maximum(self.stats["sigma"], joint_sigma), sigma_rs)
+                self.sigma = self._combined_sigma(sigma_rs)
                 self.parts["sigma_surface"] = sigma_rs.copy()
         self.mark("surface")
         self.res = self._residual_at(self.z_best)
+        _, weight = loss_rho((self.res / self.f_scale) ** 2, options.loss)
+        self.residual_noise = estimate_residual_noise(self.res, weight, self.valid_all, self.residual_blocks,
+                                                      k_act + 2 * self.n_seg)
         self.parts.update(stages=self.stages, s2=s2, cost=float(self.robust_cost(self.res[None, :])[0]),
                           z=self.z_best[active].copy(), sigma=self.sigma.copy())
 
@@ -624,7 +667,8 @@ class FitRun:
         calibrated level), scans still under the threshold at their ends, and a second optimum of the
         guard as good as this one.
         """
-        options, active, s2 = self.options, self.active, self.s2
+        # Residuals correlated over frames are worth fewer samples: their chi-square differences shrink by kappa.
+        options, active, s2 = self.options, self.active, self.s2 * self.kappa_lr
         z_act = self.z_best[active]
         half = 1.96 * options.ci_scale * self.sigma
         ci = np.column_stack([z_act - half, z_act + half])
@@ -664,7 +708,7 @@ class FitRun:
         chi2_p = float(scipy.stats.chi2.ppf(0.95, int(active.sum())))
         self.parts["alternatives"] = []
         for z_alt, cost_alt in self.alternatives:
-            delta = 2 * (cost_alt - self.best_cost) / self.s2
+            delta = 2 * (cost_alt - self.best_cost) / (self.s2 * self.kappa_lr)
             self.parts["alternatives"].append({"z": z_alt[active].copy(), "delta_chi2": float(delta)})
             if delta > chi2_p:
                 continue
@@ -677,6 +721,17 @@ class FitRun:
             ci[:, 1] = np.where(outside, np.maximum(ci[:, 1], u + (ci[:, 1] - z_act)), ci[:, 1])
         self.parts["chi2_threshold_alternatives"] = chi2_p
         return ci
+
+    def _offset_note(self) -> str:
+        """A word when the time offset's estimate sits on an end of the range searched (its interval one-sided)."""
+        i_off = self.i_off
+        if not self.active[i_off]:
+            return ""
+        value, low, high = self.z_best[i_off], self.z_lo[i_off], self.z_hi[i_off]
+        if min(value - low, high - value) > 1e-3 * max(self.options.offset_step_s, high - low):
+            return ""
+        return (f"; the time offset ({value:+.4f} s) lies on an end of the range searched ({low:+.3f}, {high:+.3f}) s:"
+                f" widen `offset_range_s`, or give inputs that cover the video (`input_hold_s`)")
 
     def result(self) -> FitResult:
         """The estimates, their intervals and flags, the fitted model's trajectory, as a :class:`FitResult`."""
@@ -742,11 +797,12 @@ class FitRun:
             n_segments=int(problem.n_seg),
             seconds=float(time.perf_counter() - self.started),
             success=bool(fits and np.isfinite(res).all()),
-            message=_message(reasons, fits, rms, noise, options),
+            message=_message(reasons, fits, rms, noise, options) + self._offset_note(),
             simulated=simulated,
             measured=self.table.copy(),
             segments=segments,
             interval_parts=self.parts,
+            residual_noise=self.residual_noise,
         )
 
 

@@ -53,6 +53,7 @@ __all__ = [
     "save_result",
     "display_path",
     "execute",
+    "dask_map",
     "default_jobs",
 ]
 
@@ -700,23 +701,46 @@ def _connect(scheduler: Any):
         raise InputError(f"cannot connect to the Dask scheduler at {scheduler}: {_describe(error)}") from None
 
 
-def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResult]:
-    """Run on a Dask distributed cluster; a task whose worker dies is reported, not raised."""
+def dask_map(function: Callable[[Any], Any], items: Sequence[Any], scheduler: Any, *,
+             name: str = "wormtrack") -> Iterator[tuple[int, Any, str | None]]:
+    """Run ``function`` on every item on a Dask distributed cluster, yielding as each completes.
+
+    Parameters
+    ----------
+    function : callable
+        A picklable (module-level) function of one item.
+    items : sequence
+        Its arguments, each picklable.
+    scheduler : str or distributed.Client
+        A Dask scheduler address (``tcp://host:8786``) or a client (not closed here).
+    name : str
+        Prefix of the tasks' keys.
+
+    Yields
+    ------
+    (index, result, error)
+        The item's position, what ``function`` returned (None on failure) and, if it
+        raised or its worker died, the reason in one line (else None).
+
+    Raises
+    ------
+    InputError
+        The scheduler cannot be reached.
+    """
     from distributed import as_completed
 
     client, owned = _connect(scheduler)
     futures = []
     try:
-        # Unique keys: the same video in two reports must not share (or cancel) a task.
-        keys = [f"wormtrack-report-{t.experiment.name}-{os.urandom(4).hex()}" for t in tasks]
-        futures = client.map(_run_task, list(tasks), pure=False, key=keys)
-        by_key = {f.key: t for f, t in zip(futures, tasks)}
+        # Unique keys: the same item in two runs must not share (or cancel) a task.
+        keys = [f"{name}-{i}-{os.urandom(4).hex()}" for i in range(len(items))]
+        futures = client.map(function, list(items), pure=False, key=keys)
+        index_of = {f.key: i for i, f in enumerate(futures)}
         for future in as_completed(futures, loop=client.loop):
-            task = by_key[future.key]
             try:
-                yield future.result()
+                yield index_of[future.key], future.result(), None
             except Exception as error:  # noqa: BLE001 - KilledWorker, a lost connection, ...
-                yield _failure(task, f"on the Dask cluster: {_describe(error)}")
+                yield index_of[future.key], None, f"on the Dask cluster: {_describe(error)}"
             finally:
                 future.release()
     finally:
@@ -725,6 +749,12 @@ def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResu
                 future.cancel()
         if owned:
             client.close()
+
+
+def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResult]:
+    """Run on a Dask distributed cluster; a task whose worker dies is reported, not raised."""
+    for index, result, error in dask_map(_run_task, tasks, scheduler, name="wormtrack-report"):
+        yield result if error is None else _failure(tasks[index], error)
 
 
 def execute(tasks: Iterable[_Task], *, jobs: int, scheduler: Any = None) -> Iterator[ExperimentResult]:
