@@ -135,28 +135,34 @@ def test_time_offset_interval_contains_its_estimate_when_the_inputs_end_with_the
         assert "lies on an end of the range" not in fit.message
 
 
-@pytest.mark.slow
-def test_bench_coverage_on_a_local_dask_cluster():
-    """``bench_fit.py --scheduler``: the fits run on a Dask cluster (the report's dask_map) and come back."""
-    distributed = pytest.importorskip("distributed")
+def _bench_fit():
+    """benchmarks/bench_fit.py as a module."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     try:
         import bench_fit
     finally:
         sys.path.pop(0)
-    cases = [{"set": "A", "duration_s": 12.0, "seed": 1}, {"set": "A", "duration_s": -1.0, "seed": 2}]
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
-        runs = bench_fit.run_cases(_short_case, cases, cluster.scheduler_address)
-    assert [r["seed"] for r in runs] == [1]  # the broken case is reported, not raised
-    assert set(runs[0]["accuracy"]) == set(TRUTH)
+    return bench_fit
 
 
 def _short_case(case: dict) -> dict:
-    """A short fit started at the truth, as bench_fit.fit_case returns it."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import bench_fit
-
+    """A short fit started at the truth, recorded as bench_fit's coverage cases are."""
+    bench_fit = _bench_fit()
     video, inputs = bench_fit.experiment(case["duration_s"], case["seed"])
     fit = fit_model(video, inputs, initial=TRUTH, options=SHORT)
     return {**case, **bench_fit.fit_record(fit, TRUTH, offset_truth_s=0.25)}
+
+
+@pytest.mark.slow
+def test_bench_coverage_on_a_local_dask_cluster():
+    """``bench_fit.py --scheduler``: the fits run on a Dask cluster (the report's dask_map) and come back."""
+    distributed = pytest.importorskip("distributed")
+    cases = [{"set": "A", "duration_s": 12.0, "seed": 1}, {"set": "A", "duration_s": -1.0, "seed": 2}]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address=":0") as cluster:
+        runs = _bench_fit().run_cases(_short_case, cases, cluster.scheduler_address)
+    assert [r["seed"] for r in runs] == [1]  # the broken case is reported, not raised
+    run = runs[0]
+    assert set(run["accuracy"]) == set(TRUTH)
+    assert all(a["covers"] for a in run["accuracy"].values()), run["accuracy"]
+    assert run["offset_covers"] and run["offset_inside"]

@@ -35,13 +35,18 @@ accumulate over the strides. So:
    study found optima 5-15 % in mu_s_low from a better one, behind stick/slip
    ridges that a polish does not cross. Then one more global candidate is
    polished (``n_guard``); an equally good one widens the interval.
-6. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly), widened
-   where a sandwich estimate clustered by segment or a quadratic response surface
-   is larger, multiplied by ``FitOptions.ci_scale`` (calibrated by a simulation
-   study, ``benchmarks/FIT_STUDY.md``: the curvature alone is too narrow
-   on stick/slip data), then widened by every evaluated point within the 95 %
-   likelihood-ratio threshold, and by every point of the walk (a measured profile)
-   within the same calibrated level as the curvature (``ci_scale``² x 3.84).
+6. **Uncertainty**: ``s² (JᵀWJ)⁻¹`` at the optimum (rests fitted jointly) and a
+   quadratic response surface, each scaled for residuals correlated over frames
+   (:mod:`~wormtrack.fit.noise`: each casing's autocorrelation measured in the
+   residuals, pooled over segments; a tracker's errors and a model's misfit persist
+   over frames, so ``n`` residuals are worth far fewer independent samples), widened
+   where a sandwich estimate clustered by segment is larger, multiplied by
+   ``FitOptions.ci_scale`` (calibrated by a simulation study,
+   ``benchmarks/FIT_STUDY.md``: the curvature alone is too narrow on stick/slip
+   data), then widened by every evaluated point within the 95 % likelihood-ratio
+   threshold (its chi-square scaled for the correlation alike), and by every point
+   of the walk (a measured profile) within the same calibrated level as the
+   curvature (``ci_scale``² x 3.84).
 7. **Identifiable** means "use the value as a measurement": the model explains
    the data, the interval is defined, reaches no bound, lies within the
    parameter's tolerance (``max_rel_ci``: ±5 % for k and c, ±3 % for mu_s_high,
@@ -53,7 +58,7 @@ Modules: :mod:`~wormtrack.fit.core` (:func:`fit_model`, the outline of the stage
 :mod:`~wormtrack.fit.options` (:class:`FitOptions`), :mod:`~wormtrack.fit.result`
 (:class:`FitResult`), :mod:`~wormtrack.fit.stages` (the stages, on one object holding
 their state), :mod:`~wormtrack.fit.intervals` (covariance, response surface, the
-identifiability rule), :mod:`~wormtrack.fit.io` (load_trajectory, load_actuation,
+identifiability rule), :mod:`~wormtrack.fit.noise` (the residuals' correlation over frames), :mod:`~wormtrack.fit.io` (load_trajectory, load_actuation,
 sample_trajectory, save_fit), :mod:`~wormtrack.fit.rests`, :mod:`~wormtrack.fit.shooting`,
 :mod:`~wormtrack.fit.search` (Latin hypercube, CMA-ES, scans), :mod:`~wormtrack.fit.progress`
 (a line per stage on a terminal). The figure is
