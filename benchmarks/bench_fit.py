@@ -18,9 +18,9 @@ figures, and what they calibrate, are in ``benchmarks/FIT_STUDY.md``.
 ``--video-coverage N`` takes the path a user takes: N crawls of each parameter set of
 ``--video-sets`` (S: the HDPE sample's k = 200, c = 1.3, mu_s_high = 0.26, mu_s_low =
 0.13, front_mu_s_high = 0.46; T: 260, 1.8, 0.30, 0.15, 0.50; U: 160, 1.0, 0.24, 0.11,
-0.40) are rendered (``wormtrack.synth``, the samples' camera, sensor noise 2 grey
-levels, a seed per video: texture and noise), tracked (``analyze_video``) and fitted
-from the pressure log the render wrote, as README's example does (five parameters,
+0.40) are rendered (``wormtrack.synth``, the samples' camera, 1 % flicker, a seed
+per video: its textures), tracked (``analyze_video``) and fitted from the pressure
+log the render wrote, as README's example does (five parameters,
 default start, no sign-change stop); the same table per parameter, and whether the
 time offset's estimate lies inside its interval (the truth is 0).
 
@@ -107,8 +107,9 @@ def fit_record(fit, truth: dict[str, float], offset_truth_s: float | None = None
             "interval_parts": to_jsonable({k: parts[k] for k in parts if k not in ("stages", "alternatives")})}
 
 
-# The video study: rendered crawls (the sample's camera, a little sensor noise, each seed
-# another texture and noise), tracked by ``analyze`` and fitted as README's example does.
+# The video study: rendered crawls (the sample's camera and encoding, 1 % flicker, each seed other
+# textures; sensor noise would make H.264 several times slower), tracked by ``analyze`` and fitted as
+# README's example does.
 VIDEO_FREE = ("k", "c", "mu_s_high", "mu_s_low", "front_mu_s_high")
 VIDEO_SETS = {
     "S": {"k": 200.0, "c": 1.3, "mu_s_high": 0.26, "mu_s_low": 0.13, "front_mu_s_high": 0.46},  # the sample's
@@ -131,7 +132,7 @@ def video_case(case: dict) -> dict:
     with tempfile.TemporaryDirectory(prefix="wormtrack-video-coverage-") as folder:
         video = Path(folder) / "crawl.mp4"
         motion = simulate_crawl("hdpe", "forward", case["duration_s"], friction=dict(truth))
-        render_experiment(video, motion, CameraConfig(), RenderConfig(noise_sigma=2.0, seed=case["seed"]),
+        render_experiment(video, motion, CameraConfig(), RenderConfig(flicker=0.01, seed=case["seed"]),
                           progress=False)
         save_analysis(analyze_video(video), Path(folder) / "analysis")
         trajectory = load_trajectory(Path(folder) / "analysis")

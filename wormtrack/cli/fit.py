@@ -127,6 +127,10 @@ def _run(args: argparse.Namespace) -> int:
     print(f"residual RMS {result.residual_rms_m * 1e3:.3f} mm (noise {result.noise_sigma_m * 1e3:.3f} mm), "
           f"time offset {result.time_offset_s:+.4f} s, {result.n_segments} segments, "
           f"{result.n_simulations} simulations, {seconds:.1f} s")
+    if result.residual_noise is not None:
+        noise = result.residual_noise
+        print(f"residuals correlated over frames: lag-1 autocorrelation {noise.rho[0]:.2f} (back), {noise.rho[1]:.2f} "
+              f"(front), worth {sum(noise.n_effective):.0f} of {sum(noise.n_samples)} samples (the intervals allow for it)")
     print(f"{result.message}; wrote {out}/" + ", ".join(written))
     return 0
 

@@ -32,8 +32,8 @@ import scipy.stats
 
 from wormtrack.errors import InputError, WormtrackError, check_all
 from wormtrack.fit.intervals import CHI2_95_1DOF, loss_rho, response_surface, uncertainty, why_not_identifiable
-from wormtrack.fit.noise import ResidualBlocks, estimate_residual_noise
 from wormtrack.fit.io import TRAJECTORY_COLUMNS
+from wormtrack.fit.noise import ResidualBlocks, estimate_residual_noise
 from wormtrack.fit.options import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions
 from wormtrack.fit.progress import Progress
 from wormtrack.fit.rests import find_rests, noise_from_differences, windowed_slope
