@@ -408,7 +408,7 @@ def test_identifiable_rule():
 
 @pytest.mark.slow
 def test_track_then_fit_rendered_video(tmp_path):
-    """Rendered sample (HDPE, anchors that hold) -> wormtrack analyze -> fit: k and mu_s_high within 10 %."""
+    """Rendered sample (HDPE, anchors that hold) -> wormtrack analyze -> fit: k within 10 %, honest intervals."""
     meta = json.loads((SAMPLES / "hdpe_forward.json").read_text())
     model = meta["model"]
     out = tmp_path / "analysis"
@@ -422,5 +422,12 @@ def test_track_then_fit_rendered_video(tmp_path):
     options = FitOptions(simulation=SimOptions(**meta["simulation"]), n_surface=80, restarts=0, alternations=0)
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=start, options=options)
     assert result.success, result.message
-    for name in ("k", "mu_s_high"):
-        assert abs(result.values[name] / model[name] - 1) < 0.10, (name, result.values[name], model[name])
+    assert abs(result.values["k"] / model["k"] - 1) < 0.10, (result.values["k"], model["k"])
+    # Anchors that hold show mu_s_high only as a lower bound: its interval must say so by covering the
+    # truth, and every interval flagged identifiable must cover the truth too.
+    low, high = result.ci95["mu_s_high"]
+    assert low <= model["mu_s_high"] <= high, (result.values["mu_s_high"], (low, high))
+    for name in free:
+        if result.identifiable[name]:
+            low, high = result.ci95[name]
+            assert low <= model[name] <= high, (name, result.values[name], (low, high), model[name])

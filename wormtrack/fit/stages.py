@@ -598,14 +598,17 @@ class FitRun:
         """How much the residuals' correlation over frames inflates each variance (``kappa``, at least 1).
 
         The ratio of the joint fit's variance for residuals correlated as measured
-        (:mod:`~wormtrack.fit.noise`) to the white-noise one; ``kappa_lr``, the median over the physical
+        (:mod:`~wormtrack.fit.noise`) to the white-noise one; ``kappa_lr``, the largest over the physical
         parameters, scales the chi-square of the likelihood-ratio thresholds alike.
         """
         joint, k_act = self.joint_stats, self.k_act
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = (joint["sigma_correlated"][:k_act] / joint["sigma_white"][:k_act]) ** 2
         self.kappa = np.where(np.isfinite(ratio), np.maximum(ratio, 1.0), 1.0)
-        self.kappa_lr = float(np.median(self.kappa[:self.n_free]))
+        # One threshold serves every direction of the parameter space, so it must hold for the direction whose
+        # noise is most inflated: with the median, a friction whose data are only a lower bound (anchors that
+        # never slip) got an interval of +-3 % that missed the truth by 30 % on a rendered crawl.
+        self.kappa_lr = float(np.max(self.kappa[:self.n_free]))
 
     def _combined_sigma(self, sigma_surface: np.ndarray | None = None) -> np.ndarray:
         """The curvature's sigma: the white-noise ones (rests held, joint, response surface) times sqrt(kappa),
