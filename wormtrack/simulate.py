@@ -31,7 +31,7 @@ from wormtrack.model import RobotParams, discretize_zoh, state_matrices
 from wormtrack.schema import SIMULATION_COLUMNS
 
 __all__ = [
-    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_segments", "simulate_python", "phase_sweep", "frequency_sweep",
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_segments", "rest_terms", "simulate_python", "phase_sweep", "frequency_sweep",
     "convention_sweep",
 ]
 
@@ -434,9 +434,43 @@ def simulate_segments(
 
 def _model_arrays(params: Sequence[RobotParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete matrices and parameter vectors of each model, stacked for the kernels."""
-    mats = [_discrete_matrices(p) for p in params]
-    return (np.ascontiguousarray(np.stack([a for a, _ in mats])), np.ascontiguousarray(np.stack([b for _, b in mats])),
-            np.stack([_param_vector(p) for p in params]))
+    rows = [_model_rows(p) for p in params]
+    return (np.ascontiguousarray(np.stack([r[0] for r in rows])), np.ascontiguousarray(np.stack([r[1] for r in rows])),
+            np.stack([r[2] for r in rows]))
+
+
+_ROWS: dict[int, tuple[RobotParams, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _model_rows(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # A fit hands the same model objects in again and again (one point with many starts, its cost
+    # then its Jacobian): their numbers are worked out once per object. The entry holds the object,
+    # so its id cannot be reused while the entry lives.
+    entry = _ROWS.get(id(params))
+    if entry is None or entry[0] is not params:
+        if len(_ROWS) >= 4096:
+            _ROWS.clear()
+        entry = _ROWS[id(params)] = (params, *_discrete_matrices(params), _param_vector(params))
+    return entry[1:]
+
+
+def rest_terms(params: Sequence[RobotParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The numbers of eq. (8) at rest for each model, as the kernels read them.
+
+    Parameters
+    ----------
+    params : sequence of RobotParams
+        C models.
+
+    Returns
+    -------
+    mu_s, normal, g1, g2, k
+        Static coefficients (C, 2 blocks, 2 states) as :meth:`RobotParams.friction_table`, normal
+        loads (C, 2) in N, gravity along the slope on each block (C,) in N, stiffness (C,) in N/m.
+    """
+    ps = np.stack([_model_rows(p)[2] for p in params])
+    return (ps[:, _P_MU:_P_MU + 4].reshape(-1, 2, 2), ps[:, [_P_N1, _P_N2]], ps[:, _P_G1], ps[:, _P_G2],
+            ps[:, _P_K])
 
 
 _PLANTS: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}

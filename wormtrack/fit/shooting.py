@@ -18,7 +18,7 @@ import pandas as pd
 
 from wormtrack.gait import ActuationInputs
 from wormtrack.model import RobotParams
-from wormtrack.simulate import SimOptions, simulate_segments
+from wormtrack.simulate import SimOptions, rest_terms, simulate_segments
 
 __all__ = ["ShootingProblem"]
 
@@ -152,13 +152,12 @@ class ShootingProblem:
         x0 = np.broadcast_to(self.x0, (len(params),) + self.x0.shape).copy()
         x0[:, :, :2] = positions
         x0[:, :, 1] -= e0[:, None]
-        mu_s = np.array([p.friction_table()[0] for p in params])
-        normal = np.array([p.normal_forces for p in params])
-        g_along = np.array([p.g * math.sin(p.incline_rad) for p in params])
-        g1 = -np.array([p.m1 for p in params]) * g_along
-        g2 = -np.array([p.m2 for p in params]) * g_along
-        k = np.maximum([p.k for p in params], 1e-12)
-        fa_max, fa_min, inf1, inf2 = (_stack_padded([b[i] for b in bands]) for i in range(4))
+        mu_s, normal, g1, g2, k = rest_terms(params)
+        k = np.maximum(k, 1e-12)
+        if all(b is bands[0] for b in bands):  # the usual case: one time offset for the whole batch
+            fa_max, fa_min, inf1, inf2 = (np.broadcast_to(b, (len(bands),) + b.shape) for b in bands[0])
+        else:
+            fa_max, fa_min, inf1, inf2 = (_stack_padded([b[i] for b in bands]) for i in range(4))
 
         def col(values: np.ndarray) -> np.ndarray:  # one value per candidate, against its (S, P) points
             return values[:, None, None]

@@ -150,6 +150,7 @@ class FitRun:
         self.started = time.perf_counter()
         self.inputs, self.fixed, self.options, self.progress = inputs, fixed, options, progress
         self.stages: list[tuple[str, float, int]] = []
+        self._models: dict[bytes, RobotParams | None] = {}
         self.evaluated: list[tuple[np.ndarray, np.ndarray]] = []
         self._check(trajectory, free, initial, bounds, time_offset)
         self._cut_at_rests()
@@ -283,7 +284,7 @@ class FitRun:
         """Residuals of full vectors, from ``starts`` (default: the current rests); the relaxed-start prior is one more."""
         n_free, i_off, i_ext = self.n_free, self.i_off, self.i_ext
         zs = np.asarray(zs, dtype=float).reshape(-1, n_free + 2)
-        params = [_make_params(self.fixed, self.free, np.exp(z[:n_free])) for z in zs]
+        params = [self._model_at(z[:n_free]) for z in zs]
         if starts is None:
             res = self.problem.residuals(params, zs[:, i_off], zs[:, i_ext], [self.rests] * len(zs))
             first = np.tile(self.rests[0], (len(zs), 1))
@@ -296,6 +297,16 @@ class FitRun:
         else:
             prior = np.zeros((len(zs), 1))
         return np.hstack([res, prior])
+
+    def _model_at(self, log_theta: np.ndarray) -> RobotParams | None:
+        """The model at log-parameters ``log_theta``; cached, as a polish costs one point from many starts."""
+        key = log_theta.tobytes()
+        model = self._models.get(key, False)
+        if model is False:
+            if len(self._models) >= 4096:
+                self._models.clear()
+            model = self._models[key] = _make_params(self.fixed, self.free, np.exp(log_theta))
+        return model
 
     def robust_cost(self, res: np.ndarray) -> np.ndarray:
         """The robust cost of residual rows (scipy's ``0.5 f² Σ rho``)."""
