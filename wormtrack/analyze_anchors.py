@@ -37,17 +37,19 @@ __all__ = ["AnchorSpec", "AnchorConfig", "AnchorAnalysis", "parse_anchor_spec", 
 MIN_SEEN = 0.5
 """An anchor must be tracked in at least this share of the frames for its gait to be measured."""
 
-SEEDED_ANCHORS = FollowConfig(cue="auto", update_rate=0.0, min_reach_radii=0.5)
+SEEDED_ANCHORS = FollowConfig(cue="auto", update_rate=0.0, min_reach_radii=0.5, centre="blob")
 """The seeded tracker's settings for anchors. The anchors of a crawler are often parts of
 one coloured body on a patterned floor: matched by their colour where they are coloured
-on grey (:func:`wormtrack.follow.choose_cue`). Measured on rendered quadrupeds (feet
-joined by a body, three cycles): a template blended with its matches drifted 2-3 px
-(0.3-1.4 px kept to the seed's, mostly the seed's own segmentation offset), so it is
-kept; re-segmenting the blob in every frame halves that error but lets the body pull a
-resting foot by tenths of a pixel as the other feet move, which moved swing ends by up
-to 17 frames (1 frame with the template); and a foot at rest for a second may start to
-move faster than the 4-pixel floor of the search (a 1 s gait was lost at every first
-swing)."""
+on grey (:func:`wormtrack.follow.choose_cue`), with the seed frame's template (a
+template blended with its matches drifted 2-3 px on rendered quadrupeds, feet joined by
+a body, three cycles), and reported at the centroid of the anchor's own coloured region
+in every frame (``centre="blob"``). Measured on the clean render: the template's match
+was off by 0.56 mm RMSE (a constant 0.3-1.3 px per foot from where the seed's
+segmentation put the centre, and 0.1-0.3 px scatter from the codec); the region's
+centroid 0.11 mm, swing ends within a frame (a centroid that also weighed the floor
+around the foot moved with the body joined to it, and swing ends by up to 17 frames).
+A foot at rest for a second may start to move faster than the 4-pixel floor of the
+search (a 1 s gait was lost at every first swing): hence ``min_reach_radii``."""
 
 
 @dataclass(frozen=True)

@@ -451,8 +451,28 @@ def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
     axis = colour - background
     if float(axis @ axis) < 144.0:  # under 12 levels of contrast
         return None
-    weight = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
-    weight = np.where(d <= 1.5 * radius, weight, 0.0)
+    share = ((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis)
+    # Only the object's own region and its anti-aliased rim weigh: the region that
+    # holds the blob's centre, grown by two pixels.
+    # Darker or lighter patches of a textured floor near the object, and a body joined
+    # to it (whose share of the floor around the object changes as it moves), would
+    # pull the centroid otherwise: by 0.8 px on a rendered foot joined to its body.
+    # The region: pixels within half the contrast of the object's own colour (a dark
+    # patch of floor can lie as far along the colour-to-background line, not as near).
+    offset = patch - colour.astype(np.float32)
+    near = np.einsum("ijk,ijk->ij", offset, offset) <= 0.25 * float(axis @ axis)
+    inside = near & (d <= 1.5 * radius)
+    _, labels = cv2.connectedComponents(inside.astype(np.uint8), connectivity=8)
+    centre_label = labels[int(round(min(max(by, 0), h - 1))), int(round(min(max(bx, 0), w - 1)))]
+    if centre_label == 0:
+        return None
+    region = cv2.dilate((labels == centre_label).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    # In the rim, a pixel weighs by its share only where it is a mix of the object and
+    # the background (near the line between their colours), not a patch of floor.
+    mix = np.clip(share, 0, 1)
+    residual = patch - background.astype(np.float32) - mix[..., None].astype(np.float32) * axis.astype(np.float32)
+    on_line = np.einsum("ijk,ijk->ij", residual, residual) <= 0.09 * float(axis @ axis)
+    weight = np.where(region & (near | on_line) & (d <= 1.5 * radius), mix, 0.0)
     total = float(weight.sum())
     if total <= 0:
         return None
