@@ -109,28 +109,71 @@ def test_render_options_change_what_they_say(tmp_path):
     assert np.abs(np.diff(b[0, int(round(y))], axis=0)).max() < 0.6 * np.abs(np.diff(a[0, int(round(y))], axis=0)).max()
 
 
+def _seeded_analysis(clip):
+    """``analyze --anchors seeds:`` on ``clip``, seeded on the true centres in frame 0;
+    returns the analysis and each anchor's tracks joined with its truth."""
+    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
+    from wormtrack.calibrate import ScaleSources
+
+    names = list(clip.gait.names)
+    first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[names]
+    seeds = ";".join(f"{x:.1f},{y:.1f}" for x, y in zip(first["x_px"], first["y_px"]))
+    analysis = analyze_anchors(clip.video, AnchorConfig(anchors=f"seeds:{seeds}", names=tuple(names),
+                                                        scale=ScaleSources(px_per_m=PX_PER_M), use_sidecar=False,
+                                                        progress=False))
+    order = analysis.positions.attrs["order"]
+    joined = {}
+    for name in names:
+        tracks = analysis.tracks[analysis.tracks["target"] == order[name]].set_index("frame")
+        truth = clip.positions[clip.positions["anchor"] == name].set_index("frame").loc[tracks.index]
+        joined[name] = (tracks, truth)
+    return analysis, joined
+
+
+def _rmse_m(tracks, truth) -> float:
+    error = np.hypot(tracks["x_px"] - truth["x_px"], tracks["y_px"] - truth["y_px"]) / PX_PER_M
+    return float(np.sqrt(np.mean(error**2)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("view", ["top", "side"])
+def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame(tmp_path, view):
+    # The template's match was off by 0.3-1.3 px per foot (0.56 mm RMSE on the top view,
+    # 0.62 mm on the side view): where the seed's segmentation put the centre, pulled by
+    # the floor's texture and the body joined to the foot. The centroid of the anchor's
+    # own coloured region in every frame is not.
+    gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3) if view == "top" else CrawlerGait(kind="worm", step_m=0.012, n_cycles=3)
+    options = {"angle_deg": 20.0} if view == "top" else {"view": "side"}
+    # Seeds as in benchmarks/anchors_robustness.py. Known limit: with seed 3 the top view's
+    # positions are as good (0.10 mm) but one swing starts 8 frames early, where a
+    # re-encoded frame (an I-frame) moves a resting foot by 0.18 px, beyond the band that
+    # places a swing's ends (0.002 of the largest swing).
+    seed = 0 if view == "top" else 8
+    clip = render_crawler(tmp_path / f"{view}.mp4", gait, px_per_m=PX_PER_M, size=(480, 360), fps=FPS, seed=seed, **options)
+    analysis, joined = _seeded_analysis(clip)
+    swings = analysis.gait.intervals[analysis.gait.intervals["state"] == "swing"]
+    for name, (tracks, truth) in joined.items():
+        assert tracks["ok"].all(), name
+        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
+        found = swings[swings["anchor"] == name]
+        true = clip.intervals[clip.intervals["anchor"] == name]
+        assert len(found) == len(true), name
+        np.testing.assert_allclose(np.rint(found["t_start_s"].to_numpy() * FPS), true["first_frame"], atol=1)
+        np.testing.assert_allclose(np.rint(found["t_end_s"].to_numpy() * FPS), true["last_frame"], atol=1)
+    assert len(analysis.gait.cycles) == gait.n_cycles - 1 and analysis.gait.cycles["regular"].all()
+
+
 @pytest.mark.slow
 def test_seeded_feet_of_a_fast_gait_are_followed_through_every_swing(tmp_path):
     # A 1 s gait: a foot at rest for half a second starts by 4 px in its first frame of
     # motion and reaches 10 px/frame; the seeded tracker once lost both of the feet that
     # rested longest at their first swing (and, blending its template, drifted 2-3 px).
-    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
-    from wormtrack.calibrate import ScaleSources
-
     gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=1.0, swing_s=0.3)
     clip = render_crawler(tmp_path / "fast.mp4", gait, angle_deg=20.0, px_per_m=PX_PER_M, size=(480, 360), seed=7)
-    first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[list(gait.names)]
-    seeds = ";".join(f"{x:.1f},{y:.1f}" for x, y in zip(first["x_px"], first["y_px"]))
-    analysis = analyze_anchors(clip.video, AnchorConfig(anchors=f"seeds:{seeds}", names=gait.names,
-                                                        scale=ScaleSources(px_per_m=PX_PER_M), use_sidecar=False,
-                                                        progress=False))
-    order = analysis.positions.attrs["order"]
-    for name in gait.names:
-        tracks = analysis.tracks[analysis.tracks["target"] == order[name]].set_index("frame")
-        truth = clip.positions[clip.positions["anchor"] == name].set_index("frame").loc[tracks.index]
+    analysis, joined = _seeded_analysis(clip)
+    for name, (tracks, truth) in joined.items():
         assert tracks["ok"].all(), name
-        error = np.hypot(tracks["x_px"] - truth["x_px"], tracks["y_px"] - truth["y_px"]) / PX_PER_M
-        assert np.sqrt(np.mean(error**2)) <= 0.6e-3, (name, float(np.sqrt(np.mean(error**2))))
+        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
     cycles = analysis.gait.cycles
     assert len(cycles) == gait.n_cycles - 1 and cycles["regular"].all()
     np.testing.assert_allclose(cycles["length_m"], gait.step_m, rtol=0.02)

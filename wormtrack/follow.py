@@ -436,9 +436,14 @@ def _isotropy(gx: np.ndarray, gy: np.ndarray) -> float:
     return (mean - spread) / (mean + spread) if mean > 0 else 0.0
 
 
-def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
+def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float, *, own_region: bool = False):
     """Centroid of a blob of ``radius`` near (bx, by) in ``patch`` (float BGR):
-    ``(x, y, colour, background, area)`` or None when it has no contrast."""
+    ``(x, y, colour, background, area)`` or None when it has no contrast.
+
+    Every pixel within 1.5 radii weighs by its share of the blob's colour against the
+    background's; with ``own_region``, only the blob's own region and its rim weigh
+    (see :func:`_own_region`).
+    """
     h, w = patch.shape[:2]
     ys, xs = np.mgrid[0:h, 0:w]
     d = np.hypot(xs - bx, ys - by)
@@ -451,32 +456,44 @@ def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float):
     axis = colour - background
     if float(axis @ axis) < 144.0:  # under 12 levels of contrast
         return None
-    share = ((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis)
-    # Only the object's own region and its anti-aliased rim weigh: the region that
-    # holds the blob's centre, grown by two pixels.
-    # Darker or lighter patches of a textured floor near the object, and a body joined
-    # to it (whose share of the floor around the object changes as it moves), would
-    # pull the centroid otherwise: by 0.8 px on a rendered foot joined to its body.
-    # The region: pixels within half the contrast of the object's own colour (a dark
-    # patch of floor can lie as far along the colour-to-background line, not as near).
-    offset = patch - colour.astype(np.float32)
-    near = np.einsum("ijk,ijk->ij", offset, offset) <= 0.25 * float(axis @ axis)
-    inside = near & (d <= 1.5 * radius)
-    _, labels = cv2.connectedComponents(inside.astype(np.uint8), connectivity=8)
-    centre_label = labels[int(round(min(max(by, 0), h - 1))), int(round(min(max(bx, 0), w - 1)))]
-    if centre_label == 0:
-        return None
-    region = cv2.dilate((labels == centre_label).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    # In the rim, a pixel weighs by its share only where it is a mix of the object and
-    # the background (near the line between their colours), not a patch of floor.
-    mix = np.clip(share, 0, 1)
-    residual = patch - background.astype(np.float32) - mix[..., None].astype(np.float32) * axis.astype(np.float32)
-    on_line = np.einsum("ijk,ijk->ij", residual, residual) <= 0.09 * float(axis @ axis)
-    weight = np.where(region & (near | on_line) & (d <= 1.5 * radius), mix, 0.0)
+    share = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
+    within = d <= 1.5 * radius
+    if own_region:
+        within = _own_region(patch, share, colour, background, within, inner)
+        if within is None:
+            return None
+    weight = np.where(within, share, 0.0)
     total = float(weight.sum())
     if total <= 0:
         return None
     return float((weight * xs).sum() / total), float((weight * ys).sum() / total), colour, background, total
+
+
+def _own_region(patch, share, colour, background, within, inner) -> np.ndarray | None:
+    """The pixels of the blob's own region and its rim, inside ``within``.
+
+    Darker patches of a textured floor near the object lie along the line from the
+    background's colour to the object's, and a body joined to the object covers more or
+    less of the floor around it as it moves: weighed, both pull the centroid (0.8 px
+    on a rendered foot joined to its body, and with the body as it moves). The region:
+    the connected pixels within half the contrast of the object's colour that hold
+    most of its core, grown by two pixels for the rim, where a pixel counts only as a
+    mix of the object and the background (near the line between their colours).
+    """
+    axis = (colour - background).astype(np.float32)
+    contrast2 = float(axis @ axis)
+    offset = patch - colour.astype(np.float32)
+    near = np.einsum("ijk,ijk->ij", offset, offset) <= 0.25 * contrast2
+    _, labels = cv2.connectedComponents((near & within).astype(np.uint8), connectivity=8)
+    # The region most of the core belongs to (a highlight or a mark may split the core).
+    votes = np.bincount(labels[inner].ravel())
+    votes[0] = 0
+    if votes.max(initial=0) == 0:
+        return None
+    region = cv2.dilate((labels == int(np.argmax(votes))).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    residual = patch - background.astype(np.float32) - share[..., None].astype(np.float32) * axis
+    on_line = np.einsum("ijk,ijk->ij", residual, residual) <= 0.09 * contrast2
+    return region & (near | on_line) & within
 
 
 # ---------------------------------------------------------------------------------
@@ -686,10 +703,16 @@ class _Follower:
         reach = int(math.ceil(2 * radius + 3))
         rect = _clip_rect(int(round(pos[0])) - reach, int(round(pos[1])) - reach, int(round(pos[0])) + reach + 1, int(round(pos[1])) + reach + 1, image.shape)
         patch = _window(image, rect).astype(np.float32)
-        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius)
-        if found is None:
-            return float(pos[0]), float(pos[1])
-        cx, cy = found[0] + rect[0], found[1] + rect[1]
+        cx, cy = pos[0] - rect[0], pos[1] - rect[1]
+        # Twice, the second time around the first centroid: the core, the ring of
+        # background and the reach then sit on the object, not on wherever the
+        # template's match fell (a match a pixel off moved a resting foot by 0.2 px).
+        for _ in range(2):
+            found = _blob_centre(patch, cx, cy, radius, own_region=True)
+            if found is None:
+                return float(pos[0]), float(pos[1])
+            cx, cy = found[0], found[1]
+        cx, cy = cx + rect[0], cy + rect[1]
         if math.hypot(cx - pos[0], cy - pos[1]) > radius:
             return float(pos[0]), float(pos[1])
         return cx, cy
@@ -856,7 +879,8 @@ def follow_seeds(
                 raise InputError(f"seed frame {seed_frame} is not among the frames tracked (next is {index})")
             extents = tuple(segment_around(image, s, config) for s in seeds)
             followers = [_Follower(image, e, index, config) for e in extents]
-            rows.extend((index, k, e.x_px, e.y_px, 1.0, 1) for k, e in enumerate(extents))
+            # Reported as in every later frame (the region's centroid with centre="blob").
+            rows.extend((index, k, *f.centre(image, f.pos), 1.0, 1) for k, f in enumerate(followers))
             previous = image
             if before:
                 backward = [_Follower(image, e, index, config) for e in extents]
