@@ -703,16 +703,10 @@ class _Follower:
         reach = int(math.ceil(2 * radius + 3))
         rect = _clip_rect(int(round(pos[0])) - reach, int(round(pos[1])) - reach, int(round(pos[0])) + reach + 1, int(round(pos[1])) + reach + 1, image.shape)
         patch = _window(image, rect).astype(np.float32)
-        cx, cy = pos[0] - rect[0], pos[1] - rect[1]
-        # Twice, the second time around the first centroid: the core, the ring of
-        # background and the reach then sit on the object, not on wherever the
-        # template's match fell (a match a pixel off moved a resting foot by 0.2 px).
-        for _ in range(2):
-            found = _blob_centre(patch, cx, cy, radius, own_region=True)
-            if found is None:
-                return float(pos[0]), float(pos[1])
-            cx, cy = found[0], found[1]
-        cx, cy = cx + rect[0], cy + rect[1]
+        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius, own_region=True)
+        if found is None:
+            return float(pos[0]), float(pos[1])
+        cx, cy = found[0] + rect[0], found[1] + rect[1]
         if math.hypot(cx - pos[0], cy - pos[1]) > radius:
             return float(pos[0]), float(pos[1])
         return cx, cy
