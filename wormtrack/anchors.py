@@ -46,8 +46,11 @@ REFINE_FRACTION = 0.6
 DETECT_FRACTION = 0.02
 """A swing is detected where its anchor has moved at least this fraction of the largest swing."""
 
-PLACE_FRACTION = 0.002
-"""And its ends are placed where the anchor is within this fraction of it from rest."""
+PLACE_FRACTION = 0.005
+"""And its ends are placed where the anchor is within this fraction of it from rest. Not
+less: a video codec that re-encodes a whole frame steps a resting anchor's measured
+position by about 0.2 px (0.004 of a 20 mm swing at 2500 px/m on the rendered
+quadrupeds), and at 0.002 a swing's end was placed at that step, 7-8 frames off."""
 
 REGULAR_TRAVEL = 0.5
 """In a regular cycle every anchor's travel is within this fraction of the centre's advance."""
