@@ -48,10 +48,9 @@ was off by 0.56 mm RMSE (a constant 0.3-1.3 px per foot from where the seed's
 segmentation put the centre, and 0.1-0.3 px scatter from the codec); the region's
 centroid 0.11 mm, swing ends within a frame (a centroid that also weighed the floor
 around the foot moved with the body joined to it, and swing ends by up to 17 frames).
-Not yet within a frame: where the codec re-encodes a whole frame, a resting foot's
-centroid steps by about 0.2 px, and a swing's end is placed at that step (7-8 frames
-off with noise, dimming light, green feet; 16 with a 1.5 px blur, whose rims mix the
-foot with its body: 0.27 mm).
+Where the codec re-encodes a whole frame, a resting foot's centroid steps by about
+0.2 px (see :data:`wormtrack.anchors.PLACE_FRACTION`). Not within target: a 1.5 px
+blur, whose rims mix the foot with its body (0.27 mm, swing ends 2 frames off).
 A foot at rest for a second may start to move faster than the 4-pixel floor of the
 search (a 1 s gait was lost at every first swing): hence ``min_reach_radii``."""
 
