@@ -144,10 +144,9 @@ def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame
     # own coloured region in every frame is not.
     gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3) if view == "top" else CrawlerGait(kind="worm", step_m=0.012, n_cycles=3)
     options = {"angle_deg": 20.0} if view == "top" else {"view": "side"}
-    # Seeds as in benchmarks/anchors_robustness.py. Known limit: with seed 3 the top view's
-    # positions are as good (0.10 mm) but one swing starts 8 frames early, where a
-    # re-encoded frame (an I-frame) moves a resting foot by 0.18 px, beyond the band that
-    # places a swing's ends (0.002 of the largest swing).
+    # Seeds as in benchmarks/anchors_robustness.py (seed 3 gave the same: 0.10 mm, a frame;
+    # there a re-encoded frame stepped a resting foot by 0.18 px, which placed a swing's
+    # start 8 frames early before the placement band was widened to 0.005).
     seed = 0 if view == "top" else 8
     clip = render_crawler(tmp_path / f"{view}.mp4", gait, px_per_m=PX_PER_M, size=(480, 360), fps=FPS, seed=seed, **options)
     analysis, joined = _seeded_analysis(clip)
