@@ -97,6 +97,7 @@ WHOLE_BOARD_TRIES = 10
 """Sampled frames in which the whole checkerboard is looked for before, when only parts
 of it were seen so far, the search keeps to its visible parts."""
 
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """A map from image pixels to metres on the surface plane.

@@ -620,6 +620,8 @@ class FitRun:
         # noise is most inflated: with the median, a friction whose data are only a lower bound (anchors that
         # never slip) got an interval of +-3 % that missed the truth by 30 % on a rendered crawl.
         self.kappa_lr = float(np.max(self.kappa[:self.n_free]))
+        # Residuals correlated over frames are worth fewer samples: their chi-square differences shrink by kappa.
+        self.s2_lr = self.s2 * self.kappa_lr
 
     def _combined_sigma(self, sigma_surface: np.ndarray | None = None) -> np.ndarray:
         """The curvature's sigma: the white-noise ones (rests held, joint, response surface) times sqrt(kappa),
@@ -658,7 +660,7 @@ class FitRun:
                 centre[active] = surface["centre"]
                 centre_cost = float(self.cost_of([centre])[0])
                 # The quadratic's minimum averages over the stick/slip ruggedness; keep it if the data agree.
-                if 2 * (centre_cost - self.best_cost) / (s2 * self.kappa_lr) <= 1.0:
+                if 2 * (centre_cost - self.best_cost) / self.s2_lr <= 1.0:
                     self.z_best = centre
                     self.stats = self._uncertainty_at(self.z_best)
                 cov_rs = surface["cov"]
@@ -681,8 +683,7 @@ class FitRun:
         calibrated level), scans still under the threshold at their ends, and a second optimum of the
         guard as good as this one.
         """
-        # Residuals correlated over frames are worth fewer samples: their chi-square differences shrink by kappa.
-        options, active, s2 = self.options, self.active, self.s2 * self.kappa_lr
+        options, active, s2 = self.options, self.active, self.s2_lr
         z_act = self.z_best[active]
         half = 1.96 * options.ci_scale * self.sigma
         ci = np.column_stack([z_act - half, z_act + half])
@@ -722,7 +723,7 @@ class FitRun:
         chi2_p = float(scipy.stats.chi2.ppf(0.95, int(active.sum())))
         self.parts["alternatives"] = []
         for z_alt, cost_alt in self.alternatives:
-            delta = 2 * (cost_alt - self.best_cost) / (self.s2 * self.kappa_lr)
+            delta = 2 * (cost_alt - self.best_cost) / self.s2_lr
             self.parts["alternatives"].append({"z": z_alt[active].copy(), "delta_chi2": float(delta)})
             if delta > chi2_p:
                 continue
