@@ -17,7 +17,8 @@ import numpy as np
 from wormtrack.gait import feedforward_inputs
 from wormtrack.model import RobotParams
 from wormtrack.outputs import save_json
-from wormtrack.simulate import frequency_sweep, simulate, simulate_python
+from wormtrack.simulate import simulate, simulate_python
+from wormtrack.sweeps import frequency_sweep
 
 
 def best_of(repeats: int, fn) -> float:

@@ -12,8 +12,6 @@ from wormtrack.gait import ActuationInputs, Table1Gait, feedforward_inputs, time
 from wormtrack.model import RobotParams
 from wormtrack.simulate import (
     SimOptions,
-    convention_sweep,
-    phase_sweep,
     simulate,
     simulate_batch,
     simulate_python,
@@ -122,20 +120,6 @@ def test_figure_7a_staircase_both_blocks_slide_in_opposite_directions():
     # staircase: the centre of mass rests (flat steps) for part of each cycle
     steps = np.abs(np.diff(result.x_cm[5000:])) < 1e-7
     assert 0.1 < steps.mean() < 0.9
-
-
-def test_figure_7d_phase_sets_speed_and_direction():
-    table = phase_sweep(phis_rad=np.linspace(0, 2 * math.pi, 17), duration_s=20.0)
-    assert (table["x_cm_final_m"] > 0.2).any() and (table["x_cm_final_m"] < -0.2).any()
-    assert table["x_cm_final_m"].iloc[0] == pytest.approx(0.0, abs=1e-9)  # in-phase anchors do not crawl
-
-
-def test_open_conventions_change_the_result_by_a_factor_of_several():
-    table = convention_sweep(fa_phases_rad=[0.0, 0.4 * math.pi, math.pi], duties=(0.5,), duration_s=60.0)
-    chosen = table[(table.lagging_anchor == "back") & np.isclose(table.fa_phase_rad, 0.4 * math.pi)]
-    assert chosen["x_cm_final_m"].item() == pytest.approx(2.4, rel=0.1)
-    travel = table["x_cm_final_m"]
-    assert travel.max() > 1.5 * 2.4 and travel.min() < -1.5 * 2.4  # and even the sign
 
 
 def test_batch_results_equal_single_runs():

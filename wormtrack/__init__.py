@@ -25,9 +25,11 @@ analyze    analyze_video: casings -> calibrated trajectories, strides, summary
 anchors    anchor_positions, analyze_gait: stance and swing of N anchors, gait cycles
 analyze_anchors  analyze_anchors: feet, tags or segments of any crawler -> gait
 report     load_manifest, run_report, save_report: many experiments -> surface table
+cluster    dask_map: any function over many items on a Dask distributed cluster
 model      RobotParams, state-space matrices, friction block, controllability
 gait       actuation schedules: section-5 feedforward, table-1 gait, sampled inputs
-simulate   simulate, simulate_batch -> SimResult; phase, frequency and convention sweeps
+simulate   simulate, simulate_batch -> SimResult
+sweeps     phase, frequency and convention sweeps (figure 7), here or on a Dask cluster
 fit        fit_model -> FitResult: model identification by stride-wise multiple shooting
 incline    tilt test (mu_s), slide test (mu_k), multi-tilt scale fit, spring scale
 synth      ground-truthed videos of the robot (and of N-anchor crawlers) from the simulator
@@ -67,9 +69,8 @@ _EXPORTS = {
     "report": ("load_manifest", "ReportConfig", "run_report", "save_report", "Report"),
     "model": ("RobotParams", "state_matrices", "controllability"),
     "gait": ("ActuationInputs", "Table1Gait", "feedforward_inputs", "sampled_inputs", "pressure_inputs"),
-    "simulate": (
-        "SimOptions", "SimResult", "simulate", "simulate_batch", "phase_sweep", "frequency_sweep", "convention_sweep",
-    ),
+    "simulate": ("SimOptions", "SimResult", "simulate", "simulate_batch"),
+    "sweeps": ("phase_sweep", "frequency_sweep", "convention_sweep"),
     "fit": ("FitOptions", "FitResult", "fit_model", "save_fit"),
     "incline": (
         "TiltConfig", "SlideConfig", "analyze_tilt", "analyze_slide", "fit_multi_tilt", "kinetic_from_force", "detect_board_angle", "summarize_trials",
@@ -138,6 +139,8 @@ if TYPE_CHECKING:
     )
     from wormtrack.simulate import (
         SimOptions as SimOptions, SimResult as SimResult, simulate as simulate, simulate_batch as simulate_batch,
+    )
+    from wormtrack.sweeps import (
         phase_sweep as phase_sweep, frequency_sweep as frequency_sweep, convention_sweep as convention_sweep,
     )
     from wormtrack.fit import FitOptions as FitOptions, FitResult as FitResult, fit_model as fit_model, save_fit as save_fit

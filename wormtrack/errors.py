@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["WormtrackError", "InputError", "VideoError", "OutputError", "TruncatedVideoWarning", "check_all"]
+__all__ = ["WormtrackError", "InputError", "VideoError", "OutputError", "TruncatedVideoWarning", "check_all",
+           "describe_error"]
 
 
 class WormtrackError(Exception):
@@ -57,3 +58,19 @@ def check_all(problems: Iterable[str | None], *, context: str = "") -> None:
     if found:
         prefix = f"{context}: " if context else ""
         raise InputError(prefix + "; ".join(found))
+
+
+def describe_error(error: BaseException) -> str:
+    """``error`` in one line: its message, after its type unless wormtrack raised it on purpose.
+
+    Batch runs record a failure as this line rather than a traceback.
+
+    Parameters
+    ----------
+    error : BaseException
+        The exception caught.
+    """
+    text = " ".join(str(error).split())
+    if isinstance(error, WormtrackError):
+        return text or type(error).__name__
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__

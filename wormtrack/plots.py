@@ -80,7 +80,7 @@ def plot_phase_sweep(table: pd.DataFrame, *, ax=None, mark_phi_rad: float | None
     Parameters
     ----------
     table : DataFrame
-        ``phi_rad, x1_final_m, x2_final_m``, as :func:`wormtrack.simulate.phase_sweep` returns.
+        ``phi_rad, x1_final_m, x2_final_m``, as :func:`wormtrack.sweeps.phase_sweep` returns.
     ax : Axes, optional
         Where to draw; a new figure otherwise.
     mark_phi_rad : float, optional
@@ -110,7 +110,7 @@ def plot_frequency_sweep(table: pd.DataFrame, *, value: str = "x1_final_m", ax=N
     Parameters
     ----------
     table : DataFrame
-        ``fa_freq_hz, friction_freq_hz`` and ``value``, as :func:`wormtrack.simulate.frequency_sweep` returns.
+        ``fa_freq_hz, friction_freq_hz`` and ``value``, as :func:`wormtrack.sweeps.frequency_sweep` returns.
     value : str
         The column shown.
     ax : Axes, optional
@@ -141,7 +141,7 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
     ----------
     table : DataFrame
         ``lagging_anchor, duty, fa_phase_rad, x_cm_final_m``, as
-        :func:`wormtrack.simulate.convention_sweep` returns.
+        :func:`wormtrack.sweeps.convention_sweep` returns.
     target_m : float
         The travel the contour marks, m.
 

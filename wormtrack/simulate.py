@@ -31,8 +31,7 @@ from wormtrack.model import RobotParams, discretize_zoh, state_matrices
 from wormtrack.schema import SIMULATION_COLUMNS
 
 __all__ = [
-    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_segments", "rest_terms", "simulate_python", "phase_sweep", "frequency_sweep",
-    "convention_sweep",
+    "SimOptions", "SimResult", "BatchResult", "simulate", "simulate_batch", "simulate_segments", "rest_terms", "simulate_python",
 ]
 
 Scheme = Literal["zoh", "rk4"]
@@ -760,137 +759,6 @@ def simulate_batch(
         options=opts,
         inputs=input_list,
     )
-
-
-def _feedforward_sweep(
-    params: RobotParams, settings: Sequence[dict], duration_s: float, options: SimOptions | None, chunk: int
-) -> pd.DataFrame:
-    """Final positions for each set of feedforward settings, ``chunk`` runs per batch.
-
-    Inputs are built chunk by chunk: 625 full-rate input sets would take ~1 GB.
-    """
-    from wormtrack.gait import feedforward_inputs
-
-    opts = options or SimOptions()
-    finals = []
-    for start in range(0, len(settings), chunk):
-        inputs = [feedforward_inputs(duration_s, params.ts, **s) for s in settings[start:start + chunk]]
-        finals.append(simulate_batch([params] * len(inputs), inputs, options=opts, final_only=True).final_positions())
-    return pd.concat([pd.DataFrame(list(settings)), pd.concat(finals, ignore_index=True)], axis=1)
-
-
-def phase_sweep(
-    params: RobotParams | None = None,
-    phis_rad: Sequence[float] | None = None,
-    *,
-    duration_s: float = 60.0,
-    options: SimOptions | None = None,
-    chunk: int = 64,
-    **feedforward,
-) -> pd.DataFrame:
-    """Figure 7(d): final positions after ``duration_s`` for each phase difference φ.
-
-    Returns a DataFrame ``phi_rad, x1_final_m, x2_final_m, x_cm_final_m`` (plus the
-    fixed settings); other keyword arguments go to
-    :func:`wormtrack.gait.feedforward_inputs`.
-
-    Parameters
-    ----------
-    params : RobotParams, optional
-        The model (default :class:`~wormtrack.model.RobotParams`).
-    phis_rad : sequence of float, optional
-        Phase differences, rad (default 65 in [0, 2π]).
-    duration_s : float
-        Length of each run, s.
-    options : SimOptions, optional
-        Simulator options.
-    chunk : int
-        Runs per batch (memory).
-    """
-    phis = np.linspace(0.0, 2 * math.pi, 65) if phis_rad is None else np.asarray(phis_rad, dtype=float)
-    settings = [{"phi_rad": float(phi), **feedforward} for phi in phis]
-    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
-
-
-def frequency_sweep(
-    params: RobotParams | None = None,
-    fa_freqs_hz: Sequence[float] | None = None,
-    friction_freqs_hz: Sequence[float] | None = None,
-    *,
-    duration_s: float = 60.0,
-    options: SimOptions | None = None,
-    chunk: int = 64,
-    **feedforward,
-) -> pd.DataFrame:
-    """Figure 7(c): final positions over a grid of fa and friction frequencies.
-
-    The default grid is 25 x 25 frequencies in [0.01, 1] Hz, i.e. [0.02π, 2π]
-    rad/s as in the paper. Returns ``fa_freq_hz, friction_freq_hz, x1_final_m,
-    x2_final_m, x_cm_final_m``, one row per grid point.
-
-    Parameters
-    ----------
-    params : RobotParams, optional
-        The model (default :class:`~wormtrack.model.RobotParams`).
-    fa_freqs_hz, friction_freqs_hz : sequence of float, optional
-        Frequencies of the force and of the anchors' square waves, Hz.
-    duration_s : float
-        Length of each run, s.
-    options : SimOptions, optional
-        Simulator options.
-    chunk : int
-        Runs per batch (memory).
-    """
-    default = np.linspace(0.01, 1.0, 25)
-    fa_f = default if fa_freqs_hz is None else np.asarray(fa_freqs_hz, dtype=float)
-    fr_f = default if friction_freqs_hz is None else np.asarray(friction_freqs_hz, dtype=float)
-    settings = [
-        {"fa_freq_hz": float(a), "friction_freq_hz": float(b), **feedforward}
-        for a in fa_f for b in fr_f
-    ]
-    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
-
-
-def convention_sweep(
-    params: RobotParams | None = None,
-    *,
-    fa_phases_rad: Sequence[float] | None = None,
-    duties: Sequence[float] = (0.3, 0.4, 0.5, 0.6, 0.7),
-    lagging_anchors: Sequence[str] = ("back", "front"),
-    duration_s: float = 60.0,
-    options: SimOptions | None = None,
-    chunk: int = 64,
-    **feedforward,
-) -> pd.DataFrame:
-    """The readings of section 5 the paper leaves open, swept: which anchor lags,
-    the duty cycle of the square waves and the phase of fa against them.
-
-    Returns one row per reading with its final positions; the figure-7(a) reading
-    is the one whose ``x_cm_final_m`` is about 2.4 m.
-
-    Parameters
-    ----------
-    params : RobotParams, optional
-        The model (default :class:`~wormtrack.model.RobotParams`).
-    fa_phases_rad : sequence of float, optional
-        Phases of fa against the square waves, rad (default 24 in [0, 2π)).
-    duties : sequence of float
-        Duty cycles of the square waves.
-    lagging_anchors : sequence of {"back", "front"}
-        Which anchor lags.
-    duration_s : float
-        Length of each run, s.
-    options : SimOptions, optional
-        Simulator options.
-    chunk : int
-        Runs per batch (memory).
-    """
-    phases = np.linspace(0.0, 2 * math.pi, 24, endpoint=False) if fa_phases_rad is None else np.asarray(fa_phases_rad)
-    settings = [
-        {"lagging_anchor": lag, "duty": float(duty), "fa_phase_rad": float(phase), **feedforward}
-        for lag in lagging_anchors for duty in duties for phase in phases
-    ]
-    return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk)
 
 
 def simulate_python(params: RobotParams, inputs: ActuationInputs, *, options: SimOptions | None = None) -> np.ndarray:

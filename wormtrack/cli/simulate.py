@@ -162,11 +162,11 @@ def _summary_with_provenance(summary: dict, settings: dict, command: str) -> dic
     return {**summary, "provenance": provenance(settings={"command": command, **settings})}
 
 
-def _save_sweep(out: Path, stem: str, table, figure, settings: dict, command: str) -> None:
+def _save_sweep(out: Path, stem: str, table, figure, settings: dict, command: str, scheduler: str | None) -> None:
     """A sweep's STEM.csv (the table), STEM.png (its figure) and STEM.json (provenance)."""
     save_csv(out / f"{stem}.csv", table)
     save_figure(out / f"{stem}.png", figure)
-    save_json(out / f"{stem}.json", provenance(settings={"command": command, **settings}))
+    save_json(out / f"{stem}.json", provenance(settings={"command": command, **settings, "scheduler": scheduler}))
 
 
 def _run_feedforward(args: argparse.Namespace) -> int:
@@ -187,19 +187,24 @@ def _run_feedforward(args: argparse.Namespace) -> int:
     return 0
 
 
+def _where_to_run(args: argparse.Namespace) -> dict:
+    """The sweep's ``scheduler``, ``jobs`` and ``progress`` from its flags."""
+    return {"scheduler": args.scheduler, "jobs": args.jobs, "progress": not args.quiet and sys.stderr.isatty()}
+
+
 def _run_phase_sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from wormtrack.plots import plot_phase_sweep
-    from wormtrack.simulate import phase_sweep
+    from wormtrack.sweeps import phase_sweep
 
     params, options, settings = _build(args, ("params", "options", "feedforward"))
     feedforward = {k: v for k, v in settings["feedforward"].items() if k != "phi_rad"}
     phis = np.linspace(0.0, 2 * math.pi, args.n_phases)
-    table = phase_sweep(params, phis, duration_s=args.duration_s, options=options, **feedforward)
+    table = phase_sweep(params, phis, duration_s=args.duration_s, options=options, **_where_to_run(args), **feedforward)
     out = Path(args.out)
     _save_sweep(out, "phase_sweep", table[["phi_rad", "x1_final_m", "x2_final_m", "x_cm_final_m"]],
-                plot_phase_sweep(table, mark_phi_rad=1.64 * math.pi), settings, "phase-sweep")
+                plot_phase_sweep(table, mark_phi_rad=1.64 * math.pi), settings, "phase-sweep", args.scheduler)
     reversal = bool((table["x_cm_final_m"] > 0).any() and (table["x_cm_final_m"] < 0).any())
     print(f"{len(table)} phases; x_cm from {table['x_cm_final_m'].min():+.2f} to {table['x_cm_final_m'].max():+.2f} m"
           f" ({'with' if reversal else 'without'} a direction reversal); wrote {out}/phase_sweep.csv, phase_sweep.png")
@@ -210,14 +215,15 @@ def _run_frequency_sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from wormtrack.plots import plot_frequency_sweep
-    from wormtrack.simulate import frequency_sweep
+    from wormtrack.sweeps import frequency_sweep
 
     params, options, settings = _build(args, ("params", "options", "feedforward"))
     feedforward = {k: v for k, v in settings["feedforward"].items() if k not in ("fa_freq_hz", "friction_freq_hz")}
     freqs = np.linspace(0.01, 1.0, args.n_freqs)
-    table = frequency_sweep(params, freqs, freqs, duration_s=args.duration_s, options=options, **feedforward)
+    table = frequency_sweep(params, freqs, freqs, duration_s=args.duration_s, options=options, **_where_to_run(args),
+                            **feedforward)
     out = Path(args.out)
-    _save_sweep(out, "frequency_sweep", table, plot_frequency_sweep(table), settings, "frequency-sweep")
+    _save_sweep(out, "frequency_sweep", table, plot_frequency_sweep(table), settings, "frequency-sweep", args.scheduler)
     best = table.loc[table["x1_final_m"].abs().idxmax()]
     print(f"{len(table)} runs; largest |x1| {best['x1_final_m']:+.2f} m at fa {best['fa_freq_hz']:.3f} Hz, "
           f"friction {best['friction_freq_hz']:.3f} Hz; wrote {out}/frequency_sweep.csv, frequency_sweep.png")
@@ -228,15 +234,16 @@ def _run_conventions(args: argparse.Namespace) -> int:
     import numpy as np
 
     from wormtrack.plots import plot_convention_sweep
-    from wormtrack.simulate import convention_sweep
+    from wormtrack.sweeps import convention_sweep
 
     params, options, settings = _build(args, ("params", "options", "feedforward"))
     swept = ("lagging_anchor", "duty", "fa_phase_rad")
     feedforward = {k: v for k, v in settings["feedforward"].items() if k not in swept}
     phases = np.linspace(0.0, 2 * math.pi, args.n_phases, endpoint=False)
-    table = convention_sweep(params, fa_phases_rad=phases, duration_s=args.duration_s, options=options, **feedforward)
+    table = convention_sweep(params, fa_phases_rad=phases, duration_s=args.duration_s, options=options,
+                             **_where_to_run(args), **feedforward)
     out = Path(args.out)
-    _save_sweep(out, "conventions", table, plot_convention_sweep(table), settings, "conventions")
+    _save_sweep(out, "conventions", table, plot_convention_sweep(table), settings, "conventions", args.scheduler)
     closest = table.iloc[(table["x_cm_final_m"] - 2.4).abs().argsort()[:3]]
     print(f"{len(table)} readings; x_cm from {table['x_cm_final_m'].min():+.2f} to {table['x_cm_final_m'].max():+.2f} m; "
           f"closest to 2.4 m:")
@@ -318,6 +325,13 @@ def register(subparsers) -> None:
     conventions = common("conventions", "sweep the section-5 readings the paper leaves open", _run_conventions,
                          ("params", "options", "feedforward"), 60.0)
     conventions.add_argument("--n-phases", type=positive_int("--n-phases"), default=24, help="fa phases in [0, 2π) (default 24)")
+    for parser in (sweep, freq, conventions):
+        where = parser.add_argument_group("where the runs go")
+        where.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                           help="Dask distributed scheduler address (tcp://host:8786): the runs go to that cluster")
+        where.add_argument("--jobs", type=positive_int("--jobs"), default=None,
+                           help="threads of a local run (default: every core)")
+        where.add_argument("--quiet", action="store_true", help="no progress bar (shown on a terminal)")
     gait = common("gait", "the four-phase gait of table 1", _run_gait, ("params", "options", "gait"), 30.0)
     gait.add_argument("--direction", choices=("forward", "backward"), default="forward")
     gait.add_argument("--every", type=positive_int("--every"), default=10, help="write every N-th step to the CSVs (default 10)")

@@ -37,7 +37,8 @@ from typing import Any
 
 import pandas as pd
 
-from wormtrack.errors import InputError, WormtrackError
+from wormtrack.cluster import dask_map
+from wormtrack.errors import describe_error
 from wormtrack.outputs import deferred_signals, file_sha256, provenance, save_csv, save_json, to_jsonable
 from wormtrack.schema import SCALE_COLUMNS, STRIDE_COLUMNS, require_columns
 
@@ -317,13 +318,6 @@ def _unpack(output: Any) -> tuple[pd.DataFrame, pd.DataFrame | None, dict]:
     return strides[list(STRIDE_COLUMNS)].reset_index(drop=True), trajectory, dict(summary or {})
 
 
-def _describe(error: BaseException) -> str:
-    text = " ".join(str(error).split())
-    if isinstance(error, WormtrackError):
-        return text or type(error).__name__
-    return f"{type(error).__name__}: {text}" if text else type(error).__name__
-
-
 @dataclass(frozen=True)
 class _Task:
     experiment: Experiment
@@ -363,7 +357,7 @@ def run_experiment(experiment: Experiment, config: Any = None, analyze: AnalyzeF
             if isinstance(error, SystemExit):
                 # An analysis function that calls sys.exit() must not end the whole report.
                 error = RuntimeError(f"the analysis called sys.exit({error.code!r})")
-            return ExperimentResult(experiment.name, error=_describe(error),
+            return ExperimentResult(experiment.name, error=describe_error(error),
                                     warnings=tuple(dict.fromkeys(str(w.message) for w in caught)),
                                     elapsed_s=time.perf_counter() - start)
     return ExperimentResult(
@@ -665,7 +659,7 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
                     except BrokenProcessPool:
                         suspects.append(task)
                     except Exception as error:  # noqa: BLE001 - e.g. a task that cannot be pickled
-                        yield _failure(task, _describe(error))
+                        yield _failure(task, describe_error(error))
                 if suspects:
                     suspects.extend(running.values())
                     running.clear()
@@ -683,72 +677,11 @@ def _run_pool(tasks: Sequence[_Task], jobs: int) -> Iterator[ExperimentResult]:
             except BrokenProcessPool:
                 yield _failure(task, _DIED)
             except Exception as error:  # noqa: BLE001
-                yield _failure(task, _describe(error))
+                yield _failure(task, describe_error(error))
             except BaseException:
                 _stop_pool(alone)
                 raise
             alone.shutdown(wait=True)
-
-
-def _connect(scheduler: Any):
-    from distributed import Client
-
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    try:
-        return Client(str(scheduler), timeout="10s", set_as_default=False), True
-    except (OSError, TimeoutError, ValueError) as error:
-        raise InputError(f"cannot connect to the Dask scheduler at {scheduler}: {_describe(error)}") from None
-
-
-def dask_map(function: Callable[[Any], Any], items: Sequence[Any], scheduler: Any, *,
-             name: str = "wormtrack") -> Iterator[tuple[int, Any, str | None]]:
-    """Run ``function`` on every item on a Dask distributed cluster, yielding as each completes.
-
-    Parameters
-    ----------
-    function : callable
-        A picklable (module-level) function of one item.
-    items : sequence
-        Its arguments, each picklable.
-    scheduler : str or distributed.Client
-        A Dask scheduler address (``tcp://host:8786``) or a client (not closed here).
-    name : str
-        Prefix of the tasks' keys.
-
-    Yields
-    ------
-    (index, result, error)
-        The item's position, what ``function`` returned (None on failure) and, if it
-        raised or its worker died, the reason in one line (else None).
-
-    Raises
-    ------
-    InputError
-        The scheduler cannot be reached.
-    """
-    from distributed import as_completed
-
-    client, owned = _connect(scheduler)
-    futures = []
-    try:
-        # Unique keys: the same item in two runs must not share (or cancel) a task.
-        keys = [f"{name}-{i}-{os.urandom(4).hex()}" for i in range(len(items))]
-        futures = client.map(function, list(items), pure=False, key=keys)
-        index_of = {f.key: i for i, f in enumerate(futures)}
-        for future in as_completed(futures, loop=client.loop):
-            try:
-                yield index_of[future.key], future.result(), None
-            except Exception as error:  # noqa: BLE001 - KilledWorker, a lost connection, ...
-                yield index_of[future.key], None, f"on the Dask cluster: {_describe(error)}"
-            finally:
-                future.release()
-    finally:
-        for future in futures:
-            if not future.done():
-                future.cancel()
-        if owned:
-            client.close()
 
 
 def _run_dask(tasks: Sequence[_Task], scheduler: Any) -> Iterator[ExperimentResult]:
