@@ -115,6 +115,18 @@ def test_start_end_select_on_the_output_time_scale(clip):
     assert _which_frames(frames) == list(range(5, 11))
 
 
+@pytest.mark.parametrize("backend", ["pyav", "opencv"])
+def test_every_nth_frame_is_the_same_frame_as_in_the_whole_stream(clip, backend):
+    whole = list(iter_frames(clip, backend=backend))
+    sampled = list(iter_frames(clip, backend=backend, every=7, start_s=0.1))
+    assert [f.index for f in sampled] == [7, 14, 21, 28]  # multiples of 7 from 0.1 s (frame 3) on
+    for frame in sampled:
+        assert frame.t_s == whole[frame.index].t_s
+        np.testing.assert_array_equal(frame.image, whole[frame.index].image)
+    with pytest.raises(InputError, match="`every` must be a whole number >= 1, not 0"):
+        iter_frames(clip, every=0)
+
+
 def test_breaking_out_of_the_loop_stops_the_decoder(clip):
     before = threading.active_count()
     iterator = iter_frames(clip, queue_size=2)

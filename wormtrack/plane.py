@@ -262,14 +262,13 @@ def _grid_size(pts: np.ndarray) -> tuple[int, int] | None:
 
 
 def _sample_frames(path: str | os.PathLike, max_frames: int):
-    """Up to ``max_frames`` frames spread evenly over a video (decoded in order)."""
+    """Up to ``max_frames`` frames spread evenly over a video (decoded in order, only those converted)."""
     from wormtrack.video import iter_frames, probe_video
 
     n = probe_video(path).n_frames or max_frames
     step = max(1, int(n) // max(1, max_frames))
-    for frame in iter_frames(path):
-        if frame.index % step == 0:
-            yield frame.image
+    for frame in iter_frames(path, every=step):
+        yield frame.image
 
 
 def apply_homography(h: np.ndarray, pts: np.ndarray) -> np.ndarray:

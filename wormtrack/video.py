@@ -582,6 +582,7 @@ def iter_frames(
     threaded: bool = True,
     queue_size: int = 8,
     lazy: bool = False,
+    every: int = 1,
 ) -> Iterator[Frame]:
     """Iterate over a video's frames, decoded in a background thread.
 
@@ -608,6 +609,9 @@ def iter_frames(
         Yield :class:`LazyImage` images that convert to BGR only the windows asked
         for (``image.bgr(roi)``). Meant for trackers; use with ``backend="pyav"``
         (OpenCV always converts whole frames).
+    every : int
+        Yield only the frames whose index is a multiple of ``every``: the others are
+        decoded (the codec needs them) but never converted to BGR, the costly part.
 
     Yields
     ------
@@ -639,7 +643,7 @@ def iter_frames(
     >>> for frame in iter_frames("R1.mp4", fps=240, start_s=0.5, end_s=1.0):  # doctest: +SKIP
     ...     print(frame.index, frame.t_s, frame.image.shape)
     """
-    return _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base=True)
+    return _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base=True, every=every)
 
 
 def decode_lazily(info: VideoInfo) -> bool:
@@ -734,7 +738,8 @@ def check_roi_fits(roi: tuple[int, int, int, int] | None, info: VideoInfo) -> No
             )
 
 
-def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, say_time_base: bool) -> Iterator[Frame]:
+def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, say_time_base: bool,
+            every: int = 1) -> Iterator[Frame]:
     """:func:`iter_frames`; ``say_time_base=False`` for readers that return images without times."""
     check_all(
         [
@@ -746,6 +751,7 @@ def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, s
             if start_s is None or end_s is None or end_s > start_s
             else f"end_s ({end_s}) must be greater than start_s ({start_s})",
             None if queue_size >= 1 else f"queue_size must be >= 1, not {queue_size}",
+            None if isinstance(every, int) and every >= 1 else f"`every` must be a whole number >= 1, not {every!r}",
         ],
         context="iter_frames",
     )
@@ -756,7 +762,7 @@ def _frames(path, start_s, end_s, fps, backend, threaded, queue_size, lazy, *, s
         )
     if fps is None and say_time_base:
         _warn_timing(start_note(probe.info.path.name, probe.info.fps, probe.info.n_frames, probe.timing, probe.rate_note))
-    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base)
+    return _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy, say_time_base, every)
 
 
 def _warn_timing(message: str | None) -> None:
@@ -766,7 +772,7 @@ def _warn_timing(message: str | None) -> None:
 
 
 
-def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[Frame | _End]:
+def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False, every=1) -> Iterator[Frame | _End]:
     """Decode and select frames; ends with an :class:`_End` record."""
     if probe.images:
         decode = _decode_images
@@ -803,7 +809,7 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
                 return
             reordered += misplaced
             # Skipped frames are decoded but never converted to BGR (the costly part).
-            if start_s is not None and t_s < start_s - 1e-9:
+            if start_s is not None and t_s < start_s - 1e-9 or index % every:
                 continue
             yield Frame(index, t_s, to_bgr())
     except _StreamBroke as broke:
@@ -815,12 +821,13 @@ def _produce(probe, start_s, end_s, fps, backend, stop, lazy=False) -> Iterator[
     yield end(None)
 
 
-def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False, say_time_base=True) -> Iterator[Frame]:
+def _iterate(probe, start_s, end_s, fps, backend, threaded, queue_size, lazy=False, say_time_base=True,
+             every=1) -> Iterator[Frame]:
     stop = threading.Event()
     if threaded:
-        source = _threaded(_produce(probe, start_s, end_s, fps, backend, stop, lazy), stop, queue_size)
+        source = _threaded(_produce(probe, start_s, end_s, fps, backend, stop, lazy, every), stop, queue_size)
     else:
-        source = _produce(probe, start_s, end_s, fps, backend, stop, lazy)
+        source = _produce(probe, start_s, end_s, fps, backend, stop, lazy, every)
     n_read = 0
     try:
         for item in source:
