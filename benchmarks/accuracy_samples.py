@@ -11,8 +11,13 @@ renderer's ``*_truth.csv`` and ``*_strides.csv``:
 - ``tracked_back`` / ``tracked_front``: fraction of the unoccluded frames tracked
   (target >= 0.99);
 - ``strides`` / ``strides_truth`` and ``length_error``: the relative error of the
-  mean stride length (target 2 %); ``period_error_s``: of the mean period (target one
-  frame);
+  mean stride length against the renderer's stride table (target 2 %);
+  ``period_error_s``: of the mean period (target one frame);
+- ``window_length_error``: the measured strides against the true advance of the centre
+  of mass over the same windows. The stride table's mean takes every commanded stride,
+  the first from rest and any the video cannot show (the hand, the ends) included, so
+  where strides differ (foam -> HDPE: 23 and 27 mm) or are missed (the hard case finds
+  2 of 5) the two means average different strides; this error does not;
 - ``calibration``: where the scale came from, and whether a perspective correction was
   applied.
 
@@ -61,6 +66,9 @@ def measure(video: Path, *, marker_mm: float | None = None) -> dict:
     row["strides_truth"] = int(len(truth_strides))
     row["length_error"] = float(found["length_m"].mean() / truth_strides["length_m"].mean() - 1) if len(found) else None
     row["period_error_s"] = float(found["period_s"].mean() - truth_strides["period_s"].mean()) if len(found) else None
+    cm = (truth["back_x_m"].to_numpy() + truth["front_x_m"].to_numpy()) / 2
+    true_over = np.interp(found["t_end_s"], truth["t_s"], cm) - np.interp(found["t_start_s"], truth["t_s"], cm)
+    row["window_length_error"] = float(found["length_m"].sum() / true_over.sum() - 1) if len(found) else None
     calibration = analysis.summary["calibration"]
     row["calibration"] = calibration["source"]
     row["perspective_applied"] = bool(calibration.get("perspective", {}).get("applied", False))
@@ -87,7 +95,8 @@ def main() -> int:
         marker = float(item.marker_mm) if args.marker and pd.notna(item.marker_mm) else None
         row = measure(args.manifest.parent / item.video, marker_mm=marker)
         rows.append(row)
-        length = "-" if row["length_error"] is None else f"{100 * row['length_error']:+.2f} %"
+        length = "-" if row["length_error"] is None else (
+            f"{100 * row['length_error']:+.2f} % (same windows {100 * row['window_length_error']:+.2f} %)")
         print(
             f"{row['video']:26s} rmse {row['rmse_back_mm']:.3f}/{row['rmse_front_mm']:.3f} mm  "
             f"tracked {100 * row['tracked_back']:.1f}/{100 * row['tracked_front']:.1f} %  "

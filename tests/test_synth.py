@@ -22,6 +22,7 @@ from wormtrack.synth import (
     RenderConfig,
     Scene,
     SceneMotion,
+    choose_friction,
     render_experiment,
     simulate_crawl,
     simulate_slide,
@@ -159,7 +160,7 @@ def test_pressure_log_reads_back_with_the_plain_mcap_reader(crawl_clip):
 
 
 # Samples the lumped model cannot bring to table 2 with holding anchors (README, "Sample data").
-UNREACHED = {("hdpe", "backward"), ("wood", "forward"), ("foam", "forward")}
+UNREACHED = {("hdpe", "backward"), ("wood", "forward")}
 
 
 def test_presets_hold_their_anchors_and_reach_table2_speeds_where_the_model_can():
@@ -173,16 +174,55 @@ def test_presets_hold_their_anchors_and_reach_table2_speeds_where_the_model_can(
 
 def test_hdpe_preset_is_the_measured_friction():
     hdpe = SURFACES["hdpe"]
-    assert (hdpe.mu_s_high, hdpe.mu_s_low, hdpe.front_friction()) == (1.0, 0.13, (1.0, 0.13))
+    assert (hdpe.mu_s_high, hdpe.mu_s_low, hdpe.front_friction(), hdpe.mu_k_ratio) == (1.0, 0.13, (1.0, 0.13), 0.75)
+
+
+def test_choose_friction_keeps_the_anchors_holding_and_prefers_hdpe_like_friction():
+    # A made-up sweep: the rows' speeds and slips are given, so the choice is known.
+    sweep = pd.DataFrame({
+        "mu_s_high": [1.0, 1.0, 1.0, 1.2, 0.8, 1.0],
+        "mu_s_low": [0.5, 0.6, 0.9, 0.5, 0.5, 0.95],
+        "mu_k_ratio": [0.75, 1.0, 0.75, 0.75, 0.75, 1.0],
+        "speed_m_s": [0.0060, 0.0060, 0.0052, 0.0060, 0.0060, 0.0040],
+        "slip_fraction": [0.05, 0.05, 0.10, 0.05, 0.05, 0.30],
+    })
+    # 4.0 mm/s slips 30 %: out. Of the four at 6.0 mm/s, grip 1.0, then eq. 14's ratio, then most contrast.
+    choice = choose_friction(sweep, 0.0060)
+    assert (choice.mu_s_high, choice.mu_s_low, choice.mu_k_ratio) == (1.0, 0.5, 0.75)
+    assert choose_friction(sweep, 0.0040).speed_m_s == 0.0052  # the slowest that holds, and it says it misses
+    assert choose_friction(sweep, 0.0040).speed_error == pytest.approx(0.3)
+    assert choose_friction(sweep, 0.0040, max_slip_fraction=0.35).mu_s_low == 0.95
+    assert choose_friction(sweep, 0.0060, max_mu=0.9).mu_s_high == 0.8
+    with pytest.raises(InputError, match="max_mu"):
+        choose_friction(sweep, 0.0060, max_mu=0.5)
+
+
+def test_foam_casing_gripping_more_than_silicone_on_hdpe_stops_the_robot_at_the_joint():
+    # Why the samples' grip stays at HDPE's measured 1.0 (SAMPLE_MAX_MU): a foam preset slow
+    # enough for table 2 with a grip of 1.3 leaves a back casing on foam that the front
+    # anchor on HDPE cannot drag, while the shipped preset crosses (the paper's robot did).
+    def crossing(friction):
+        return simulate_crawl("foam", "forward", 17.5, surface_after="hdpe", transition_m=0.0, stride_period_s=3.5,
+                              friction=friction)
+
+    stuck = crossing({"mu_s_high": 1.3, "mu_s_low": 1.274, "mu_k_ratio": 1.0})
+    crossed = crossing(None)
+    for run in (stuck, crossed):  # the front anchor reached HDPE with the back casing still on foam
+        assert [(s["back"], s["front"]) for s in run.info["surface_segments"]][-1] == ("foam", "hdpe")
+    assert abs(stuck.info["net_speed_m_s"]) < 0.0005
+    assert crossed.info["net_speed_m_s"] > 0.004
 
 
 @pytest.mark.slow
-def test_no_holding_friction_brings_wood_or_foam_to_table2():
-    # The claim the wood and foam samples make: over every deflated coefficient that
-    # keeps the anchors holding, the sample gait is still faster than table 2.
-    lowest = tune_surface_friction(0.0, stride_period_s=3.0, n_strides=4, step=0.02)
-    assert lowest[2] < 0.2
-    assert lowest[1] > 1.05 * 0.0054 > 1.05 * 0.0038, lowest
+def test_no_holding_friction_with_hdpes_grip_brings_wood_to_table2():
+    # The claim the wood sample makes: over every deflated coefficient and kinetic ratio that
+    # keep the anchors holding with a grip up to 1.0, the sample gait is faster than table 2,
+    # and the slowest such friction is the wood preset's.
+    lowest = tune_surface_friction(0.0038, stride_period_s=3.0, n_strides=4, grip_step=0.5)
+    assert lowest.slip_fraction <= 0.18
+    assert lowest.speed_m_s > 1.05 * 0.0038, lowest
+    wood = SURFACES["wood"]
+    assert (lowest.mu_s_high, lowest.mu_s_low, lowest.mu_k_ratio) == (wood.mu_s_high, wood.mu_s_low, wood.mu_k_ratio)
 
 
 def test_tilt_test_slides_at_atan_mu_s_and_slide_test_has_the_textbook_acceleration():

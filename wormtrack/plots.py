@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 __all__ = [
     "new_figure", "plot_anchor_positions", "plot_gait_diagram", "plot_simulation", "plot_phase_sweep",
-    "plot_frequency_sweep", "plot_convention_sweep", "plot_fit", "fit_title",
+    "plot_frequency_sweep", "plot_convention_sweep", "plot_sample_frontier", "plot_fit", "fit_title",
 ]
 
 BACK_COLOR = "tab:blue"
@@ -166,6 +166,71 @@ def plot_convention_sweep(table: pd.DataFrame, *, target_m: float = 2.4):
 
 
 # --- fit
+
+
+def plot_sample_frontier(sweep: pd.DataFrame, slip_frontier: pd.DataFrame, grip_frontier: pd.DataFrame,
+                         paper: Mapping[str, tuple[float, float]], presets: pd.DataFrame, *,
+                         max_slip_fraction: float, max_mu: float):
+    """How slow the samples' robot can crawl: speed against anchor slip and against the anchor's grip.
+
+    Left: every run of a friction sweep (grip up to ``max_mu``) by the holding casing's
+    slip, with the slowest speed reached at each slip; right: the slowest speed with
+    holding anchors against the grip, with the presets. Table 2's speeds are lines.
+
+    Parameters
+    ----------
+    sweep : DataFrame
+        :func:`wormtrack.synth.friction_sweep` rows (``stride_period_s``, ``mu_s_high``,
+        ``slip_fraction``, ``speed_m_s``), one or two stride periods.
+    slip_frontier : DataFrame
+        ``stride_period_s, slip_fraction, speed_m_s``: the slowest speed with slip at most that.
+    grip_frontier : DataFrame
+        ``stride_period_s, mu_s_high, speed_m_s``: the slowest speed with holding anchors at that grip.
+    paper : mapping
+        Label -> (stride period s, speed m/s) of table 2's rows.
+    presets : DataFrame
+        ``surface, stride_period_s, mu_s_high, speed_m_s`` of the surface presets.
+    max_slip_fraction : float
+        The samples' slip limit (a fraction of the stride), drawn as a line.
+    max_mu : float
+        The samples' largest grip, drawn as a line.
+
+    Returns
+    -------
+    Figure
+    """
+    fig, (by_slip, by_grip) = new_figure(1, 2, figsize=(11, 4.6), layout="constrained", sharey=True)
+    periods = sorted(set(sweep["stride_period_s"]))
+    styles = {period: (f"C{i}", "-" if i == 0 else "--") for i, period in enumerate(periods)}
+    for period, (color, style) in styles.items():
+        runs = sweep[(sweep["stride_period_s"] == period) & (sweep["mu_s_high"] <= max_mu + 1e-9)]
+        by_slip.plot(100 * runs["slip_fraction"], 1e3 * runs["speed_m_s"], ".", ms=2, color=color, alpha=0.25)
+        edge = slip_frontier[slip_frontier["stride_period_s"] == period]
+        by_slip.plot(100 * edge["slip_fraction"], 1e3 * edge["speed_m_s"], style, color=color, lw=2,
+                     label=f"{period:g} s strides: slowest")
+        grip = grip_frontier[grip_frontier["stride_period_s"] == period]
+        by_grip.plot(grip["mu_s_high"], 1e3 * grip["speed_m_s"], style, color=color, lw=2,
+                     label=f"{period:g} s strides, slip ≤ {max_slip_fraction:.0%}")
+        chosen = presets[presets["stride_period_s"] == period]
+        by_grip.plot(chosen["mu_s_high"], 1e3 * chosen["speed_m_s"], "*", ms=10, color=color, mec="k")
+    for label, (period, speed) in paper.items():
+        color, style = styles.get(period, ("k", ":"))
+        for ax in (by_slip, by_grip):
+            ax.axhline(1e3 * speed, color=color, ls=":", lw=1)
+        by_grip.annotate(f"table 2: {label}", (by_grip.get_xlim()[1], 1e3 * speed), fontsize=7, color=color,
+                         ha="right", va="bottom")
+    by_slip.axvline(100 * max_slip_fraction, color="r", ls="--", lw=1)
+    by_slip.axvline(20, color="r", lw=1)
+    by_slip.set(xlabel="holding casing's slip (% of the stride)", ylabel="speed (mm/s)", xlim=(0, 60),
+                title=f"every run with a grip up to {max_mu:g}")
+    by_slip.legend(fontsize=8, loc="upper right")
+    by_grip.axvline(max_mu, color="r", ls="--", lw=1)
+    by_grip.set(xlabel="anchor's grip mu_s_high (casing and kinetic ratio free)",
+                title="slowest crawl with holding anchors (stars: the presets)")
+    by_grip.legend(fontsize=8, loc="lower left")
+    for ax in (by_slip, by_grip):
+        ax.grid(alpha=0.3)
+    return fig
 
 
 def fit_title(result) -> str:

@@ -11,6 +11,7 @@ one batch, :func:`surface_speeds` compares the presets with table 2, and
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -19,6 +20,7 @@ import pandas as pd
 from wormtrack.errors import InputError, check_all
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
+from wormtrack.schema import FRICTION_SWEEP_COLUMNS, GAIT_PERFORMANCE_COLUMNS, SURFACE_SPEED_COLUMNS
 from wormtrack.synth.scene import SURFACES
 
 __all__ = [
@@ -30,6 +32,11 @@ __all__ = [
     "paper_speed_m_s",
     "gait_performance",
     "surface_speeds",
+    "SAMPLE_MAX_SLIP_FRACTION",
+    "SAMPLE_MAX_MU",
+    "FrictionChoice",
+    "friction_sweep",
+    "choose_friction",
     "tune_surface_friction",
 ]
 
@@ -171,7 +178,7 @@ def gait_performance(params: Sequence[RobotParams], gait: Table1Gait, *, n_strid
         back, front = float(strides["back_slip_m"].mean()), float(strides["front_slip_m"].mean())
         rows.append({"stride_m": length, "speed_m_s": float(strides["speed_m_s"].mean()), "back_slip_m": back,
                      "front_slip_m": front, "slip_fraction": max(back, front) / length if length > 0 else float("inf")})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=list(GAIT_PERFORMANCE_COLUMNS))
 
 
 def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> pd.DataFrame:
@@ -187,8 +194,9 @@ def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> 
     Returns
     -------
     DataFrame
-        ``surface, direction, stride_period_s, stride_m, speed_m_s, slip_fraction,
-        paper_speed_m_s, ratio``.
+        :data:`~wormtrack.schema.SURFACE_SPEED_COLUMNS`: ``surface, direction,
+        mu_s_high, mu_s_low, mu_k_ratio, stride_period_s, stride_m, speed_m_s,
+        slip_fraction, paper_speed_m_s, ratio``.
     """
     rows = []
     for name in surfaces or list(SURFACES):
@@ -196,54 +204,192 @@ def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> 
             gait = _gait(name, direction, None, None)
             perf = gait_performance([robot_params(name)], gait, n_strides=n_strides).iloc[0]
             paper = paper_speed_m_s(name, None, direction, 0.0)
-            rows.append({"surface": name, "direction": direction, "stride_period_s": gait.period_s,
+            preset = SURFACES[name]
+            rows.append({"surface": name, "direction": direction, "mu_s_high": preset.mu_s_high,
+                         "mu_s_low": preset.mu_s_low, "mu_k_ratio": preset.mu_k_ratio, "stride_period_s": gait.period_s,
                          "stride_m": perf["stride_m"], "speed_m_s": perf["speed_m_s"],
                          "slip_fraction": perf["slip_fraction"], "paper_speed_m_s": paper,
                          "ratio": perf["speed_m_s"] / paper})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=list(SURFACE_SPEED_COLUMNS))
 
 
-def tune_surface_friction(target_speed_m_s: float, *, mu_s_high: float = 1.0, stride_period_s: float = 3.0,
-                          direction: Literal["forward", "backward"] = "forward", max_slip_fraction: float = 0.2,
-                          n_strides: int = 8, step: float = 0.01) -> tuple[float, float, float]:
-    """The deflated casing's friction that brings the sample gait closest to ``target_speed_m_s``.
+SAMPLE_MAX_SLIP_FRACTION = 0.18
+"""Largest slip of the holding casing the samples allow, as a fraction of the stride.
 
-    ``mu_s_low`` is swept on a grid of ``step`` below ``mu_s_high`` (kinetic = 0.75 x
-    static) with the sample robot (:data:`SAMPLE_ROBOT`, :func:`sample_gait`); only
-    values whose anchors hold (slip under ``max_slip_fraction`` of the stride) are
-    candidates. Returns ``(mu_s_low, speed_m_s, slip_fraction)`` of the closest one,
-    which may miss the target: with holding anchors the model's stride is the
-    actuator's (fa - free blocks' friction) / k, and friction below an anchor's grip
-    changes it by little. This is how the presets of :data:`SURFACES` were chosen.
+The rule for the samples is slip under 20 % of the stride (figure 11: anchors that
+hold); 18 % leaves a margin for what the tracker measures from the videos.
+"""
+
+SAMPLE_MAX_MU = 1.0
+"""Largest friction coefficient the samples give a surface whose friction the paper did not measure.
+
+Only HDPE's was measured (silicone 1.0, ABS casing 0.13). Elsewhere the anchor's grip,
+the deflated casing's friction and the kinetic ratio are free, and the model's slowest
+crawl with holding anchors falls as the grip rises (``benchmarks/sweep_samples.py``:
+wood's 3.8 mm/s needs about 2.0). The footage speaks against a grip above HDPE's 1.0 on
+the slow surfaces: a deflated casing gripping foam harder than the silicone grips
+HDPE cannot be dragged across the foam -> HDPE joint (the simulated robot stops
+there, while the paper's crossed), and the paper blames wood's slowness on a grip
+reduced by timber dust.
+"""
+
+
+@dataclass(frozen=True)
+class FrictionChoice:
+    """A surface's friction chosen for a target speed, and what the sample gait makes of it.
+
+    Attributes
+    ----------
+    mu_s_high, mu_s_low : float
+        Static coefficients of the inflated anchor (silicone) and the deflated casing.
+    mu_k_ratio : float
+        Kinetic over static coefficient.
+    speed_m_s : float
+        Simulated crawling speed, m/s.
+    slip_fraction : float
+        Slip of the holding casing over the stride length.
+    target_speed_m_s : float
+        The speed asked for, m/s.
+    """
+
+    mu_s_high: float
+    mu_s_low: float
+    mu_k_ratio: float
+    speed_m_s: float
+    slip_fraction: float
+    target_speed_m_s: float
+
+    @property
+    def speed_error(self) -> float:
+        """Relative error of the speed against the target."""
+        return self.speed_m_s / self.target_speed_m_s - 1
+
+
+def friction_sweep(stride_period_s: float = 3.0, *, direction: Literal["forward", "backward"] = "forward",
+                   grips: Sequence[float] | None = None, low_fractions: Sequence[float] | None = None,
+                   mu_k_ratios: Sequence[float] = (0.75, 0.85, 0.95, 1.0), n_strides: int = 6) -> pd.DataFrame:
+    """Speed and anchor slip of the sample gait over a grid of a surface's friction (one batch).
+
+    Every combination of the anchor's grip (``mu_s_high``, both anchors), the deflated
+    casing's coefficient as a fraction of it and the kinetic ratio is simulated with
+    the sample robot (:data:`SAMPLE_ROBOT`, :func:`sample_gait`).
+
+    Parameters
+    ----------
+    stride_period_s : float
+        Stride period of the gait, s.
+    direction : {"forward", "backward"}
+        Gait direction.
+    grips : sequence of float, optional
+        Values of ``mu_s_high`` (default 0.5 to :data:`SAMPLE_MAX_MU` in steps of 0.05).
+    low_fractions : sequence of float, optional
+        Values of ``mu_s_low / mu_s_high``, each below 1 (default 0.05 to 0.995).
+    mu_k_ratios : sequence of float
+        Values of the kinetic over static ratio (eq. 14 measured 0.75 on HDPE).
+    n_strides : int
+        Strides per simulated run.
+
+    Returns
+    -------
+    DataFrame
+        :data:`~wormtrack.schema.FRICTION_SWEEP_COLUMNS`: ``mu_s_high``, ``mu_s_low``,
+        ``mu_k_ratio``, ``stride_period_s`` and the columns of :func:`gait_performance`.
+    """
+    grips = np.round(np.arange(0.5, SAMPLE_MAX_MU + 1e-9, 0.05), 4) if grips is None else np.asarray(grips, float)
+    # Finer near 1, where the slowest holding crawls are (the anchor only just out-grips the free casing).
+    fractions = (np.round(np.r_[np.arange(0.05, 0.97, 0.02), np.arange(0.97, 0.996, 0.0025)], 4) if low_fractions is None
+                 else np.asarray(low_fractions, float))
+    check_all([None if len(grips) and (grips > 0).all() else "`grips` must be positive coefficients",
+               None if len(fractions) and ((fractions > 0) & (fractions < 1)).all() else "`low_fractions` must lie in (0, 1)",
+               None if len(mu_k_ratios) and all(0 < r <= 1 for r in mu_k_ratios) else "`mu_k_ratios` must lie in (0, 1]"],
+              context="friction_sweep")
+    grid = pd.DataFrame([(float(h), round(float(h * f), 4), float(r)) for h in grips for f in fractions for r in mu_k_ratios],
+                        columns=["mu_s_high", "mu_s_low", "mu_k_ratio"])
+    params = [robot_params("hdpe", mu_s_high=row.mu_s_high, mu_s_low=row.mu_s_low, mu_k_ratio=row.mu_k_ratio,
+                           front_mu_s_high=None, front_mu_s_low=None) for row in grid.itertuples()]
+    perf = gait_performance(params, sample_gait(direction, stride_period_s), n_strides=n_strides)
+    return grid.assign(stride_period_s=float(stride_period_s)).join(perf)[list(FRICTION_SWEEP_COLUMNS)]
+
+
+def choose_friction(sweep: pd.DataFrame, target_speed_m_s: float, *, max_slip_fraction: float = SAMPLE_MAX_SLIP_FRACTION,
+                    max_mu: float = SAMPLE_MAX_MU, tolerance: float = 0.01) -> FrictionChoice:
+    """The friction of a :func:`friction_sweep` that brings the gait closest to a speed with holding anchors.
+
+    Candidates are the runs whose slip stays within ``max_slip_fraction`` of the stride
+    and whose coefficients stay within ``max_mu``. Among those within ``tolerance`` of
+    the best speed error, the one nearest HDPE's measured friction is taken: the grip
+    nearest the silicone's 1.0, then the kinetic ratio nearest eq. 14's 0.75, then
+    the largest contrast between inflated and deflated. The choice may miss the target (see
+    :attr:`FrictionChoice.speed_error`): with holding anchors the model's stride is the
+    actuator's swing less what the free casing's friction holds back, and that friction
+    cannot exceed what the anchor grips.
+
+    Parameters
+    ----------
+    sweep : DataFrame
+        A :func:`friction_sweep` table (one stride period).
+    target_speed_m_s : float
+        The crawling speed to reach, m/s.
+    max_slip_fraction : float
+        Largest slip of the holding casing, as a fraction of the stride.
+    max_mu : float
+        Largest coefficient allowed.
+    tolerance : float
+        Relative speed error counted as a tie with the best.
+
+    Raises
+    ------
+    InputError
+        When no run of the sweep lets the anchors hold within the limits.
+    """
+    held = sweep[(sweep["slip_fraction"] <= max_slip_fraction) & (sweep["mu_s_high"] <= max_mu + 1e-9)]
+    if held.empty:
+        raise InputError(f"no friction of the sweep lets the anchors hold within {max_slip_fraction:.0%} of the stride "
+                         f"with coefficients up to `max_mu` {max_mu}")
+    error = (held["speed_m_s"] / target_speed_m_s - 1).abs()
+    ties = held[error <= error.min() + tolerance]
+    measured = SURFACES["hdpe"]
+    best = ties.assign(_grip_gap=(ties["mu_s_high"] - measured.mu_s_high).abs().round(6),
+                       _ratio_gap=(ties["mu_k_ratio"] - measured.mu_k_ratio).abs()).sort_values(
+        ["_grip_gap", "_ratio_gap", "mu_s_low"]).iloc[0]
+    return FrictionChoice(float(best["mu_s_high"]), float(best["mu_s_low"]), float(best["mu_k_ratio"]),
+                          float(best["speed_m_s"]), float(best["slip_fraction"]), float(target_speed_m_s))
+
+
+def tune_surface_friction(target_speed_m_s: float, *, stride_period_s: float = 3.0,
+                          direction: Literal["forward", "backward"] = "forward",
+                          max_slip_fraction: float = SAMPLE_MAX_SLIP_FRACTION, max_mu: float = SAMPLE_MAX_MU,
+                          n_strides: int = 6, grip_step: float = 0.05) -> FrictionChoice:
+    """The surface friction that brings the sample gait closest to ``target_speed_m_s`` with holding anchors.
+
+    :func:`friction_sweep` over grips up to ``max_mu`` (every deflated fraction and
+    kinetic ratio), then :func:`choose_friction`. This is how the presets of
+    :data:`~wormtrack.synth.scene.SURFACES` other than HDPE were chosen.
 
     Parameters
     ----------
     target_speed_m_s : float
         The crawling speed to reach, m/s.
-    mu_s_high : float
-        The inflated anchors' static coefficient.
     stride_period_s : float
         Stride period of the gait, s.
     direction : {"forward", "backward"}
         Gait direction.
     max_slip_fraction : float
         Largest slip of the holding casing, as a fraction of the stride.
+    max_mu : float
+        Largest coefficient allowed.
     n_strides : int
         Strides per simulated run.
-    step : float
-        Grid step of ``mu_s_low``.
+    grip_step : float
+        Grid step of ``mu_s_high``.
 
     Raises
     ------
     InputError
-        When no value of the grid lets the anchors hold.
+        When no friction of the grid lets the anchors hold.
     """
-    grid = np.round(np.arange(0.05, mu_s_high, step), 4)
-    params = [robot_params("hdpe", mu_s_high=mu_s_high, mu_s_low=float(g), front_mu_s_high=None, front_mu_s_low=None)
-              for g in grid]
-    perf = gait_performance(params, sample_gait(direction, stride_period_s), n_strides=n_strides)
-    held = np.flatnonzero(perf["slip_fraction"].to_numpy() < max_slip_fraction)
-    if held.size == 0:
-        raise InputError(f"no `mu_s_low` below {mu_s_high} lets the anchors hold within {max_slip_fraction:.0%} of the stride")
-    best = held[np.argmin(np.abs(perf["speed_m_s"].to_numpy()[held] - target_speed_m_s))]
-    return float(grid[best]), float(perf["speed_m_s"].iloc[best]), float(perf["slip_fraction"].iloc[best])
+    check_all([None if 0 < grip_step <= max_mu else f"`grip_step` must lie in (0, `max_mu`], got {grip_step}"],
+              context="tune_surface_friction")
+    grips = np.round(np.arange(grip_step, max_mu + 1e-9, grip_step), 4)
+    sweep = friction_sweep(stride_period_s, direction=direction, grips=grips, n_strides=n_strides)
+    return choose_friction(sweep, target_speed_m_s, max_slip_fraction=max_slip_fraction, max_mu=max_mu)
