@@ -68,7 +68,8 @@ def measure(video: Path, *, marker_mm: float | None = None) -> dict:
     row["period_error_s"] = float(found["period_s"].mean() - truth_strides["period_s"].mean()) if len(found) else None
     cm = (truth["back_x_m"].to_numpy() + truth["front_x_m"].to_numpy()) / 2
     true_over = np.interp(found["t_end_s"], truth["t_s"], cm) - np.interp(found["t_start_s"], truth["t_s"], cm)
-    row["window_length_error"] = float(found["length_m"].sum() / true_over.sum() - 1) if len(found) else None
+    # Lengths count either way (backward strides advance the centre of mass by a negative amount).
+    row["window_length_error"] = float(found["length_m"].abs().sum() / np.abs(true_over).sum() - 1) if len(found) else None
     calibration = analysis.summary["calibration"]
     row["calibration"] = calibration["source"]
     row["perspective_applied"] = bool(calibration.get("perspective", {}).get("applied", False))

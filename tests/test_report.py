@@ -828,7 +828,7 @@ def test_end_to_end_render_analyze_report(rendered_set, tmp_path):
     # HDPE's sample friction reaches table 2; wood's cannot with holding anchors (README), and is faster.
     assert report.table.loc[0, "speed_m_s_mean"] == pytest.approx(report.table.loc[0, "paper_speed_m_s"], rel=0.1)
     assert report.table.loc[1, "speed_m_s_mean"] > 1.05 * report.table.loc[1, "paper_speed_m_s"]
-    # Wood is slower (6.7 against 8.9 mm/s, two strides each) and the comparison sees it.
+    # Wood is slower (5.5 against 8.9 mm/s, two strides each) and the comparison sees it.
     assert report.table.loc[1, "speed_diff_ci_high_m_s"] < 0 and report.table.loc[1, "welch_p"] < 0.05
     trajectory = pd.read_csv(tmp_path / "report" / "videos" / "hdpe_clip" / "trajectory.csv")
     assert list(trajectory.columns[:7]) == ["frame", "t_s", "back_x_m", "front_x_m", "cm_x_m", "back_ok", "front_ok"]

@@ -216,9 +216,10 @@ def test_foam_casing_gripping_more_than_silicone_on_hdpe_stops_the_robot_at_the_
 @pytest.mark.slow
 def test_no_holding_friction_with_hdpes_grip_brings_wood_to_table2():
     # The claim the wood sample makes: over every deflated coefficient and kinetic ratio that
-    # keep the anchors holding with a grip up to 1.0, the sample gait is faster than table 2,
-    # and the slowest such friction is the wood preset's.
-    lowest = tune_surface_friction(0.0038, stride_period_s=3.0, n_strides=4, grip_step=0.5)
+    # keep the anchors holding with the grip at HDPE's 1.0, the sample gait is faster than
+    # table 2, and the slowest such friction is the wood preset's (weaker grips are faster
+    # still: benchmarks/sweep_samples.py).
+    lowest = tune_surface_friction(0.0038, stride_period_s=3.0, grip_step=1.0)
     assert lowest.slip_fraction <= 0.18
     assert lowest.speed_m_s > 1.05 * 0.0038, lowest
     wood = SURFACES["wood"]
