@@ -13,9 +13,10 @@ table 2. This script maps what the lumped model allows, with the sample robot
    fraction of it and the kinetic ratio (0.75, eq. 14, or 1.0). With holding anchors
    the stride is the spring's swing less what the free casing's friction holds back,
    and that friction cannot exceed the anchor's grip: the slowest holding crawl falls
-   as the grip rises. With the grip at most HDPE's measured 1.0 (``SAMPLE_MAX_MU``) it
-   is about 5.5 mm/s at 3.0 s strides: foam (5.4) is reached, wood (3.8) only with a
-   grip of about 2.0 or with anchors slipping some 60 % of the stride. Figure
+   as the grip rises. Slip counts as the larger of the schedule's and the report's
+   measure. With the grip at most HDPE's measured 1.0 (``SAMPLE_MAX_MU``) it is about
+   5.7 mm/s at 3.0 s strides: foam (5.4) and wood (3.8) are not reached, wood only with a
+   grip of about 2 or with anchors slipping some 60 % of the stride. Figure
    ``docs/samples_frontier.png`` (``wormtrack.plots.plot_sample_frontier``).
 3. ``front_lag_s`` (HDPE both ways): the model is mirror-symmetric, so backward is as
    fast as forward unless the robot has an asymmetry; a slower front anchor slows
@@ -67,8 +68,10 @@ def central_lag_sweep(n_strides: int) -> pd.DataFrame:
 
 
 def surface_friction_sweep(n_strides: int) -> pd.DataFrame:
-    return pd.concat([friction_sweep(period, grips=GRIPS, mu_k_ratios=(0.75, 1.0), n_strides=n_strides)
-                      for period in (3.0, 3.5)], ignore_index=True)
+    sweep = pd.concat([friction_sweep(period, grips=GRIPS, mu_k_ratios=(0.75, 1.0), n_strides=n_strides)
+                       for period in (3.0, 3.5)], ignore_index=True)
+    # The samples' rule counts the larger of the schedule's slip and the report's measure (choose_friction).
+    return sweep.assign(slip_fraction=sweep[["slip_fraction", "measured_slip_fraction"]].max(axis=1))
 
 
 def slowest(sweep: pd.DataFrame, by: str, levels: np.ndarray, *, max_mu: float = np.inf,
@@ -152,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     print("1. central_lag_s, HDPE forward (speed mm/s, slip % of the stride)")
     print(central.assign(speed_mm_s=1e3 * central["speed_m_s"], slip_pct=100 * central["slip_fraction"])
           [["central_lag_s", "speed_mm_s", "slip_pct"]].round(2).to_string(index=False))
-    print(f"\n2. surface friction: slowest speed with slip <= {SAMPLE_MAX_SLIP_FRACTION:.0%} of the stride, by grip mu_s_high")
+    print(f"\n2. surface friction: slowest speed with slip <= {SAMPLE_MAX_SLIP_FRACTION:.0%} of the stride (the larger of the "
+          "schedule's and the report's measure), by grip mu_s_high")
     lowest = {}
     for period, runs in sweep.groupby("stride_period_s"):
         held = runs[runs["slip_fraction"] <= SAMPLE_MAX_SLIP_FRACTION]
@@ -170,12 +174,12 @@ def main(argv: list[str] | None = None) -> int:
           .pivot(index="front_lag_s", columns="direction", values=["speed_mm_s", "slip_pct"]).round(2).to_string())
     presets = surface_speeds(n_strides=args.strides)
     presets["within_5pct"] = presets["ratio"].sub(1).abs() < 0.05
-    presets["anchors_hold"] = presets["slip_fraction"] < SAMPLE_MAX_SLIP_FRACTION
+    presets["anchors_hold"] = presets[["slip_fraction", "measured_slip_fraction"]].max(axis=1) <= SAMPLE_MAX_SLIP_FRACTION
     print("\nThe presets (wormtrack.synth.SURFACES) against table 2:")
     print(presets.assign(speed_mm_s=1e3 * presets["speed_m_s"], paper_mm_s=1e3 * presets["paper_speed_m_s"],
-                         slip_pct=100 * presets["slip_fraction"])
+                         slip_pct=100 * presets["slip_fraction"], measured_slip_pct=100 * presets["measured_slip_fraction"])
           [["surface", "direction", "mu_s_high", "mu_s_low", "mu_k_ratio", "stride_period_s", "speed_mm_s", "paper_mm_s",
-            "ratio", "slip_pct", "within_5pct", "anchors_hold"]].round(4).to_string(index=False))
+            "ratio", "slip_pct", "measured_slip_pct", "within_5pct", "anchors_hold"]].round(4).to_string(index=False))
     figure = args.out / "sweep_samples.png"
     plot(central, front, figure)
     by_slip, by_grip = plot_frontier(sweep, presets, args.docs)

@@ -160,13 +160,14 @@ def test_pressure_log_reads_back_with_the_plain_mcap_reader(crawl_clip):
 
 
 # Samples the lumped model cannot bring to table 2 with holding anchors (README, "Sample data").
-UNREACHED = {("hdpe", "backward"), ("wood", "forward")}
+UNREACHED = {("hdpe", "backward"), ("wood", "forward"), ("foam", "forward")}
 
 
 def test_presets_hold_their_anchors_and_reach_table2_speeds_where_the_model_can():
     table = surface_speeds(n_strides=4)
     assert set(table["surface"]) == set(SURFACES)
-    assert (table["slip_fraction"] < 0.2).all(), table  # the anchors hold (figure 11)
+    # The anchors hold (figure 11), by the schedule and as the report measures it.
+    assert (table[["slip_fraction", "measured_slip_fraction"]] < 0.2).all().all(), table
     reached = ~table.apply(lambda r: (r["surface"], r["direction"]) in UNREACHED, axis=1)
     assert (table.loc[reached, "ratio"].sub(1).abs() < 0.05).all(), table  # paper's table 2
     assert (table.loc[~reached, "ratio"] > 1.05).all(), table  # too fast, and said so in the sample notes
@@ -184,7 +185,8 @@ def test_choose_friction_keeps_the_anchors_holding_and_prefers_hdpe_like_frictio
         "mu_s_low": [0.5, 0.6, 0.9, 0.5, 0.5, 0.95],
         "mu_k_ratio": [0.75, 1.0, 0.75, 0.75, 0.75, 1.0],
         "speed_m_s": [0.0060, 0.0060, 0.0052, 0.0060, 0.0060, 0.0040],
-        "slip_fraction": [0.05, 0.05, 0.10, 0.05, 0.05, 0.30],
+        "slip_fraction": [0.05, 0.05, 0.10, 0.05, 0.05, 0.10],
+        "measured_slip_fraction": [0.05, 0.05, 0.10, 0.05, 0.05, 0.30],  # the report's measure counts too
     })
     # 4.0 mm/s slips 30 %: out. Of the four at 6.0 mm/s, grip 1.0, then eq. 14's ratio, then most contrast.
     choice = choose_friction(sweep, 0.0060)
@@ -220,7 +222,7 @@ def test_no_holding_friction_with_hdpes_grip_brings_wood_to_table2():
     # table 2, and the slowest such friction is the wood preset's (weaker grips are faster
     # still: benchmarks/sweep_samples.py).
     lowest = tune_surface_friction(0.0038, stride_period_s=3.0, grip_step=1.0)
-    assert lowest.slip_fraction <= 0.18
+    assert lowest.slip_fraction <= 0.18  # both measures of slip
     assert lowest.speed_m_s > 1.05 * 0.0038, lowest
     wood = SURFACES["wood"]
     assert (lowest.mu_s_high, lowest.mu_s_low, lowest.mu_k_ratio) == (wood.mu_s_high, wood.mu_s_low, wood.mu_k_ratio)

@@ -173,9 +173,9 @@ def plot_sample_frontier(sweep: pd.DataFrame, slip_frontier: pd.DataFrame, grip_
                          max_slip_fraction: float, max_mu: float):
     """How slow the samples' robot can crawl: speed against anchor slip and against the anchor's grip.
 
-    Left: every run of a friction sweep (grip up to ``max_mu``) by the holding casing's
-    slip, with the slowest speed reached at each slip; right: the slowest speed with
-    holding anchors against the grip, with the presets. Table 2's speeds are lines.
+    Left: every run of a friction sweep (grip up to ``max_mu``) by its anchors' slip,
+    with the slowest speed reached at each slip; right: the slowest speed with holding
+    anchors against the grip, with the presets. Table 2's speeds are lines.
 
     Parameters
     ----------
@@ -221,7 +221,7 @@ def plot_sample_frontier(sweep: pd.DataFrame, slip_frontier: pd.DataFrame, grip_
                          ha="right", va="bottom")
     by_slip.axvline(100 * max_slip_fraction, color="r", ls="--", lw=1)
     by_slip.axvline(20, color="r", lw=1)
-    by_slip.set(xlabel="holding casing's slip (% of the stride)", ylabel="speed (mm/s)", xlim=(0, 60),
+    by_slip.set(xlabel="anchors' slip (% of the stride)", ylabel="speed (mm/s)", xlim=(0, 60),
                 title=f"every run with a grip up to {max_mu:g}")
     by_slip.legend(fontsize=8, loc="upper right")
     by_grip.axvline(max_mu, color="r", ls="--", lw=1)

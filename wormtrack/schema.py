@@ -320,14 +320,15 @@ __all__ += ["EXTENT_COLUMNS"]
 
 # --- synth (the samples' robot)
 
-GAIT_PERFORMANCE_COLUMNS = ("stride_m", "speed_m_s", "back_slip_m", "front_slip_m", "slip_fraction")
+GAIT_PERFORMANCE_COLUMNS = ("stride_m", "speed_m_s", "back_slip_m", "front_slip_m", "slip_fraction",
+                            "measured_slip_fraction")
 """Speed and anchor slip of one simulated gait (:func:`wormtrack.synth.gait_performance`)."""
 
 FRICTION_SWEEP_COLUMNS = ("mu_s_high", "mu_s_low", "mu_k_ratio", "stride_period_s", *GAIT_PERFORMANCE_COLUMNS)
 """One surface friction of a sweep and what the sample gait makes of it (:func:`wormtrack.synth.friction_sweep`)."""
 
 SURFACE_SPEED_COLUMNS = ("surface", "direction", "mu_s_high", "mu_s_low", "mu_k_ratio", "stride_period_s", "stride_m",
-                         "speed_m_s", "slip_fraction", "paper_speed_m_s", "ratio")
+                         "speed_m_s", "slip_fraction", "measured_slip_fraction", "paper_speed_m_s", "ratio")
 """A surface preset's simulated crawl against table 2 (:func:`wormtrack.synth.surface_speeds`)."""
 
 __all__ += ["GAIT_PERFORMANCE_COLUMNS", "FRICTION_SWEEP_COLUMNS", "SURFACE_SPEED_COLUMNS"]

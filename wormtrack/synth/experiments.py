@@ -697,19 +697,21 @@ SAMPLES: tuple[dict[str, Any], ...] = (
      "notes": "table 2: benchtop (6.7 mm/s), 3.5 s strides"},
     {"name": "wood_forward", "kind": "crawl", "surface": "wood", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: wood (3.8 mm/s). Not reached: with anchors that hold (slip under 18 % of the stride) and a grip "
-              "no higher than HDPE's 1.0, the model crawls no slower than 5.5 mm/s (+44 %, the foam sample's friction); "
-              "3.8 mm/s needs a grip of about 2 or anchors slipping some 60 % of the stride (the paper says wood's slipped)"},
+              "no higher than HDPE's 1.0 the model crawls no slower than 5.7 mm/s (+51 %; deflated casing 0.98, kinetic = "
+              "static); 3.8 mm/s needs a grip of about 2 or anchors slipping some 60 % of the stride (the paper says "
+              "wood's slipped)"},
     {"name": "foam_forward", "kind": "crawl", "surface": "foam", "direction": "forward", "duration_s": 21.0,
-     "notes": "table 2: foam (5.4 mm/s; the model 5.5). Deflated casing 0.9875, kinetic = static, silicone 1.0: "
-              "the anchor only just out-grips the free casing and slips 18 % of the stride"},
+     "notes": "table 2: foam (5.4 mm/s). Not reached: the model gives 6.0 mm/s (+12 %) with the deflated casing at "
+              "0.97, kinetic = static, silicone 1.0, the slowest friction whose foam + HDPE run also holds (0.98 gives "
+              "5.7 mm/s here but lets that run's anchors slip 20 % of the stride); slower needs slip or a grip above HDPE's"},
     {"name": "aluminium_forward", "kind": "crawl", "surface": "aluminium", "direction": "forward", "duration_s": 21.0,
      "notes": "table 2: aluminium (5.8 mm/s), 3.5 s strides"},
     {"name": "foam_hdpe_transition", "kind": "crawl", "surface": "foam", "surface_after": "hdpe", "direction": "forward",
      "duration_s": 28.0, "stride_period_s": 3.5, "transition_m": 0.0,
      "notes": "table 2: foam + HDPE (5.8 mm/s); joint at the robot's front face, each anchor switches friction as it "
-              "crosses. Not reached: the model gives 6.1 mm/s (+6 %), 5.9 with the front casing on HDPE and the back one "
-              "still on foam (most of the run), 7.6 once both are on HDPE; the paper took only spans with both on one "
-              "surface. A foam casing gripping more than silicone on HDPE would stop the robot at the joint"},
+              "crosses. Not reached: the model gives 6.3 mm/s (+9 %), most of it with the front casing on HDPE and the "
+              "back one still on foam; the paper took only spans with both on one surface. A foam casing gripping more "
+              "than silicone on HDPE would stop the robot at the joint"},
     {"name": "hdpe_bidirectional", "kind": "crawl", "surface": "hdpe", "direction": "bidirectional", "duration_s": 70.0,
      "reverse_every_s": 32.5, "camera": _SMALL, "notes": "reverses every 32.5 s (two reversals); 854x480"},
     {"name": "hdpe_tilt", "kind": "tilt", "surface": "hdpe", "rate_deg_s": 1.0, "hold_s": 1.0, "slide_m": 0.12,

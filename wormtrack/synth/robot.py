@@ -10,6 +10,7 @@ one batch, :func:`surface_speeds` compares the presets with table 2, and
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -161,11 +162,15 @@ def gait_performance(params: Sequence[RobotParams], gait: Table1Gait, *, n_strid
     DataFrame
         One row per parameter set: ``stride_m``, ``speed_m_s`` (mean over strides),
         ``back_slip_m``, ``front_slip_m`` (mean per stride of the casing that should
-        hold, as in :func:`wormtrack.strides.stride_table_from_schedule`) and
-        ``slip_fraction``, the larger of the two over the stride length.
+        hold, as in :func:`wormtrack.strides.stride_table_from_schedule`),
+        ``slip_fraction``, the larger of the two over the stride length, and
+        ``measured_slip_fraction``, the slip as ``wormtrack report`` measures it from the
+        casings' motion alone (:func:`wormtrack.strides.segment_strides`, every stride:
+        the mean of both anchors' slip over the mean stride length; infinite when no
+        stride is found).
     """
     from wormtrack.simulate import simulate_batch
-    from wormtrack.strides import stride_table_from_schedule
+    from wormtrack.strides import segment_strides, stride_table_from_schedule
 
     check_all([None if n_strides >= 2 else f"`n_strides` must be >= 2, got {n_strides}"], context="gait_performance")
     inputs = gait.inputs(n_strides * gait.period_s, params[0].ts)
@@ -177,8 +182,21 @@ def gait_performance(params: Sequence[RobotParams], gait: Table1Gait, *, n_strid
         length = float(strides["length_m"].mean())
         back, front = float(strides["back_slip_m"].mean()), float(strides["front_slip_m"].mean())
         rows.append({"stride_m": length, "speed_m_s": float(strides["speed_m_s"].mean()), "back_slip_m": back,
-                     "front_slip_m": front, "slip_fraction": max(back, front) / length if length > 0 else float("inf")})
+                     "front_slip_m": front, "slip_fraction": max(back, front) / length if length > 0 else float("inf"),
+                     "measured_slip_fraction": _measured_slip_fraction(motion, segment_strides)})
     return pd.DataFrame(rows, columns=list(GAIT_PERFORMANCE_COLUMNS))
+
+
+def _measured_slip_fraction(motion: pd.DataFrame, segment_strides) -> float:
+    # The report's figure (wormtrack.report.aggregate: slip_m_mean over length_m_mean), from the
+    # motion as a video shows it: the schedule's windows and the motion's strokes differ.
+    seen = motion.assign(frame=np.arange(len(motion)), back_ok=1, front_ok=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a run without strides says so through the infinite fraction
+        strides = segment_strides(seen, fps=1.0 / float(np.median(np.diff(motion["t_s"]))))
+    length = float(strides["length_m"].mean()) if len(strides) else 0.0
+    slip = float(pd.concat([strides["back_slip_m"], strides["front_slip_m"]]).mean()) if len(strides) else 0.0
+    return slip / length if length > 0 else float("inf")
 
 
 def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> pd.DataFrame:
@@ -196,7 +214,7 @@ def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> 
     DataFrame
         :data:`~wormtrack.schema.SURFACE_SPEED_COLUMNS`: ``surface, direction,
         mu_s_high, mu_s_low, mu_k_ratio, stride_period_s, stride_m, speed_m_s,
-        slip_fraction, paper_speed_m_s, ratio``.
+        slip_fraction, measured_slip_fraction, paper_speed_m_s, ratio``.
     """
     rows = []
     for name in surfaces or list(SURFACES):
@@ -208,7 +226,8 @@ def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> 
             rows.append({"surface": name, "direction": direction, "mu_s_high": preset.mu_s_high,
                          "mu_s_low": preset.mu_s_low, "mu_k_ratio": preset.mu_k_ratio, "stride_period_s": gait.period_s,
                          "stride_m": perf["stride_m"], "speed_m_s": perf["speed_m_s"],
-                         "slip_fraction": perf["slip_fraction"], "paper_speed_m_s": paper,
+                         "slip_fraction": perf["slip_fraction"], "measured_slip_fraction": perf["measured_slip_fraction"],
+                         "paper_speed_m_s": paper,
                          "ratio": perf["speed_m_s"] / paper})
     return pd.DataFrame(rows, columns=list(SURFACE_SPEED_COLUMNS))
 
@@ -247,7 +266,8 @@ class FrictionChoice:
     speed_m_s : float
         Simulated crawling speed, m/s.
     slip_fraction : float
-        Slip of the holding casing over the stride length.
+        Slip over the stride length: the larger of the schedule's holding casing and
+        the report's measure (:func:`gait_performance`).
     target_speed_m_s : float
         The speed asked for, m/s.
     """
@@ -315,8 +335,9 @@ def choose_friction(sweep: pd.DataFrame, target_speed_m_s: float, *, max_slip_fr
                     max_mu: float = SAMPLE_MAX_MU, tolerance: float = 0.01) -> FrictionChoice:
     """The friction of a :func:`friction_sweep` that brings the gait closest to a speed with holding anchors.
 
-    Candidates are the runs whose slip stays within ``max_slip_fraction`` of the stride
-    and whose coefficients stay within ``max_mu``. Among those within ``tolerance`` of
+    Candidates are the runs whose slip stays within ``max_slip_fraction`` of the stride,
+    both as the schedule counts it and as the report measures it (``slip_fraction``,
+    ``measured_slip_fraction``), and whose coefficients stay within ``max_mu``. Among those within ``tolerance`` of
     the best speed error, the one nearest HDPE's measured friction is taken: the grip
     nearest the silicone's 1.0, then the kinetic ratio nearest eq. 14's 0.75, then
     the largest contrast between inflated and deflated. The choice may miss the target (see
@@ -342,7 +363,8 @@ def choose_friction(sweep: pd.DataFrame, target_speed_m_s: float, *, max_slip_fr
     InputError
         When no run of the sweep lets the anchors hold within the limits.
     """
-    held = sweep[(sweep["slip_fraction"] <= max_slip_fraction) & (sweep["mu_s_high"] <= max_mu + 1e-9)]
+    slip = sweep[["slip_fraction", "measured_slip_fraction"]].max(axis=1)
+    held = sweep[(slip <= max_slip_fraction) & (sweep["mu_s_high"] <= max_mu + 1e-9)]
     if held.empty:
         raise InputError(f"no friction of the sweep lets the anchors hold within {max_slip_fraction:.0%} of the stride "
                          f"with coefficients up to `max_mu` {max_mu}")
@@ -353,7 +375,8 @@ def choose_friction(sweep: pd.DataFrame, target_speed_m_s: float, *, max_slip_fr
                        _ratio_gap=(ties["mu_k_ratio"] - measured.mu_k_ratio).abs()).sort_values(
         ["_grip_gap", "_ratio_gap", "mu_s_low"]).iloc[0]
     return FrictionChoice(float(best["mu_s_high"]), float(best["mu_s_low"]), float(best["mu_k_ratio"]),
-                          float(best["speed_m_s"]), float(best["slip_fraction"]), float(target_speed_m_s))
+                          float(best["speed_m_s"]), float(max(best["slip_fraction"], best["measured_slip_fraction"])),
+                          float(target_speed_m_s))
 
 
 def tune_surface_friction(target_speed_m_s: float, *, stride_period_s: float = 3.0,

@@ -92,16 +92,19 @@ class SurfacePreset:
 # tests: silicone 1.0 (without the steel plates), ABS casing 0.13, kinetic 0.75 x static (eq. 14).
 # Nothing else was measured: the deflated casing's friction and the kinetic ratio were solved for
 # with wormtrack.synth.robot.tune_surface_friction, the values nearest HDPE's that bring the
-# samples' gait closest to table 2's speed while the anchors hold (slip <= 18 % of the stride),
-# with the silicone's grip at most its measured 1.0 (SAMPLE_MAX_MU: a foam casing gripping more
-# than silicone on HDPE could not be dragged across the foam -> HDPE joint, and the paper blames
-# wood's slowness on a grip reduced by timber dust). Wood stays faster than table 2 (it would
-# need a grip of about 2.0, see benchmarks/sweep_samples.py); wood and foam share the slowest values.
+# samples' gait closest to table 2's speed while the anchors hold (slip <= 18 % of the stride as
+# the schedule counts it and as the report measures it), with the silicone's grip at most its
+# measured 1.0 (SAMPLE_MAX_MU: a foam casing gripping more than silicone on HDPE could not be
+# dragged across the foam -> HDPE joint, and the paper blames wood's slowness on a grip reduced
+# by timber dust). Wood gets the slowest such friction (0.98, kinetic = static) and stays faster
+# than table 2 (it would need a grip of about 2, see benchmarks/sweep_samples.py). Foam is one
+# step less (0.97): with 0.98 the foam -> HDPE sample's front anchor, on HDPE, slips 20 % of the
+# stride dragging the back casing over the foam.
 SURFACES: dict[str, SurfacePreset] = {
     "hdpe": SurfacePreset("hdpe", "HDPE", (226, 227, 221), "hdpe", 1.0, 0.13, 0.75, 3.0, 0.028, 0.0089),
     "benchtop": SurfacePreset("benchtop", "Benchtop", (58, 61, 66), "benchtop", 1.0, 0.75, 0.75, 3.5, 0.027, 0.0067),
-    "wood": SurfacePreset("wood", "Wood", (172, 122, 74), "wood", 1.0, 0.9875, 1.0, 3.0, 0.012, 0.0038),
-    "foam": SurfacePreset("foam", "Foam", (112, 128, 146), "foam", 1.0, 0.9875, 1.0, 3.0, 0.016, 0.0054),
+    "wood": SurfacePreset("wood", "Wood", (172, 122, 74), "wood", 1.0, 0.98, 1.0, 3.0, 0.012, 0.0038),
+    "foam": SurfacePreset("foam", "Foam", (112, 128, 146), "foam", 1.0, 0.97, 1.0, 3.0, 0.016, 0.0054),
     "aluminium": SurfacePreset("aluminium", "Aluminum", (178, 181, 186), "aluminium", 1.0, 0.90, 0.75, 3.5, 0.021, 0.0058),
 }
 """Surface presets of table 2 (paper: Ge et al. 2019)."""
