@@ -233,10 +233,12 @@ def surface_speeds(surfaces: list[str] | None = None, *, n_strides: int = 8) -> 
 
 
 SAMPLE_MAX_SLIP_FRACTION = 0.18
-"""Largest slip of the holding casing the samples allow, as a fraction of the stride.
+"""Largest anchor slip the samples allow, as a fraction of the stride.
 
 The rule for the samples is slip under 20 % of the stride (figure 11: anchors that
-hold); 18 % leaves a margin for what the tracker measures from the videos.
+hold), counted both ways :func:`gait_performance` gives it (the schedule's holding
+casing, and the report's measure from the motion); 18 % leaves a margin for the
+tracking of the rendered videos.
 """
 
 SAMPLE_MAX_MU = 1.0
