@@ -14,7 +14,19 @@ from wormtrack.errors import InputError
 FPS = 30.0
 
 
-def _crawl(schedule, *, duration_s, noise_m=0.0, seed=0):
+def _cosine(tau):
+    return 0.5 * (1 - np.cos(np.pi * tau))
+
+
+def _trapezoid(tau, ramp=0.15):
+    """Travel (0-1) at a speed that ramps up over ``ramp`` of the swing, holds, and ramps down."""
+    peak = 1.0 / (1.0 - ramp)
+    rising = 0.5 * peak * tau**2 / ramp
+    falling = 1.0 - 0.5 * peak * (1.0 - tau) ** 2 / ramp
+    return np.where(tau < ramp, rising, np.where(tau > 1 - ramp, falling, 0.5 * peak * ramp + peak * (tau - ramp)))
+
+
+def _crawl(schedule, *, duration_s, noise_m=0.0, seed=0, profile=_cosine):
     """Positions of anchors that each swing by ``step_m`` over ``[start, start + swing_s]`` (a smooth, slow-starting ramp).
 
     ``schedule``: anchor -> list of (start_s, swing_s, step_m). Returns the long positions and the truth's swing
@@ -28,7 +40,7 @@ def _crawl(schedule, *, duration_s, noise_m=0.0, seed=0):
         truth[anchor] = []
         for start, swing_s, step in swings:
             tau = np.clip((t - start) / swing_s, 0.0, 1.0)
-            x += step * 0.5 * (1 - np.cos(np.pi * tau))
+            x += step * profile(tau)
             truth[anchor].append((int(math.floor(start * FPS + 1e-6)), int(math.ceil((start + swing_s) * FPS - 1e-6))))
         x = x + rng.normal(0.0, noise_m, len(t))
         rows.append(pd.DataFrame({"t_s": t, "anchor": anchor, "along_m": x, "across_m": 0.0}))
@@ -77,6 +89,20 @@ def test_two_anchor_worm_intervals_within_a_frame(noise_m):
     np.testing.assert_allclose(ac.xs("back", level="anchor")["duty_factor"], 0.6, atol=1.5 / FPS / 2.0 + 0.01)
     np.testing.assert_allclose(ac.xs("back", level="anchor")["phase"], 0.0, atol=1.5 / FPS / 2.0)
     np.testing.assert_allclose(ac.xs("front", level="anchor")["phase"], 0.5, atol=1.5 / FPS / 2.0)
+
+
+@pytest.mark.parametrize("profile", [_cosine, _trapezoid])
+def test_slow_swings_end_within_a_frame_however_gently_they_start(profile):
+    # 1.6 s swings at 30 fps (48 frames), noise 0.2 % of the step: a band a fixed share of the
+    # step from rest put their ends 2-3 frames inside the swing; the onset's fit within one.
+    positions, truth = _crawl(_worm(n_cycles=3, period=4.0, duty_swing=0.4), duration_s=12.6, noise_m=2e-5, seed=5,
+                              profile=profile)
+    intervals = analyze_gait(positions).intervals
+    for anchor in ("back", "front"):
+        found = _frames(intervals, anchor)
+        assert len(found) == len(truth[anchor])
+        errors = [abs(f - t) for pair, true in zip(found, truth[anchor]) for f, t in zip(pair, true)]
+        assert max(errors) <= 1, (anchor, found, truth[anchor])
 
 
 def test_cycles_start_at_the_reference_anchor():

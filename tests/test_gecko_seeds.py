@@ -42,5 +42,6 @@ def test_seeded_feet_travel_as_the_source_states(realdata, tmp_path):
     assert travel.mean() == pytest.approx(SOURCE_TRAVEL_M, rel=0.10), travel.mean()
     assert regular["length_m"].mean() == pytest.approx(SOURCE_TRAVEL_M, rel=0.10)
     assert regular["period_s"].mean() == pytest.approx(SOURCE_PERIOD_S, rel=0.10)
-    # The last cycle, cut short by the end of the walk across the board, is not counted.
-    assert not cycles["regular"].iloc[-1]
+    # The two whole cycles of the walk across the board (from 9 s to 31 s); the swing cut
+    # short by its end makes no regular cycle.
+    assert len(regular) == 2 and regular["t_end_s"].max() < 32.0, cycles

@@ -52,6 +52,14 @@ less: a video codec that re-encodes a whole frame steps a resting anchor's measu
 position by about 0.2 px (0.004 of a 20 mm swing at 2500 px/m on the rendered
 quadrupeds), and at 0.002 a swing's end was placed at that step, 7-8 frames off."""
 
+ONSET_FRACTION = 0.1
+"""A swing's ends are fitted to its motion up to this fraction of its travel from rest
+(:func:`_onset`: there a motion from rest is still close to a parabola; further on it
+bends)."""
+
+ONSET_MIN_REST = 5
+"""The onset fit takes at least this many samples at rest beside a swing's end."""
+
 REGULAR_TRAVEL = 0.5
 """In a regular cycle every anchor's travel is within this fraction of the centre's advance."""
 
@@ -478,7 +486,9 @@ def _place(x: np.ndarray, lo: int, hi: int, detect: float, place: float, *, prev
     sample clearly off the level before (beyond ``detect``) the search goes back to the
     nearest sample within ``place`` of it, and from the last sample clearly off the level
     after, forward to the nearest within ``place`` of that: a slow start or end is not
-    cut, and a wobble earlier in the stance does not pull the start back to it.
+    cut, and a wobble earlier in the stance does not pull the start back to it. Each end
+    is then put where the motion's onset is (:func:`_onset`): a band crosses a slow start
+    late, by as many frames as the motion takes to leave it.
     """
     before = x[previous_end:lo + 1]
     after = x[hi:next_start]
@@ -495,7 +505,74 @@ def _place(x: np.ndarray, lo: int, hi: int, detect: float, place: float, *, prev
     end = last_off
     while end < len(x) - 1 and end < next_start and abs(x[end] - level_after) > place:
         end += 1
+    if end <= start:
+        return None
+    reach = ONSET_FRACTION * abs(level_after - level_before)
+    start = _onset_end(x, start, first_off, previous_end, level_before, reach, forward=True)
+    end = _onset_end(x, end, last_off, min(next_start, len(x) - 1), level_after, reach, forward=False)
     return (start, end) if end > start else None
+
+
+def _onset_end(x: np.ndarray, at_rest: int, off: int, bound: int, level: float, reach: float, *,
+               forward: bool) -> int:
+    """The last sample at rest before a motion (``forward``) or the first after it (not).
+
+    ``at_rest`` is the end found by the band, ``off`` the first (last) sample clearly
+    moving and ``bound`` the end of the stance on that side. The fit takes the samples
+    from ``off`` on to where the anchor is ``reach`` from rest and twice as many (at
+    least five) on the other side of ``off``, within the stance; an end the fit cannot
+    place keeps the band's.
+    """
+    step = 1 if forward else -1
+    far = off
+    while abs(x[far] - level) < reach and 0 <= far + step < len(x):
+        far += step
+    if abs(x[far] - level) < reach:
+        return at_rest
+    if abs(far - off) < 2 and 0 <= off + 2 * step < len(x):
+        far = off + 2 * step  # a parabola through one moving sample fits any onset before it
+    # As many samples before the clear motion as in it, twice: the onset and enough rest.
+    near = off - step * max(ONSET_MIN_REST, 2 * abs(far - off))
+    near = max(near, bound) if forward else min(near, bound)
+    if abs(at_rest - near) < 2:
+        return at_rest
+    window = x[near:far + 1] if forward else x[far:near + 1][::-1]
+    onset = _onset(window)
+    if onset is None:
+        return at_rest
+    if forward:
+        return int(np.clip(math.floor(near + onset + 1e-6), near, off - 1))
+    return int(np.clip(math.ceil(near - onset - 1e-6), off + 1, near))
+
+
+def _onset(y: np.ndarray) -> float | None:
+    """Where a motion that starts from rest begins in ``y`` (rest first), in samples from ``y[0]``.
+
+    The least-squares hinge ``L + A * max(0, k - k0) ** 2`` over onsets ``k0`` a
+    twentieth of a sample apart: any motion from rest with a finite acceleration
+    begins as a parabola. The power is not fitted: left free (1 to 3) it traded
+    against the onset in the noise. Simulated (noise 0.3 % of the travel, 40 trials
+    each): the last sample at rest before cosine and trapezoidal-speed ramps of 40
+    frames came more than a frame off in 10-28 % of the trials with a free power, in
+    none with the parabola (7.5-frame ramps: none either way); a minimum-jerk ramp,
+    which starts with no acceleration, 2-3 frames late in 85 % with the parabola (33-47
+    % with a free power). None when no hinge moving away from rest fits.
+    """
+    k = np.arange(len(y), dtype=float)
+    onsets = np.arange(0.0, len(y) - 1.0, 0.05)
+    r = np.clip(k[None, :] - onsets[:, None], 0.0, None) ** 2
+    n, sum_y = float(len(y)), float(y.sum())
+    sum_r, sum_rr, sum_ry = r.sum(-1), (r * r).sum(-1), (r * y).sum(-1)
+    det = n * sum_rr - sum_r**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = (n * sum_ry - sum_r * sum_y) / det
+        level = (sum_y - gain * sum_r) / n
+        sse = ((level[:, None] + gain[:, None] * r - y) ** 2).sum(-1)
+    away = np.sign(y[-1] - y[0])
+    sse = np.where((det > 1e-12) & (gain * away > 0), sse, np.inf)
+    if not len(sse) or not np.isfinite(sse).any():
+        return None
+    return float(onsets[int(np.argmin(sse))])
 
 
 def _interval_row(anchor, number, state, t, x, lo, hi, complete, window) -> dict:
