@@ -10,7 +10,12 @@ seen (worst anchor), the largest error of a swing's start or end (frames), and t
 cycles found against the truth's; or the tool's refusal. Targets (the issue's): RMSE
 <= 0.2 mm on clean footage, swing ends within one frame, cycles exact.
 
-    python benchmarks/anchors_robustness.py [--only NAME ...]
+``--untuned`` runs a second set the renderer and the trackers were never tuned for:
+other anchor shapes and sizes (6 mm dots, square pads), a checkerboard floor, 15 and
+60 fps, a three-segment worm and an inchworm's two feet seen from above, a 640x360
+frame at 1000 px/m, H.264 at crf 28; with ``tags:36h11:...`` too where tags are drawn.
+
+    python benchmarks/anchors_robustness.py [--untuned] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -46,10 +51,30 @@ CONDITIONS = {
     "side view worm": (WORM, {"view": "side"}),
 }
 
+TAGGED = {"style": "tags"}
+UNTUNED = {
+    "small dots 6 mm": (QUAD, {"anchor_mm": 6.0}),
+    "square pads": (QUAD, {"anchor_shape": "square"}),
+    "checkerboard floor": (QUAD, {"floor": "checker"}),
+    "checkerboard floor, tags": (QUAD, {"floor": "checker", **TAGGED}),
+    "15 fps": (QUAD, {"fps": 15.0}),
+    "15 fps, tags": (QUAD, {"fps": 15.0, **TAGGED}),
+    "60 fps": (QUAD, {"fps": 60.0}),
+    "60 fps, tags": (QUAD, {"fps": 60.0, **TAGGED}),
+    "3-segment worm, top": (CrawlerGait(kind="peristaltic", n_anchors=3, step_m=0.012, n_cycles=3), {}),
+    "3-segment worm, top, tags": (CrawlerGait(kind="peristaltic", n_anchors=3, step_m=0.012, n_cycles=3), TAGGED),
+    "inchworm two feet, top": (WORM, {}),
+    "640x360 at 1000 px/m": (QUAD, {"size": (640, 360), "px_per_m": 1000.0}),
+    "640x360 at 1000 px/m, tags": (QUAD, {"size": (640, 360), "px_per_m": 1000.0, **TAGGED}),
+    "H.264 crf 28": (QUAD, {"crf": 28}),
+    "H.264 crf 28, tags": (QUAD, {"crf": 28, **TAGGED}),
+}
+
 
 def measure(clip, spec: str) -> str:
     names = list(clip.gait.names)
-    config = AnchorConfig(anchors=spec, names=tuple(names), scale=ScaleSources(px_per_m=PX_PER_M),
+    fps = 1.0 / float(np.median(np.diff(np.unique(clip.positions["t_s"]))))
+    config = AnchorConfig(anchors=spec, names=tuple(names), scale=ScaleSources(px_per_m=clip.px_per_m),
                           use_sidecar=False, progress=False)
     try:
         analysis = analyze_anchors(clip.video, config)
@@ -63,7 +88,7 @@ def measure(clip, spec: str) -> str:
         tracks = analysis.tracks[analysis.tracks["target"] == order[name]].set_index("frame")
         truth = clip.positions[clip.positions["anchor"] == name].set_index("frame").loc[tracks.index]
         ok = tracks["ok"].astype(bool)
-        error = np.hypot(tracks["x_px"] - truth["x_px"], tracks["y_px"] - truth["y_px"])[ok] / PX_PER_M
+        error = np.hypot(tracks["x_px"] - truth["x_px"], tracks["y_px"] - truth["y_px"])[ok] / clip.px_per_m
         rmse.append(float(np.sqrt(np.mean(error**2))) if ok.any() else math.nan)
         seen.append(float(ok.mean()))
         found = swings[swings["anchor"] == name]
@@ -71,31 +96,41 @@ def measure(clip, spec: str) -> str:
         if len(found) != len(true):
             count_ok = False
             continue
-        ends.extend(np.abs(np.rint(found["t_start_s"].to_numpy() * FPS) - true["first_frame"].to_numpy()))
-        ends.extend(np.abs(np.rint(found["t_end_s"].to_numpy() * FPS) - true["last_frame"].to_numpy()))
+        ends.extend(np.abs(np.rint(found["t_start_s"].to_numpy() * fps) - true["first_frame"].to_numpy()))
+        ends.extend(np.abs(np.rint(found["t_end_s"].to_numpy() * fps) - true["last_frame"].to_numpy()))
     cycles = int(analysis.gait.cycles["regular"].astype(bool).sum()) if len(analysis.gait.cycles) else 0
     worst_end = f"{max(ends):.0f}" if ends and count_ok else "swings miscounted"
     return (f"rmse {max(rmse) * 1e3:6.3f} mm  seen {min(seen):5.1%}  swing ends off by {worst_end} frame(s)  "
             f"cycles {cycles}/{clip.gait.n_cycles - 1}")
 
 
+def specs(clip) -> list[str]:
+    """The anchor specs a clip is analysed with: its tags where it has them, else colour and seeds."""
+    names = list(clip.gait.names)
+    if clip.tag_ids:
+        return [f"tags:36h11:{','.join(str(clip.tag_ids[n]) for n in names)}"]
+    first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[names]
+    seeds = ";".join(f"{x:.1f},{y:.1f}" for x, y in zip(first["x_px"], first["y_px"]))
+    return [f"color:{len(names)}", f"seeds:{seeds}"]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--untuned", action="store_true", help="run the conditions nothing was tuned for")
     parser.add_argument("--only", nargs="*", help="conditions to run (default all)")
     args = parser.parse_args(argv)
+    conditions = UNTUNED if args.untuned else CONDITIONS
     with tempfile.TemporaryDirectory() as folder:
-        for number, (label, (gait, options)) in enumerate(CONDITIONS.items()):
+        for number, (label, (gait, options)) in enumerate(conditions.items()):
             if args.only and label not in args.only:
                 continue
             options = {"angle_deg": 20.0, **options} if options.get("view") != "side" else options
-            clip = render_crawler(Path(folder) / f"c{number}.mp4", gait, px_per_m=PX_PER_M, size=(480, 360), fps=FPS,
-                                  seed=number, **options)
-            first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[list(gait.names)]
-            seeds = ";".join(f"{x:.1f},{y:.1f}" for x, y in zip(first["x_px"], first["y_px"]))
-            for spec in (f"color:{len(gait.names)}", f"seeds:{seeds}"):
+            options = {"px_per_m": PX_PER_M, "size": (480, 360), "fps": FPS, **options}
+            clip = render_crawler(Path(folder) / f"c{number}.mp4", gait, seed=number, **options)
+            for spec in specs(clip):
                 started = time.perf_counter()
                 result = measure(clip, spec)
-                print(f"{label:24s} {spec.split(':')[0]:6s} {result}  ({time.perf_counter() - started:.0f} s)", flush=True)
+                print(f"{label:28s} {spec.split(':')[0]:6s} {result}  ({time.perf_counter() - started:.0f} s)", flush=True)
     return 0
 
 

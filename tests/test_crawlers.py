@@ -4,6 +4,8 @@ travel direction)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -109,6 +111,29 @@ def test_render_options_change_what_they_say(tmp_path):
     assert np.abs(np.diff(b[0, int(round(y))], axis=0)).max() < 0.6 * np.abs(np.diff(a[0, int(round(y))], axis=0)).max()
 
 
+def test_square_pads_a_checkerboard_and_a_coarser_codec(tmp_path):
+    import cv2
+
+    gait = CrawlerGait(kind="worm", n_cycles=1, period_s=0.6, swing_s=0.2, start_s=0.1)
+    common = dict(px_per_m=PX_PER_M, size=(320, 240), noise_dn=0.0, angle_deg=30.0)
+    square = render_crawler(tmp_path / "square.mp4", gait, anchor_shape="square", floor="checker", **common)
+    coarse = render_crawler(tmp_path / "coarse.mp4", gait, anchor_shape="square", floor="checker", crf=28, **common)
+    ok, frame = cv2.VideoCapture(str(square.video)).read()
+    assert ok
+    frame = frame.astype(float)
+    # A checkerboard's black and white squares, not a grey floor.
+    assert np.percentile(frame.mean(axis=2), 5) < 60 and np.percentile(frame.mean(axis=2), 95) > 190
+    # A pad's corner, beyond a disc's radius from its centre and turned with the travel
+    # direction, has the anchor's colour.
+    x, y = square.positions.loc[(square.positions["frame"] == 0) & (square.positions["anchor"] == "back"),
+                                ["x_px", "y_px"]].iloc[0]
+    a = math.radians(30.0)
+    direction, left = np.array([math.cos(a), -math.sin(a)]), np.array([-math.sin(a), -math.cos(a)])
+    corner = np.array([x, y]) + 0.4 * 16e-3 * PX_PER_M * (direction + left)
+    np.testing.assert_allclose(frame[int(round(corner[1])), int(round(corner[0]))], (40, 40, 200), atol=20)
+    assert coarse.video.stat().st_size < 0.8 * square.video.stat().st_size
+
+
 def _seeded_analysis(clip):
     """``analyze --anchors seeds:`` on ``clip``, seeded on the true centres in frame 0;
     returns the analysis and each anchor's tracks joined with its truth."""
@@ -163,6 +188,28 @@ def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame
 
 
 @pytest.mark.slow
+def test_seeded_feet_under_blur_and_a_slow_gait_within_0_2_mm_and_a_frame(tmp_path):
+    # A 1.5 px blur widens each foot's rim to 4-6 px, mixed with the pale body on one side:
+    # a centroid over the full colour's share left that side out (0.27 mm, the feet pulled
+    # 0.5-0.7 px off their bodies), over the colour's share off grey it weighs (0.09 mm).
+    # A 4 s gait's swings start and end so gently that a band from rest crossed them 2
+    # frames late; the onset's fit places them within one.
+    gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=4.0, swing_s=1.6)
+    clip = render_crawler(tmp_path / "blur.mp4", gait, angle_deg=20.0, px_per_m=PX_PER_M, size=(480, 360), fps=FPS,
+                          seed=2, blur_px=1.5)
+    analysis, joined = _seeded_analysis(clip)
+    swings = analysis.gait.intervals[analysis.gait.intervals["state"] == "swing"]
+    for name, (tracks, truth) in joined.items():
+        assert tracks["ok"].all(), name
+        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
+        found, true = swings[swings["anchor"] == name], clip.intervals[clip.intervals["anchor"] == name]
+        assert len(found) == len(true), name
+        np.testing.assert_allclose(np.rint(found["t_start_s"].to_numpy() * FPS), true["first_frame"], atol=1)
+        np.testing.assert_allclose(np.rint(found["t_end_s"].to_numpy() * FPS), true["last_frame"], atol=1)
+    assert len(analysis.gait.cycles) == gait.n_cycles - 1 and analysis.gait.cycles["regular"].all()
+
+
+@pytest.mark.slow
 def test_seeded_feet_of_a_fast_gait_are_followed_through_every_swing(tmp_path):
     # A 1 s gait: a foot at rest for half a second starts by 4 px in its first frame of
     # motion and reaches 10 px/frame; the seeded tracker once lost both of the feet that
@@ -177,3 +224,36 @@ def test_seeded_feet_of_a_fast_gait_are_followed_through_every_swing(tmp_path):
     assert len(cycles) == gait.n_cycles - 1 and cycles["regular"].all()
     np.testing.assert_allclose(cycles["length_m"], gait.step_m, rtol=0.02)
     np.testing.assert_allclose(cycles["period_s"], gait.period_s, atol=1.01 / FPS)
+
+
+@pytest.mark.slow
+def test_seeds_beside_or_off_a_foot_are_reported_not_followed_onto_the_floor(tmp_path):
+    from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
+    from wormtrack.calibrate import ScaleSources
+
+    gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=1.2, swing_s=0.4)
+    clip = render_crawler(tmp_path / "board.mp4", gait, angle_deg=20.0, px_per_m=PX_PER_M, size=(480, 360), fps=FPS,
+                          seed=3, floor="checker")
+    names = list(gait.names)
+    first = clip.positions[clip.positions["frame"] == 0].set_index("anchor").loc[names, ["x_px", "y_px"]].to_numpy()
+    outward = np.array([-math.sin(math.radians(20.0)), -math.cos(math.radians(20.0))])  # the left of travel
+    radius_px = 8e-3 * PX_PER_M
+
+    def analyze(offsets):
+        seeds = first + np.array(offsets)[:, None] * radius_px * outward
+        spec = "seeds:" + ";".join(f"{x:.1f},{y:.1f}" for x, y in seeds)
+        return analyze_anchors(clip.video, AnchorConfig(anchors=spec, names=tuple(names), use_sidecar=False,
+                                                        scale=ScaleSources(px_per_m=PX_PER_M), progress=False))
+
+    # Front left seeded just beside its foot, on the squares: followed with its foot while
+    # the template holds the foot's colour, then lost (the squares alone matched it at 0.98
+    # and were reported as the foot, 60-155 px from it), and refused as hardly seen.
+    with pytest.warns(UserWarning, match="lost the seed's colour"), pytest.raises(InputError, match="seen in under"):
+        analyze([0.0, 0.0, 1.1, 0.0])
+    # Seeded on a square of the board two radii off the foot: the square is followed
+    # faithfully and never moves, which is reported; no cycle counts. (The still track sits
+    # behind the others on average, so it is named as a rear foot.)
+    with pytest.warns(UserWarning, match=r"anchor\(s\) \w+ never moved while the others swung"):
+        analysis = analyze([0.0, 0.0, 2.0, 0.0])
+    assert not analysis.gait.cycles["regular"].any()
+    assert any("never moved" in note for note in analysis.summary["warnings"])

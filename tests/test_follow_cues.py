@@ -3,11 +3,14 @@ over a black-and-white checkerboard (the 2018 GeckoBot's case), against its know
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
 import numpy as np
+import pytest
 
+from wormtrack.analyze_anchors import SEEDED_ANCHORS
 from wormtrack.follow import FollowConfig, choose_cue, follow_seeds, segment_around
 
 OVERSAMPLE = 4
@@ -59,3 +62,22 @@ def test_a_grey_object_keeps_the_colour_image():
     extent = segment_around(grey, tuple(truth[0]))
     assert choose_cue(grey, extent, FollowConfig(cue="auto")) == "bgr"
     assert choose_cue(grey, extent, FollowConfig(cue="chroma")) == "chroma"
+
+
+def test_a_seed_beside_the_foot_is_lost_with_it_not_left_on_the_checkerboard():
+    frames, truth = _foot_over_a_checkerboard()
+    # 12 px down-left of the foot's centre (its radius is 10 px): the template is part foot,
+    # part squares, and the squares alone still match it well once the foot has walked on.
+    seed = (truth[0][0] - 8.5, truth[0][1] + 8.5)
+
+    def follow(keep_colour):
+        table = follow_seeds(frames, [seed], config=dataclasses.replace(SEEDED_ANCHORS, keep_colour=keep_colour)).table
+        ok = table["ok"].to_numpy() == 1
+        return ok, np.hypot(table["x_px"].to_numpy() - truth[:, 0], table["y_px"].to_numpy() - truth[:, 1])
+
+    ok, error = follow(0.0)  # without the colour check: the checkerboard, reported as seen
+    assert (ok & (error > 20)).sum() >= 30
+    with pytest.warns(UserWarning, match="lost the seed's colour"):
+        ok, error = follow(SEEDED_ANCHORS.keep_colour)
+    assert not (ok & (error > 20)).any(), error[ok]
+    assert ok.mean() < 0.2

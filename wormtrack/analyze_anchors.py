@@ -37,22 +37,23 @@ __all__ = ["AnchorSpec", "AnchorConfig", "AnchorAnalysis", "parse_anchor_spec", 
 MIN_SEEN = 0.5
 """An anchor must be tracked in at least this share of the frames for its gait to be measured."""
 
-SEEDED_ANCHORS = FollowConfig(cue="auto", update_rate=0.0, min_reach_radii=0.5, centre="blob")
+SEEDED_ANCHORS = FollowConfig(cue="auto", update_rate=0.0, min_reach_radii=0.5, centre="blob", keep_colour=0.5)
 """The seeded tracker's settings for anchors. The anchors of a crawler are often parts of
 one coloured body on a patterned floor: matched by their colour where they are coloured
 on grey (:func:`wormtrack.follow.choose_cue`), with the seed frame's template (a
 template blended with its matches drifted 2-3 px on rendered quadrupeds, feet joined by
 a body, three cycles), and reported at the centroid of the anchor's own coloured region
-in every frame (``centre="blob"``). Measured on the clean render: the template's match
-was off by 0.56 mm RMSE (a constant 0.3-1.3 px per foot from where the seed's
-segmentation put the centre, and 0.1-0.3 px scatter from the codec); the region's
-centroid 0.11 mm, swing ends within a frame (a centroid that also weighed the floor
-around the foot moved with the body joined to it, and swing ends by up to 17 frames).
-Where the codec re-encodes a whole frame, a resting foot's centroid steps by about
-0.2 px (see :data:`wormtrack.anchors.PLACE_FRACTION`). Not within target: a 1.5 px
-blur, whose rims mix the foot with its body (0.27 mm, swing ends 2 frames off).
-A foot at rest for a second may start to move faster than the 4-pixel floor of the
-search (a 1 s gait was lost at every first swing): hence ``min_reach_radii``."""
+in every frame (``centre="blob"``), each pixel weighed by its share of the anchor's
+colour off grey. Measured on the clean render: the template's match was off by 0.56 mm
+RMSE (a constant 0.3-1.3 px per foot from where the seed's segmentation put the
+centre); the region's centroid weighed by the full colour's share 0.11 mm (its rim
+where the foot meets its pale body was left out: 0.25 px off the body, 0.6 px under a
+1.5 px blur, 0.27 mm), by the colour off grey 0.04 mm (blur 0.09 mm). A template
+matched in BGR that holds colour (a seed on grey beside a coloured foot) must keep it
+(``keep_colour``), or the frames are lost, with a warning: on a checkerboard the squares
+alone matched such a template at 0.98 once the foot had gone. A foot at rest for a
+second may start to move faster than the 4-pixel floor of the search (a 1 s gait was
+lost at every first swing): hence ``min_reach_radii``."""
 
 
 @dataclass(frozen=True)
@@ -248,10 +249,26 @@ def analyze_anchors(video: str | os.PathLike, config: AnchorConfig) -> AnchorAna
     positions = anchor_positions(tracks, names=names, axis=config.axis, front=config.front)
     gait = analyze_gait(positions, config.gait)
     strides = cycle_strides(gait)
+    notes = [str(w.message) for w in caught]
+    still = _still_anchors(gait)
+    if still:
+        note = (f"anchor(s) {', '.join(still)} never moved while the others swung: is the track on the floor, not on "
+                "the anchor? (check its seed or tag against tracks.csv); a cycle in which an anchor stays is not regular")
+        warnings.warn(note, stacklevel=2)
+        notes.append(note)
     summary = _summary(path, config, resolved, tracks, positions, gait,
-                       truncated=any(issubclass(w.category, TruncatedVideoWarning) for w in caught),
-                       notes=[str(w.message) for w in caught])
+                       truncated=any(issubclass(w.category, TruncatedVideoWarning) for w in caught), notes=notes)
     return AnchorAnalysis(tracks=tracks, positions=positions, gait=gait, strides=strides, summary=summary)
+
+
+def _still_anchors(gait: Gait) -> list[str]:
+    """Anchors without a swing while some other anchor swung at least twice: a seed off
+    its anchor (a square of the floor beside a foot) is followed faithfully and never moves."""
+    swings = gait.intervals[gait.intervals["state"] == "swing"].groupby("anchor").size()
+    names = list(dict.fromkeys(gait.intervals["anchor"]))
+    if not len(swings) or swings.max() < 2:
+        return []
+    return [a for a in names if swings.get(a, 0) == 0]
 
 
 def _camera(camera_path, info, path):

@@ -8,8 +8,9 @@ worm) is handled the same way, from each anchor's position along the travel axis
    (:func:`anchor_intervals`). The noise of the position is measured from the series
    itself (:func:`wormtrack.strides.estimate_noise_m`), a sample moves when its
    displacement across a short window stands out of that noise, and each swing's ends
-   are put where the position leaves (and joins) the band of the stances around it, so
-   a boundary is found to the frame on clean footage however slowly the motion starts;
+   are put at the onset of its motion, fitted to the samples around where it leaves
+   (and joins) the band of the stances beside it, so a boundary is found within a frame
+   however slowly the motion starts;
 2. anchors one of whose swings lie mostly within the other's move *together* (a group:
    the diagonal feet of a trotting quadruped); the order in which the groups swing is
    the gait's sequence, and a *cycle* runs from one swing start of the reference group
@@ -47,7 +48,8 @@ DETECT_FRACTION = 0.02
 """A swing is detected where its anchor has moved at least this fraction of the largest swing."""
 
 PLACE_FRACTION = 0.005
-"""And its ends are placed where the anchor is within this fraction of it from rest. Not
+"""And its ends are first placed where the anchor is within this fraction of it from rest
+(then refined by the onset's fit, which keeps this end where it cannot fit). Not
 less: a video codec that re-encodes a whole frame steps a resting anchor's measured
 position by about 0.2 px (0.004 of a 20 mm swing at 2500 px/m on the rendered
 quadrupeds), and at 0.002 a swing's end was placed at that step, 7-8 frames off."""

@@ -4,7 +4,7 @@ Where :mod:`wormtrack.blobs` finds targets by their colour, this module follows 
 lies under a seed point (a ball, a cart, a marker of no particular colour), the way a
 Tracker (Open Source Physics) user clicks on an object and expects it followed:
 
-1. **Extent** (:func:`segment_around`): the blob under the seed, from a colour scale
+1. **Extent** (:func:`segment_around`, in :mod:`wormtrack.seed_object`): the blob under the seed, from a colour scale
    space of Laplacians of Gaussian (the largest scale that peaks nearly as strongly as
    the strongest, so that a highlight or a lamp inside a ball does not win), its centre
    the centroid of its colour weights. Where no blob stands out, a patch on the seed
@@ -61,8 +61,9 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -73,6 +74,17 @@ from wormtrack.linking import assign_min_cost
 from wormtrack.marks import estimate_mark_noise, read_tracker_marks
 from wormtrack.peaks import local_peaks, peak_roundness, subpixel_peak
 from wormtrack.schema import TRACK_COLUMNS
+from wormtrack.seed_object import (
+    ObjectExtent,
+    _blob_centre,
+    _chroma,
+    _clip_rect,
+    _window,
+    choose_cue,
+    colour_kept,
+    colour_print,
+    segment_around,
+)
 from wormtrack.video import VideoInfo, decode_lazily, frame_progress, iter_frames
 
 __all__ = [
@@ -151,6 +163,13 @@ class FollowConfig:
         a*, b*: ``"chroma"``), in which a grey, black and white floor is flat and a
         coloured object the only structure; ``"auto"`` takes chroma for an object
         whose colour stands out of the grey (see :func:`choose_cue`).
+    keep_colour : float
+        Share (0-1) of the seed template's coloured pixels that a match must keep in
+        their colour, or it has left the object: ``ok = 0``, and a warning names the
+        seed (:func:`wormtrack.seed_object.colour_kept`). A seed on an object's edge or
+        beside it makes a template of the object and the floor, and once the object
+        has moved on the floor's part may still match well. 0 (default) turns the
+        check off; it applies to templates matched in BGR (``cue``) that hold colour.
     """
 
     min_score: float = 0.5
@@ -170,6 +189,7 @@ class FollowConfig:
     context: float = 1.3
     mask: bool = True
     cue: str = "bgr"
+    keep_colour: float = 0.0
 
     def __post_init__(self) -> None:
         check_all(
@@ -189,6 +209,7 @@ class FollowConfig:
                 None if self.centre in ("blob", "template", "seed") else f"centre must be 'blob', 'template' or 'seed', not {self.centre!r}",
                 None if 8 <= self.segment_px <= 400 else f"segment_px must be 8-400, not {self.segment_px}",
                 None if self.cue in ("bgr", "chroma", "auto") else f"cue must be 'bgr', 'chroma' or 'auto', not {self.cue!r}",
+                None if 0 <= self.keep_colour <= 1 else f"keep_colour must be in [0, 1], not {self.keep_colour}",
             ],
             context="follow settings",
         )
@@ -226,278 +247,7 @@ def parse_seeds(text: str | Sequence[Sequence[float]] | None) -> tuple[tuple[flo
 
 
 # ---------------------------------------------------------------------------------
-# The object's extent around a seed
-
-
-@dataclass(frozen=True)
-class ObjectExtent:
-    """What was found around a seed.
-
-    Attributes
-    ----------
-    x_px, y_px : float
-        The object's centre (the region's centroid, or the seed for a fixed patch).
-    half_w, half_h : int
-        Half-sizes of the template around ``(x_px, y_px)``.
-    area_px : float
-        The region's area (NaN for a fixed patch).
-    compact : bool
-        Whether a compact region was found (else a fixed patch).
-    colour : ndarray
-        Mean BGR colour of the region (of the 3x3 pixels under the seed for a patch).
-    background : ndarray
-        Mean BGR colour of the ring around the region.
-    """
-
-    x_px: float
-    y_px: float
-    half_w: int
-    half_h: int
-    area_px: float
-    compact: bool
-    colour: np.ndarray = field(repr=False)
-    background: np.ndarray = field(repr=False)
-
-
-def _clip_rect(x0: int, y0: int, x1: int, y1: int, shape) -> tuple[int, int, int, int]:
-    h, w = shape[:2]
-    return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
-
-
-def _window(image, rect: tuple[int, int, int, int]) -> np.ndarray:
-    """BGR pixels of ``rect = (x0, y0, x1, y1)`` (already inside the frame)."""
-    x0, y0, x1, y1 = rect
-    if hasattr(image, "bgr"):  # LazyImage: convert only this window
-        return image.bgr((x0, y0, x1 - x0, y1 - y0))
-    return image[y0:y1, x0:x1]
-
-
-def segment_around(image, seed: tuple[float, float], config: FollowConfig = FollowConfig()) -> ObjectExtent:
-    """Find the object under ``seed`` in ``image``: its centre and a template size.
-
-    The object is the blob that differs from its surroundings at the seed: over a
-    scale space of scale-normalised Laplacians of Gaussian (``sigma`` from 1 pixel up to
-    a third of ``config.segment_px``; their magnitude over the colour channels), the
-    response near the seed peaks at one or more scales; the largest scale whose peak is
-    at least 0.8 of the strongest is the object's, its radius ``sigma * sqrt(2)``
-    (a highlight or a texture inside the object peaks at a smaller scale). The centre is then the centroid of the blob's weights, each
-    pixel within 1.5 radii weighing by its position between the ring's mean colour
-    (two radii out, 0) and the blob's (1).
-
-    Parameters
-    ----------
-    image : ndarray or LazyImage
-        BGR frame.
-    seed : (x, y)
-        Pixel coordinates on the object (OpenCV pixel centres).
-    config : FollowConfig
-        ``segment_px`` and ``patch_px`` are used.
-
-    Returns
-    -------
-    ObjectExtent
-        ``compact = False`` (a patch of ``patch_px`` on the seed, widened and
-        heightened up to ``segment_px`` until its column and row means vary by 4 grey
-        levels or more) when no blob stands out (no peak over scale, or a peak below
-        6 grey levels of contrast).
-
-    Raises
-    ------
-    InputError
-        The seed lies outside the frame.
-    """
-    height, width = image.shape[:2]
-    sx, sy = float(seed[0]), float(seed[1])
-    if not (-0.5 <= sx < width - 0.5 and -0.5 <= sy < height - 0.5):
-        raise InputError(f"seed {sx:g},{sy:g} lies outside the {width}x{height} frame")
-    r = config.segment_px
-    ix, iy = int(round(sx)), int(round(sy))
-    rect = _clip_rect(ix - r, iy - r, ix + r + 1, iy + r + 1, image.shape)
-    patch = np.ascontiguousarray(_window(image, rect)).astype(np.float32)
-    ox, oy = rect[0], rect[1]
-    px, py = ix - ox, iy - oy
-    core = patch[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2].reshape(-1, 3).mean(axis=0)
-    # A fixed patch must hold structure along both axes to be located along both:
-    # inside a large flat object it widens (and heightens) until it meets the edges.
-    grey = patch.mean(axis=2)
-    half_w = half_h = config.patch_px
-    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
-    # The template must fit inside the frame around the seed (with a pixel to spare
-    # for sub-pixel sampling).
-    ph, pw = grey.shape
-    most_w = max(2, min(r, px - 1, pw - 2 - px))
-    most_h = max(2, min(r, py - 1, ph - 2 - py))
-    half_w, half_h = min(half_w, most_w), min(half_h, most_h)
-    for _ in range(12):
-        box = (slice(max(0, py - half_h), py + half_h + 1), slice(max(0, px - half_w), px + half_w + 1))
-        grow_w = half_w < most_w and float(grey[box].mean(axis=0).std()) < 4.0
-        grow_h = half_h < most_h and float(grey[box].mean(axis=1).std()) < 4.0
-        # An edge alone (one gradient direction) can be located across it only.
-        if not (grow_w or grow_h) and _isotropy(gx[box], gy[box]) < 0.2:
-            grow_w, grow_h = half_w < most_w, half_h < most_h
-        if not (grow_w or grow_h):
-            break
-        half_w = min(most_w, int(math.ceil(half_w * 1.4))) if grow_w else half_w
-        half_h = min(most_h, int(math.ceil(half_h * 1.4))) if grow_h else half_h
-    fallback = ObjectExtent(sx, sy, half_w, half_h, float("nan"), False, core.astype(np.float64), core.astype(np.float64))
-
-    responses = []
-    for sigma in 2.0 ** np.arange(0.0, math.log2(max(1.5, r / 3.0)) + 1e-9, 0.25):
-        # Per colour channel: an object can differ from its surroundings in colour
-        # more than in brightness. The magnitude over channels, in grey levels.
-        laplacian = sigma**2 * cv2.Laplacian(cv2.GaussianBlur(patch, (0, 0), sigma), cv2.CV_32F, ksize=1)
-        laplacian = np.sqrt((laplacian * laplacian).sum(axis=2) / 3.0)
-        reach = max(1, int(round(0.7 * sigma)))
-        near = laplacian[max(0, py - reach) : py + reach + 1, max(0, px - reach) : px + reach + 1]
-        k = np.unravel_index(int(np.argmax(near)), near.shape)
-        responses.append((float(sigma), float(near[k]), max(0, px - reach) + k[1], max(0, py - reach) + k[0]))
-    values = np.array([abs(v) for _, v, _, _ in responses])
-    # The largest scale that peaks nearly as strongly as the strongest: a texture, a
-    # highlight or a lamp on the object peak too, at smaller scales, and may even be
-    # the strongest; the object against its surroundings is the largest such blob.
-    peaks = [i for i in range(1, len(values) - 1) if values[i] >= values[i - 1] and values[i] > values[i + 1]]
-    if not peaks or max(values[i] for i in peaks) < 6.0:
-        return fallback
-    strongest = max(values[i] for i in peaks)
-    found = None
-    # Largest first; the seed must lie well inside the blob (a click is on the object).
-    for peak in sorted((i for i in peaks if values[i] >= 0.8 * strongest), reverse=True):
-        sigma, _, bx, by = responses[peak]
-        radius = sigma * math.sqrt(2.0)
-        found = _blob_centre(patch, bx, by, radius)
-        if found is not None and math.hypot(found[0] - px, found[1] - py) <= max(2.0, 0.6 * radius):
-            break
-        found = None
-    if found is None:
-        return fallback
-    cx, cy, colour, background, area = found
-    if config.centre == "seed":
-        cx, cy = sx - ox, sy - oy
-    # The template holds the object and as much of its surroundings again: for a small
-    # object the context (a rail, a track) is much of what makes it unique.
-    half = int(math.ceil(max(4.0, config.context * radius)))
-    return ObjectExtent(cx + ox, cy + oy, half, half, area, True, colour, background)
-
-
-def _chroma(bgr: np.ndarray) -> np.ndarray:
-    """CIE a*, b* of float BGR pixels (0-255): colour without brightness, so a grey,
-    black or white surface is flat in it whatever its pattern."""
-    lab = cv2.cvtColor(bgr * np.float32(1.0 / 255.0), cv2.COLOR_BGR2Lab)
-    return np.ascontiguousarray(lab[..., 1:])
-
-
-def choose_cue(image, extent: ObjectExtent, config: FollowConfig = FollowConfig(cue="auto")) -> str:
-    """``"chroma"`` or ``"bgr"``: the image the object of ``extent`` is matched in.
-
-    ``"auto"`` takes chroma for an object that is coloured on grey: its
-    colour at least ``CHROMA_MIN`` from grey in CIE a*b*, and at least twice as far
-    as the median pixel of the ring two radii around it (a median, so a leg or a
-    tube crossing the ring does not count). That is a coloured part on a grey,
-    black-and-white patterned floor, whose pattern would dominate a colour
-    correlation; an object about as colourful as its surroundings keeps ``"bgr"``.
-
-    Parameters
-    ----------
-    image : ndarray or LazyImage
-        The seed frame (BGR).
-    extent : ObjectExtent
-        What :func:`segment_around` found in it.
-    config : FollowConfig
-        ``cue`` (anything but ``"auto"`` is returned as it is) and ``context`` (the
-        object's radius from its template's size).
-    """
-    if config.cue != "auto":
-        return config.cue
-    # A fixed patch (no blob found: a click off a small part's centre) is judged by the
-    # colour under the seed, and the ring around the patch.
-    radius = extent.half_w / config.context if extent.compact else float(max(extent.half_w, extent.half_h))
-    reach = int(math.ceil(2 * radius + 3))
-    ix, iy = int(round(extent.x_px)), int(round(extent.y_px))
-    rect = _clip_rect(ix - reach, iy - reach, ix + reach + 1, iy + reach + 1, image.shape)
-    chroma = np.hypot(*np.moveaxis(_chroma(_window(image, rect).astype(np.float32)), 2, 0))
-    ys, xs = np.mgrid[rect[1]:rect[3], rect[0]:rect[2]]
-    d = np.hypot(xs - extent.x_px, ys - extent.y_px)
-    ring = chroma[(d >= 2 * radius) & (d <= 2 * radius + 2)]
-    colour = float(np.hypot(*_chroma(np.asarray(extent.colour, np.float32).reshape(1, 1, 3))[0, 0]))
-    surroundings = float(np.median(ring)) if ring.size else math.inf
-    return "chroma" if colour >= CHROMA_MIN and colour >= 2.0 * surroundings else "bgr"
-
-
-CHROMA_MIN = 10.0
-"""Chroma (CIE a*b* distance from grey) of an object that ``cue="auto"`` matches by its colour."""
-
-
-def _isotropy(gx: np.ndarray, gy: np.ndarray) -> float:
-    """Smaller over larger eigenvalue of the gradients' structure tensor (0 for a
-    straight edge, 1 for structure in every direction)."""
-    xx, yy, xy = float(np.multiply(gx, gx).sum()), float(np.multiply(gy, gy).sum()), float(np.multiply(gx, gy).sum())
-    mean, spread = 0.5 * (xx + yy), math.hypot(0.5 * (xx - yy), xy)
-    return (mean - spread) / (mean + spread) if mean > 0 else 0.0
-
-
-def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float, *, own_region: bool = False):
-    """Centroid of a blob of ``radius`` near (bx, by) in ``patch`` (float BGR):
-    ``(x, y, colour, background, area)`` or None when it has no contrast.
-
-    Every pixel within 1.5 radii weighs by its share of the blob's colour against the
-    background's; with ``own_region``, only the blob's own region and its rim weigh
-    (see :func:`_own_region`).
-    """
-    h, w = patch.shape[:2]
-    ys, xs = np.mgrid[0:h, 0:w]
-    d = np.hypot(xs - bx, ys - by)
-    inner = d <= max(1.0, 0.5 * radius)
-    ring = (d >= 2.0 * radius) & (d <= 2.0 * radius + 2.0)
-    if inner.sum() < 1 or ring.sum() < 8:
-        return None
-    colour = patch[inner].mean(axis=0).astype(np.float64)
-    background = np.median(patch[ring], axis=0).astype(np.float64)
-    axis = colour - background
-    if float(axis @ axis) < 144.0:  # under 12 levels of contrast
-        return None
-    share = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
-    within = d <= 1.5 * radius
-    if own_region:
-        within = _own_region(patch, share, colour, background, within, inner)
-        if within is None:
-            return None
-    weight = np.where(within, share, 0.0)
-    total = float(weight.sum())
-    if total <= 0:
-        return None
-    return float((weight * xs).sum() / total), float((weight * ys).sum() / total), colour, background, total
-
-
-def _own_region(patch, share, colour, background, within, inner) -> np.ndarray | None:
-    """The pixels of the blob's own region and its rim, inside ``within``.
-
-    Darker patches of a textured floor near the object lie along the line from the
-    background's colour to the object's, and a body joined to the object covers more or
-    less of the floor around it as it moves: weighed, both pull the centroid (0.8 px
-    on a rendered foot joined to its body, and with the body as it moves). The region:
-    the connected pixels within half the contrast of the object's colour that hold
-    most of its core, grown by two pixels for the rim, where a pixel counts only as a
-    mix of the object and the background (near the line between their colours).
-    """
-    axis = (colour - background).astype(np.float32)
-    contrast2 = float(axis @ axis)
-    offset = patch - colour.astype(np.float32)
-    near = np.einsum("ijk,ijk->ij", offset, offset) <= 0.25 * contrast2
-    _, labels = cv2.connectedComponents((near & within).astype(np.uint8), connectivity=8)
-    # The region most of the core belongs to (a highlight or a mark may split the core).
-    votes = np.bincount(labels[inner].ravel())
-    votes[0] = 0
-    if votes.max(initial=0) == 0:
-        return None
-    region = cv2.dilate((labels == int(np.argmax(votes))).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    residual = patch - background.astype(np.float32) - share[..., None].astype(np.float32) * axis
-    on_line = np.einsum("ijk,ijk->ij", residual, residual) <= 0.09 * contrast2
-    return region & (near | on_line) & within
-
-
-# ---------------------------------------------------------------------------------
-# Matching
+# Matching (the object's extent around a seed: wormtrack.seed_object)
 
 
 @dataclass
@@ -544,6 +294,14 @@ class _Follower:
             ys, xs = np.mgrid[-hh : hh + 1, -hw : hw + 1]
             disc = (np.hypot(xs, ys) <= self.radius + 1.5).astype(np.float32)
             self.mask = np.repeat(disc[..., None], template.shape[2], axis=2)
+        # The colour in a template matched in BGR (a seed on grey beside a coloured part):
+        # a match that has lost it has left the object. A template matched by its chroma
+        # carries its colour in the match already, and the colour of a real part varies
+        # more than the check allows (the 2018 GeckoBot's feet: in a fifth of the frames
+        # under a third of their seed frame's chroma, followed right).
+        self.colour = colour_print(self._patch(image, extent.x_px, extent.y_px, bgr=True), self.mask) \
+            if self.cue == "bgr" else None
+        self.left_frames = 0
         self.pos = np.array([extent.x_px, extent.y_px])
         self.vel = np.zeros(2)
         self.velocity_known = False
@@ -552,8 +310,8 @@ class _Follower:
         self.rms_error = float("nan")
 
     # -- geometry ---------------------------------------------------------------
-    def _patch(self, image, x: float, y: float) -> np.ndarray | None:
-        """The template-sized patch centred on (x, y), sub-pixel (bilinear)."""
+    def _patch(self, image, x: float, y: float, *, bgr: bool = False) -> np.ndarray | None:
+        """The template-sized patch centred on (x, y), sub-pixel (bilinear); in BGR with ``bgr``."""
         hw, hh = self.half
         height, width = image.shape[:2]
         if x - hw < 0 or y - hh < 0 or x + hw > width - 1 or y + hh > height - 1:
@@ -561,7 +319,7 @@ class _Follower:
         rect = _clip_rect(int(math.floor(x)) - hw - 1, int(math.floor(y)) - hh - 1, int(math.floor(x)) + hw + 3, int(math.floor(y)) + hh + 3, image.shape)
         window = _window(image, rect).astype(np.float32)
         patch = cv2.getRectSubPix(window, (2 * hw + 1, 2 * hh + 1), (x - rect[0], y - rect[1]))
-        return _chroma(patch) if self.cue == "chroma" else patch
+        return _chroma(patch) if self.cue == "chroma" and not bgr else patch
 
     def _look(self, image, rect: tuple[int, int, int, int]) -> np.ndarray:
         """The pixels of ``rect`` in the space the templates are matched in."""
@@ -663,6 +421,13 @@ class _Follower:
             return False
         return _ncc(before, self.template, self.mask) >= candidate.score - 0.05
 
+    def holds_colour(self, image, candidate: _Candidate) -> bool:
+        """Whether a match still holds the seed's colour (always, for a grey seed)."""
+        if self.colour is None or self.config.keep_colour <= 0:
+            return True
+        patch = self._patch(image, candidate.x, candidate.y, bgr=True)
+        return patch is None or colour_kept(patch, self.colour) >= self.config.keep_colour
+
     def threshold(self) -> float:
         return self.config.reacquire_score if self.missing else self.config.min_score
 
@@ -703,7 +468,8 @@ class _Follower:
         reach = int(math.ceil(2 * radius + 3))
         rect = _clip_rect(int(round(pos[0])) - reach, int(round(pos[1])) - reach, int(round(pos[0])) + reach + 1, int(round(pos[1])) + reach + 1, image.shape)
         patch = _window(image, rect).astype(np.float32)
-        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius, own_region=True)
+        found = _blob_centre(patch, pos[0] - rect[0], pos[1] - rect[1], radius, own_region=True,
+                             chromatic=self.cue == "chroma")
         if found is None:
             return float(pos[0]), float(pos[1])
         cx, cy = found[0] + rect[0], found[1] + rect[1]
@@ -742,7 +508,12 @@ def _step(followers: list[_Follower], image, frame: int, previous=None) -> list[
         best_scores.append(best)
         if previous is not None:
             found = [c for c in found if not follower.static_lookalike(c, previous)]
-        pooled.extend((k, c) for c in found)
+        # A match good enough to take that has lost the seed's colour is not the object
+        # (the floor beside a seed on the object's edge): counted, for the warning.
+        kept = [c for c in found if follower.holds_colour(image, c)]
+        if len(kept) < len(found) and not any(c.score >= follower.threshold() for c in kept):
+            follower.left_frames += any(c.score >= follower.threshold() for c in found)
+        pooled.extend((k, c) for c in kept)
     # Peaks of different targets closer than half an object are one object.
     objects: list[list[tuple[int, _Candidate]]] = []
     for k, c in pooled:
@@ -855,6 +626,7 @@ def follow_seeds(
     before: list[tuple[int, object]] = []
     rows: list[tuple[int, int, float, float, float, int]] = []
     followers: list[_Follower] | None = None
+    backward: list[_Follower] = []
     previous = None
     held = 0
     extents: tuple[ObjectExtent, ...] = ()
@@ -891,6 +663,12 @@ def follow_seeds(
     if followers is None:
         where = f"seed frame {seed_frame}" if seed_frame is not None else "a first frame"
         raise InputError(f"no frames to seed from: {where} never came")
+    for k, seed in enumerate(seeds):
+        left = followers[k].left_frames + (backward[k].left_frames if backward else 0)
+        if left:
+            warnings.warn(f"seed {seed[0]:g},{seed[1]:g}: in {left} frames the best match had lost the "
+                          "seed's colour (the track left its object: is the seed on the object, not on its edge or "
+                          "beside it?); those frames are reported as lost", stacklevel=2)
     table = pd.DataFrame.from_records(rows, columns=["frame", "target", "x_px", "y_px", "score", "ok"])
     table = table.astype({"frame": "int64", "target": "int64", "ok": "int64"})
     return FollowResult(table, extents)

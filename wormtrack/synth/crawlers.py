@@ -198,7 +198,9 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
                    style: Literal["color", "tags"] = "color", angle_deg: float = 0.0, px_per_m: float = 2500.0,
                    size: tuple[int, int] = (640, 480), fps: float = 25.0, noise_dn: float = 1.5,
                    anchor_mm: float = 16.0, seed: int = 0, anchor_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0),
-                   blur_px: float = 0.0, light_gain: tuple[float, float] = (1.0, 1.0)) -> CrawlerClip:
+                   blur_px: float = 0.0, light_gain: tuple[float, float] = (1.0, 1.0),
+                   anchor_shape: Literal["disc", "square"] = "disc", floor: Literal["grain", "checker"] = "grain",
+                   crf: int = 18) -> CrawlerClip:
     """Render a crawler's gait to a video with exact truth.
 
     Parameters
@@ -238,6 +240,15 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     light_gain : (float, float)
         The scene's brightness at the first and the last frame (1 as drawn), changing
         linearly in between: light that dims or brightens during a record.
+    anchor_shape : {"disc", "square"}
+        Coloured anchors seen from above as discs or as square pads (side
+        ``anchor_mm``, turned with the travel direction).
+    floor : {"grain", "checker"}
+        A grey floor with a fine grain, or a black-and-white checkerboard of 20 mm
+        squares (the GeckoBot's calibration board) under a fainter grain.
+    crf : int
+        H.264 constant rate factor of the video (18 nearly lossless; 28 a phone's or
+        a streaming site's compression).
     """
     from wormtrack.outputs import save_csv
     from wormtrack.video import write_video
@@ -252,6 +263,9 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
         None if blur_px >= 0 else "`blur_px` must be >= 0",
         None if min(light_gain) > 0 else "`light_gain` must be > 0",
         None if len(anchor_bgr) == 3 and all(0 <= c <= 255 for c in anchor_bgr) else "`anchor_bgr` must be three levels 0-255",
+        None if anchor_shape in ("disc", "square") else f"`anchor_shape` {anchor_shape!r} is not disc or square",
+        None if floor in ("grain", "checker") else f"`floor` {floor!r} is not grain or checker",
+        None if isinstance(crf, int) and 0 <= crf <= 51 else "`crf` must be an integer 0-51",
     ], context="render_crawler")
     rng = np.random.default_rng(seed)
     truth, intervals = anchor_truth(gait, fps)
@@ -267,8 +281,8 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     truth = truth.assign(x_px=xy[:, 0], y_px=xy[:, 1])
     names = gait.names
     tag_ids = {name: i for i, name in enumerate(names)} if style == "tags" else {}
-    floor = _floor(size, view, origin, rng)
-    fine_floor = cv2.resize(floor, (size[0] * OVERSAMPLE, size[1] * OVERSAMPLE), interpolation=cv2.INTER_NEAREST)
+    floor_image = _floor(size, view, origin, rng, checker_px=20e-3 * px_per_m if floor == "checker" else None)
+    fine_floor = cv2.resize(floor_image, (size[0] * OVERSAMPLE, size[1] * OVERSAMPLE), interpolation=cv2.INTER_NEAREST)
     wide = {name: truth[truth["anchor"] == name][["x_px", "y_px"]].to_numpy() for name in names}
     n_frames = int(truth[FRAME].max()) + 1
     tags = {name: _tag_image(i) for name, i in tag_ids.items()}
@@ -277,16 +291,16 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     # field per frame costs more than drawing the crawler).
     noise = [rng.normal(0.0, noise_dn, (size[1] + 16, size[0] + 16, 3)).astype(np.float32) for _ in range(5)]
 
-    look = _Look(anchor_bgr, blur_px, light_gain, n_frames)
+    look = _Look(anchor_bgr, blur_px, light_gain, n_frames, anchor_shape)
 
     def frames():
         for k in range(n_frames):
             centres = {name: wide[name][k] for name in names}
             dx, dy = rng.integers(0, 17, 2)
             field = noise[k % len(noise)][dy:dy + size[1], dx:dx + size[0]]
-            yield _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, field, look, k)
+            yield _draw(floor_image, fine_floor, centres, names, view, style, tags, direction, anchor_px, field, look, k)
 
-    write_video(path, frames(), fps)
+    write_video(path, frames(), fps, crf=crf)
     stem = Path(path).with_suffix("")
     save_csv(Path(f"{stem}_truth.csv"), truth)
     save_csv(Path(f"{stem}_intervals.csv"), intervals)
@@ -294,11 +308,17 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
                        angle_deg=angle_deg, tag_ids=tag_ids)
 
 
-def _floor(size, view, origin, rng) -> np.ndarray:
+def _floor(size, view, origin, rng, *, checker_px: float | None = None) -> np.ndarray:
     w, h = size
     grain = cv2.GaussianBlur(rng.normal(0, 1, (h // 4, w // 4)).astype(np.float32), (0, 0), 1.5)
     grain = cv2.resize(grain, (w, h), interpolation=cv2.INTER_LINEAR)
-    floor = np.clip(118 + 10 * grain / (grain.std() + 1e-9), 0, 255).astype(np.float32)
+    grain = grain / (grain.std() + 1e-9)
+    if checker_px is None:
+        floor = np.clip(118 + 10 * grain, 0, 255).astype(np.float32)
+    else:
+        ys, xs = np.mgrid[0:h, 0:w]
+        dark = ((xs // checker_px).astype(int) + (ys // checker_px).astype(int)) % 2 == 1
+        floor = np.clip(np.where(dark, 40.0, 215.0) + 4 * grain, 0, 255).astype(np.float32)
     floor = np.repeat(floor[..., None], 3, axis=2) * np.array([0.95, 1.0, 1.05], np.float32)
     if view == "side":  # a backdrop above the board's edge
         edge = int(round(origin[1]))
@@ -332,6 +352,7 @@ class _Look:
     blur_px: float
     light_gain: tuple[float, float]
     n_frames: int
+    shape: str = "disc"
 
     def gain(self, k: int) -> float:
         first, last = self.light_gain
@@ -362,6 +383,10 @@ def _draw(floor, fine_floor, centres, names, view, style, tags, direction, ancho
         c = pts[name]
         if style == "tags":
             _paste_tag(fine, tags[name], c, direction, anchor_px * OVERSAMPLE)
+        elif view == "top" and look.shape == "square":
+            left = np.array([direction[1], -direction[0]])
+            corners = [c + radius * (a * direction + b * left) for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+            cv2.fillPoly(fine, [np.array([_fixed(p) for p in corners], np.int32)], look.anchor_bgr, cv2.LINE_8, _SHIFT)
         elif view == "top":
             cv2.circle(fine, _fixed(c), int(round(radius * scale)), look.anchor_bgr, -1, cv2.LINE_8, _SHIFT)
         else:  # a block standing on the board's edge, its centre at mid-height
