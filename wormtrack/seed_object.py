@@ -262,7 +262,8 @@ def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float, *, own_
         return None
     share = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / float(axis @ axis), 0, 1)
     within = d <= 1.5 * radius
-    chromatic_share = _chromatic_share(patch, colour, background, within, inner) if own_region and chromatic else None
+    chromatic_share = _chromatic_share(patch, colour, background, within, inner, patch[ring]) \
+        if own_region and chromatic else None
     if chromatic_share is not None:
         share, within = chromatic_share
     elif own_region:
@@ -276,10 +277,22 @@ def _blob_centre(patch: np.ndarray, bx: float, by: float, radius: float, *, own_
     return float((weight * xs).sum() / total), float((weight * ys).sum() / total), colour, background, total
 
 
-def _chromatic_share(patch, colour, background, within, inner) -> tuple[np.ndarray, np.ndarray] | None:
-    """Each pixel's share of a coloured blob's colour, from the colour's part off the grey
-    axis only, and the region it is weighed over: ``(share, region)``, or None for a
-    blob under 12 levels of colour off grey.
+SHARE_FLOOR = 0.15
+"""A pixel's share of a coloured blob's colour off grey counts from this on (rescaled to
+0-1 above it): the floor's own colour off grey (a tinted light: 0.04-0.09 on a rendered
+board's white squares, unevenly around a foot) and a codec's chroma ringing around the
+blob weigh otherwise. Single frames of the seeded renders, centroid RMSE: board 0.28 ->
+0.07 px, clean 0.10 -> 0.07 px, 1.5 px blur 0.24 -> 0.17 px."""
+
+
+def _chromatic_share(patch, colour, background, within, inner, ring_pixels) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each pixel's share of a coloured blob's colour, from the colour's part off the
+    floor's grey only, and the region it is weighed over: ``(share, region)``, or None
+    for a blob under 12 levels of colour off that grey.
+
+    The floor's grey is the median direction of its colours around the blob
+    (``ring_pixels``: a grey under a tinted light is a scaled copy of the tint whatever
+    its brightness, and a median ignores a body or a leg crossing the ring).
 
     Whatever is grey beside the object (a floor's texture, a checkerboard's squares, a
     pale body joined to it) has a share of about 0 however bright or dark it is, so a
@@ -291,12 +304,16 @@ def _chromatic_share(patch, colour, background, within, inner) -> tuple[np.ndarr
     that hold most of the core, grown by a quarter of a radius (at least 3 px) for the
     rim.
     """
+    ring = np.asarray(ring_pixels, np.float64)
+    grey = np.median(ring / np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1.0), axis=0)
+    grey = grey / max(float(np.linalg.norm(grey)), 1e-9)
     axis = colour - background
-    axis = axis - axis.mean()  # the part off the grey axis (1, 1, 1)
+    axis = axis - (axis @ grey) * grey  # the part off the floor's grey
     contrast2 = float(axis @ axis)
     if contrast2 < 144.0:
         return None
-    share = np.clip(((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / contrast2, 0, 1)
+    share = ((patch - background.astype(np.float32)) @ axis.astype(np.float32)) / contrast2
+    share = np.clip((share - SHARE_FLOOR) / (1 - SHARE_FLOOR), 0, 1)
     core = _core_component((share >= 0.5) & within, inner)
     if core is None:
         return None
