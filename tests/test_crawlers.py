@@ -191,7 +191,7 @@ def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame
 def test_seeded_feet_under_blur_and_a_slow_gait_within_0_2_mm_and_a_frame(tmp_path):
     # A 1.5 px blur widens each foot's rim to 4-6 px, mixed with the pale body on one side:
     # a centroid over the full colour's share left that side out (0.27 mm, the feet pulled
-    # 0.5-0.7 px off their bodies), over the colour's share off grey it weighs (0.09 mm).
+    # 0.5-0.7 px off their bodies), over the colour's share off grey it weighs (0.08 mm).
     # A 4 s gait's swings start and end so gently that a band from rest crossed them 2
     # frames late; the onset's fit places them within one.
     gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=4.0, swing_s=1.6)

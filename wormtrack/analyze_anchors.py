@@ -48,7 +48,8 @@ colour off grey. Measured on the clean render: the template's match was off by 0
 RMSE (a constant 0.3-1.3 px per foot from where the seed's segmentation put the
 centre); the region's centroid weighed by the full colour's share 0.11 mm (its rim
 where the foot meets its pale body was left out: 0.25 px off the body, 0.6 px under a
-1.5 px blur, 0.27 mm), by the colour off grey 0.04 mm (blur 0.09 mm). A template
+1.5 px blur, 0.27 mm), by the colour off the floor's grey 0.034 mm (blur 0.077 mm;
+``benchmarks/anchors_robustness.py``, both sets: 0.020-0.105 mm). A template
 matched in BGR that holds colour (a seed on grey beside a coloured foot) must keep it
 (``keep_colour``), or the frames are lost, with a warning: on a checkerboard the squares
 alone matched such a template at 0.98 once the foot had gone. A foot at rest for a
