@@ -18,6 +18,8 @@ track      TrackConfig, track_targets, save_tracks: colour targets, tags or seed
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
 acquire    acquire_video: which objects are the targets (moving, compact, distinct) and their colour
 follow     FollowConfig, follow_seeds: any object seeded by a point, by its appearance
+           seed_object (the object under a seed, its centre and cue), peaks (correlation peaks),
+           marks (Tracker's hand marks, the seeded tracker's reference)
 strides    segment_strides: strides from the casings' stick/slip; stride_table_from_schedule
 sidecar    load_sidecar: the settings in VIDEO.json beside a video
 casings    the casings' length, perspective from it, the travel-axis check
