@@ -94,13 +94,14 @@ class RobotParams:
     ts: float = 0.001
 
     def __post_init__(self) -> None:
+        # Plain floats, not arrays: a fit builds and checks a model for every candidate it costs.
         finite = [
-            None if isinstance(v, (int, float)) and math.isfinite(v) else f"`{f.name}` must be a finite number, got {v!r}"
-            for f in dataclasses.fields(self)
-            if (v := getattr(self, f.name)) is not None
+            None if isinstance(v, (int, float)) and math.isfinite(v) else f"`{name}` must be a finite number, got {v!r}"
+            for name, v in self.__dict__.items()
+            if v is not None
         ]
         check_all(finite, context="RobotParams")
-        mu_s, mu_k = self.friction_table()
+        mu_s, mu_k = self.friction_coefficients()
         problems = [
             None if self.m1 > 0 else f"`m1` must be positive, got {self.m1}",
             None if self.m2 > 0 else f"`m2` must be positive, got {self.m2}",
@@ -112,16 +113,25 @@ class RobotParams:
             None if self.sa > 0 else f"`sa` must be positive, got {self.sa}",
             None if -90 < self.incline_deg < 90 else f"`incline_deg` must lie in (-90, 90), got {self.incline_deg}",
             None if 0 < self.mu_k_ratio <= 1 else f"`mu_k_ratio` must lie in (0, 1], got {self.mu_k_ratio}",
-            None if (mu_s >= 0).all() and (mu_k >= 0).all() else "friction coefficients must be >= 0",
-            None if (mu_k <= mu_s + 1e-12).all() else (
-                f"kinetic friction must not exceed static friction (mu_s={mu_s.tolist()}, mu_k={mu_k.tolist()})"
+            None if min(mu_s) >= 0 and min(mu_k) >= 0 else "friction coefficients must be >= 0",
+            None if all(k <= s + 1e-12 for s, k in zip(mu_s, mu_k)) else (
+                f"kinetic friction must not exceed static friction (mu_s={[mu_s[:2], mu_s[2:]]}, "
+                f"mu_k={[mu_k[:2], mu_k[2:]]})"
             ),
         ]
         check_all(problems, context="RobotParams")
 
     def replace(self, **changes: Any) -> "RobotParams":
         """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        unknown = set(changes).difference(self.__dict__)
+        if unknown:
+            raise TypeError(f"RobotParams has no field(s) {', '.join(sorted(unknown))}")
+        # As dataclasses.replace, without its per-call field inspection (a fit replaces per candidate).
+        copy = object.__new__(type(self))
+        copy.__dict__.update(self.__dict__)
+        copy.__dict__.update(changes)
+        copy.__post_init__()
+        return copy
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -141,20 +151,25 @@ class RobotParams:
         Row 0 is the back block, row 1 the front; column 0 the deflated (low)
         state, column 1 the inflated (high) state.
         """
+        mu_s, mu_k = self.friction_coefficients()
+        return np.array(mu_s, dtype=float).reshape(2, 2), np.array(mu_k, dtype=float).reshape(2, 2)
+
+    def friction_coefficients(self) -> tuple[list[float], list[float]]:
+        """:meth:`friction_table` flattened row-major (back low, back high, front low, front high), as floats."""
         back_high, back_low = self.mu_s_high, self.mu_s_low
         front_high = self.mu_s_high if self.front_mu_s_high is None else self.front_mu_s_high
         front_low = self.mu_s_low if self.front_mu_s_low is None else self.front_mu_s_low
-        mu_s = np.array([[back_low, back_high], [front_low, front_high]], dtype=float)
-        mu_k = self.mu_k_ratio * mu_s
+        mu_s = [float(back_low), float(back_high), float(front_low), float(front_high)]
+        mu_k = [self.mu_k_ratio * v for v in mu_s]
         # Explicit kinetic coefficients apply to every anchor that has no static override.
         if self.mu_k_high is not None:
-            mu_k[0, 1] = self.mu_k_high
+            mu_k[1] = float(self.mu_k_high)
             if self.front_mu_s_high is None:
-                mu_k[1, 1] = self.mu_k_high
+                mu_k[3] = float(self.mu_k_high)
         if self.mu_k_low is not None:
-            mu_k[0, 0] = self.mu_k_low
+            mu_k[0] = float(self.mu_k_low)
             if self.front_mu_s_low is None:
-                mu_k[1, 0] = self.mu_k_low
+                mu_k[2] = float(self.mu_k_low)
         return mu_s, mu_k
 
 
@@ -170,23 +185,16 @@ def state_matrices(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndar
         The masses, stiffness and damping used.
     """
     m1, m2, k, c = params.m1, params.m2, params.k, params.c
-    a = np.array(
-        [
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-            [-k / m1, k / m1, -c / m1, c / m1],
-            [k / m2, -k / m2, c / m2, -c / m2],
-        ]
-    )
-    b0 = np.array([[0.0], [0.0], [-1.0 / m1], [1.0 / m2]])
-    b1 = np.array(
-        [
-            [0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-            [-1.0 / m1, 1.0 / m1, 0.0],
-            [1.0 / m2, 0.0, 1.0 / m2],
-        ]
-    )
+    # Filled in place rather than from nested lists, at a fifth of the cost: a fit builds one per candidate.
+    a = np.zeros((4, 4))
+    a[0, 2] = a[1, 3] = 1.0
+    a[2] = (-k / m1, k / m1, -c / m1, c / m1)
+    a[3] = (k / m2, -k / m2, c / m2, -c / m2)
+    b0 = np.zeros((4, 1))
+    b0[2:, 0] = (-1.0 / m1, 1.0 / m2)
+    b1 = np.zeros((4, 3))
+    b1[2] = (-1.0 / m1, 1.0 / m1, 0.0)
+    b1[3] = (1.0 / m2, 0.0, 1.0 / m2)
     return a, b0, b1
 
 
@@ -205,12 +213,19 @@ def discretize_zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray,
     ts : float
         Step, s.
     """
+    n = b.shape[0]
+    expm = _zoh_exponential(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), float(ts))
+    return expm[:n, :n], expm[:n, n:]
+
+
+@numba.njit(cache=True)
+def _zoh_exponential(a: np.ndarray, b: np.ndarray, ts: float) -> np.ndarray:
+    """``expm([[A, B], [0, 0]] ts)``, the augmented block assembled in the compiled code (one call a model)."""
     n, m = b.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n] = a
     block[:n, n:] = b
-    expm = _expm(block * ts)
-    return expm[:n, :n], expm[:n, n:]
+    return _expm(block * ts)
 
 
 @numba.njit(cache=True)

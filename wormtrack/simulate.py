@@ -92,17 +92,13 @@ class SimOptions:
 
 
 def _param_vector(params: RobotParams) -> np.ndarray:
-    mu_s, mu_k = params.friction_table()
-    normal = params.normal_forces
-    sin_t = math.sin(params.incline_rad)
-    vec = np.empty(_N_PARAMS)
-    vec[:_P_MU] = [
-        params.m1, params.m2, params.k, params.c, params.vs, params.ts,
-        -params.m1 * params.g * sin_t, -params.m2 * params.g * sin_t, normal[0], normal[1],
-    ]
-    vec[_P_MU:_P_MU + 4] = mu_s.ravel()
-    vec[_P_MU + 4:] = mu_k.ravel()
-    return vec
+    mu_s, mu_k = params.friction_coefficients()
+    m1, m2, g = params.m1, params.m2, params.g
+    sin_t, cos_t = math.sin(params.incline_rad), math.cos(params.incline_rad)
+    # Floats into one array: numpy's small-array calls would cost more than the numbers (one per candidate
+    # of a fit). The products in the order of `normal_forces`, so that both give the same bits.
+    return np.array([m1, m2, params.k, params.c, params.vs, params.ts, -m1 * g * sin_t, -m2 * g * sin_t,
+                     m1 * g * cos_t, m2 * g * cos_t, *mu_s, *mu_k], dtype=float)
 
 
 @numba.njit(cache=True, inline="always")
