@@ -365,6 +365,31 @@ def test_fit_options_validation():
         FitOptions(path_steps=-1, path_step=0.0, path_nfev=0, path_rounds=0)
     with pytest.raises(InputError, match="unknown parameter 'q'.*'k' must be positive"):
         FitOptions(max_rel_ci={"q": 0.1, "k": -1})
+    with pytest.raises(InputError, match="cma_stall_generations.*cma_stall_chi2.*cma_first_generations"):
+        FitOptions(cma_stall_generations=-1, cma_stall_chi2=-0.5, cma_first_generations=-2)
+
+
+def _rugged_bowl(points):
+    """A quadratic bowl at (1, -2, 0.5) with steps on it, as stick/slip events put in the fit's cost."""
+    points = np.asarray(points, dtype=float)
+    centre = np.array([1.0, -2.0, 0.5])
+    return np.sum((points - centre) ** 2, axis=1) * 1e4 + np.floor(points[:, 0] * 50) % 2
+
+
+def test_cma_es_stops_when_its_best_stalls():
+    """The stall rule ends the search once the best cost stops falling, near the optimum, and saves generations."""
+    from wormtrack.fit.search import cma_es
+
+    z0, scale, lo, hi = np.zeros(3), np.ones(3), np.full(3, -5.0), np.full(3, 5.0)
+    _, cost_full, full = cma_es(_rugged_bowl, z0, scale, lo, hi, population=12, generations=100, sigma0=1.0,
+                                tol=0.0, seed=3)
+    z, cost, stalled = cma_es(_rugged_bowl, z0, scale, lo, hi, population=12, generations=100, sigma0=1.0,
+                              tol=0.0, stall_generations=10, stall_cost=1.0, seed=3)
+    assert len(full) == 100 and len(stalled) < 50  # no rule: every generation; with it: stopped early
+    bests = np.minimum.accumulate([c.min() for _, c in stalled])
+    assert bests[-11] - bests[-1] < 1.0  # the rule as stated: less than stall_cost over the last 10
+    assert np.all(bests[:-11] - bests[10:-1] >= 1.0)  # and not before
+    assert cost - cost_full < 1.0 and np.allclose(z, [1.0, -2.0, 0.5], atol=0.01)
 
 
 @pytest.mark.slow

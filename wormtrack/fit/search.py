@@ -36,6 +36,7 @@ def latin_hypercube(lo: np.ndarray, hi: np.ndarray, n: int, seed: int) -> np.nda
 
 def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
            population: int = 24, generations: int = 60, sigma0: float = 0.1, tol: float = 0.002,
+           stall_generations: int = 0, stall_cost: float = 0.0,
            seed: int = 0) -> tuple[np.ndarray, float, list[tuple[np.ndarray, np.ndarray]]]:
     """Minimise ``cost_of`` with CMA-ES from ``z0``.
 
@@ -62,6 +63,9 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
         First step, in scaled coordinates.
     tol : float
         The search stops when its step falls below this.
+    stall_generations, stall_cost : int, float
+        The search also stops when the best cost has fallen by less than ``stall_cost``
+        over the last ``stall_generations`` generations (0: never).
     seed : int
         Seed of the candidates.
 
@@ -94,6 +98,7 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
     p_sigma, p_c = np.zeros(n), np.zeros(n)
     best_u, best_cost = mean.copy(), float(cost_of([z0.copy()])[0])
     history: list[tuple[np.ndarray, np.ndarray]] = []
+    best_so_far = []  # the best cost after each generation, for the stall rule
     for generation in range(int(generations)):
         eigval, eigvec = np.linalg.eigh(cov)
         d = np.sqrt(np.maximum(eigval, 1e-20))
@@ -119,6 +124,9 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
         cov = 0.5 * (cov + cov.T)
         sigma *= math.exp(min(1.0, (c_sigma / d_sigma) * (np.linalg.norm(p_sigma) / chi_n - 1)))
         if sigma * math.sqrt(max(np.linalg.eigvalsh(cov).max(), 0.0)) < tol:
+            break
+        best_so_far.append(best_cost)
+        if 0 < stall_generations < len(best_so_far) and best_so_far[-1 - stall_generations] - best_cost < stall_cost:
             break
     return z0 + best_u * scale, best_cost, history
 
