@@ -365,8 +365,8 @@ def test_fit_options_validation():
         FitOptions(path_steps=-1, path_step=0.0, path_nfev=0, path_rounds=0)
     with pytest.raises(InputError, match="unknown parameter 'q'.*'k' must be positive"):
         FitOptions(max_rel_ci={"q": 0.1, "k": -1})
-    with pytest.raises(InputError, match="cma_stall_generations.*cma_stall_chi2.*cma_first_generations"):
-        FitOptions(cma_stall_generations=-1, cma_stall_chi2=-0.5, cma_first_generations=-2)
+    with pytest.raises(InputError, match="cma_stall_generations.*cma_stall_chi2"):
+        FitOptions(cma_stall_generations=-1, cma_stall_chi2=-0.5)
 
 
 def _rugged_bowl(points):

@@ -103,12 +103,6 @@ class FitOptions:
         variance) over the last ``cma_stall_generations`` generations: a least-squares
         polish follows each search, and a unit of chi-square is a quarter of the
         95 % threshold's 3.84. 0 generations: only ``cma_tol`` and ``cma_generations``.
-    cma_first_generations : int
-        Most generations (at most ``cma_generations``) of the first CMA-ES of each
-        pick, over the physical parameters with the offsets held at their first
-        estimate: it chooses the pick and the start of the search over everything;
-        its optimum, thousands of chi-square units above the one with the offsets
-        free, is not worth refining.
     max_nfev : int
         Largest number of residual evaluations of the least-squares polish.
     fd_step : float
@@ -207,7 +201,6 @@ class FitOptions:
     cma_tol: float = 0.002
     cma_stall_generations: int = 10
     cma_stall_chi2: float = 1.0
-    cma_first_generations: int = 30
     max_nfev: int = 30
     fd_step: float = 0.01
     offset_step_s: float = 0.004
@@ -259,8 +252,6 @@ class FitOptions:
                 None if self.cma_stall_generations >= 0
                 else f"`cma_stall_generations` must be >= 0, got {self.cma_stall_generations}",
                 None if self.cma_stall_chi2 >= 0 else f"`cma_stall_chi2` must be >= 0, got {self.cma_stall_chi2}",
-                None if self.cma_first_generations >= 0
-                else f"`cma_first_generations` must be >= 0, got {self.cma_first_generations}",
                 None if self.max_nfev >= 0 else f"`max_nfev` must be >= 0, got {self.max_nfev}",
                 None if 0 < self.fd_step < 0.5 else f"`fd_step` must lie in (0, 0.5), got {self.fd_step}",
                 None if self.offset_step_s > 0 else f"`offset_step_s` must be positive, got {self.offset_step_s}",

@@ -328,13 +328,11 @@ class FitRun:
             return self.cost_of(zs)
         return cost_sub
 
-    def cma_on(self, mask: np.ndarray, base: np.ndarray, sigma0: float, seed_shift: int = 1,
-               generations: int | None = None) -> tuple[np.ndarray, float]:
+    def cma_on(self, mask: np.ndarray, base: np.ndarray, sigma0: float, seed_shift: int = 1) -> tuple[np.ndarray, float]:
         """CMA-ES over the coordinates of ``mask`` from ``base``; the best full vector and its cost."""
         options, steps = self.options, self.steps
         u, cost, _ = cma_es(self.cost_on(mask, base), base[mask], steps[mask] / options.fd_step, self.z_lo[mask],
-                            self.z_hi[mask], population=options.cma_population,
-                            generations=options.cma_generations if generations is None else generations,
+                            self.z_hi[mask], population=options.cma_population, generations=options.cma_generations,
                             sigma0=sigma0, tol=options.cma_tol, seed=options.seed + seed_shift,
                             stall_generations=options.cma_stall_generations,
                             stall_cost=0.5 * options.cma_stall_chi2 * self.noise**2)  # chi-square = 2 cost / noise^2
@@ -447,8 +445,7 @@ class FitRun:
     def local_polish(self) -> None:
         """CMA-ES on the physical parameters (offsets held) of each pick, then on everything, with restarts."""
         options, physical, active = self.options, self.physical, self.active
-        first = min(options.cma_first_generations, options.cma_generations)
-        stage1 = [self.cma_on(physical, p, options.cma_sigma, generations=first) for p in self.picks]
+        stage1 = [self.cma_on(physical, p, options.cma_sigma) for p in self.picks]
         z_best, best_cost = min(stage1, key=lambda s: s[1])
         z_best, best_cost = min([(z_best, best_cost), self.cma_on(active, z_best, options.cma_sigma / 3)],
                                 key=lambda s: s[1])
