@@ -266,6 +266,10 @@ def main(argv=None) -> int:
         print(f"  {name:10s} {acc['value']:.5g}  error {acc['error_pct']:+.2f} %  95% CI [{acc['ci95'][0]:.5g}, "
               f"{acc['ci95'][1]:.5g}]  covers truth: {acc['covers']}  identifiable: {acc['identifiable']}")
     print(f"  time offset {result.time_offset_s:+.4f} s (truth +0.25), residual RMS {result.residual_rms_m * 1e3:.3f} mm")
+    # Where the time goes: each stage's share of the wall time and of the segment simulations.
+    marks = [("", 0.0, 0)] + list(record["stages"] or [])
+    print("  stages (s, segment simulations): " + ", ".join(
+        f"{stage} {t - t_before:.2f} s {n - n_before}" for (_, t_before, n_before), (stage, t, n) in zip(marks, marks[1:])))
 
     if args.coverage:
         record["coverage"] = coverage(args.coverage, args.sets.split(","),
