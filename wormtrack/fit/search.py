@@ -64,8 +64,8 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
     tol : float
         The search stops when its step falls below this.
     stall_generations, stall_cost : int, float
-        The search also stops when the best cost has fallen by less than ``stall_cost``
-        over the last ``stall_generations`` generations (0: never).
+        The search also stops when the best cost of its candidates has fallen by less
+        than ``stall_cost`` over the last ``stall_generations`` generations (0: never).
     seed : int
         Seed of the candidates.
 
@@ -98,7 +98,7 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
     p_sigma, p_c = np.zeros(n), np.zeros(n)
     best_u, best_cost = mean.copy(), float(cost_of([z0.copy()])[0])
     history: list[tuple[np.ndarray, np.ndarray]] = []
-    best_so_far = []  # the best cost after each generation, for the stall rule
+    best_so_far: list[float] = []  # the best cost of the candidates up to each generation, for the stall rule
     for generation in range(int(generations)):
         eigval, eigvec = np.linalg.eigh(cov)
         d = np.sqrt(np.maximum(eigval, 1e-20))
@@ -125,8 +125,10 @@ def cma_es(cost_of: BatchCost, z0: np.ndarray, scale: np.ndarray, lo: np.ndarray
         sigma *= math.exp(min(1.0, (c_sigma / d_sigma) * (np.linalg.norm(p_sigma) / chi_n - 1)))
         if sigma * math.sqrt(max(np.linalg.eigvalsh(cov).max(), 0.0)) < tol:
             break
-        best_so_far.append(best_cost)
-        if 0 < stall_generations < len(best_so_far) and best_so_far[-1 - stall_generations] - best_cost < stall_cost:
+        # The candidates' own best, not the start's: a restart with a wide step spends generations above
+        # its start before it converges, to the same basin or a better one.
+        best_so_far.append(min(best_so_far[-1], float(costs[order[0]])) if best_so_far else float(costs[order[0]]))
+        if 0 < stall_generations < len(best_so_far) and best_so_far[-1 - stall_generations] - best_so_far[-1] < stall_cost:
             break
     return z0 + best_u * scale, best_cost, history
 
