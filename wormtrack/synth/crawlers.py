@@ -15,6 +15,7 @@ stand around them as they would in a lab.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -200,7 +201,7 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
                    anchor_mm: float = 16.0, seed: int = 0, anchor_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0),
                    blur_px: float = 0.0, light_gain: tuple[float, float] = (1.0, 1.0),
                    anchor_shape: Literal["disc", "square"] = "disc", floor: Literal["grain", "checker"] = "grain",
-                   crf: int = 18) -> CrawlerClip:
+                   crf: int = 18, light_field: Callable[[int, tuple[int, int]], np.ndarray] | None = None) -> CrawlerClip:
     """Render a crawler's gait to a video with exact truth.
 
     Parameters
@@ -249,6 +250,10 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     crf : int
         H.264 constant rate factor of the video (18 nearly lossless; 28 a phone's or
         a streaming site's compression).
+    light_field : callable, optional
+        ``light_field(k, (width, height))`` gives frame ``k``'s light as a gain that
+        broadcasts to ``(height, width, 3)`` BGR (a number, a per-channel triple, a
+        per-pixel map), applied with ``light_gain``: a flicker, a colour cast, a shadow.
     """
     from wormtrack.outputs import save_csv
     from wormtrack.video import write_video
@@ -291,7 +296,7 @@ def render_crawler(path: str | Path, gait: CrawlerGait = CrawlerGait(), *, view:
     # field per frame costs more than drawing the crawler).
     noise = [rng.normal(0.0, noise_dn, (size[1] + 16, size[0] + 16, 3)).astype(np.float32) for _ in range(5)]
 
-    look = _Look(anchor_bgr, blur_px, light_gain, n_frames, anchor_shape)
+    look = _Look(anchor_bgr, blur_px, light_gain, n_frames, anchor_shape, light_field, size)
 
     def frames():
         for k in range(n_frames):
@@ -353,10 +358,15 @@ class _Look:
     light_gain: tuple[float, float]
     n_frames: int
     shape: str = "disc"
+    light_field: Callable[[int, tuple[int, int]], np.ndarray] | None = None
+    size: tuple[int, int] = (0, 0)
 
-    def gain(self, k: int) -> float:
+    def gain(self, k: int):
         first, last = self.light_gain
-        return first + (last - first) * k / max(1, self.n_frames - 1)
+        gain = np.float32(first + (last - first) * k / max(1, self.n_frames - 1))
+        if self.light_field is not None:
+            gain = gain * np.asarray(self.light_field(k, self.size), np.float32)
+        return gain
 
 
 def _draw(floor, fine_floor, centres, names, view, style, tags, direction, anchor_px, noise, look: _Look,
@@ -396,7 +406,7 @@ def _draw(floor, fine_floor, centres, names, view, style, tags, direction, ancho
     frame[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
     if look.blur_px > 0:
         frame = cv2.GaussianBlur(frame, (0, 0), look.blur_px)
-    frame = frame * np.float32(look.gain(k)) + noise
+    frame = frame * look.gain(k) + noise
     return np.clip(np.rint(frame), 0, 255).astype(np.uint8)
 
 
