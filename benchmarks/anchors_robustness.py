@@ -33,6 +33,7 @@ from wormtrack.analyze_anchors import AnchorConfig, analyze_anchors
 from wormtrack.calibrate import ScaleSources
 from wormtrack.errors import WormtrackError
 from wormtrack.synth.crawlers import CrawlerGait, render_crawler
+from wormtrack.synth.lights import colour_cast, flicker, passing_shadow
 
 PX_PER_M = 2500.0
 FPS = 25.0
@@ -49,6 +50,11 @@ CONDITIONS = {
     "slow gait (4 s)": (CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=4.0, swing_s=1.6), {}),
     "fast gait (1 s)": (CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=1.0, swing_s=0.3), {}),
     "side view worm": (WORM, {"view": "side"}),
+    # Appended, so that the conditions above keep their seeds (the list's order).
+    "light 100->150 %": (QUAD, {"light_gain": (1.0, 1.5)}),
+    "light flickers +-15 %": (QUAD, {"light_field": flicker(0.15)}),
+    "cast to cool (B x1.3, R x0.75)": (QUAD, {"light_field": colour_cast((1.3, 1.0, 0.75))}),
+    "shadow passes (50 %)": (QUAD, {"light_field": passing_shadow(0.5)}),
 }
 
 TAGGED = {"style": "tags"}

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from wormtrack.errors import InputError, check_all
+from wormtrack.lighting import SceneLight
 
 __all__ = [
     "ColorModel",
@@ -317,7 +318,8 @@ class Blob:
     origin : (int, int)
         ... whose top-left pixel is at these image coordinates.
     colour_bgr : ndarray, optional
-        Median BGR colour of the hard-mask component.
+        Median BGR colour of the hard-mask component (in the reference's light when
+        detected with a :class:`wormtrack.lighting.SceneLight`).
     """
 
     x_px: float
@@ -553,6 +555,7 @@ def detect_blobs(
     min_area_px: float = 6.0,
     margin_px: int = 3,
     origin: tuple[int, int] = (0, 0),
+    light: SceneLight | None = None,
 ) -> list[Blob]:
     """Find the blobs of one colour in an image (or in a region of it).
 
@@ -571,6 +574,10 @@ def detect_blobs(
     origin : (int, int)
         Where ``image``'s top-left pixel lies in the frame, when ``image`` is itself a
         window cut from a frame.
+    light : SceneLight, optional
+        A reference frame's light: the colour box is applied to the image as it would
+        look in that light (see :mod:`wormtrack.lighting`), so a dimmed, brightened or
+        tinted scene keeps its targets. Areas and centres come from the image as it is.
 
     Returns
     -------
@@ -584,9 +591,14 @@ def detect_blobs(
     patch = _crop(image, roi)
     if patch.size == 0:
         return []
-    hsv = cv2.cvtColor(patch, cv2.COLOR_BGR2HSV)
+    box = color.mask(cv2.cvtColor(patch, cv2.COLOR_BGR2HSV))
+    seen = light.in_reference_light(patch, (x0, y0), color, box) if light is not None else None
+    if seen is not None:
+        box = color.mask(cv2.cvtColor(seen, cv2.COLOR_BGR2HSV))
+    else:
+        seen = patch
     # Closing joins a marker split by a specular highlight or a thin dark line.
-    mask = cv2.morphologyEx(color.mask(hsv), cv2.MORPH_CLOSE, _disk(1))
+    mask = cv2.morphologyEx(box, cv2.MORPH_CLOSE, _disk(1))
     # Outer contours (8-connected, holes filled) cost a fraction of labelling the window.
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     ph, pw = mask.shape
@@ -616,7 +628,8 @@ def detect_blobs(
         rows = weights.sum(axis=1, dtype=np.float64)
         cx = float(columns @ np.arange(columns.size)) / total + sx0 + x0
         cy = float(rows @ np.arange(rows.size)) / total + sy0 + y0
-        colour = _median_colour(patch[sy0:sy1, sx0:sx1], core)
+        # The colour in the reference's light: what the target's model compares.
+        colour = _median_colour(seen[sy0:sy1, sx0:sx1], core)
         blobs.append(Blob(cx, cy, total, (x + x0, y + y0, w, h), area, weights, (sx0 + x0, sy0 + y0), colour))
     blobs.sort(key=lambda b: b.area_px, reverse=True)
     return blobs

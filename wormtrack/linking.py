@@ -28,6 +28,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from wormtrack.blobs import Blob, ColorModel, detect_blobs
+from wormtrack.lighting import SceneLight
 from wormtrack.video import LazyImage, VideoInfo
 
 if TYPE_CHECKING:
@@ -111,6 +112,8 @@ class Tracker:
         self.bounds = (x, y, x + w, y + h)
         self.n_full = 0
         self.scores: list[float] = []
+        # The first frame's light: later frames are thresholded as if lit like it.
+        self.light: SceneLight | None = None
 
     # -- detection ------------------------------------------------------------
     def _detect(self, image, roi) -> list[Blob]:
@@ -118,8 +121,15 @@ class Tracker:
         if isinstance(image, LazyImage):
             # Convert only this window to BGR (see LazyImage).
             origin = (roi[0], roi[1]) if roi is not None else (0, 0)
-            return detect_blobs(image.bgr(roi), self.color, min_area_px=c.min_area_px, margin_px=c.margin_px, origin=origin)
-        return detect_blobs(image, self.color, roi=roi, min_area_px=c.min_area_px, margin_px=c.margin_px)
+            return detect_blobs(image.bgr(roi), self.color, min_area_px=c.min_area_px, margin_px=c.margin_px, origin=origin,
+                                light=self.light)
+        return detect_blobs(image, self.color, roi=roi, min_area_px=c.min_area_px, margin_px=c.margin_px, light=self.light)
+
+    def _take_reference_light(self, image) -> None:
+        x0, y0, x1, y1 = self.bounds
+        region = (x0, y0, x1 - x0, y1 - y0)
+        bgr = image.bgr(region) if isinstance(image, LazyImage) else np.asarray(image)[y0:y1, x0:x1]
+        self.light = SceneLight.from_frame(bgr, self.color, origin=(x0, y0))
 
     def _full(self, image: np.ndarray) -> list[Blob]:
         self.n_full += 1
@@ -175,6 +185,8 @@ class Tracker:
     # -- one frame --------------------------------------------------------------
     def step(self, image: np.ndarray, frame: int) -> list[Blob | None]:
         c = self.config
+        if self.light is None:
+            self._take_reference_light(image)
         active = [t for t in self.targets if t.acquired and t.missing <= c.max_missing]
         searching = len(active) < len(self.targets)
         blobs = None

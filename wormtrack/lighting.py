@@ -1,0 +1,187 @@
+"""The scene's light against a reference frame, so that a colour box keeps holding while the light changes.
+
+A colour box (:class:`wormtrack.blobs.ColorModel`) is chosen in the first frames. When the
+light dims, brightens, flickers, takes a colour cast or a shadow passes, the targets'
+pixels leave the box although the targets have not changed. Here the change is measured
+on the *background*: each pixel's ratio to the same pixel of a reference frame, per
+channel, over the pixels that are not a target's (neither in the reference nor now), its
+median in tiles of about :data:`TILE_PX` pixels, interpolated between the tiles' centres.
+Dividing a window by that gain gives it back the reference's light, and the fixed box is
+applied to the result.
+
+The targets' own colour is never used to correct them: a target whose colour changes
+while the scene's light does not (another object, a painted marker that fell off) stays
+out of the box, and is lost rather than followed.
+
+Coordinates: pixel centres at integer positions, x right, y down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["SceneLight", "TILE_PX"]
+
+#: Side of the tiles a gain is measured in (pixels): several target diameters, so a
+#: tile's median is the background's even with a target in it, yet small enough to follow
+#: a shadow's edge across the scene.
+TILE_PX = 128
+
+#: Gains within this much of 1 leave a window as it is: a steady light gives the same
+#: detections as without any correction.
+_DEADBAND = 0.03
+
+#: The largest correction trusted (a gain beyond it is clipped): a scene 3x darker or
+#: brighter than its reference has lost too much of its colour to be corrected.
+_MAX_GAIN = 3.0
+
+#: Levels this near 0 or 255 are clipped in one of the two frames: their ratio says nothing.
+_CLIP_DN = 8
+
+#: A tile needs this many usable pixels for a gain of its own (else it takes the others').
+_MIN_PIXELS = 20  # sampled pixels
+
+#: The gains are measured on every this many pixels along x and y.
+_STEP = 8
+
+
+@dataclass(frozen=True, eq=False)
+class SceneLight:
+    """A reference frame's light, and the gain of any window of a later frame against it.
+
+    Parameters
+    ----------
+    reference : ndarray
+        BGR ``uint8`` image of the reference frame (or of the region tracked).
+    usable : ndarray
+        ``bool`` image, True where the reference shows background: not a target's colour
+        (nor within a few pixels of it) and not clipped.
+    origin : (int, int)
+        Where ``reference``'s top-left pixel lies in the frame.
+
+    Examples
+    --------
+    >>> light = SceneLight.from_frame(first_bgr, color)  # doctest: +SKIP
+    >>> seen = light.in_reference_light(window_bgr, (x, y), color, color.mask(hsv))  # doctest: +SKIP
+    """
+
+    reference: np.ndarray
+    usable: np.ndarray
+    origin: tuple[int, int] = (0, 0)
+
+    @classmethod
+    def from_frame(cls, bgr: np.ndarray, color, origin: tuple[int, int] = (0, 0)) -> SceneLight:
+        """The reference light of one frame.
+
+        Parameters
+        ----------
+        bgr : ndarray
+            The reference frame (or region), BGR ``uint8``.
+        color : ColorModel
+            The targets' colour box: its pixels are not background.
+        origin : (int, int)
+            Where ``bgr``'s top-left pixel lies in the frame.
+        """
+        reference = np.ascontiguousarray(bgr)
+        targets = color.mask(cv2.cvtColor(reference, cv2.COLOR_BGR2HSV))
+        return cls(reference, _unclipped(reference) & ~_grown(targets), (int(origin[0]), int(origin[1])))
+
+    def in_reference_light(self, patch: np.ndarray, origin: tuple[int, int], color, box: np.ndarray) -> np.ndarray | None:
+        """``patch`` as it would look in the reference's light, or None if the light has not changed.
+
+        Parameters
+        ----------
+        patch : ndarray
+            BGR ``uint8`` window of a frame.
+        origin : (int, int)
+            Where ``patch``'s top-left pixel lies in the frame.
+        color : ColorModel
+            The targets' colour box.
+        box : ndarray
+            ``color``'s mask of ``patch`` as it is (``uint8``, 255 inside): pixels
+            already known to be a target's.
+
+        Returns
+        -------
+        ndarray or None
+            The corrected window (``uint8``), None when every gain is within
+            :data:`_DEADBAND` of 1 (or nothing of the reference overlaps the window).
+        """
+        ref, usable = self._overlap(patch.shape, origin)
+        if ref is None:
+            return None
+        # The gains are measured on every _STEP-th pixel (a window's light varies over
+        # tiles, not pixels), and applied to the whole window once.
+        now, then, box = patch[::_STEP, ::_STEP], ref[::_STEP, ::_STEP], box[::_STEP, ::_STEP]
+        usable = usable[::_STEP, ::_STEP] & _unclipped(now)
+        # Two passes: the pixels in the box as the window is, then those in the box once
+        # corrected (a dimmed target is only partly in the box before).
+        tiles = _tile_gains(now, then, usable & ~_grown(box))
+        if tiles is None:
+            return None
+        seen = color.mask(cv2.cvtColor(_apply(now, _field(tiles, now.shape)), cv2.COLOR_BGR2HSV))
+        tiles = _tile_gains(now, then, usable & ~_grown(cv2.bitwise_or(box, seen)))
+        return _apply(patch, _field(tiles, patch.shape)) if tiles is not None else None
+
+    def _overlap(self, shape, origin):
+        """The reference's pixels and usable mask under a window; None when they do not match it."""
+        x = int(origin[0]) - self.origin[0]
+        y = int(origin[1]) - self.origin[1]
+        h, w = shape[:2]
+        rh, rw = self.reference.shape[:2]
+        if x < 0 or y < 0 or x + w > rw or y + h > rh or w == 0 or h == 0:
+            return None, None
+        return self.reference[y : y + h, x : x + w], self.usable[y : y + h, x : x + w]
+
+
+def _unclipped(bgr: np.ndarray) -> np.ndarray:
+    return cv2.inRange(bgr, (_CLIP_DN,) * 3, (255 - _CLIP_DN,) * 3) > 0
+
+
+def _grown(mask: np.ndarray) -> np.ndarray:
+    """``mask`` (on the sampled grid) grown by one sample, about a target's blurred edge, as bool."""
+    return cv2.dilate(mask, np.ones((3, 3), np.uint8)) > 0
+
+
+def _tile_gains(now: np.ndarray, then: np.ndarray, usable: np.ndarray) -> np.ndarray | None:
+    """Per-channel median gain of ``now`` against ``then`` in each tile, ``(ny, nx, 3)``;
+    None when it is 1 within the dead band everywhere."""
+    h, w = usable.shape
+    tile = TILE_PX / _STEP
+    ny, nx = max(1, round(h / tile)), max(1, round(w / tile))
+    tiles = np.full((ny, nx, 3), np.nan, np.float32)
+    ratio = now.astype(np.float32) / then  # `then` is unclipped, so >= _CLIP_DN, wherever usable
+    for i in range(ny):
+        for j in range(nx):
+            ys = slice(i * h // ny, (i + 1) * h // ny)
+            xs = slice(j * w // nx, (j + 1) * w // nx)
+            values = ratio[ys, xs][usable[ys, xs]]
+            if len(values) < _MIN_PIXELS:
+                continue
+            middle = len(values) // 2
+            tiles[i, j] = np.partition(values, middle, axis=0)[middle]
+    known = np.isfinite(tiles[..., 0])
+    if not known.any():
+        return None
+    if not known.all():
+        tiles[~known] = np.median(tiles[known], axis=0)
+    tiles = np.clip(tiles, 1.0 / _MAX_GAIN, _MAX_GAIN)
+    return None if np.all(np.abs(tiles - 1.0) <= _DEADBAND) else tiles
+
+
+def _field(tiles: np.ndarray, shape) -> np.ndarray:
+    """The tiles' gains over an image of ``shape``: one ``(3,)`` gain, or bilinear between
+    the tiles' centres (constant beyond them), a smooth field without seams."""
+    if tiles.shape[:2] == (1, 1):
+        return tiles[0, 0]
+    return cv2.resize(tiles, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def _apply(patch: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """``patch`` divided by ``gain``, rounded back to ``uint8``."""
+    if gain.ndim == 1:
+        return cv2.transform(patch, np.diag(1.0 / gain).astype(np.float32))
+    return np.clip(np.rint(patch / gain), 0, 255).astype(np.uint8)
