@@ -4,10 +4,13 @@ A colour box (:class:`wormtrack.blobs.ColorModel`) is chosen in the first frames
 light dims, brightens, flickers, takes a colour cast or a shadow passes, the targets'
 pixels leave the box although the targets have not changed. Here the change is measured
 on the *background*: each pixel's ratio to the same pixel of a reference frame, per
-channel, over the pixels that are not a target's (neither in the reference nor now), its
-median in tiles of about :data:`TILE_PX` pixels, interpolated between the tiles' centres.
-Dividing a window by that gain gives it back the reference's light, and the fixed box is
-applied to the result.
+channel, over the pixels that are not a target's (neither in the reference nor now). In
+tiles of about :data:`TILE_PX` pixels, the background's pixels share one ratio (the
+light's change, spread by noise) while pixels where something else now stands scatter:
+the ratios' peak is the tile's gain, and a tile without a clear peak (a large object
+moved in) says nothing. The gains are interpolated between the tiles' centres; dividing
+a window by them gives it back the reference's light, and the fixed box is applied to
+the result (areas and centres still come from the window as it is).
 
 The targets' own colour is never used to correct them: a target whose colour changes
 while the scene's light does not (another object, a painted marker that fell off) stays
@@ -26,8 +29,8 @@ import numpy as np
 __all__ = ["SceneLight", "TILE_PX"]
 
 #: Side of the tiles a gain is measured in (pixels): several target diameters, so a
-#: tile's median is the background's even with a target in it, yet small enough to follow
-#: a shadow's edge across the scene.
+#: tile shows background beside a target, yet small enough to follow a shadow across
+#: the scene.
 TILE_PX = 128
 
 #: Gains within this much of 1 leave a window as it is: a steady light gives the same
@@ -43,6 +46,14 @@ _CLIP_DN = 8
 
 #: A tile needs this many usable pixels for a gain of its own (else it takes the others').
 _MIN_PIXELS = 20  # sampled pixels
+
+#: A pixel agrees with its tile's change of light within this difference of log gain
+#: (noise, compression) ...
+_AGREE = 0.06
+#: ... and a tile's gain is trusted when at least this share of its pixels agree.
+_MIN_AGREEING = 0.35
+#: Bins of the mean log gain the peak is looked for in (beyond :data:`_MAX_GAIN` is clipped).
+_LEVEL_BINS = np.arange(-1.1, 1.1 + 1e-9, 0.02)
 
 #: The gains are measured on every this many pixels along x and y.
 _STEP = 8
@@ -87,7 +98,7 @@ class SceneLight:
         """
         reference = np.ascontiguousarray(bgr)
         targets = color.mask(cv2.cvtColor(reference, cv2.COLOR_BGR2HSV))
-        return cls(reference, _unclipped(reference) & ~_grown(targets), (int(origin[0]), int(origin[1])))
+        return cls(reference, _unclipped(reference) & ~_grown(targets, _STEP // 2), (int(origin[0]), int(origin[1])))
 
     def in_reference_light(self, patch: np.ndarray, origin: tuple[int, int], color, box: np.ndarray) -> np.ndarray | None:
         """``patch`` as it would look in the reference's light, or None if the light has not changed.
@@ -141,28 +152,30 @@ def _unclipped(bgr: np.ndarray) -> np.ndarray:
     return cv2.inRange(bgr, (_CLIP_DN,) * 3, (255 - _CLIP_DN,) * 3) > 0
 
 
-def _grown(mask: np.ndarray) -> np.ndarray:
-    """``mask`` (on the sampled grid) grown by one sample, about a target's blurred edge, as bool."""
-    return cv2.dilate(mask, np.ones((3, 3), np.uint8)) > 0
+def _grown(mask: np.ndarray, radius: int = 1) -> np.ndarray:
+    """``mask`` grown by ``radius`` pixels (a target's blurred edge is not background), as bool;
+    on the sampled grid, one sample is :data:`_STEP` pixels."""
+    return cv2.dilate(mask, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)) > 0
 
 
 def _tile_gains(now: np.ndarray, then: np.ndarray, usable: np.ndarray) -> np.ndarray | None:
-    """Per-channel median gain of ``now`` against ``then`` in each tile, ``(ny, nx, 3)``;
-    None when it is 1 within the dead band everywhere."""
+    """Per-channel gain of ``now``'s background against ``then``'s in each tile, ``(ny, nx, 3)``
+    (a tile that shows no clear change of light takes the others' median); None when no
+    tile does, or the gain is 1 within the dead band everywhere."""
     h, w = usable.shape
     tile = TILE_PX / _STEP
     ny, nx = max(1, round(h / tile)), max(1, round(w / tile))
     tiles = np.full((ny, nx, 3), np.nan, np.float32)
-    ratio = now.astype(np.float32) / then  # `then` is unclipped, so >= _CLIP_DN, wherever usable
+    # Only usable pixels are read, where `then` is unclipped (>= _CLIP_DN); the floor keeps the rest finite.
+    ratio = now.astype(np.float32) / np.maximum(then, 1).astype(np.float32)
     for i in range(ny):
         for j in range(nx):
             ys = slice(i * h // ny, (i + 1) * h // ny)
             xs = slice(j * w // nx, (j + 1) * w // nx)
             values = ratio[ys, xs][usable[ys, xs]]
-            if len(values) < _MIN_PIXELS:
-                continue
-            middle = len(values) // 2
-            tiles[i, j] = np.partition(values, middle, axis=0)[middle]
+            gain = _background_gain(values) if len(values) >= _MIN_PIXELS else None
+            if gain is not None:
+                tiles[i, j] = gain
     known = np.isfinite(tiles[..., 0])
     if not known.any():
         return None
@@ -170,6 +183,24 @@ def _tile_gains(now: np.ndarray, then: np.ndarray, usable: np.ndarray) -> np.nda
         tiles[~known] = np.median(tiles[known], axis=0)
     tiles = np.clip(tiles, 1.0 / _MAX_GAIN, _MAX_GAIN)
     return None if np.all(np.abs(tiles - 1.0) <= _DEADBAND) else tiles
+
+
+def _background_gain(ratios: np.ndarray) -> np.ndarray | None:
+    """The per-channel gain of the most common change among ``ratios`` (``(n, 3)``), or None.
+
+    A change of light scales the same background alike, so its pixels' ratios gather in
+    one narrow peak (their spread is the noise); pixels where something else now stands
+    (a moving body, its shadow) scatter, or gather apart. The peak is found on the mean
+    log ratio and must hold :data:`_MIN_AGREEING` of the pixels; its pixels' median per
+    channel is the gain (a colour cast scales the channels apart).
+    """
+    level = np.log(ratios).mean(axis=1)
+    counts, edges = np.histogram(level, bins=_LEVEL_BINS)
+    peak = int(np.argmax(np.convolve(counts, np.ones(3), mode="same")))
+    agree = np.abs(level - 0.5 * (edges[peak] + edges[peak + 1])) <= _AGREE
+    if np.count_nonzero(agree) < max(_MIN_PIXELS, _MIN_AGREEING * len(level)):
+        return None
+    return np.median(ratios[agree], axis=0)
 
 
 def _field(tiles: np.ndarray, shape) -> np.ndarray:
