@@ -594,7 +594,9 @@ def detect_blobs(
     box = color.mask(cv2.cvtColor(patch, cv2.COLOR_BGR2HSV))
     seen = light.in_reference_light(patch, (x0, y0), color, box) if light is not None else None
     if seen is not None:
-        box = color.mask(cv2.cvtColor(seen, cv2.COLOR_BGR2HSV))
+        # Pixels in the box as they are stay in: a correction can only give back pixels
+        # the light took out, so a wrong one (a hand taken for a shadow) costs nothing.
+        box = cv2.bitwise_or(box, color.mask(cv2.cvtColor(seen, cv2.COLOR_BGR2HSV)))
     else:
         seen = patch
     # Closing joins a marker split by a specular highlight or a thin dark line.

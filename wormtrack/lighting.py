@@ -33,9 +33,10 @@ __all__ = ["SceneLight", "TILE_PX"]
 #: the scene.
 TILE_PX = 128
 
-#: Gains within this much of 1 leave a window as it is: a steady light gives the same
-#: detections as without any correction.
-_DEADBAND = 0.03
+#: Gains within this much of 1 leave a window as it is: a colour box has room for so
+#: small a change, and a steady or slightly flickering light gives the same detections
+#: as without any correction.
+_DEADBAND = 0.10
 
 #: The largest correction trusted (a gain beyond it is clipped): a scene 3x darker or
 #: brighter than its reference has lost too much of its colour to be corrected.
