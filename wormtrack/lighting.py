@@ -53,8 +53,9 @@ _MIN_PIXELS = 20  # sampled pixels
 _AGREE = 0.06
 #: ... and a tile's gain is trusted when at least this share of its pixels agree.
 _MIN_AGREEING = 0.35
-#: Bins of the mean log gain the peak is looked for in (beyond :data:`_MAX_GAIN` is clipped).
-_LEVEL_BINS = np.arange(-1.1, 1.1 + 1e-9, 0.02)
+#: Bins of the mean log gain the peak is looked for in: centres from _LEVEL_LO, _LEVEL_BIN
+#: apart (beyond log :data:`_MAX_GAIN` in the end bins).
+_LEVEL_LO, _LEVEL_BIN, _LEVEL_N = -1.1, 0.02, 111
 
 #: The gains are measured on every this many pixels along x and y.
 _STEP = 8
@@ -196,9 +197,10 @@ def _background_gain(ratios: np.ndarray) -> np.ndarray | None:
     channel is the gain (a colour cast scales the channels apart).
     """
     level = np.log(ratios).mean(axis=1)
-    counts, edges = np.histogram(level, bins=_LEVEL_BINS)
+    bins = np.clip(np.rint((level - _LEVEL_LO) / _LEVEL_BIN).astype(np.intp), 0, _LEVEL_N - 1)
+    counts = np.bincount(bins, minlength=_LEVEL_N)
     peak = int(np.argmax(np.convolve(counts, np.ones(3), mode="same")))
-    agree = np.abs(level - 0.5 * (edges[peak] + edges[peak + 1])) <= _AGREE
+    agree = np.abs(level - (_LEVEL_LO + peak * _LEVEL_BIN)) <= _AGREE
     if np.count_nonzero(agree) < max(_MIN_PIXELS, _MIN_AGREEING * len(level)):
         return None
     return np.median(ratios[agree], axis=0)
