@@ -31,6 +31,7 @@ LIGHTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("light", list(LIGHTS))
 def test_coloured_feet_keep_their_truth_as_the_light_changes(tmp_path, light):
     clip = render_crawler(tmp_path / "quad.mp4", GAIT, px_per_m=PX_PER_M, size=(352, 272), fps=FPS, angle_deg=20.0,

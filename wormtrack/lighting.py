@@ -196,6 +196,9 @@ def _background_gain(ratios: np.ndarray) -> np.ndarray | None:
     log ratio and must hold :data:`_MIN_AGREEING` of the pixels; its pixels' median per
     channel is the gain (a colour cast scales the channels apart).
     """
+    # The common case first, and cheaply: most of the tile as it was, the light unchanged.
+    if np.count_nonzero(np.all(np.abs(ratios - 1.0) <= _AGREE, axis=1)) >= 0.5 * len(ratios):
+        return np.ones(3, np.float32)
     level = np.log(ratios).mean(axis=1)
     bins = np.clip(np.rint((level - _LEVEL_LO) / _LEVEL_BIN).astype(np.intp), 0, _LEVEL_N - 1)
     counts = np.bincount(bins, minlength=_LEVEL_N)
