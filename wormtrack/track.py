@@ -8,7 +8,9 @@ The stages, each in its own module:
    (the moving, compact, distinct objects of the colour), unless the colour given
    finds exactly the targets in the first frame;
 3. :mod:`wormtrack.blobs` finds the colour's blobs and measures them sub-pixel with a
-   soft mask that is linear in colour;
+   soft mask that is linear in colour; the box is applied to each window as lit like
+   the first frame (:mod:`wormtrack.lighting`, the light measured on the background),
+   so a light that dims, brightens, flickers or takes a cast keeps the targets;
 4. :mod:`wormtrack.linking` links the detections from frame to frame.
 
 :func:`track_targets` runs them over a video and returns the one long table of
