@@ -13,6 +13,7 @@ calibrate  Calibration, the one scale rule (choose_scale, resolve_scale); plane 
            checkerboards, homographies), travel_axis (travel axis, line perspective)
 lens       CameraModel, calibrate_camera: lens distortion, undistorted points
 blobs      ColorModel, soft weights, detect_blobs: colour blobs with sub-pixel edges
+lighting   the scene's light against the first frame, measured on the background (colour under changing light)
 linking    the frame-to-frame tracker, assign_min_cost
 track      TrackConfig, track_targets, save_tracks: colour targets, tags or seeds
 fiducials  ArUco/AprilTag dictionaries by name, detect_tags, track_tags: tags as targets and scale
@@ -34,7 +35,7 @@ simulate   simulate, simulate_batch -> SimResult
 sweeps     phase, frequency and convention sweeps (figure 7), here or on a Dask cluster
 fit        fit_model -> FitResult: model identification by stride-wise multiple shooting
 incline    tilt test (mu_s), slide test (mu_k), multi-tilt scale fit, spring scale
-synth      ground-truthed videos of the robot (and of N-anchor crawlers) from the simulator
+synth      ground-truthed videos of the robot (and of N-anchor crawlers, with light fields) from the simulator
 mcap_io    MCAP in and out: pressure logs (ROS 2, JSON), Foxglove-ready results
 plots      every plot, built without pyplot
 cli        the ``wormtrack`` command line
