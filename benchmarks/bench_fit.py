@@ -16,20 +16,22 @@ without an interval that covers the truth and a flag saying so). The study's
 figures, and what they calibrate, are in ``benchmarks/FIT_STUDY.md``.
 
 ``--video-coverage N`` takes the path a user takes: N crawls of each parameter set of
-``--video-sets`` (S: the HDPE sample's k = 200, c = 1.3, mu_s_high = 0.26, mu_s_low =
-0.13, front_mu_s_high = 0.46; T: 260, 1.8, 0.30, 0.15, 0.50; U: 160, 1.0, 0.24, 0.11,
-0.40) are rendered (``wormtrack.synth``, the samples' camera, 1 % flicker, a seed
+``--video-sets`` (S: the HDPE sample's k = 545, c = 1.3, mu_s_high = 1.0, mu_s_low =
+0.13; T: 480, 1.8, 0.9, 0.16; U: 620, 1.0, 1.1, 0.10) are rendered (``wormtrack.synth``, the samples' camera, 1 % flicker, a seed
 per video: its textures), tracked (``analyze_video``) and fitted from the pressure
-log the render wrote, as README's example does (five parameters,
+log the render wrote, as README's example does (four parameters,
 default start, no sign-change stop); the same table per parameter, and whether the
-time offset's estimate lies inside its interval (the truth is 0).
+time offset's estimate lies inside its interval (the truth is 0). ``--video-log-hz`` fits
+from a lab-like log instead (that rate, ``--video-log-noise-kpa`` sensor noise,
+``--video-log-jitter-ms`` jitter of its sample times) made from the crawl's 1 kHz pressures.
 
 ``--scheduler ADDRESS`` runs the fits of both studies on a Dask cluster (the report's
 ``dask_map``), as ``wormtrack report --scheduler`` does.
 
     python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
                                    [--coverage-durations-s 30,60]] [--video-coverage N [--video-sets S,T,U]
-                                   [--video-duration-s 21]] [--scheduler tcp://host:8786]
+                                   [--video-duration-s 21] [--video-log-hz 50 [--video-log-noise-kpa 0.05]
+                                   [--video-log-jitter-ms 2]]] [--scheduler tcp://host:8786]
 """
 
 from __future__ import annotations
@@ -110,11 +112,13 @@ def fit_record(fit, truth: dict[str, float], offset_truth_s: float | None = None
 # The video study: rendered crawls (the sample's camera and encoding, 1 % flicker, each seed other
 # textures; sensor noise would make H.264 several times slower), tracked by ``analyze`` and fitted as
 # README's example does.
-VIDEO_FREE = ("k", "c", "mu_s_high", "mu_s_low", "front_mu_s_high")
+VIDEO_FREE = ("k", "c", "mu_s_high", "mu_s_low")  # README's example
+# The samples' robot (wormtrack.synth.robot: anchors that hold, table-2 speeds) and two neighbours
+# whose anchors hold too (slip 2-4 % of strides of 23-30 mm); mu_s_high then shows only as a bound.
 VIDEO_SETS = {
-    "S": {"k": 200.0, "c": 1.3, "mu_s_high": 0.26, "mu_s_low": 0.13, "front_mu_s_high": 0.46},  # the sample's
-    "T": {"k": 260.0, "c": 1.8, "mu_s_high": 0.30, "mu_s_low": 0.15, "front_mu_s_high": 0.50},
-    "U": {"k": 160.0, "c": 1.0, "mu_s_high": 0.24, "mu_s_low": 0.11, "front_mu_s_high": 0.40},
+    "S": {"k": 545.0, "c": 1.3, "mu_s_high": 1.0, "mu_s_low": 0.13},  # the HDPE sample's
+    "T": {"k": 480.0, "c": 1.8, "mu_s_high": 0.9, "mu_s_low": 0.16},
+    "U": {"k": 620.0, "c": 1.0, "mu_s_high": 1.1, "mu_s_low": 0.10},
 }
 
 
@@ -136,11 +140,36 @@ def video_case(case: dict) -> dict:
                           progress=False)
         save_analysis(analyze_video(video), Path(folder) / "analysis")
         trajectory = load_trajectory(Path(folder) / "analysis")
-        inputs = load_actuation(video.with_name("crawl_pressures.mcap"), case["duration_s"] + 3.0)
+        log = video.with_name("crawl_pressures.mcap")
+        if case.get("log_hz"):
+            log = lab_pressure_log(Path(folder) / "lab_pressures.csv", case)
+        inputs = load_actuation(log, case["duration_s"] + 3.0)
         # README's example: the sample's simulator settings (no sign-change stop), the default start.
         fit = fit_model(trajectory, inputs, free=VIDEO_FREE,
                         options=FitOptions(simulation=SimOptions(catch_sign_change=False)))
     return {**case, **fit_record(fit, truth, offset_truth_s=0.0)}
+
+
+def lab_pressure_log(path, case: dict):
+    """The crawl's pressures as a lab's logger would record them: ``case["log_hz"]`` samples a second whose times
+    jitter by up to ``log_jitter_ms`` (uniform), with Gaussian sensor noise ``log_noise_kpa``; written as CSV."""
+    import pandas as pd
+
+    from wormtrack.synth.robot import sample_gait
+    from wormtrack.synth.scene import SURFACES
+
+    # The same gait the render's crawl ran, on the simulator's 1 kHz grid: the truth the logger samples.
+    truth = sample_gait("forward", SURFACES["hdpe"].stride_period_s).inputs(case["duration_s"], 0.001).pressures_kpa
+    rng = np.random.default_rng(case["seed"] + 55)
+    n = int(np.floor(case["duration_s"] * case["log_hz"])) + 1
+    t = np.arange(n) / case["log_hz"]
+    t[1:-1] += rng.uniform(-1, 1, n - 2) * case.get("log_jitter_ms", 0.0) * 1e-3
+    t = np.sort(np.clip(t, 0.0, case["duration_s"]))
+    table = pd.DataFrame({"t_s": t})
+    for column in ("front_kpa", "central_kpa", "back_kpa"):
+        table[column] = np.interp(t, truth["t_s"], truth[column]) + rng.normal(0, case.get("log_noise_kpa", 0.0), n)
+    table.to_csv(path, index=False)
+    return path
 
 
 def run_cases(function, cases: list[dict], scheduler: str | None) -> list[dict]:
@@ -207,9 +236,11 @@ def coverage(n: int, sets: list[str], durations: list[float], scheduler: str | N
     return {"runs": runs, "summary": summary, "mean_seconds": float(np.mean([r["seconds"] for r in runs]))}
 
 
-def video_coverage(n: int, sets: list[str], duration_s: float, scheduler: str | None = None) -> dict:
-    """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`."""
-    cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i}
+def video_coverage(n: int, sets: list[str], duration_s: float, scheduler: str | None = None,
+                   log: dict | None = None) -> dict:
+    """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`; ``log`` (``log_hz``,
+    ``log_noise_kpa``, ``log_jitter_ms``) replaces the render's pressure log by a lab-like one."""
+    cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i, **(log or {})}
              for s_index, name in enumerate(sets) for i in range(n)]
     runs = run_cases(video_case, cases, scheduler)
     summary = coverage_table(runs, f"rendered {duration_s:g} s crawls, tracked (sets {','.join(sets)})") if runs else {}
@@ -227,6 +258,10 @@ def main(argv=None) -> int:
                         help="also render, track and fit N crawls of each set of --video-sets")
     parser.add_argument("--video-sets", default="S,T,U", help="parameter sets of the video runs (default S,T,U)")
     parser.add_argument("--video-duration-s", type=float, default=21.0, help="length of each rendered crawl (default 21)")
+    parser.add_argument("--video-log-hz", type=float, default=None,
+                        help="fit the video runs from a lab-like pressure log at this rate instead of the render's")
+    parser.add_argument("--video-log-noise-kpa", type=float, default=0.0, help="sensor noise of that log (kPa sd)")
+    parser.add_argument("--video-log-jitter-ms", type=float, default=0.0, help="its sample times' jitter (ms, at most)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run the coverage fits on this Dask scheduler (tcp://host:8786) instead of here")
     parser.add_argument("--json", help="write the figures to this file")
@@ -276,7 +311,10 @@ def main(argv=None) -> int:
                                       [float(d) for d in args.coverage_durations_s.split(",")], args.scheduler)
     if args.video_coverage:
         record["video_coverage"] = video_coverage(args.video_coverage, args.video_sets.split(","),
-                                                  args.video_duration_s, args.scheduler)
+                                                  args.video_duration_s, args.scheduler,
+                                                  {"log_hz": args.video_log_hz, "log_noise_kpa": args.video_log_noise_kpa,
+                                                   "log_jitter_ms": args.video_log_jitter_ms}
+                                                  if args.video_log_hz else None)
     if args.json:
         save_json(args.json, record)
     return 0

@@ -11,7 +11,7 @@ import math
 import os
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Literal, Mapping
 
 import numpy as np
 import pandas as pd
@@ -106,6 +106,7 @@ def load_actuation(
     sa: float = ACTUATOR_AREA_M2,
     mcap_topics: Mapping[str, str] | None = None,
     mcap_field: str | None = None,
+    pressure_interpolation: Literal["lag", "linear"] = "lag",
 ) -> ActuationInputs:
     """Actuation inputs from a gait file or a pressure log.
 
@@ -130,12 +131,21 @@ def load_actuation(
         Actuator cross-section, m² (fa = p_central · sa).
     mcap_topics, mcap_field : optional
         Passed to :func:`~wormtrack.mcap_io.load_pressure_log`.
+    pressure_interpolation : {"lag", "linear"}
+        How a pressure log is filled between its samples: ``lag`` as a first-order lag
+        of a stepped reference makes it, the lag measured from the log
+        (:func:`~wormtrack.fit.inputs.rebuild_pressures`; a pressure that does not
+        settle like one is drawn straight), or ``linear``. How each pressure was
+        filled is in the inputs' ``description["pressure_interpolation"]``.
 
     Raises
     ------
     InputError
         Unknown file type, missing file, column or topic, invalid settings.
     """
+    check_all([None if pressure_interpolation in ("lag", "linear") else
+               f"`pressure_interpolation` must be 'lag' or 'linear', got {pressure_interpolation!r}"],
+              context="load_actuation")
     spec = Path(spec)
     thresholds = {"switch_fraction": switch_fraction, "front_threshold_kpa": front_threshold_kpa,
                   "back_threshold_kpa": back_threshold_kpa}
@@ -152,7 +162,13 @@ def load_actuation(
 
     table = load_pressure_log(spec, topics=mcap_topics, field=mcap_field)
     settings = {k: v for k, v in thresholds.items() if v is not None}
-    return pressure_inputs(table, ts=ts, sa=sa, description={"source": str(spec)}, **settings)
+    description: dict[str, Any] = {"source": str(spec)}
+    if pressure_interpolation == "lag":
+        from wormtrack.fit.inputs import rebuild_pressures
+
+        # On the grid pressure_inputs uses, so that its own (linear) resampling leaves these values as they are.
+        table, description["pressure_interpolation"] = rebuild_pressures(table, ts)
+    return pressure_inputs(table, ts=ts, sa=sa, description=description, **settings)
 
 
 def sample_trajectory(

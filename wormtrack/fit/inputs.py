@@ -1,0 +1,265 @@
+"""The pressure between a log's samples, rebuilt the way the plant makes it.
+
+A pressure log samples, at 50-200 Hz, each actuator's pressure, which follows its
+stepped reference through a first-order lag (the valves switch, the pressure settles
+with a time constant of 0.1-0.5 s). Drawn straight between samples, the curve bends
+at the wrong place: where a reference switches inside a sampling interval the chord
+starts rising at the interval's start, and the force ``fa = p sa`` is off by up to
+``dp/dt h / 2`` (0.16 N at 100 Hz for the central actuator) just where the robot's
+stick/slip events are decided. The fit then explains that error with its parameters,
+and its intervals, which know only the video's noise, miss the truth.
+
+Here each pressure's lag ``tau`` is measured from the log itself (the ratio of
+successive slopes of a settling first-order response is ``exp(-h / tau)``), and each
+interval is filled with the lag's own path: an exponential between its two samples
+where the reference held, and, where it switched, the settling towards the old level
+up to the switch time and towards the new one after it, the switch time solved in
+closed form so that the path meets the next sample. A log that does not settle like
+a first-order lag (too few slopes to measure, or slopes that disagree) is drawn
+straight, as before, and said so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from wormtrack.gait import time_grid
+from wormtrack.schema import PRESSURE_COLUMNS, TIME
+
+__all__ = ["LagEstimate", "estimate_pressure_lag", "lagged_interpolation", "rebuild_pressures"]
+
+_MAX_MISFIT = 4.0
+"""Largest misfit (mean square over the noise's) of a log taken as a first-order lag of a stepped reference."""
+_RUN_WINDOW = 12
+"""Intervals on each side of a candidate switch whose implied reference is averaged."""
+
+
+@dataclass(frozen=True)
+class LagEstimate:
+    """A pressure's first-order lag as measured from its log.
+
+    Attributes
+    ----------
+    tau_s : float or None
+        Time constant, s; None where the log does not settle like a first-order lag.
+    n_switches : int
+        Reference switches found in the log.
+    misfit : float
+        Mean square of the samples' departure from the lag of a stepped reference over
+        what their noise explains (about 1 for a first-order lag; NaN when not measured).
+    noise_kpa : float
+        Robust standard deviation of the samples' noise, kPa (from second differences).
+    """
+
+    tau_s: float | None
+    n_switches: int
+    misfit: float
+    noise_kpa: float
+
+
+def _noise_kpa(p: np.ndarray) -> float:
+    """Robust noise of samples from second differences (white noise: var(d2) = 6 sigma^2)."""
+    if p.size < 4:
+        return 0.0
+    d2 = np.diff(p, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+def _implied_reference(p: np.ndarray, decay: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per interval ``y = p[i+1] - a p[i]`` and ``x = 1 - a``: a reference held over it is ``y / x``."""
+    return p[1:] - decay * p[:-1], 1.0 - decay
+
+
+def _window_reference(y: np.ndarray, x: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares reference over the ``window`` intervals before and after each interval (itself excluded)."""
+    cxy, cxx = np.concatenate([[0.0], np.cumsum(x * y)]), np.concatenate([[0.0], np.cumsum(x * x)])
+    n = y.size
+    i = np.arange(n)
+    lo, hi = np.maximum(i - window, 0), np.minimum(i + 1 + window, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        before = (cxy[i] - cxy[lo]) / (cxx[i] - cxx[lo])
+        after = (cxy[hi] - cxy[i + 1]) / (cxx[hi] - cxx[i + 1])
+    return before, after
+
+
+def _switch_intervals(y: np.ndarray, x: np.ndarray, noise_kpa: float, scale_kpa: float) -> np.ndarray:
+    """Intervals holding a reference switch: local peaks of the level jump across them above the noise."""
+    before, after = _window_reference(y, x, _RUN_WINDOW)
+    size = np.abs(np.nan_to_num(after - before))
+    # A level averaged over a window of intervals has a noise of about noise sqrt(2) / (x sqrt(window)).
+    level_noise = noise_kpa * math.sqrt(2.0 / _RUN_WINDOW) / max(float(np.median(x)), 1e-12)
+    threshold = max(8.0 * level_noise, 0.01 * scale_kpa, 1e-9)
+    left = np.concatenate([[0.0], size[:-1]])
+    right = np.concatenate([size[1:], [0.0]])
+    return np.flatnonzero((size > threshold) & (size >= left) & (size > right))
+
+
+def _run_levels(y: np.ndarray, x: np.ndarray, switches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference of each run between switches (least squares, the switch intervals left out), per interval,
+    and the run each interval belongs to."""
+    run = np.zeros(y.size, dtype=int)
+    run[switches[switches + 1 < y.size] + 1] = 1
+    run = np.cumsum(run)
+    held = np.ones(y.size, dtype=bool)
+    held[switches] = False
+    n_runs = int(run[-1]) + 1
+    sxy = np.bincount(run[held], (x * y)[held], n_runs)
+    sxx = np.bincount(run[held], (x * x)[held], n_runs)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        level = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), np.nan)
+    return level[run], run
+
+
+def _lag_misfit(t: np.ndarray, p: np.ndarray, tau_s: float, noise_kpa: float) -> tuple[float, np.ndarray]:
+    """Mean square misfit, over the noise's, of the lag ``tau_s`` of a stepped reference; the switches found."""
+    decay = np.exp(-np.diff(t) / tau_s)
+    y, x = _implied_reference(p, decay)
+    switches = _switch_intervals(y, x, noise_kpa, float(np.ptp(p)))
+    level, _ = _run_levels(y, x, switches)
+    held = np.ones(y.size, dtype=bool)
+    held[switches] = False
+    held &= np.isfinite(level)
+    misfit = (y - x * level)[held] ** 2 / (1.0 + decay[held] ** 2)  # var(y) = noise^2 (1 + a^2)
+    # A floor for noise-free logs: a thousandth of a kPa is far below what matters to the force.
+    return float(np.mean(misfit) / max(noise_kpa, 1e-3) ** 2) if misfit.size else float("inf"), switches
+
+
+def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
+    """Time constant of a pressure that follows a stepped reference through a first-order lag.
+
+    For a trial ``tau`` every interval implies the reference that, held over it, takes
+    one sample to the next; the switches are where those levels jump, and between them
+    one level per run must explain the samples. The ``tau`` whose runs do that best is
+    the lag; if even it leaves a misfit well beyond the samples' noise, the log is not
+    a first-order lag of a stepped reference (``tau_s`` None).
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times, s, increasing.
+    p_kpa : ndarray (n,)
+        Pressures, kPa.
+
+    Returns
+    -------
+    LagEstimate
+    """
+    t, p = np.asarray(t_s, dtype=float), np.asarray(p_kpa, dtype=float)
+    noise = _noise_kpa(p)
+    if p.size < 4 * _RUN_WINDOW or np.ptp(p) <= 0:
+        return LagEstimate(None, 0, float("nan"), noise)
+    h = float(np.median(np.diff(t)))
+    taus = np.geomspace(h / 2, 3.0, 48)
+    misfits = np.array([_lag_misfit(t, p, tau, noise)[0] for tau in taus])
+    best = int(np.argmin(misfits))
+    # Refined between the grid's neighbours (the misfit is smooth in log tau there).
+    from scipy.optimize import minimize_scalar
+
+    bracket = (math.log(taus[max(best - 1, 0)]), math.log(taus[min(best + 1, taus.size - 1)]))
+    fine = minimize_scalar(lambda log_tau: _lag_misfit(t, p, math.exp(log_tau), noise)[0], bounds=bracket,
+                           method="bounded", options={"xatol": 1e-5})
+    tau = float(math.exp(fine.x)) if fine.fun <= misfits[best] else float(taus[best])
+    misfit, switches = _lag_misfit(t, p, tau, noise)
+    usable = misfit <= _MAX_MISFIT and tau < taus[-1]
+    return LagEstimate(tau if usable else None, int(switches.size), misfit, noise)
+
+
+def lagged_interpolation(t_s: np.ndarray, p_kpa: np.ndarray, grid_s: np.ndarray, tau_s: float) -> np.ndarray:
+    """Pressure on ``grid_s`` between samples of a first-order lag ``tau_s`` of a stepped reference.
+
+    Where the reference held, the path from one sample to the next is the lag's
+    exponential through both; where it switched (the reference levels either side
+    differ by more than the noise allows), the path settles towards the old level until
+    the switch time and towards the new one after it, the switch time chosen so that the
+    path meets the next sample. Outside the samples the end values are held.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times, s, increasing.
+    p_kpa : ndarray (n,)
+        Sampled pressures, kPa.
+    grid_s : ndarray (m,)
+        Times to fill, s.
+    tau_s : float
+        The lag's time constant, s (:func:`estimate_pressure_lag`).
+
+    Returns
+    -------
+    ndarray (m,)
+    """
+    t, p, grid = (np.asarray(a, dtype=float) for a in (t_s, p_kpa, grid_s))
+    h = np.diff(t)
+    decay = np.exp(-h / tau_s)
+    y, x = _implied_reference(p, decay)
+    switches = _switch_intervals(y, x, _noise_kpa(p), float(np.ptp(p)))
+    level, run = _run_levels(y, x, switches)
+
+    k = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 2)
+    s = np.clip(grid - t[k], 0.0, h[k])
+    # The lag's exponential through both samples: p_i + (p_i+1 - p_i) (1 - exp(-s / tau)) / (1 - exp(-h / tau)).
+    out = p[k] + (p[k + 1] - p[k]) * (1.0 - np.exp(-s / tau_s)) / x[k]
+    for i in switches:
+        if i == 0 or i + 1 >= y.size:
+            continue
+        r_old, r_new = level[i - 1], level[i + 1]
+        if not (np.isfinite(r_old) and np.isfinite(r_new)) or r_old == r_new:
+            continue
+        # Settling towards r_old for u = t_switch - t_i, then towards r_new: p_i+1 = r_new + (r_old - r_new) a / e
+        # + (p_i - r_old) a with e = exp(-u / tau).
+        denominator = p[i + 1] - r_new - (p[i] - r_old) * decay[i]
+        if denominator == 0:
+            continue
+        e = (r_old - r_new) * decay[i] / denominator
+        if not decay[i] <= e <= 1.0:
+            continue  # the samples do not fit a switch between levels this far apart: keep the plain lag path
+        u = -tau_s * math.log(e)
+        rows = np.flatnonzero(k == i)
+        si = s[rows]
+        at_switch = r_old + (p[i] - r_old) * e
+        out[rows] = np.where(si <= u, r_old + (p[i] - r_old) * np.exp(-si / tau_s),
+                             r_new + (at_switch - r_new) * np.exp(-(si - u) / tau_s))
+    return out
+
+
+def rebuild_pressures(table: pd.DataFrame, ts: float) -> tuple[pd.DataFrame, dict]:
+    """A pressure log on a grid of step ``ts`` from its first sample, each pressure rebuilt as its lag makes it.
+
+    Parameters
+    ----------
+    table : DataFrame
+        ``t_s`` and :data:`~wormtrack.schema.PRESSURE_COLUMNS` (kPa); other columns
+        (references) are interpolated linearly.
+    ts : float
+        Step of the grid, s.
+
+    Returns
+    -------
+    DataFrame, dict
+        The pressures on the grid (``t_s`` as in ``table``), and per pressure how it
+        was filled: ``{"column": {"interpolation": "lag" | "linear", "tau_s": ...,
+        "n_switches": ..., "misfit": ..., "noise_kpa": ...}}`` (:class:`LagEstimate`).
+    """
+    t = table[TIME].to_numpy(dtype=float)
+    grid = t[0] + time_grid(t[-1] - t[0], ts)
+    out = pd.DataFrame({TIME: grid})
+    how: dict[str, dict] = {}
+    for column in table.columns:
+        if column == TIME:
+            continue
+        values = table[column].to_numpy(dtype=float)
+        if column not in PRESSURE_COLUMNS:
+            out[column] = np.interp(grid, t, values)
+            continue
+        lag = estimate_pressure_lag(t, values)
+        if lag.tau_s is None:
+            out[column] = np.interp(grid, t, values)
+        else:
+            out[column] = lagged_interpolation(t, values, grid, lag.tau_s)
+        how[column] = {"interpolation": "linear" if lag.tau_s is None else "lag", "tau_s": lag.tau_s,
+                       "n_switches": lag.n_switches, "misfit": lag.misfit, "noise_kpa": lag.noise_kpa}
+    return out, how
