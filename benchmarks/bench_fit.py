@@ -31,7 +31,7 @@ from a lab-like log instead (that rate, ``--video-log-noise-kpa`` sensor noise,
     python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
                                    [--coverage-durations-s 30,60]] [--video-coverage N [--video-sets S,T,U]
                                    [--video-duration-s 21] [--video-log-hz 50 [--video-log-noise-kpa 0.05]
-                                   [--video-log-jitter-ms 2]]] [--scheduler tcp://host:8786]
+                                   [--video-log-jitter-ms 2]] [--video-cache DIR]] [--scheduler tcp://host:8786]
 """
 
 from __future__ import annotations
@@ -123,7 +123,11 @@ VIDEO_SETS = {
 
 
 def video_case(case: dict) -> dict:
-    """Render a crawl of ``case["set"]`` (seed ``case["seed"]``, ``case["duration_s"]``), analyze it, fit it."""
+    """Render a crawl of ``case["set"]`` (seed ``case["seed"]``, ``case["duration_s"]``), analyze it, fit it.
+
+    With ``case["cache"]`` (a folder) the crawl and its analysis are kept in ``cache/SET_SEED_DURATION`` and
+    reused from there: the fit can then be re-run without rendering again.
+    """
     import tempfile
     from pathlib import Path
 
@@ -133,21 +137,27 @@ def video_case(case: dict) -> dict:
     from wormtrack.synth import CameraConfig, RenderConfig, render_experiment, simulate_crawl
 
     truth = VIDEO_SETS[case["set"]]
-    with tempfile.TemporaryDirectory(prefix="wormtrack-video-coverage-") as folder:
-        video = Path(folder) / "crawl.mp4"
-        motion = simulate_crawl("hdpe", "forward", case["duration_s"], friction=dict(truth))
-        render_experiment(video, motion, CameraConfig(), RenderConfig(flicker=0.01, seed=case["seed"]),
-                          progress=False)
-        save_analysis(analyze_video(video), Path(folder) / "analysis")
-        trajectory = load_trajectory(Path(folder) / "analysis")
+    with tempfile.TemporaryDirectory(prefix="wormtrack-video-coverage-") as scratch:
+        folder = Path(scratch)
+        if case.get("cache"):
+            folder = Path(case["cache"]) / f"{case['set']}_{case['seed']}_{case['duration_s']:g}"
+            folder.mkdir(parents=True, exist_ok=True)
+        video = folder / "crawl.mp4"
+        if not (folder / "analysis" / "trajectory.csv").is_file():
+            motion = simulate_crawl("hdpe", "forward", case["duration_s"], friction=dict(truth))
+            render_experiment(video, motion, CameraConfig(), RenderConfig(flicker=0.01, seed=case["seed"]),
+                              progress=False)
+            save_analysis(analyze_video(video), folder / "analysis")
+        trajectory = load_trajectory(folder / "analysis")
         log = video.with_name("crawl_pressures.mcap")
         if case.get("log_hz"):
-            log = lab_pressure_log(Path(folder) / "lab_pressures.csv", case)
+            log = lab_pressure_log(Path(scratch) / "lab_pressures.csv", case)
         inputs = load_actuation(log, case["duration_s"] + 3.0)
         # README's example: the sample's simulator settings (no sign-change stop), the default start.
         fit = fit_model(trajectory, inputs, free=VIDEO_FREE,
                         options=FitOptions(simulation=SimOptions(catch_sign_change=False)))
-    return {**case, **fit_record(fit, truth, offset_truth_s=0.0)}
+    return {**case, **fit_record(fit, truth, offset_truth_s=0.0),
+            "pressure_interpolation": inputs.description.get("pressure_interpolation")}
 
 
 def lab_pressure_log(path, case: dict):
@@ -237,10 +247,12 @@ def coverage(n: int, sets: list[str], durations: list[float], scheduler: str | N
 
 
 def video_coverage(n: int, sets: list[str], duration_s: float, scheduler: str | None = None,
-                   log: dict | None = None) -> dict:
+                   log: dict | None = None, cache: str | None = None) -> dict:
     """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`; ``log`` (``log_hz``,
-    ``log_noise_kpa``, ``log_jitter_ms``) replaces the render's pressure log by a lab-like one."""
-    cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i, **(log or {})}
+    ``log_noise_kpa``, ``log_jitter_ms``) replaces the render's pressure log by a lab-like one; ``cache`` keeps
+    the renders (:func:`video_case`)."""
+    cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i, **(log or {}),
+              **({"cache": cache} if cache else {})}
              for s_index, name in enumerate(sets) for i in range(n)]
     runs = run_cases(video_case, cases, scheduler)
     summary = coverage_table(runs, f"rendered {duration_s:g} s crawls, tracked (sets {','.join(sets)})") if runs else {}
@@ -258,6 +270,8 @@ def main(argv=None) -> int:
                         help="also render, track and fit N crawls of each set of --video-sets")
     parser.add_argument("--video-sets", default="S,T,U", help="parameter sets of the video runs (default S,T,U)")
     parser.add_argument("--video-duration-s", type=float, default=21.0, help="length of each rendered crawl (default 21)")
+    parser.add_argument("--video-cache", metavar="DIR", default=None,
+                        help="keep the rendered crawls and their analyses here, and reuse them")
     parser.add_argument("--video-log-hz", type=float, default=None,
                         help="fit the video runs from a lab-like pressure log at this rate instead of the render's")
     parser.add_argument("--video-log-noise-kpa", type=float, default=0.0, help="sensor noise of that log (kPa sd)")
@@ -314,7 +328,7 @@ def main(argv=None) -> int:
                                                   args.video_duration_s, args.scheduler,
                                                   {"log_hz": args.video_log_hz, "log_noise_kpa": args.video_log_noise_kpa,
                                                    "log_jitter_ms": args.video_log_jitter_ms}
-                                                  if args.video_log_hz else None)
+                                                  if args.video_log_hz else None, args.video_cache)
     if args.json:
         save_json(args.json, record)
     return 0

@@ -111,6 +111,73 @@ def why_not_identifiable(j: int, free: tuple[str, ...], values: Mapping[str, flo
     return ""
 
 
+TOOTH_CAP_CHI2 = 100.0
+"""Deepest tooth of a rugged chi-square scan counted as ambiguity (:func:`envelope_range`): a point
+that far (about 10 sigma) above the floor is a stick/slip sequence the data refute, and far from the
+optimum a robust loss bends the cost over (concave), which is no tooth either."""
+
+
+def _lower_hull(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Indices (in ``x`` order) of the lower convex hull of points ``(x, y)``, ``x`` sorted."""
+    hull: list[int] = []
+    for i in range(x.size):
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            # b lies on or above the chord from a to i: not on the lower hull.
+            if (y[b] - y[a]) * (x[i] - x[a]) >= (y[i] - y[a]) * (x[b] - x[a]):
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    return np.array(hull, dtype=int)
+
+
+def envelope_range(grid: np.ndarray, chi2: np.ndarray, threshold: float) -> tuple[float, float, float] | None:
+    """Where a rugged one-dimensional chi-square scan cannot be told from its best: ``(low, high, depth)``.
+
+    A cost cut by stick/slip events is a floor with teeth: which tooth is lowest is a
+    matter of the noise (and a scan with the other parameters held sits on a tooth
+    where their profile would not), so a likelihood-ratio threshold read off the teeth
+    is too strict. The floor is the scan's lower convex hull; the range is that of the
+    points whose floor lies within ``threshold + depth``, ``depth`` the highest the scan
+    rises above its floor within that range (the largest such consistent depth up to
+    :data:`TOOTH_CAP_CHI2`). For a smooth, convex scan depth is 0 and this is the
+    likelihood-ratio range of the scan.
+
+    Parameters
+    ----------
+    grid : ndarray (n,)
+        Scan coordinates (any order).
+    chi2 : ndarray (n,)
+        Chi-square at them (non-finite points are left out).
+    threshold : float
+        The likelihood-ratio level (the best chi-square plus the quantile).
+
+    Returns
+    -------
+    tuple or None
+        None when fewer than two points are finite or none lies within the threshold.
+    """
+    ok = np.isfinite(chi2) & np.isfinite(grid)
+    order = np.argsort(grid[ok], kind="stable")
+    x, y = grid[ok][order], chi2[ok][order]
+    if x.size < 2:
+        return None
+    hull = _lower_hull(x, y)
+    floor = np.interp(x, x[hull], y[hull])
+    excess = y - floor
+    if not (floor <= threshold).any():
+        return None
+    depth = TOOTH_CAP_CHI2
+    for _ in range(x.size):  # the range shrinks with the depth, the depth with the range: at most n steps
+        smaller = float(excess[floor <= threshold + depth].max())
+        if smaller >= depth:
+            break
+        depth = smaller
+    inside = x[floor <= threshold + depth]
+    return float(inside.min()), float(inside.max()), depth
+
+
 def _quadratic_features(u: np.ndarray) -> np.ndarray:
     n, d = u.shape
     iu, ju = np.triu_indices(d)

@@ -31,7 +31,8 @@ import scipy.optimize
 import scipy.stats
 
 from wormtrack.errors import InputError, WormtrackError, check_all
-from wormtrack.fit.intervals import CHI2_95_1DOF, loss_rho, response_surface, uncertainty, why_not_identifiable
+from wormtrack.fit.intervals import (CHI2_95_1DOF, envelope_range, loss_rho, response_surface, uncertainty,
+                                     why_not_identifiable)
 from wormtrack.fit.io import TRAJECTORY_COLUMNS
 from wormtrack.fit.noise import ResidualBlocks, estimate_residual_noise
 from wormtrack.fit.options import DEFAULT_BOUNDS, FREE_PARAMETERS, FitOptions
@@ -567,22 +568,38 @@ class FitRun:
         self.mark("polish")
 
     def scan(self) -> None:
-        """One-dimensional cost scans through the optimum; a lower point restarts CMA-ES once."""
+        """One-dimensional cost scans through the optimum, near and across the whole box (the physical
+        parameters, ``2 n_scan`` points: where stick/slip makes the cost rugged, its floor sets the interval);
+        a lower point restarts CMA-ES once."""
         options, active = self.options, self.active
         self.scans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.wide_scans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        wide = active & self.physical
+        # Across what the global search spans around the start, here around the optimum, within the bounds.
+        span = math.log(options.search_span)
         if options.n_scan:
-            for attempt in range(2):
+            for attempt in range(3):
                 sub_scans, _, better = cost_scans(self.cost_on(active, self.z_best), self.z_best[active],
                                                   self.z_lo[active], self.z_hi[active], 5 * self.steps[active],
                                                   options.n_scan)
                 self.scans = {int(np.flatnonzero(active)[j]): v for j, v in sub_scans.items()}
-                if better is None or attempt == 1:
+                wide_scans, _, better_wide = cost_scans(self.cost_on(wide, self.z_best), self.z_best[wide],
+                                                        self.z_lo[wide], self.z_hi[wide],
+                                                        np.full(int(wide.sum()), span), 2 * options.n_scan)
+                self.wide_scans = {int(np.flatnonzero(wide)[j]): v for j, v in wide_scans.items()}
+                if better is None and better_wide is not None:
+                    better = self.z_best[active].copy()
+                    better[wide[active]] = better_wide
+                if better is None:
                     break
-                z_new = self.z_best.copy()
-                z_new[active] = better
-                z_new, cost_new = self.cma_on(active, z_new, options.cma_sigma / 3)
-                if cost_new < self.best_cost:
-                    self.z_best, self.best_cost = z_new, cost_new
+                z_better = self.z_best.copy()
+                z_better[active] = better
+                # The lower point itself stands if CMA-ES from it finds nothing lower (a narrow tooth of the cost);
+                # the last round only moves there (its scans, through the previous point, are kept).
+                candidates = [(self.best_cost, self.z_best), (float(self.cost_of([z_better])[0]), z_better)]
+                if attempt < 2:
+                    candidates.append(self.cma_on(active, z_better, options.cma_sigma / 3)[::-1])
+                self.best_cost, self.z_best = min(candidates, key=lambda pair: pair[0])
         self.mark("scans")
 
     def _residual_at(self, z: np.ndarray) -> np.ndarray:
@@ -703,6 +720,7 @@ class FitRun:
             walk_chi2 = 2 * np.array([c for _, c in self.path_points]) / s2
             level = min(float(chi2.min()), float(walk_chi2.min())) + options.ci_scale**2 * CHI2_95_1DOF
             self.parts["walk_range"] = _cover(ci, walk_z[walk_chi2 <= level])
+        self._cover_floors(ci, float(chi2.min()))
         for k, j in enumerate(np.flatnonzero(active)):
             if j not in self.scans:
                 continue
@@ -716,6 +734,24 @@ class FitRun:
         ci = self._cover_alternatives(ci, z_act)
         self.ci = np.column_stack([np.maximum(ci[:, 0], self.z_lo[active]), np.minimum(ci[:, 1], self.z_hi[active])])
         self.parts["ci"] = self.ci.copy()
+
+    def _cover_floors(self, ci: np.ndarray, chi2_best: float) -> None:
+        """Widen ``ci`` (in place) over each physical parameter's scans (near and wide, the others at the
+        optimum) to where their floor stays within the threshold plus the depth of their stick/slip teeth
+        (:func:`~wormtrack.fit.intervals.envelope_range`)."""
+        active, s2 = self.active, self.s2_lr
+        self.parts["floor_range"], self.parts["ruggedness_chi2"] = {}, {}
+        for k, j in enumerate(np.flatnonzero(active)):
+            if j not in self.wide_scans:
+                continue
+            grids, costs = zip(*[scans[j] for scans in (self.scans, self.wide_scans) if j in scans])
+            found = envelope_range(np.concatenate(grids), 2 * np.concatenate(costs) / s2, chi2_best + CHI2_95_1DOF)
+            if found is None:
+                continue
+            low, high, depth = found
+            ci[k, 0], ci[k, 1] = min(ci[k, 0], low), max(ci[k, 1], high)
+            self.parts["floor_range"][self.free[j]] = (low, high)
+            self.parts["ruggedness_chi2"][self.free[j]] = depth
 
     def _cover_alternatives(self, ci: np.ndarray, z_act: np.ndarray) -> np.ndarray:
         """A second optimum of the guard as good as this one (chi-square for every estimated quantity)
