@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from wormtrack.fit import FitOptions, fit_model, sample_trajectory
-from wormtrack.fit.intervals import uncertainty
+from wormtrack.fit.intervals import CHI2_95_1DOF, envelope_range, uncertainty
 from wormtrack.fit.noise import ResidualBlocks, ResidualNoise, correlated_middle, estimate_residual_noise
 from wormtrack.gait import Table1Gait
 from wormtrack.model import RobotParams
@@ -93,6 +93,29 @@ def test_line_fit_intervals_cover_ar1_noise_at_their_nominal_rate():
     np.testing.assert_allclose(np.median(sigma_correlated, axis=0), scatter, rtol=0.25)
     covered = np.abs(estimates - [0.5, 2.0]) <= 1.96 * sigma_correlated
     assert np.all(covered.mean(axis=0) >= 0.88), covered.mean(axis=0)
+
+
+def test_envelope_range_of_smooth_toothed_and_one_sided_scans():
+    """Known scans: a parabola (the likelihood-ratio range, no teeth), the same with teeth of known depth every
+    other point (the floor's range at that depth), a floor flat above a wall (anchors that hold: from the wall
+    to the end), and a robust loss bending over far out (no tooth)."""
+    x = np.linspace(-8.0, 8.0, 321)
+    low, high, depth = envelope_range(x, x**2, CHI2_95_1DOF)
+    assert depth == pytest.approx(0.0, abs=1e-9)
+    assert (low, high) == pytest.approx((-1.95, 1.95), abs=0.03)  # sqrt(3.84) on a grid of 0.05
+    teeth = np.where(np.arange(x.size) % 2 == 1, 30.0, 0.0)
+    low, high, depth = envelope_range(x, x**2 + teeth, CHI2_95_1DOF)
+    assert depth == pytest.approx(30.0, abs=0.1)
+    assert (low, high) == pytest.approx((-np.sqrt(33.84), np.sqrt(33.84)), abs=0.06)
+    wall = np.where(x < -1.0, 1e4 * (x + 1.0) ** 2, 0.0) + np.where(np.arange(x.size) % 3 == 0, 20.0, 0.0)
+    low, high, depth = envelope_range(x[::-1], wall[::-1], CHI2_95_1DOF)  # any order
+    assert depth == pytest.approx(20.0, abs=1e-6)
+    assert low == pytest.approx(-1.0, abs=0.06) and high == x[-1]
+    bent = 5e3 * (1.0 - np.exp(-(x**2) / 4.0))  # concave beyond |x| = sqrt(2): deep above the hull
+    low, high, depth = envelope_range(x, bent, CHI2_95_1DOF)
+    assert depth < 1.0
+    assert (low, high) == pytest.approx((-0.05, 0.05), abs=0.06)
+    assert envelope_range(x, np.full(x.size, np.inf), 0.0) is None
 
 
 @pytest.fixture(scope="module")
