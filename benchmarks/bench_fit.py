@@ -31,7 +31,8 @@ from a lab-like log instead (that rate, ``--video-log-noise-kpa`` sensor noise,
     python benchmarks/bench_fit.py [--duration-s 60] [--json FILE] [--coverage N [--sets A,B,C]
                                    [--coverage-durations-s 30,60]] [--video-coverage N [--video-sets S,T,U]
                                    [--video-duration-s 21] [--video-log-hz 50 [--video-log-noise-kpa 0.05]
-                                   [--video-log-jitter-ms 2]] [--video-cache DIR]] [--scheduler tcp://host:8786]
+                                   [--video-log-jitter-ms 2]] [--video-pressure-interpolation lag|linear]
+                                   [--video-cache DIR]] [--scheduler tcp://host:8786]
 """
 
 from __future__ import annotations
@@ -101,7 +102,8 @@ def fit_record(fit, truth: dict[str, float], offset_truth_s: float | None = None
     """What a coverage run keeps of a fit: accuracy per parameter, the time offset, the noise, the sigmas."""
     low, high = fit.time_offset_ci95_s or (fit.time_offset_s, fit.time_offset_s)
     parts = fit.interval_parts
-    return {"seconds": fit.seconds, "accuracy": accuracy(fit, truth), "residual_rms_m": fit.residual_rms_m,
+    return {"seconds": fit.seconds, "simulations": fit.n_simulations, "accuracy": accuracy(fit, truth),
+            "residual_rms_m": fit.residual_rms_m,
             "time_offset_s": fit.time_offset_s, "time_offset_ci95_s": [low, high],
             "offset_inside": bool(low < fit.time_offset_s < high),
             "offset_covers": None if offset_truth_s is None else bool(low <= offset_truth_s <= high),
@@ -152,7 +154,8 @@ def video_case(case: dict) -> dict:
         log = video.with_name("crawl_pressures.mcap")
         if case.get("log_hz"):
             log = lab_pressure_log(Path(scratch) / "lab_pressures.csv", case)
-        inputs = load_actuation(log, case["duration_s"] + 3.0)
+        inputs = load_actuation(log, case["duration_s"] + 3.0,
+                                pressure_interpolation=case.get("pressure_interpolation", "lag"))
         # README's example: the sample's simulator settings (no sign-change stop), the default start.
         fit = fit_model(trajectory, inputs, free=VIDEO_FREE,
                         options=FitOptions(simulation=SimOptions(catch_sign_change=False)))
@@ -248,9 +251,9 @@ def coverage(n: int, sets: list[str], durations: list[float], scheduler: str | N
 
 def video_coverage(n: int, sets: list[str], duration_s: float, scheduler: str | None = None,
                    log: dict | None = None, cache: str | None = None) -> dict:
-    """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`; ``log`` (``log_hz``,
-    ``log_noise_kpa``, ``log_jitter_ms``) replaces the render's pressure log by a lab-like one; ``cache`` keeps
-    the renders (:func:`video_case`)."""
+    """Rendered, tracked and fitted crawls: n seeds per parameter set of :data:`VIDEO_SETS`; ``log`` holds
+    ``pressure_interpolation`` and (``log_hz``, ``log_noise_kpa``, ``log_jitter_ms``) a lab-like pressure log
+    replacing the render's; ``cache`` keeps the renders (:func:`video_case`)."""
     cases = [{"set": name, "duration_s": duration_s, "seed": 7000 + 100 * s_index + i, **(log or {}),
               **({"cache": cache} if cache else {})}
              for s_index, name in enumerate(sets) for i in range(n)]
@@ -272,6 +275,8 @@ def main(argv=None) -> int:
     parser.add_argument("--video-duration-s", type=float, default=21.0, help="length of each rendered crawl (default 21)")
     parser.add_argument("--video-cache", metavar="DIR", default=None,
                         help="keep the rendered crawls and their analyses here, and reuse them")
+    parser.add_argument("--video-pressure-interpolation", choices=("lag", "linear"), default="lag",
+                        help="how the video runs fill the pressure log between samples (load_actuation)")
     parser.add_argument("--video-log-hz", type=float, default=None,
                         help="fit the video runs from a lab-like pressure log at this rate instead of the render's")
     parser.add_argument("--video-log-noise-kpa", type=float, default=0.0, help="sensor noise of that log (kPa sd)")
@@ -326,9 +331,11 @@ def main(argv=None) -> int:
     if args.video_coverage:
         record["video_coverage"] = video_coverage(args.video_coverage, args.video_sets.split(","),
                                                   args.video_duration_s, args.scheduler,
-                                                  {"log_hz": args.video_log_hz, "log_noise_kpa": args.video_log_noise_kpa,
-                                                   "log_jitter_ms": args.video_log_jitter_ms}
-                                                  if args.video_log_hz else None, args.video_cache)
+                                                  {"pressure_interpolation": args.video_pressure_interpolation,
+                                                   **({"log_hz": args.video_log_hz,
+                                                       "log_noise_kpa": args.video_log_noise_kpa,
+                                                       "log_jitter_ms": args.video_log_jitter_ms}
+                                                      if args.video_log_hz else {})}, args.video_cache)
     if args.json:
         save_json(args.json, record)
     return 0

@@ -49,7 +49,7 @@ def test_exact_lagged_log_is_rebuilt_to_its_1khz_truth(truth, rate_hz, jitter_s)
         assert error_lag < 0.01 * error_linear + 5e-4, (column, error_lag, error_linear)
 
 
-def test_noisy_log_keeps_its_lag_and_is_no_worse_than_the_chord(truth):
+def test_noisy_log_keeps_its_lag_and_its_noise_averages_out(truth):
     log = _log(truth, 100.0, jitter_s=0.001, noise_kpa=0.05, seed=4)
     grid = truth["t_s"].to_numpy()
     table, how = rebuild_pressures(log, 0.001)
@@ -61,7 +61,9 @@ def test_noisy_log_keeps_its_lag_and_is_no_worse_than_the_chord(truth):
         true = truth[column].to_numpy()[:table.shape[0]]
         rms_lag = np.sqrt(np.mean((table[column].to_numpy() - true) ** 2))
         rms_linear = np.sqrt(np.mean((np.interp(table["t_s"], log["t_s"], log[column]) - true) ** 2))
-        assert rms_lag <= 1.02 * rms_linear
+        # Each run's settling curve is fitted to all its samples: a quarter of the chord's error or less
+        # (measured: 0.006-0.007 kPa against 0.041).
+        assert rms_lag < 0.25 * rms_linear, (column, rms_lag, rms_linear)
 
 
 def test_a_log_that_is_not_a_lag_is_drawn_straight():

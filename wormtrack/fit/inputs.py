@@ -98,34 +98,37 @@ def _switch_intervals(y: np.ndarray, x: np.ndarray, noise_kpa: float, scale_kpa:
     return np.flatnonzero((size > threshold) & (size >= left) & (size > right))
 
 
-def _run_levels(y: np.ndarray, x: np.ndarray, switches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The reference of each run between switches (least squares, the switch intervals left out), per interval,
-    and the run each interval belongs to."""
-    run = np.zeros(y.size, dtype=int)
-    run[switches[switches + 1 < y.size] + 1] = 1
-    run = np.cumsum(run)
-    held = np.ones(y.size, dtype=bool)
-    held[switches] = False
-    n_runs = int(run[-1]) + 1
-    sxy = np.bincount(run[held], (x * y)[held], n_runs)
-    sxx = np.bincount(run[held], (x * x)[held], n_runs)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        level = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), np.nan)
-    return level[run], run
-
-
-def _lag_misfit(t: np.ndarray, p: np.ndarray, tau_s: float, noise_kpa: float) -> tuple[float, np.ndarray]:
-    """Mean square misfit, over the noise's, of the lag ``tau_s`` of a stepped reference; the switches found."""
+def _runs(t: np.ndarray, p: np.ndarray, tau_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The switch intervals for a trial lag, the sample runs between them (first and last sample of each: a
+    switch in interval i leaves samples up to i before it, from i + 1 after) and the decay over each interval."""
     decay = np.exp(-np.diff(t) / tau_s)
     y, x = _implied_reference(p, decay)
-    switches = _switch_intervals(y, x, noise_kpa, float(np.ptp(p)))
-    level, _ = _run_levels(y, x, switches)
-    held = np.ones(y.size, dtype=bool)
-    held[switches] = False
-    held &= np.isfinite(level)
-    misfit = (y - x * level)[held] ** 2 / (1.0 + decay[held] ** 2)  # var(y) = noise^2 (1 + a^2)
+    switches = _switch_intervals(y, x, _noise_kpa(p), float(np.ptp(p)))
+    return switches, np.concatenate([[0], switches + 1]), np.concatenate([switches, [t.size - 1]]), decay
+
+
+def _lag_misfit(t: np.ndarray, p: np.ndarray, tau_s: float, noise_kpa: float,
+                bic: bool = False) -> tuple[float, np.ndarray]:
+    """Mean square misfit of the samples to the runs' settling curves for the lag ``tau_s``, over the noise's
+    (corrected for the two quantities each run fits), or with ``bic`` the Bayesian information criterion of
+    those curves (which a trial lag that makes many short runs cannot win by fitting each alone); the
+    switches found."""
+    switches, starts, ends, _ = _runs(t, p, tau_s)
+    level, amplitude, t_start = _run_curves(t, p, starts, ends, tau_s)
+    fitted = np.isfinite(level)
+    if not fitted.any():
+        return float("inf"), switches
+    square, dof = 0.0, 0
+    for j in np.flatnonzero(fitted):
+        rows = slice(starts[j], ends[j] + 1)
+        square += float(np.sum((p[rows] - level[j] - amplitude[j] * np.exp(-(t[rows] - t_start[j]) / tau_s)) ** 2))
+        dof += ends[j] - starts[j] + 1 - 2
     # A floor for noise-free logs: a thousandth of a kPa is far below what matters to the force.
-    return float(np.mean(misfit) / max(noise_kpa, 1e-3) ** 2) if misfit.size else float("inf"), switches
+    misfit = square / max(dof, 1) / max(noise_kpa, 1e-3) ** 2
+    if bic:
+        n = p.size
+        return n * math.log(max(square / n, 1e-12) + (1e-3) ** 2) + 2 * starts.size * math.log(n), switches
+    return misfit, switches
 
 
 def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
@@ -133,8 +136,8 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
 
     For a trial ``tau`` every interval implies the reference that, held over it, takes
     one sample to the next; the switches are where those levels jump, and between them
-    one level per run must explain the samples. The ``tau`` whose runs do that best is
-    the lag; if even it leaves a misfit well beyond the samples' noise, the log is not
+    one settling curve per run must explain the samples. The ``tau`` whose runs do that
+    best (by the information criterion: few runs, small misfit) is the lag; if even it leaves a misfit well beyond the samples' noise, the log is not
     a first-order lag of a stepped reference (``tau_s`` None).
 
     Parameters
@@ -154,13 +157,13 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
         return LagEstimate(None, 0, float("nan"), noise)
     h = float(np.median(np.diff(t)))
     taus = np.geomspace(h / 2, 3.0, 48)
-    misfits = np.array([_lag_misfit(t, p, tau, noise)[0] for tau in taus])
+    misfits = np.array([_lag_misfit(t, p, tau, noise, bic=True)[0] for tau in taus])
     best = int(np.argmin(misfits))
     # Refined between the grid's neighbours (the misfit is smooth in log tau there).
     from scipy.optimize import minimize_scalar
 
     bracket = (math.log(taus[max(best - 1, 0)]), math.log(taus[min(best + 1, taus.size - 1)]))
-    fine = minimize_scalar(lambda log_tau: _lag_misfit(t, p, math.exp(log_tau), noise)[0], bounds=bracket,
+    fine = minimize_scalar(lambda log_tau: _lag_misfit(t, p, math.exp(log_tau), noise, bic=True)[0], bounds=bracket,
                            method="bounded", options={"xatol": 1e-5})
     tau = float(math.exp(fine.x)) if fine.fun <= misfits[best] else float(taus[best])
     misfit, switches = _lag_misfit(t, p, tau, noise)
@@ -168,14 +171,30 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
     return LagEstimate(tau if usable else None, int(switches.size), misfit, noise)
 
 
-def lagged_interpolation(t_s: np.ndarray, p_kpa: np.ndarray, grid_s: np.ndarray, tau_s: float) -> np.ndarray:
-    """Pressure on ``grid_s`` between samples of a first-order lag ``tau_s`` of a stepped reference.
+def _run_curves(t: np.ndarray, p: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+                tau_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares ``p = level + amplitude exp(-(t - t_start) / tau)`` over each run's samples
+    (``starts[k]..ends[k]``); NaN for runs of fewer than three samples."""
+    level, amplitude = np.full(starts.size, np.nan), np.full(starts.size, np.nan)
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        if b - a < 2:
+            continue
+        basis = np.column_stack([np.ones(b - a + 1), np.exp(-(t[a:b + 1] - t[a]) / tau_s)])
+        (level[k], amplitude[k]), *_ = np.linalg.lstsq(basis, p[a:b + 1], rcond=None)
+    return level, amplitude, t[starts]
 
-    Where the reference held, the path from one sample to the next is the lag's
-    exponential through both; where it switched (the reference levels either side
-    differ by more than the noise allows), the path settles towards the old level until
-    the switch time and towards the new one after it, the switch time chosen so that the
-    path meets the next sample. Outside the samples the end values are held.
+
+def lagged_interpolation(t_s: np.ndarray, p_kpa: np.ndarray, grid_s: np.ndarray, tau_s: float) -> np.ndarray:
+    """Pressure on ``grid_s`` from samples of a first-order lag ``tau_s`` of a stepped reference.
+
+    The switches of the reference are found where the levels it must have had before
+    and after an interval jump by more than the noise allows. Between two switches the
+    pressure is one settling curve, ``level + amplitude exp(-t / tau)``, fitted to all
+    the run's samples (a sensor's noise averages out over them; an exact log is met
+    exactly), and the switch time is where the curves of the runs either side meet
+    (within the interval that holds it). Runs of fewer than three samples are filled
+    with the lag's exponential through each pair of samples. Outside the samples the
+    end values are held.
 
     Parameters
     ----------
@@ -194,35 +213,30 @@ def lagged_interpolation(t_s: np.ndarray, p_kpa: np.ndarray, grid_s: np.ndarray,
     """
     t, p, grid = (np.asarray(a, dtype=float) for a in (t_s, p_kpa, grid_s))
     h = np.diff(t)
-    decay = np.exp(-h / tau_s)
-    y, x = _implied_reference(p, decay)
-    switches = _switch_intervals(y, x, _noise_kpa(p), float(np.ptp(p)))
-    level, run = _run_levels(y, x, switches)
-
+    switches, starts, ends, decay = _runs(t, p, tau_s)
+    x = 1.0 - decay
     k = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 2)
     s = np.clip(grid - t[k], 0.0, h[k])
     # The lag's exponential through both samples: p_i + (p_i+1 - p_i) (1 - exp(-s / tau)) / (1 - exp(-h / tau)).
     out = p[k] + (p[k + 1] - p[k]) * (1.0 - np.exp(-s / tau_s)) / x[k]
-    for i in switches:
-        if i == 0 or i + 1 >= y.size:
+    level, amplitude, t_start = _run_curves(t, p, starts, ends, tau_s)
+    # Where each run's curve takes over: the meeting point of two fitted curves within the switch interval.
+    begin, finish = t[starts].copy(), t[ends].copy()
+    begin[0], finish[-1] = -np.inf, np.inf
+    for j, i in enumerate(switches):
+        before, after = j, j + 1
+        if not (np.isfinite(level[before]) and np.isfinite(level[after])):
             continue
-        r_old, r_new = level[i - 1], level[i + 1]
-        if not (np.isfinite(r_old) and np.isfinite(r_new)) or r_old == r_new:
-            continue
-        # Settling towards r_old for u = t_switch - t_i, then towards r_new: p_i+1 = r_new + (r_old - r_new) a / e
-        # + (p_i - r_old) a with e = exp(-u / tau).
-        denominator = p[i + 1] - r_new - (p[i] - r_old) * decay[i]
-        if denominator == 0:
-            continue
-        e = (r_old - r_new) * decay[i] / denominator
-        if not decay[i] <= e <= 1.0:
-            continue  # the samples do not fit a switch between levels this far apart: keep the plain lag path
-        u = -tau_s * math.log(e)
-        rows = np.flatnonzero(k == i)
-        si = s[rows]
-        at_switch = r_old + (p[i] - r_old) * e
-        out[rows] = np.where(si <= u, r_old + (p[i] - r_old) * np.exp(-si / tau_s),
-                             r_new + (at_switch - r_new) * np.exp(-(si - u) / tau_s))
+        # Both curves as a + c exp(-(t - t_i) / tau): they meet at exp(-(t - t_i) / tau) = (a2 - a1) / (c1 - c2).
+        c1 = amplitude[before] * math.exp(-(t[i] - t_start[before]) / tau_s)
+        c2 = amplitude[after] * math.exp(-(t[i] - t_start[after]) / tau_s)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e = (level[after] - level[before]) / (c1 - c2)
+        meet = t[i] - tau_s * math.log(min(max(e, decay[i]), 1.0)) if np.isfinite(e) and e > 0 else t[i + 1]
+        finish[before], begin[after] = meet, meet
+    for j in np.flatnonzero(np.isfinite(level)):
+        rows = (grid >= max(begin[j], t[0])) & (grid <= min(finish[j], t[-1]))
+        out[rows] = level[j] + amplitude[j] * np.exp(-(grid[rows] - t_start[j]) / tau_s)
     return out
 
 
