@@ -26,6 +26,16 @@ def _trapezoid(tau, ramp=0.15):
     return np.where(tau < ramp, rising, np.where(tau > 1 - ramp, falling, 0.5 * peak * ramp + peak * (tau - ramp)))
 
 
+def _smoothstep(tau):
+    """Cubic smoothstep: zero speed but finite acceleration at rest."""
+    return 3 * tau**2 - 2 * tau**3
+
+
+def _minimum_jerk(tau):
+    """Minimum-jerk ramp: zero speed and zero acceleration at rest, so it leaves rest as a cubic."""
+    return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+
+
 def _crawl(schedule, *, duration_s, noise_m=0.0, seed=0, profile=_cosine):
     """Positions of anchors that each swing by ``step_m`` over ``[start, start + swing_s]`` (a smooth, slow-starting ramp).
 
@@ -91,7 +101,15 @@ def test_two_anchor_worm_intervals_within_a_frame(noise_m):
     np.testing.assert_allclose(ac.xs("front", level="anchor")["phase"], 0.5, atol=1.5 / FPS / 2.0)
 
 
-@pytest.mark.parametrize("profile", [_cosine, _trapezoid])
+_MINIMUM_JERK_LATE = pytest.mark.xfail(
+    strict=True,
+    reason="known limit: the parabolic onset puts a minimum-jerk swing's ends 2-3 frames inside it; a choice of "
+           "power 3 by an F-test at 1 % does not fix it (in the fitted window, up to a tenth of the travel, the "
+           "ramp's quartic term makes a cubic hinge fit no better than the parabola, even without noise)")
+
+
+@pytest.mark.parametrize("profile", [_cosine, _trapezoid, _smoothstep,
+                                     pytest.param(_minimum_jerk, marks=_MINIMUM_JERK_LATE)])
 def test_slow_swings_end_within_a_frame_however_gently_they_start(profile):
     # 1.6 s swings at 30 fps (48 frames), noise 0.2 % of the step: a band a fixed share of the
     # step from rest put their ends 2-3 frames inside the swing; the onset's fit within one.
