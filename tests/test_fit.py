@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import math
 import sys
 
@@ -456,3 +457,17 @@ def test_track_then_fit_rendered_video(tmp_path):
         if result.identifiable[name]:
             low, high = result.ci95[name]
             assert low <= model[name] <= high, (name, result.values[name], (low, high), model[name])
+
+
+def test_cli_records_how_the_sample_log_was_filled():
+    # The sample's valves: anchors 0.1 s and 0.3 s, central 0.5 s (wormtrack.synth.robot); fit.json records the lags.
+    from wormtrack.cli.fit import _how_filled
+
+    sample = Path(__file__).resolve().parents[1] / "datasets" / "samples" / "hdpe_forward_pressures.mcap"
+    inputs = load_actuation(sample, 1.0)
+    filled = _how_filled(inputs.description["pressure_interpolation"])
+    assert {name: how["interpolation"] for name, how in filled.items()} == dict.fromkeys(
+        ("front_kpa", "central_kpa", "back_kpa"), "lag")
+    taus = {name: how["tau_s"] for name, how in filled.items()}
+    assert taus == pytest.approx({"front_kpa": 0.3, "central_kpa": 0.5, "back_kpa": 0.1}, abs=0.01)
+    json.dumps(filled)  # plain numbers

@@ -50,6 +50,11 @@ def test_bad_settings_are_refused_before_any_run():
     assert "the grid is empty" not in str(caught.value)
     with pytest.raises(InputError, match="the grid is empty"):
         phase_sweep(phis_rad=[])
+    # A swept setting given as a fixed one would make every run of the grid the same run.
+    with pytest.raises(InputError, match="`phi_rad` is swept"):
+        phase_sweep(phis_rad=[0.0, 1.0], phi_rad=1.0)
+    with pytest.raises(InputError, match="`duty` is swept"):
+        convention_sweep(fa_phases_rad=[0.0], duty=0.5)
 
 
 @pytest.fixture(scope="module")

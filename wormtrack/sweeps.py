@@ -101,6 +101,14 @@ def _setting_problems(params: RobotParams, settings: Sequence[dict]) -> list[str
     return list(problems)
 
 
+def _fixed_settings(feedforward: dict, swept: tuple[str, ...], sweep: str) -> dict:
+    """The fixed settings of a sweep, refusing those it sweeps (they would make every run the same)."""
+    clash = [name for name in swept if name in feedforward]
+    if clash:
+        raise InputError(f"{sweep}: {', '.join(f'`{name}`' for name in clash)} is swept, not a fixed setting")
+    return feedforward
+
+
 def _feedforward_sweep(params: RobotParams, settings: Sequence[dict], duration_s: float, options: SimOptions | None,
                        chunk: int, scheduler: Any, jobs: int | None, progress: bool) -> pd.DataFrame:
     """The settings' table with each run's final positions beside it, in grid order."""
@@ -189,7 +197,8 @@ def phase_sweep(
         Phase differences, rad (default 65 in [0, 2π]).
     """
     phis = np.linspace(0.0, 2 * math.pi, 65) if phis_rad is None else np.asarray(phis_rad, dtype=float)
-    settings = [{"phi_rad": float(phi), **feedforward} for phi in phis]
+    fixed = _fixed_settings(feedforward, ("phi_rad",), "phase_sweep")
+    settings = [{"phi_rad": float(phi), **fixed} for phi in phis]
     return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk, scheduler, jobs, progress)
 
 
@@ -223,8 +232,9 @@ def frequency_sweep(
     default = np.linspace(0.01, 1.0, 25)
     fa_f = default if fa_freqs_hz is None else np.asarray(fa_freqs_hz, dtype=float)
     fr_f = default if friction_freqs_hz is None else np.asarray(friction_freqs_hz, dtype=float)
+    fixed = _fixed_settings(feedforward, ("fa_freq_hz", "friction_freq_hz"), "frequency_sweep")
     settings = [
-        {"fa_freq_hz": float(a), "friction_freq_hz": float(b), **feedforward}
+        {"fa_freq_hz": float(a), "friction_freq_hz": float(b), **fixed}
         for a in fa_f for b in fr_f
     ]
     return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk, scheduler, jobs, progress)
@@ -263,8 +273,9 @@ def convention_sweep(
         Which anchor lags.
     """
     phases = np.linspace(0.0, 2 * math.pi, 24, endpoint=False) if fa_phases_rad is None else np.asarray(fa_phases_rad)
+    fixed = _fixed_settings(feedforward, ("lagging_anchor", "duty", "fa_phase_rad"), "convention_sweep")
     settings = [
-        {"lagging_anchor": lag, "duty": float(duty), "fa_phase_rad": float(phase), **feedforward}
+        {"lagging_anchor": lag, "duty": float(duty), "fa_phase_rad": float(phase), **fixed}
         for lag in lagging_anchors for duty in duties for phase in phases
     ]
     return _feedforward_sweep(params or RobotParams(), settings, duration_s, options, chunk, scheduler, jobs, progress)

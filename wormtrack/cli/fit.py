@@ -105,7 +105,9 @@ def _run(args: argparse.Namespace) -> int:
     inputs = load_actuation(
         args.inputs, max(longest, 1.0), ts=fixed.ts, switch_fraction=args.switch_fraction,
         front_threshold_kpa=args.front_threshold_kpa, back_threshold_kpa=args.back_threshold_kpa, sa=fixed.sa,
+        pressure_interpolation=args.pressure_interpolation,
     )
+    filled = _how_filled(inputs.description.get("pressure_interpolation", {}))
     result = fit_model(trajectory, inputs, free=free, fixed=fixed, initial=initial or None, bounds=bounds or None,
                        time_offset=time_offset, options=options,
                        progress=not args.quiet and sys.stderr.isatty())
@@ -114,6 +116,7 @@ def _run(args: argparse.Namespace) -> int:
         "command": "fit", "free": list(free), "fixed": fixed.to_dict(), "initial": initial, "bounds": bounds,
         "time_offset": time_offset, "switch_fraction": args.switch_fraction,
         "front_threshold_kpa": args.front_threshold_kpa, "back_threshold_kpa": args.back_threshold_kpa,
+        "pressure_interpolation": args.pressure_interpolation, "pressures_filled": filled,
         "options": {k: v for k, v in dataclasses.asdict(options).items()},
     }
     seconds = time.perf_counter() - started
@@ -131,8 +134,19 @@ def _run(args: argparse.Namespace) -> int:
         noise = result.residual_noise
         print(f"residuals correlated over frames: lag-1 autocorrelation {noise.rho[0]:.2f} (back), {noise.rho[1]:.2f} "
               f"(front), worth {sum(noise.n_effective):.0f} of {sum(noise.n_samples)} samples (the intervals allow for it)")
+    if filled:
+        print("pressure log filled between samples: " + ", ".join(
+            f"{name} as a lag (tau {how['tau_s']:.3f} s)" if how["interpolation"] == "lag"
+            else f"{name} straight (it does not settle like a lag)" for name, how in filled.items()))
     print(f"{result.message}; wrote {out}/" + ", ".join(written))
     return 0
+
+
+def _how_filled(description: dict) -> dict:
+    """How each pressure of a log was filled between its samples, in plain numbers for fit.json."""
+    return {name: {"interpolation": str(how["interpolation"]),
+                   "tau_s": None if how.get("tau_s") is None else float(how["tau_s"])}
+            for name, how in description.items()}
 
 
 def _trajectory_file(path: str) -> Path:
@@ -170,6 +184,10 @@ def register(subparsers) -> None:
     parser.add_argument("--no-catch-sign-change", action="store_true",
                         help="simulate without stopping a block whose speed changes sign within a step (the "
                              "simulator's default; use it for data made that way)")
+    parser.add_argument("--pressure-interpolation", choices=("lag", "linear"), default="lag",
+                        help="how a pressure log is filled between its samples: as the first-order lag of a stepped "
+                             "reference, measured from the log (default; a pressure that does not settle like one is "
+                             "drawn straight), or straight lines")
     parser.add_argument("--mcap", action="store_true", help="also write results.mcap (trajectory and simulation)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress lines (one per fit stage, on stderr when it is a terminal)")

@@ -87,9 +87,9 @@ def passing_shadow(depth: float = 0.5, width_frac: float = 0.35, edge_px: float 
         width, _ = size
         half = 0.5 * width_frac * width
         centre = -half + (width + 2 * half) * min(1.0, k / n_frames)
-        x = np.arange(width, dtype=np.float32)
-        # 1 in the band's core, 0 outside, a logistic across each edge.
-        inside = 1.0 / (1.0 + np.exp((np.abs(x - centre) - half) / edge_px))
+        x = np.arange(width, dtype=float)
+        # 1 in the band's core, 0 outside, a logistic across each edge (clipped: exp overflows past ~700).
+        inside = 1.0 / (1.0 + np.exp(np.clip((np.abs(x - centre) - half) / edge_px, -50.0, 50.0)))
         gain = 1.0 - (1.0 - depth) * inside
         return gain[None, :, None].astype(np.float32)
 

@@ -4,7 +4,8 @@
 shipped samples (the reasoning is in their docstrings and README's "Sample data");
 :func:`gait_performance` measures speed and anchor slip of a gait over many models in
 one batch, :func:`surface_speeds` compares the presets with table 2, and
-:func:`tune_surface_friction` is how the presets' deflated coefficients were chosen.
+:func:`tune_surface_friction` is how the presets' friction (the anchor's grip, the
+deflated casing's coefficient and the kinetic ratio) was chosen.
 ``benchmarks/sweep_samples.py`` maps every choice.
 """
 
