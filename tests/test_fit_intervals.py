@@ -116,6 +116,9 @@ def test_envelope_range_of_smooth_toothed_and_one_sided_scans():
     assert depth < 1.0
     assert (low, high) == pytest.approx((-0.05, 0.05), abs=0.06)
     assert envelope_range(x, np.full(x.size, np.inf), 0.0) is None
+    # A point two scans share (a clipped bound) counts once, at its lower cost: no tooth from it.
+    low, high, depth = envelope_range(np.array([0.0, 0.0, 1.0]), np.array([5.0, 0.0, 5.0]), CHI2_95_1DOF)
+    assert depth == pytest.approx(0.0) and (low, high) == (0.0, 0.0)
 
 
 @pytest.fixture(scope="module")

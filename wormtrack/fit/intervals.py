@@ -161,6 +161,11 @@ def envelope_range(grid: np.ndarray, chi2: np.ndarray, threshold: float) -> tupl
     ok = np.isfinite(chi2) & np.isfinite(grid)
     order = np.argsort(grid[ok], kind="stable")
     x, y = grid[ok][order], chi2[ok][order]
+    # Two scans may share a point (a clipped bound): two costs at one x would read as a tooth.
+    x, repeated = np.unique(x, return_inverse=True)
+    y_at = np.full(x.size, np.inf)
+    np.minimum.at(y_at, repeated, y)
+    y = y_at
     if x.size < 2:
         return None
     hull = _lower_hull(x, y)

@@ -100,9 +100,10 @@ class FitOptions:
     cma_stall_generations, cma_stall_chi2
         A CMA-ES also stops when its best cost has fallen by less than
         ``cma_stall_chi2`` chi-square units (cost over half the measured noise
-        variance) over the last ``cma_stall_generations`` generations: a least-squares
-        polish follows each search, and a unit of chi-square is a quarter of the
-        95 % threshold's 3.84. 0 generations: only ``cma_tol`` and ``cma_generations``.
+        variance, before any allowance for correlated residuals) over the last
+        ``cma_stall_generations`` generations: a least-squares polish follows each
+        search, and a unit is a quarter of the 95 % threshold's 3.84 in those units
+        (the intervals' thresholds, allowing for correlation, are wider). 0 generations: only ``cma_tol`` and ``cma_generations``.
     max_nfev : int
         Largest number of residual evaluations of the least-squares polish.
     fd_step : float

@@ -578,7 +578,7 @@ class FitRun:
         # Across what the global search spans around the start, here around the optimum, within the bounds.
         span = math.log(options.search_span)
         if options.n_scan:
-            for attempt in range(3):
+            for attempt in range(4):
                 sub_scans, _, better = cost_scans(self.cost_on(active, self.z_best), self.z_best[active],
                                                   self.z_lo[active], self.z_hi[active], 5 * self.steps[active],
                                                   options.n_scan)
@@ -590,12 +590,12 @@ class FitRun:
                 if better is None and better_wide is not None:
                     better = self.z_best[active].copy()
                     better[wide[active]] = better_wide
-                if better is None:
-                    break
+                if better is None or attempt == 3:
+                    break  # the fourth round only scans: the intervals read scans through the point they report
                 z_better = self.z_best.copy()
                 z_better[active] = better
                 # The lower point itself stands if CMA-ES from it finds nothing lower (a narrow tooth of the cost);
-                # the last round only moves there (its scans, through the previous point, are kept).
+                # the third round only moves there, and the fourth scans through it.
                 candidates = [(self.best_cost, self.z_best), (float(self.cost_of([z_better])[0]), z_better)]
                 if attempt < 2:
                     candidates.append(self.cma_on(active, z_better, options.cma_sigma / 3)[::-1])
