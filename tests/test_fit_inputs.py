@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.signal import lfilter
 
+from wormtrack.errors import InputError
 from wormtrack.fit import load_actuation
 from wormtrack.fit.inputs import estimate_pressure_lag, lagged_interpolation, rebuild_pressures
 from wormtrack.gait import Table1Gait
@@ -73,10 +75,11 @@ def test_a_log_that_is_not_a_lag_is_drawn_straight():
                          "back_kpa": np.zeros_like(t)})
     table, how = rebuild_pressures(sine, 0.001)
     assert {c: how[c]["interpolation"] for c in LAGS_S} == {c: "linear" for c in LAGS_S}
+    assert all(how[c]["reason"] for c in LAGS_S), how
     np.testing.assert_allclose(table["front_kpa"], np.interp(table["t_s"], t, sine["front_kpa"]))
 
 
-def test_load_actuation_gives_the_force_of_the_1khz_inputs(tmp_path, truth):
+def test_load_actuation_gives_the_force_of_the_1khz_inputs(tmp_path):
     inputs = Table1Gait(**SAMPLE_GAIT).inputs(15.0, 0.001)
     log = _log(inputs.pressures_kpa, 100.0)
     log.to_csv(tmp_path / "log.csv", index=False)
@@ -87,3 +90,52 @@ def test_load_actuation_gives_the_force_of_the_1khz_inputs(tmp_path, truth):
     assert np.abs(lag.fa_n[:n] - inputs.fa_n).max() < 1e-3  # N
     assert np.abs(linear.fa_n[:n] - inputs.fa_n).max() > 0.01
     assert np.array_equal(lag.inflated[:n], inputs.inflated)
+
+
+def test_a_log_rounded_to_a_tenth_of_a_kpa_is_filled_as_a_lag(truth):
+    # Rounded, most second differences are exactly 0: the noise is the rounding's, 0.1 / sqrt(12) kPa.
+    log = _log(truth, 100.0, jitter_s=0.001)
+    log[list(LAGS_S)] = log[list(LAGS_S)].round(1)
+    table, how = rebuild_pressures(log, 0.001)
+    for column, tau in LAGS_S.items():
+        assert how[column]["interpolation"] == "lag", (column, how[column])
+        assert how[column]["tau_s"] == pytest.approx(tau, rel=0.05)
+        error = np.abs(table[column].to_numpy() - truth[column].to_numpy()[:table.shape[0]]).max()
+        # Measured 0.013-0.027 kPa; drawn straight (before) it was 0.06-0.09.
+        assert error < 0.05, (column, error)
+
+
+def _stepped_lag_log(tau_s: float, rate_hz: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    """Samples of an exact first-order lag ``tau_s`` of a square-wave reference (computed on a 0.1 ms grid)."""
+    fine = np.arange(0.0, 10.0, 1e-4)
+    reference = np.where(np.sin(2 * np.pi * 0.37 * fine + 0.3) > 0, 10.0, 2.0)
+    decay = np.exp(-1e-4 / tau_s)
+    p = reference[0] + lfilter([0.0, 1.0 - decay], [1.0, -decay], reference - reference[0])
+    t = np.arange(0.0, 9.99, 1.0 / rate_hz)
+    return t, np.interp(t, fine, p)
+
+
+def test_a_lag_at_the_grids_lower_edge_is_drawn_straight_and_said_so():
+    # tau = h / 2 at 100 Hz: the criterion's best is the grid's first point, the lag may be shorter still.
+    edge = estimate_pressure_lag(*_stepped_lag_log(0.005))
+    assert edge.tau_s is None and "lower edge" in edge.reason, edge
+    inside = estimate_pressure_lag(*_stepped_lag_log(0.02))
+    assert inside.reason is None and inside.tau_s == pytest.approx(0.02, rel=0.01), inside
+
+
+@pytest.mark.parametrize("times", [[0.0, 0.01, 0.01, 0.03], [0.0]], ids=["repeated time", "one row"])
+def test_a_log_that_linear_refuses_is_refused_by_lag_too(tmp_path, times):
+    t = np.array(times)
+    pd.DataFrame({"t_s": t, **{c: 1.0 + t for c in LAGS_S}}).to_csv(tmp_path / "log.csv", index=False)
+    for interpolation in ("lag", "linear"):
+        with pytest.raises(InputError, match="pressure times must have >= 2 increasing samples"):
+            load_actuation(tmp_path / "log.csv", 1.0, pressure_interpolation=interpolation)
+
+
+def test_lagged_interpolation_refuses_what_it_cannot_fill():
+    with pytest.raises(InputError, match="pressure times must have >= 2 increasing samples"):
+        lagged_interpolation(np.array([0.0]), np.array([1.0]), np.linspace(0, 1, 5), 0.1)
+    with pytest.raises(InputError, match="`p_kpa` has missing values"):
+        lagged_interpolation(np.array([0.0, 0.1]), np.array([1.0, np.nan]), np.linspace(0, 1, 5), 0.1)
+    with pytest.raises(InputError, match="`tau_s` must be positive"):
+        lagged_interpolation(np.array([0.0, 0.1]), np.array([1.0, 2.0]), np.linspace(0, 1, 5), 0.0)

@@ -9,14 +9,16 @@ starts rising at the interval's start, and the force ``fa = p sa`` is off by up 
 stick/slip events are decided. The fit then explains that error with its parameters,
 and its intervals, which know only the video's noise, miss the truth.
 
-Here each pressure's lag ``tau`` is measured from the log itself (the ratio of
-successive slopes of a settling first-order response is ``exp(-h / tau)``), and each
-interval is filled with the lag's own path: an exponential between its two samples
-where the reference held, and, where it switched, the settling towards the old level
-up to the switch time and towards the new one after it, the switch time solved in
-closed form so that the path meets the next sample. A log that does not settle like
-a first-order lag (too few slopes to measure, or slopes that disagree) is drawn
-straight, as before, and said so.
+Here each pressure's lag ``tau`` is measured from the log itself: for each ``tau`` on a
+grid from half the sampling step to 3 s, every interval implies the reference that, held
+over it, takes one sample to the next; the reference's switches are where those levels
+jump, and one settling curve per run between switches is fitted to the run's samples.
+The ``tau`` whose curves explain the log best by an information criterion (few runs,
+small misfit) is the lag. The log is then filled with those curves, each switch placed
+where the fitted curves either side of it meet. A log that does not settle like a
+first-order lag of a stepped reference (too few samples, a misfit well beyond its noise,
+or a lag at either edge of the grid, which the grid cannot bound) is drawn straight, as
+before, and the reason is given.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from wormtrack.errors import check_all
 from wormtrack.gait import time_grid
 from wormtrack.schema import PRESSURE_COLUMNS, TIME
 
@@ -36,6 +39,8 @@ _MAX_MISFIT = 4.0
 """Largest misfit (mean square over the noise's) of a log taken as a first-order lag of a stepped reference."""
 _RUN_WINDOW = 12
 """Intervals on each side of a candidate switch whose implied reference is averaged."""
+_MIN_ROUNDING_LEVELS = 20
+"""Fewest rounding steps a log's range spans for its smallest change to be taken as its rounding."""
 
 
 @dataclass(frozen=True)
@@ -52,21 +57,61 @@ class LagEstimate:
         Mean square of the samples' departure from the lag of a stepped reference over
         what their noise explains (about 1 for a first-order lag; NaN when not measured).
     noise_kpa : float
-        Robust standard deviation of the samples' noise, kPa (from second differences).
+        Robust standard deviation of the samples' noise, kPa (from second differences),
+        or, where larger, that of their rounding (step / sqrt(12)).
+    reason : str or None
+        Why the log is not taken as a lag (None when ``tau_s`` is measured).
     """
 
     tau_s: float | None
     n_switches: int
     misfit: float
     noise_kpa: float
+    reason: str | None = None
+
+
+def _time_problem(t: np.ndarray) -> str | None:
+    """The check ``pressure_inputs`` makes of a log's times, so that filling it as a lag refuses what it refuses."""
+    ok = t.ndim == 1 and t.size >= 2 and np.isfinite(t).all() and np.all(np.diff(t) > 0)
+    return None if ok else "pressure times must have >= 2 increasing samples"
+
+
+def _value_problem(t: np.ndarray, p: np.ndarray, name: str) -> str | None:
+    """What is wrong with one pressure's samples against their times, or None."""
+    if p.shape != t.shape:
+        return f"{name} must have one value per time, got shape {p.shape} for {t.shape}"
+    return None if np.isfinite(p).all() else f"{name} has missing values"
+
+
+def _check_samples(t: np.ndarray, p: np.ndarray, context: str) -> None:
+    """Refuse, in one message, samples a public function here cannot fill."""
+    check_all([_time_problem(t), _value_problem(t, p, "`p_kpa`")], context=context)
 
 
 def _noise_kpa(p: np.ndarray) -> float:
-    """Robust noise of samples from second differences (white noise: var(d2) = 6 sigma^2)."""
+    """Robust noise of samples from second differences (white noise: var(d2) = 6 sigma^2), at least the
+    rounding's: a log rounded to a step has second differences mostly exactly 0, yet each sample is off
+    its curve by a uniform error of that step (standard deviation step / sqrt(12))."""
     if p.size < 4:
         return 0.0
     d2 = np.diff(p, 2)
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    robust = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    return max(robust, _rounding_step_kpa(p) / math.sqrt(12.0))
+
+
+def _rounding_step_kpa(p: np.ndarray) -> float:
+    """The step a log was rounded to (its smallest change, when every sample lies on that lattice and the range
+    spans many steps), else 0: a log of a few levels (steps without lag) is not rounded, only coarse."""
+    span = float(np.ptp(p))
+    # Changes below a billionth of the range are the floats' own rounding, not the log's.
+    changes = np.abs(np.diff(p))
+    changes = changes[changes > 1e-9 * max(span, 1e-12)]
+    if not changes.size:
+        return 0.0
+    step = float(changes.min())
+    offsets = (p - p[0]) / step
+    on_lattice = np.abs(offsets - np.round(offsets)).max() < 1e-3
+    return step if on_lattice and span >= _MIN_ROUNDING_LEVELS * step else 0.0
 
 
 def _implied_reference(p: np.ndarray, decay: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -137,8 +182,10 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
     For a trial ``tau`` every interval implies the reference that, held over it, takes
     one sample to the next; the switches are where those levels jump, and between them
     one settling curve per run must explain the samples. The ``tau`` whose runs do that
-    best (by the information criterion: few runs, small misfit) is the lag; if even it leaves a misfit well beyond the samples' noise, the log is not
-    a first-order lag of a stepped reference (``tau_s`` None).
+    best (by the information criterion: few runs, small misfit) is the lag. If even it
+    leaves a misfit well beyond the samples' noise, or it lies at an edge of the trial
+    grid (half the sampling step, 3 s; the log's lag may lie beyond), the log is not
+    taken as a first-order lag of a stepped reference (``tau_s`` None, ``reason`` says why).
 
     Parameters
     ----------
@@ -150,11 +197,19 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
     Returns
     -------
     LagEstimate
+
+    Raises
+    ------
+    InputError
+        Fewer than two samples, times not increasing, or values not finite.
     """
     t, p = np.asarray(t_s, dtype=float), np.asarray(p_kpa, dtype=float)
+    _check_samples(t, p, "estimate_pressure_lag")
     noise = _noise_kpa(p)
-    if p.size < 4 * _RUN_WINDOW or np.ptp(p) <= 0:
-        return LagEstimate(None, 0, float("nan"), noise)
+    if p.size < 4 * _RUN_WINDOW:
+        return LagEstimate(None, 0, float("nan"), noise, f"{p.size} samples, fewer than {4 * _RUN_WINDOW}")
+    if np.ptp(p) <= 0:
+        return LagEstimate(None, 0, float("nan"), noise, "constant pressure")
     h = float(np.median(np.diff(t)))
     taus = np.geomspace(h / 2, 3.0, 48)
     misfits = np.array([_lag_misfit(t, p, tau, noise, bic=True)[0] for tau in taus])
@@ -167,8 +222,11 @@ def estimate_pressure_lag(t_s: np.ndarray, p_kpa: np.ndarray) -> LagEstimate:
                            method="bounded", options={"xatol": 1e-5})
     tau = float(math.exp(fine.x)) if fine.fun <= misfits[best] else float(taus[best])
     misfit, switches = _lag_misfit(t, p, tau, noise)
-    usable = misfit <= _MAX_MISFIT and tau < taus[-1]
-    return LagEstimate(tau if usable else None, int(switches.size), misfit, noise)
+    # At either edge of the grid the criterion may still fall beyond it: the lag is not bounded by the log.
+    reason = (f"misfit {misfit:.3g} over the noise's, above {_MAX_MISFIT}" if misfit > _MAX_MISFIT
+              else f"lag at the trial grid's lower edge (half the sampling step, {taus[0]:.3g} s)" if best == 0
+              else f"lag at the trial grid's upper edge ({taus[-1]:.3g} s)" if best == taus.size - 1 else None)
+    return LagEstimate(tau if reason is None else None, int(switches.size), misfit, noise, reason)
 
 
 def _run_curves(t: np.ndarray, p: np.ndarray, starts: np.ndarray, ends: np.ndarray,
@@ -210,8 +268,17 @@ def lagged_interpolation(t_s: np.ndarray, p_kpa: np.ndarray, grid_s: np.ndarray,
     Returns
     -------
     ndarray (m,)
+
+    Raises
+    ------
+    InputError
+        Fewer than two samples, times not increasing, values not finite, or ``tau_s``
+        not positive.
     """
     t, p, grid = (np.asarray(a, dtype=float) for a in (t_s, p_kpa, grid_s))
+    _check_samples(t, p, "lagged_interpolation")
+    check_all([None if np.isfinite(tau_s) and tau_s > 0 else f"`tau_s` must be positive, got {tau_s}"],
+              context="lagged_interpolation")
     h = np.diff(t)
     switches, starts, ends, decay = _runs(t, p, tau_s)
     x = 1.0 - decay
@@ -256,9 +323,18 @@ def rebuild_pressures(table: pd.DataFrame, ts: float) -> tuple[pd.DataFrame, dic
     DataFrame, dict
         The pressures on the grid (``t_s`` as in ``table``), and per pressure how it
         was filled: ``{"column": {"interpolation": "lag" | "linear", "tau_s": ...,
-        "n_switches": ..., "misfit": ..., "noise_kpa": ...}}`` (:class:`LagEstimate`).
+        "n_switches": ..., "misfit": ..., "noise_kpa": ..., "reason": ...}}``
+        (:class:`LagEstimate`).
+
+    Raises
+    ------
+    InputError
+        Fewer than two samples, times not increasing, or values not finite (the checks
+        of :func:`~wormtrack.gait.pressure_inputs`, made before the grid is built).
     """
     t = table[TIME].to_numpy(dtype=float)
+    check_all([_time_problem(t)] + [_value_problem(t, table[c].to_numpy(dtype=float), f"column {c!r}")
+                                    for c in PRESSURE_COLUMNS if c in table.columns], context="rebuild_pressures")
     grid = t[0] + time_grid(t[-1] - t[0], ts)
     out = pd.DataFrame({TIME: grid})
     how: dict[str, dict] = {}
@@ -275,5 +351,6 @@ def rebuild_pressures(table: pd.DataFrame, ts: float) -> tuple[pd.DataFrame, dic
         else:
             out[column] = lagged_interpolation(t, values, grid, lag.tau_s)
         how[column] = {"interpolation": "linear" if lag.tau_s is None else "lag", "tau_s": lag.tau_s,
-                       "n_switches": lag.n_switches, "misfit": lag.misfit, "noise_kpa": lag.noise_kpa}
+                       "n_switches": lag.n_switches, "misfit": lag.misfit, "noise_kpa": lag.noise_kpa,
+                       "reason": lag.reason}
     return out, how
