@@ -137,7 +137,7 @@ def _run(args: argparse.Namespace) -> int:
     if filled:
         print("pressure log filled between samples: " + ", ".join(
             f"{name} as a lag (tau {how['tau_s']:.3f} s)" if how["interpolation"] == "lag"
-            else f"{name} straight (it does not settle like a lag)" for name, how in filled.items()))
+            else f"{name} straight ({how['reason'] or 'not a lag'})" for name, how in filled.items()))
     print(f"{result.message}; wrote {out}/" + ", ".join(written))
     return 0
 
@@ -145,7 +145,8 @@ def _run(args: argparse.Namespace) -> int:
 def _how_filled(description: dict) -> dict:
     """How each pressure of a log was filled between its samples, in plain numbers for fit.json."""
     return {name: {"interpolation": str(how["interpolation"]),
-                   "tau_s": None if how.get("tau_s") is None else float(how["tau_s"])}
+                   "tau_s": None if how.get("tau_s") is None else float(how["tau_s"]),
+                   "reason": None if how.get("reason") is None else str(how["reason"])}
             for name, how in description.items()}
 
 
