@@ -160,6 +160,20 @@ def _rmse_m(tracks, truth) -> float:
     return float(np.sqrt(np.mean(error**2)))
 
 
+def _assert_seeded_within_0_2_mm_and_a_frame(clip, gait) -> None:
+    """Seeded feet: every one seen, within 0.2 mm, its swings within a frame, every whole cycle regular."""
+    analysis, joined = _seeded_analysis(clip)
+    swings = analysis.gait.intervals[analysis.gait.intervals["state"] == "swing"]
+    for name, (tracks, truth) in joined.items():
+        assert tracks["ok"].all(), name
+        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
+        found, true = swings[swings["anchor"] == name], clip.intervals[clip.intervals["anchor"] == name]
+        assert len(found) == len(true), name
+        np.testing.assert_allclose(np.rint(found["t_start_s"].to_numpy() * FPS), true["first_frame"], atol=1)
+        np.testing.assert_allclose(np.rint(found["t_end_s"].to_numpy() * FPS), true["last_frame"], atol=1)
+    assert len(analysis.gait.cycles) == gait.n_cycles - 1 and analysis.gait.cycles["regular"].all()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("view", ["top", "side"])
 def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame(tmp_path, view):
@@ -174,17 +188,7 @@ def test_seeded_anchors_are_placed_within_0_2_mm_and_their_swings_within_a_frame
     # start 8 frames early before the placement band was widened to 0.005).
     seed = 0 if view == "top" else 8
     clip = render_crawler(tmp_path / f"{view}.mp4", gait, px_per_m=PX_PER_M, size=(480, 360), fps=FPS, seed=seed, **options)
-    analysis, joined = _seeded_analysis(clip)
-    swings = analysis.gait.intervals[analysis.gait.intervals["state"] == "swing"]
-    for name, (tracks, truth) in joined.items():
-        assert tracks["ok"].all(), name
-        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
-        found = swings[swings["anchor"] == name]
-        true = clip.intervals[clip.intervals["anchor"] == name]
-        assert len(found) == len(true), name
-        np.testing.assert_allclose(np.rint(found["t_start_s"].to_numpy() * FPS), true["first_frame"], atol=1)
-        np.testing.assert_allclose(np.rint(found["t_end_s"].to_numpy() * FPS), true["last_frame"], atol=1)
-    assert len(analysis.gait.cycles) == gait.n_cycles - 1 and analysis.gait.cycles["regular"].all()
+    _assert_seeded_within_0_2_mm_and_a_frame(clip, gait)
 
 
 @pytest.mark.slow
@@ -197,16 +201,7 @@ def test_seeded_feet_under_blur_and_a_slow_gait_within_0_2_mm_and_a_frame(tmp_pa
     gait = CrawlerGait(kind="quadruped", step_m=0.02, n_cycles=3, period_s=4.0, swing_s=1.6)
     clip = render_crawler(tmp_path / "blur.mp4", gait, angle_deg=20.0, px_per_m=PX_PER_M, size=(480, 360), fps=FPS,
                           seed=2, blur_px=1.5)
-    analysis, joined = _seeded_analysis(clip)
-    swings = analysis.gait.intervals[analysis.gait.intervals["state"] == "swing"]
-    for name, (tracks, truth) in joined.items():
-        assert tracks["ok"].all(), name
-        assert _rmse_m(tracks, truth) <= 0.2e-3, (name, _rmse_m(tracks, truth))
-        found, true = swings[swings["anchor"] == name], clip.intervals[clip.intervals["anchor"] == name]
-        assert len(found) == len(true), name
-        np.testing.assert_allclose(np.rint(found["t_start_s"].to_numpy() * FPS), true["first_frame"], atol=1)
-        np.testing.assert_allclose(np.rint(found["t_end_s"].to_numpy() * FPS), true["last_frame"], atol=1)
-    assert len(analysis.gait.cycles) == gait.n_cycles - 1 and analysis.gait.cycles["regular"].all()
+    _assert_seeded_within_0_2_mm_and_a_frame(clip, gait)
 
 
 @pytest.mark.slow
