@@ -36,6 +36,7 @@ __all__ = [
     "TABLE1_REFERENCES_KPA",
     "THRESHOLD_KPA",
     "sampled_inputs",
+    "pressure_time_problem",
     "pressure_inputs",
     "time_grid",
 ]
@@ -456,6 +457,18 @@ def sampled_inputs(
     return ActuationInputs(grid - grid[0], fa, np.clip(inflated, 0, 1), description={"kind": "sampled"})
 
 
+def pressure_time_problem(t_s: np.ndarray) -> str | None:
+    """What is wrong with a pressure log's sample times (one line), or None: every reader of a log asks this.
+
+    Parameters
+    ----------
+    t_s : ndarray
+        The log's sample times, s: one-dimensional, finite, at least two, increasing.
+    """
+    ok = t_s.ndim == 1 and t_s.size >= 2 and np.isfinite(t_s).all() and np.all(np.diff(t_s) > 0)
+    return None if ok else "pressure times must have >= 2 increasing samples"
+
+
 def pressure_inputs(
     pressures_kpa: pd.DataFrame,
     *,
@@ -494,7 +507,7 @@ def pressure_inputs(
     t_src = pressures_kpa["t_s"].to_numpy(dtype=float)
     check_all(
         [
-            None if t_src.size >= 2 and np.all(np.diff(t_src) > 0) else "pressure times must have >= 2 increasing samples",
+            pressure_time_problem(t_src),
             None if 0 < switch_fraction <= 1 else f"`switch_fraction` must lie in (0, 1], got {switch_fraction}",
         ]
         + [None if np.isfinite(pressures_kpa[c].to_numpy(dtype=float)).all() else f"column {c!r} has missing values" for c in PRESSURE_COLUMNS],

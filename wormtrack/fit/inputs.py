@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from wormtrack.errors import check_all
-from wormtrack.gait import time_grid
+from wormtrack.gait import pressure_time_problem, time_grid
 from wormtrack.schema import PRESSURE_COLUMNS, TIME
 
 __all__ = ["LagEstimate", "estimate_pressure_lag", "lagged_interpolation", "rebuild_pressures"]
@@ -70,12 +70,6 @@ class LagEstimate:
     reason: str | None = None
 
 
-def _time_problem(t: np.ndarray) -> str | None:
-    """The check ``pressure_inputs`` makes of a log's times, so that filling it as a lag refuses what it refuses."""
-    ok = t.ndim == 1 and t.size >= 2 and np.isfinite(t).all() and np.all(np.diff(t) > 0)
-    return None if ok else "pressure times must have >= 2 increasing samples"
-
-
 def _value_problem(t: np.ndarray, p: np.ndarray, name: str) -> str | None:
     """What is wrong with one pressure's samples against their times, or None."""
     if p.shape != t.shape:
@@ -85,7 +79,7 @@ def _value_problem(t: np.ndarray, p: np.ndarray, name: str) -> str | None:
 
 def _check_samples(t: np.ndarray, p: np.ndarray, context: str) -> None:
     """Refuse, in one message, samples a public function here cannot fill."""
-    check_all([_time_problem(t), _value_problem(t, p, "`p_kpa`")], context=context)
+    check_all([pressure_time_problem(t), _value_problem(t, p, "`p_kpa`")], context=context)
 
 
 def _noise_kpa(p: np.ndarray) -> float:
@@ -333,7 +327,7 @@ def rebuild_pressures(table: pd.DataFrame, ts: float) -> tuple[pd.DataFrame, dic
         of :func:`~wormtrack.gait.pressure_inputs`, made before the grid is built).
     """
     t = table[TIME].to_numpy(dtype=float)
-    check_all([_time_problem(t)] + [_value_problem(t, table[c].to_numpy(dtype=float), f"column {c!r}")
+    check_all([pressure_time_problem(t)] + [_value_problem(t, table[c].to_numpy(dtype=float), f"column {c!r}")
                                     for c in PRESSURE_COLUMNS if c in table.columns], context="rebuild_pressures")
     grid = t[0] + time_grid(t[-1] - t[0], ts)
     out = pd.DataFrame({TIME: grid})
